@@ -1,0 +1,1 @@
+//! Domain-agnostic optimal control by multiple shooting.

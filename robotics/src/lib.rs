@@ -1,0 +1,1 @@
+//! The robotics front-end of stride, built on [`ocp`].

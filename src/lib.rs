@@ -1,0 +1,3 @@
+//! stride: optimal control with a robotics front-end.
+pub use ocp;
+pub use robotics;
