@@ -1,0 +1,68 @@
+//! The bridge to num-dual: user functions are written once, generic over [`Scalar`], and evaluated here
+//! with plain `f64`, first-order vector duals (Jacobians) and hyper-dual numbers (Hessian blocks).
+//!
+//! A trait with generic methods is not object-safe, so problems store user functions behind the
+//! object-safe [`Eval`] adapters below, instantiated for the three concrete scalar types the crate uses.
+//! Directions are processed in chunks of fixed width (as ForwardDiff.jl does): [`W1`] directions per
+//! first-order pass, [`W2`] x [`W2`] directions per second-order block.
+use num_dual::{DualNum, DualSVec64, HyperDualSVec64};
+
+/// The scalar every user function is generic over: `f64` or any num-dual number built on `f64`.
+pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
+impl<T: DualNum<Primitive = f64> + Copy + Send + Sync> Scalar for T {}
+
+/// Width of a first-order chunk (directions per pass).
+pub const W1: usize = 16;
+/// Width of a second-order block (each side).
+pub const W2: usize = 8;
+/// First-order vector dual used for Jacobians.
+pub type D1 = DualSVec64<W1>;
+/// Hyper-dual used for Hessian blocks: `eps1` seeds one chunk of directions, `eps2` another.
+pub type D2 = HyperDualSVec64<W2, W2>;
+
+/// A function evaluable at one concrete scalar type (object-safe).
+pub trait Eval<D>: Send + Sync {
+    /// Evaluates `out = f(x, u, p)`.
+    fn eval(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]);
+}
+
+/// A user function behind a trait object: evaluable with every scalar type the crate needs.
+pub trait FunctionObject: Eval<f64> + Eval<D1> + Eval<D2> {
+    /// Output dimension.
+    fn dim(&self) -> usize;
+}
+
+/// A dual with the derivative in direction `k` of the chunk set to 1 (or no derivative if `k` is None).
+#[inline]
+pub(crate) fn seed1(re: f64, k: Option<usize>) -> D1 {
+    let d = D1::from_re(re);
+    match k {
+        Some(k) => d.derivative(k),
+        None => d,
+    }
+}
+
+/// A hyper-dual seeded in direction `a` of the first chunk and `b` of the second.
+#[inline]
+pub(crate) fn seed2(re: f64, a: Option<usize>, b: Option<usize>) -> D2 {
+    let mut d = D2::from_re(re);
+    if let Some(a) = a {
+        d = d.derivative1(a);
+    }
+    if let Some(b) = b {
+        d = d.derivative2(b);
+    }
+    d
+}
+
+/// Derivative of a first-order dual in chunk direction `k` (0 where none was propagated).
+#[inline]
+pub(crate) fn eps1(d: &D1, k: usize) -> f64 {
+    d.eps.0.as_ref().map_or(0.0, |v| v[k])
+}
+
+/// Mixed second derivative of a hyper-dual for directions (`a`, `b`).
+#[inline]
+pub(crate) fn eps12(d: &D2, a: usize, b: usize) -> f64 {
+    d.eps1eps2.0.as_ref().map_or(0.0, |m| m[(a, b)])
+}

@@ -1,0 +1,144 @@
+//! What a user writes: dynamics and node functions, generic over the scalar, with no derivatives.
+use std::sync::Arc;
+
+use crate::autodiff::{Eval, FunctionObject, Scalar};
+
+/// Continuous-time dynamics `x' = f(x, u, p)`, written once for every scalar type.
+///
+/// The same `eval` serves plain `f64` evaluation, first derivatives (vector duals) and second
+/// derivatives (hyper-duals). Write it with `D::from(c)` for constants; `D * f64` also works.
+///
+/// ```
+/// use ocp::{Dynamics, Scalar};
+/// /// A double integrator: position and velocity, driven by an acceleration.
+/// struct DoubleIntegrator;
+/// impl Dynamics for DoubleIntegrator {
+///     fn nx(&self) -> usize { 2 }
+///     fn nu(&self) -> usize { 1 }
+///     fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], xdot: &mut [D]) {
+///         xdot[0] = x[1];
+///         xdot[1] = u[0];
+///     }
+/// }
+/// ```
+pub trait Dynamics: Send + Sync + 'static {
+    /// Number of states.
+    fn nx(&self) -> usize;
+    /// Number of controls.
+    fn nu(&self) -> usize;
+    /// Number of global parameters the dynamics reads (must equal the problem's).
+    fn np(&self) -> usize {
+        0
+    }
+    /// Writes `f(x, u, p)` into `xdot` (length `nx`).
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], xdot: &mut [D]);
+}
+
+/// A vector function of one node `(x, u, p)`: a least-squares residual, a general cost (dimension 1),
+/// a constraint, or a phase transition.
+///
+/// At the final node of a phase, `u` is the control of the last interval (piecewise-constant controls)
+/// or the final control node (piecewise-linear controls), so terminal terms may use it (e.g. to ask for
+/// zero acceleration at the end). Transition functions receive the previous phase's final node.
+pub trait Function: Send + Sync + 'static {
+    /// Output dimension.
+    fn dim(&self) -> usize;
+    /// Writes `g(x, u, p)` into `out` (length `dim`).
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]);
+}
+
+/// Object-safe adapter for [`Dynamics`].
+struct DynamicsAdapter<T>(T);
+impl<T: Dynamics, D: Scalar> Eval<D> for DynamicsAdapter<T> {
+    #[inline]
+    fn eval(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
+        self.0.eval(x, u, p, out)
+    }
+}
+impl<T: Dynamics> FunctionObject for DynamicsAdapter<T> {
+    fn dim(&self) -> usize {
+        self.0.nx()
+    }
+}
+
+/// Object-safe adapter for [`Function`].
+struct FunctionAdapter<T>(T);
+impl<T: Function, D: Scalar> Eval<D> for FunctionAdapter<T> {
+    #[inline]
+    fn eval(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
+        self.0.eval(x, u, p, out)
+    }
+}
+impl<T: Function> FunctionObject for FunctionAdapter<T> {
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+}
+
+pub(crate) fn dynamics_object<T: Dynamics>(f: T) -> Arc<dyn FunctionObject> {
+    Arc::new(DynamicsAdapter(f))
+}
+
+pub(crate) fn function_object<T: Function>(f: T) -> Arc<dyn FunctionObject> {
+    Arc::new(FunctionAdapter(f))
+}
+
+/// A general-purpose [`Function`] assembled from a plain generic function pointer-like closure is not
+/// possible in Rust (closures are not generic), so small affine maps are provided as a ready type:
+/// `out = A [x; u; p] + b` with a dense row-major matrix.
+#[derive(Debug, Clone)]
+pub struct Affine {
+    rows: usize,
+    cols: usize,
+    a: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Affine {
+    /// `out = A [x; u; p] + b`, with `A` given row-major (`rows x cols`, `cols = nx + nu + np`).
+    ///
+    /// # Errors
+    /// When `a.len() != rows * cols`, `b.len() != rows`, or a value is not finite.
+    pub fn new(rows: usize, cols: usize, a: Vec<f64>, b: Vec<f64>) -> crate::Result<Self> {
+        crate::error::check_vector("Affine matrix", &a, rows * cols)?;
+        crate::error::check_vector("Affine offset", &b, rows)?;
+        Ok(Self { rows, cols, a, b })
+    }
+
+    /// Selects entries of the stacked node vector `[x; u; p]`, scaled: `out_k = scale_k * z[index_k] + offset_k`.
+    pub fn select(cols: usize, picks: &[(usize, f64, f64)]) -> crate::Result<Self> {
+        let rows = picks.len();
+        let mut a = vec![0.0; rows * cols];
+        let mut b = vec![0.0; rows];
+        for (k, &(index, scale, offset)) in picks.iter().enumerate() {
+            if index >= cols {
+                return Err(crate::OcpError::InvalidValue {
+                    what: format!("Affine::select pick {k}"),
+                    value: index.to_string(),
+                    reason: format!("index beyond the {cols} node variables"),
+                });
+            }
+            a[k * cols + index] = scale;
+            b[k] = offset;
+        }
+        Self::new(rows, cols, a, b)
+    }
+}
+
+impl Function for Affine {
+    fn dim(&self) -> usize {
+        self.rows
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
+        for (r, o) in out.iter_mut().enumerate().take(self.rows) {
+            let row = &self.a[r * self.cols..(r + 1) * self.cols];
+            let mut acc = D::from(self.b[r]);
+            for (c, v) in x.iter().chain(u).chain(p).enumerate().take(self.cols) {
+                if row[c] != 0.0 {
+                    acc += *v * row[c];
+                }
+            }
+            *o = acc;
+        }
+    }
+}

@@ -1,0 +1,565 @@
+//! The optimal control problem as the user states it: phases with their dynamics, costs, constraints
+//! and bounds; global parameters; the initial state. Built once by [`ProblemBuilder`], then immutable.
+mod cone;
+mod function;
+mod guess;
+
+use std::sync::Arc;
+
+pub use cone::Cone;
+pub use function::{Affine, Dynamics, Function};
+pub use guess::{Guess, PhaseGuess};
+
+use crate::autodiff::FunctionObject;
+use crate::error::{OcpError, Result, check_bounds, check_vector};
+use function::{dynamics_object, function_object};
+
+/// How the duration of a phase is decided.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Duration {
+    /// A fixed duration in seconds.
+    Fixed(f64),
+    /// A decision variable within `[lower, upper]`, starting from `guess`.
+    Free {
+        /// Lower bound (> 0).
+        lower: f64,
+        /// Upper bound.
+        upper: f64,
+        /// Initial guess.
+        guess: f64,
+    },
+}
+
+impl Duration {
+    /// The initial or fixed value.
+    pub fn initial(&self) -> f64 {
+        match *self {
+            Duration::Fixed(t) => t,
+            Duration::Free { guess, .. } => guess,
+        }
+    }
+    /// Whether the duration is a decision variable.
+    pub fn is_free(&self) -> bool {
+        matches!(self, Duration::Free { .. })
+    }
+}
+
+/// How controls vary over a shooting interval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ControlParametrization {
+    /// One control per interval, held constant (the default).
+    #[default]
+    PiecewiseConstant,
+    /// Controls at the nodes, interpolated linearly over each interval (N+1 control nodes).
+    PiecewiseLinear,
+}
+
+/// Whether a cost is a least-squares residual (Gauss-Newton Hessian available) or a general scalar.
+#[derive(Debug, Clone)]
+pub(crate) enum CostForm {
+    /// `sum_k w_k r_k^2`.
+    LeastSquares { weights: Vec<f64> },
+    /// A scalar function (dimension 1), Hessian by second-order duals.
+    General,
+}
+
+/// One cost term of a phase.
+#[derive(Clone)]
+pub(crate) struct CostTerm {
+    pub name: String,
+    pub f: Arc<dyn FunctionObject>,
+    pub form: CostForm,
+}
+
+/// Where a node constraint applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Placement {
+    /// Every node 0..=N of the phase.
+    Path,
+    /// The first node of the phase.
+    Initial,
+    /// The last node of the phase.
+    Terminal,
+}
+
+/// One constraint term `g(x, u, p) ∈ cone` of a phase.
+#[derive(Clone)]
+pub(crate) struct ConstraintTerm {
+    pub name: String,
+    pub f: Arc<dyn FunctionObject>,
+    pub cone: Cone,
+    pub placement: Placement,
+}
+
+/// One phase (stage) of a multi-phase problem (thesis eq. 4.9): its own dynamics, number of shooting
+/// intervals, duration, costs and constraints.
+#[derive(Clone)]
+pub struct Phase {
+    pub(crate) name: String,
+    pub(crate) dynamics: Arc<dyn FunctionObject>,
+    pub(crate) nx: usize,
+    pub(crate) nu: usize,
+    pub(crate) np: usize,
+    pub(crate) intervals: usize,
+    pub(crate) substeps: usize,
+    pub(crate) duration: Duration,
+    pub(crate) controls: ControlParametrization,
+    pub(crate) running: Vec<CostTerm>,
+    pub(crate) terminal: Vec<CostTerm>,
+    pub(crate) constraints: Vec<ConstraintTerm>,
+    pub(crate) state_bounds: Option<(Vec<f64>, Vec<f64>)>,
+    pub(crate) control_bounds: Option<(Vec<f64>, Vec<f64>)>,
+    pub(crate) transition: Option<Arc<dyn FunctionObject>>,
+}
+
+impl std::fmt::Debug for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Phase")
+            .field("name", &self.name)
+            .field("nx", &self.nx)
+            .field("nu", &self.nu)
+            .field("intervals", &self.intervals)
+            .field("substeps", &self.substeps)
+            .field("duration", &self.duration)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Phase {
+    /// A phase with the given dynamics and number of shooting intervals; one RK4 step per interval and
+    /// a fixed duration of 1 s until said otherwise.
+    pub fn new(name: impl Into<String>, dynamics: impl Dynamics, intervals: usize) -> Self {
+        let (nx, nu, np) = (dynamics.nx(), dynamics.nu(), dynamics.np());
+        Self {
+            name: name.into(),
+            dynamics: dynamics_object(dynamics),
+            nx,
+            nu,
+            np,
+            intervals,
+            substeps: 1,
+            duration: Duration::Fixed(1.0),
+            controls: ControlParametrization::PiecewiseConstant,
+            running: Vec::new(),
+            terminal: Vec::new(),
+            constraints: Vec::new(),
+            state_bounds: None,
+            control_bounds: None,
+            transition: None,
+        }
+    }
+
+    /// RK4 steps per shooting interval.
+    pub fn substeps(mut self, substeps: usize) -> Self {
+        self.substeps = substeps;
+        self
+    }
+
+    /// A fixed duration (seconds).
+    pub fn duration(mut self, seconds: f64) -> Self {
+        self.duration = Duration::Fixed(seconds);
+        self
+    }
+
+    /// The duration becomes a decision variable in `[lower, upper]`, starting at `guess`.
+    pub fn free_duration(mut self, lower: f64, upper: f64, guess: f64) -> Self {
+        self.duration = Duration::Free {
+            lower,
+            upper,
+            guess,
+        };
+        self
+    }
+
+    /// Piecewise-linear controls (N+1 control nodes) instead of piecewise-constant ones.
+    pub fn piecewise_linear_controls(mut self) -> Self {
+        self.controls = ControlParametrization::PiecewiseLinear;
+        self
+    }
+
+    /// A running (Lagrange) least-squares cost `∫ sum_k w_k r_k(x, u, p)^2 dt` over the phase.
+    pub fn running_least_squares(
+        mut self,
+        name: impl Into<String>,
+        residual: impl Function,
+        weights: &[f64],
+    ) -> Self {
+        self.running.push(CostTerm {
+            name: name.into(),
+            f: function_object(residual),
+            form: CostForm::LeastSquares {
+                weights: weights.to_vec(),
+            },
+        });
+        self
+    }
+
+    /// A general running cost `∫ l(x, u, p) dt` (`l` of dimension 1).
+    pub fn running_cost(mut self, name: impl Into<String>, l: impl Function) -> Self {
+        self.running.push(CostTerm {
+            name: name.into(),
+            f: function_object(l),
+            form: CostForm::General,
+        });
+        self
+    }
+
+    /// A terminal (Mayer) least-squares cost `sum_k w_k r_k(x_N, u_N, p)^2` at the phase's last node.
+    pub fn terminal_least_squares(
+        mut self,
+        name: impl Into<String>,
+        residual: impl Function,
+        weights: &[f64],
+    ) -> Self {
+        self.terminal.push(CostTerm {
+            name: name.into(),
+            f: function_object(residual),
+            form: CostForm::LeastSquares {
+                weights: weights.to_vec(),
+            },
+        });
+        self
+    }
+
+    /// A general terminal (Mayer) cost at the phase's last node (dimension 1).
+    pub fn terminal_cost(mut self, name: impl Into<String>, m: impl Function) -> Self {
+        self.terminal.push(CostTerm {
+            name: name.into(),
+            f: function_object(m),
+            form: CostForm::General,
+        });
+        self
+    }
+
+    fn constraint(
+        mut self,
+        name: impl Into<String>,
+        g: impl Function,
+        cone: Cone,
+        placement: Placement,
+    ) -> Self {
+        self.constraints.push(ConstraintTerm {
+            name: name.into(),
+            f: function_object(g),
+            cone,
+            placement,
+        });
+        self
+    }
+
+    /// A path constraint `g(x_i, u_i, p) ∈ cone` at every node `i = 0..=N` of the phase.
+    pub fn path_constraint(self, name: impl Into<String>, g: impl Function, cone: Cone) -> Self {
+        self.constraint(name, g, cone, Placement::Path)
+    }
+
+    /// A constraint at the phase's first node.
+    pub fn initial_constraint(self, name: impl Into<String>, g: impl Function, cone: Cone) -> Self {
+        self.constraint(name, g, cone, Placement::Initial)
+    }
+
+    /// A constraint at the phase's last node.
+    pub fn terminal_constraint(
+        self,
+        name: impl Into<String>,
+        g: impl Function,
+        cone: Cone,
+    ) -> Self {
+        self.constraint(name, g, cone, Placement::Terminal)
+    }
+
+    /// Box bounds on the states at every node (use infinities for one-sided bounds).
+    pub fn state_bounds(mut self, lower: &[f64], upper: &[f64]) -> Self {
+        self.state_bounds = Some((lower.to_vec(), upper.to_vec()));
+        self
+    }
+
+    /// Box bounds on the controls.
+    pub fn control_bounds(mut self, lower: &[f64], upper: &[f64]) -> Self {
+        self.control_bounds = Some((lower.to_vec(), upper.to_vec()));
+        self
+    }
+
+    /// How this phase starts from the previous one: `x_0 = Φ(x_prev_end, u_prev_end, p)`.
+    /// Without it the transition is state continuity (which needs equal state dimensions).
+    pub fn transition(mut self, map: impl Function) -> Self {
+        self.transition = Some(function_object(map));
+        self
+    }
+
+    /// Phase name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// Number of states.
+    pub fn nx(&self) -> usize {
+        self.nx
+    }
+    /// Number of controls.
+    pub fn nu(&self) -> usize {
+        self.nu
+    }
+    /// Number of shooting intervals.
+    pub fn intervals(&self) -> usize {
+        self.intervals
+    }
+    /// RK4 steps per interval.
+    pub fn rk4_substeps(&self) -> usize {
+        self.substeps
+    }
+    /// The duration setting.
+    pub fn duration_spec(&self) -> Duration {
+        self.duration
+    }
+    /// The control parametrization.
+    pub fn control_parametrization(&self) -> ControlParametrization {
+        self.controls
+    }
+    /// Number of control vectors stored for this phase (N or N+1).
+    pub fn control_nodes(&self) -> usize {
+        match self.controls {
+            ControlParametrization::PiecewiseConstant => self.intervals,
+            ControlParametrization::PiecewiseLinear => self.intervals + 1,
+        }
+    }
+
+    fn validate(&self, k: usize, np: usize) -> Result<()> {
+        let who = |s: &str| format!("phase {k} ('{}'): {s}", self.name);
+        if self.intervals == 0 {
+            return Err(OcpError::InvalidValue {
+                what: who("intervals"),
+                value: "0".into(),
+                reason: "a phase needs at least one shooting interval".into(),
+            });
+        }
+        if self.substeps == 0 {
+            return Err(OcpError::InvalidValue {
+                what: who("substeps"),
+                value: "0".into(),
+                reason: "at least one RK4 step per interval".into(),
+            });
+        }
+        if self.nx == 0 {
+            return Err(OcpError::InvalidValue {
+                what: who("dynamics nx"),
+                value: "0".into(),
+                reason: "a phase needs at least one state".into(),
+            });
+        }
+        if self.np != np {
+            return Err(OcpError::DimensionMismatch {
+                what: who("dynamics parameters (np)"),
+                expected: np,
+                got: self.np,
+            });
+        }
+        match self.duration {
+            Duration::Fixed(t) => {
+                if !(t.is_finite() && t > 0.0) {
+                    return Err(OcpError::InvalidValue {
+                        what: who("duration"),
+                        value: t.to_string(),
+                        reason: "must be finite and > 0".into(),
+                    });
+                }
+            }
+            Duration::Free {
+                lower,
+                upper,
+                guess,
+            } => {
+                check_bounds(&who("duration bounds"), &[lower], &[upper], 1)?;
+                if !(lower > 0.0 && upper.is_finite()) {
+                    return Err(OcpError::InvalidValue {
+                        what: who("duration bounds"),
+                        value: format!("[{lower}, {upper}]"),
+                        reason: "a free duration needs 0 < lower <= upper < inf".into(),
+                    });
+                }
+                check_vector(&who("duration guess"), &[guess], 1)?;
+                if guess < lower || guess > upper {
+                    return Err(OcpError::InvalidValue {
+                        what: who("duration guess"),
+                        value: guess.to_string(),
+                        reason: format!("outside its bounds [{lower}, {upper}]"),
+                    });
+                }
+            }
+        }
+        for t in self.running.iter().chain(&self.terminal) {
+            if let CostForm::LeastSquares { weights } = &t.form {
+                check_vector(
+                    &who(&format!("least-squares weights of '{}'", t.name)),
+                    weights,
+                    t.f.dim(),
+                )?;
+                if let Some((i, w)) = weights.iter().enumerate().find(|(_, w)| **w < 0.0) {
+                    return Err(OcpError::InvalidValue {
+                        what: who(&format!("least-squares weight {i} of '{}'", t.name)),
+                        value: w.to_string(),
+                        reason: "weights must be >= 0".into(),
+                    });
+                }
+            } else if t.f.dim() != 1 {
+                return Err(OcpError::DimensionMismatch {
+                    what: who(&format!("general cost '{}' (must be scalar)", t.name)),
+                    expected: 1,
+                    got: t.f.dim(),
+                });
+            }
+        }
+        for c in &self.constraints {
+            if c.cone.dim() != c.f.dim() || c.cone.dim() == 0 {
+                return Err(OcpError::DimensionMismatch {
+                    what: who(&format!("constraint '{}' (cone vs function)", c.name)),
+                    expected: c.cone.dim(),
+                    got: c.f.dim(),
+                });
+            }
+        }
+        if let Some((l, u)) = &self.state_bounds {
+            check_bounds(&who("state bounds"), l, u, self.nx)?;
+        }
+        if let Some((l, u)) = &self.control_bounds {
+            check_bounds(&who("control bounds"), l, u, self.nu)?;
+        }
+        Ok(())
+    }
+}
+
+/// Global parameters shared by all phases: decision variables with bounds and a guess.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Parameters {
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    pub guess: Vec<f64>,
+}
+
+/// An immutable multi-phase optimal control problem. Working memory lives in the transcription's and
+/// the solver's workspaces, never here.
+#[derive(Clone, Debug)]
+pub struct Problem {
+    pub(crate) phases: Vec<Phase>,
+    pub(crate) params: Parameters,
+    pub(crate) initial_state: Option<Vec<f64>>,
+}
+
+impl Problem {
+    /// Starts a builder.
+    pub fn builder() -> ProblemBuilder {
+        ProblemBuilder::default()
+    }
+    /// The phases, in order.
+    pub fn phases(&self) -> &[Phase] {
+        &self.phases
+    }
+    /// Number of global parameters.
+    pub fn np(&self) -> usize {
+        self.params.guess.len()
+    }
+    /// The fixed initial state, if any.
+    pub fn initial_state(&self) -> Option<&[f64]> {
+        self.initial_state.as_deref()
+    }
+    /// Initial guess of the parameters.
+    pub fn parameter_guess(&self) -> &[f64] {
+        &self.params.guess
+    }
+}
+
+/// Builds and validates a [`Problem`].
+#[derive(Default)]
+pub struct ProblemBuilder {
+    phases: Vec<Phase>,
+    params: Option<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    initial_state: Option<Vec<f64>>,
+}
+
+impl ProblemBuilder {
+    /// Appends a phase.
+    pub fn phase(mut self, phase: Phase) -> Self {
+        self.phases.push(phase);
+        self
+    }
+
+    /// Global parameters with bounds and initial guess (all of the same length).
+    pub fn parameters(mut self, lower: &[f64], upper: &[f64], guess: &[f64]) -> Self {
+        self.params = Some((lower.to_vec(), upper.to_vec(), guess.to_vec()));
+        self
+    }
+
+    /// Fixes the initial state `x(0) = x0` of the first phase (thesis eq. 4.9e).
+    pub fn initial_state(mut self, x0: &[f64]) -> Self {
+        self.initial_state = Some(x0.to_vec());
+        self
+    }
+
+    /// Validates every dimension and value and returns the immutable problem.
+    ///
+    /// # Errors
+    /// A typed [`OcpError`] naming the phase, the term and the mismatch: no phases, zero intervals,
+    /// wrong weight/bound/cone dimensions, NaN, inverted bounds, inconsistent transitions.
+    pub fn build(self) -> Result<Problem> {
+        if self.phases.is_empty() {
+            return Err(OcpError::Structure(
+                "a problem needs at least one phase".into(),
+            ));
+        }
+        let (lower, upper, guess) = self.params.unwrap_or_default();
+        let np = guess.len();
+        check_bounds("parameter bounds", &lower, &upper, np)?;
+        check_vector("parameter guess", &guess, np)?;
+        for (i, g) in guess.iter().enumerate() {
+            if *g < lower[i] || *g > upper[i] {
+                return Err(OcpError::InvalidValue {
+                    what: format!("parameter guess {i}"),
+                    value: g.to_string(),
+                    reason: format!("outside its bounds [{}, {}]", lower[i], upper[i]),
+                });
+            }
+        }
+        for (k, ph) in self.phases.iter().enumerate() {
+            ph.validate(k, np)?;
+            if k > 0 {
+                let prev = &self.phases[k - 1];
+                match &ph.transition {
+                    None if prev.nx != ph.nx => {
+                        return Err(OcpError::DimensionMismatch {
+                            what: format!(
+                                "phase {k} ('{}'): state continuity from phase {} needs equal nx; give a transition map",
+                                ph.name,
+                                k - 1
+                            ),
+                            expected: prev.nx,
+                            got: ph.nx,
+                        });
+                    }
+                    Some(t) if t.dim() != ph.nx => {
+                        return Err(OcpError::DimensionMismatch {
+                            what: format!("phase {k} ('{}'): transition map output", ph.name),
+                            expected: ph.nx,
+                            got: t.dim(),
+                        });
+                    }
+                    _ => {}
+                }
+            } else if ph.transition.is_some() {
+                return Err(OcpError::Structure(format!(
+                    "phase 0 ('{}') has a transition map but no previous phase",
+                    ph.name
+                )));
+            }
+        }
+        if let Some(x0) = &self.initial_state {
+            check_vector("initial state", x0, self.phases[0].nx)?;
+        }
+        Ok(Problem {
+            phases: self.phases,
+            params: Parameters {
+                lower,
+                upper,
+                guess,
+            },
+            initial_state: self.initial_state,
+        })
+    }
+}

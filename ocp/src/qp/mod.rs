@@ -1,0 +1,307 @@
+//! The convex conic QP handed to Clarabel at every SQP iteration:
+//!
+//! ```text
+//! min ½ Δᵀ H Δ + ∇fᵀ Δ   s.t.   g(z) + J Δ ∈ K      (Clarabel form: A = -J, b = g, s ∈ K)
+//! ```
+//!
+//! Gaps and equalities land in the zero cone, inequalities and bounds in the nonnegative cone, every
+//! second-order-cone constraint in a native `SecondOrderConeT` (exact when affine, linearized
+//! otherwise). The sparsity pattern is fixed when the solver is set up (presolve off, structural zeros
+//! kept); each iteration only overwrites values through `update_P/q/A/b`. The solver is rebuilt only
+//! if Clarabel refuses an update.
+//!
+//! The *elastic* variant (used when the QP is infeasible) relaxes every row with nonnegative slacks
+//! `t` penalized by `ρ Σ t`: zero rows as `g + JΔ = t⁺ - t⁻`, nonnegative rows as `g + JΔ + t >= 0`,
+//! and each Lorentz cone's first row by `+ t`. It is always feasible.
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+use crate::problem::Cone;
+use crate::sqp::QpSettings;
+use crate::transcription::{CscPattern, Transcription, Workspace};
+
+/// The outcome of one QP solve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpOutcome {
+    /// Clarabel's status.
+    pub status: SolverStatus,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Solve time (seconds).
+    pub time: f64,
+}
+
+fn csc(p: &CscPattern) -> CscMatrix<f64> {
+    CscMatrix::new(
+        p.nrows,
+        p.ncols,
+        p.colptr.clone(),
+        p.rowval.clone(),
+        vec![0.0; p.nnz()],
+    )
+}
+
+/// A conic QP with a fixed structure, refilled in place.
+pub struct ConicQp {
+    n: usize,
+    m: usize,
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    settings: DefaultSettings<f64>,
+    solver: Option<DefaultSolver<f64>>,
+    diag: Vec<usize>,
+    /// For the elastic variant: CSC position in `A` of every Jacobian entry.
+    jac_pos: Option<Vec<usize>>,
+    /// Number of slacks (elastic variant).
+    slacks: usize,
+    /// How many times the Clarabel solver was (re)built.
+    pub builds: usize,
+}
+
+fn clarabel_settings(s: &QpSettings) -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .tol_gap_abs(s.tol_gap_abs)
+        .tol_gap_rel(s.tol_gap_rel)
+        .tol_feas(s.tol_feas)
+        .max_iter(s.max_iter)
+        .iterative_refinement_enable(s.iterative_refinement)
+        .equilibrate_enable(s.equilibrate)
+        .build()
+        .expect("valid Clarabel settings")
+}
+
+fn to_clarabel(c: &Cone) -> SupportedConeT<f64> {
+    match *c {
+        Cone::Zero(n) => SupportedConeT::ZeroConeT(n),
+        Cone::Nonnegative(n) => SupportedConeT::NonnegativeConeT(n),
+        Cone::SecondOrder(n) => SupportedConeT::SecondOrderConeT(n),
+    }
+}
+
+fn diag_positions(p: &CscMatrix<f64>) -> Vec<usize> {
+    diag_positions_upto(p, p.n)
+}
+
+impl ConicQp {
+    /// The QP of a transcription.
+    pub fn new(tr: &Transcription, settings: &QpSettings) -> Self {
+        let p = csc(tr.hessian_pattern());
+        let a = csc(tr.jacobian_pattern());
+        let diag = diag_positions(&p);
+        Self {
+            n: tr.n(),
+            m: tr.m(),
+            p,
+            a,
+            q: vec![0.0; tr.n()],
+            b: vec![0.0; tr.m()],
+            cones: tr.cones().iter().map(to_clarabel).collect(),
+            settings: clarabel_settings(settings),
+            solver: None,
+            diag,
+            jac_pos: None,
+            slacks: 0,
+            builds: 0,
+        }
+    }
+
+    /// The elastic QP of a transcription (always feasible; see the module docs).
+    pub fn elastic(tr: &Transcription, settings: &QpSettings) -> Self {
+        let (n, m) = (tr.n(), tr.m());
+        let jp = tr.jacobian_pattern();
+        let mut entries: Vec<(usize, usize)> = Vec::with_capacity(jp.nnz() + 3 * m);
+        for c in 0..n {
+            for k in jp.colptr[c]..jp.colptr[c + 1] {
+                entries.push((jp.rowval[k], c));
+            }
+        }
+        let nj = entries.len();
+        // Slack columns and their constant coefficients.
+        let mut consts: Vec<f64> = Vec::new();
+        let mut col = n;
+        for (row0, cone) in tr.row_cones() {
+            match cone {
+                Cone::Zero(d) => {
+                    for r in 0..d {
+                        entries.push((row0 + r, col));
+                        consts.push(1.0);
+                        entries.push((row0 + r, col + 1));
+                        consts.push(-1.0);
+                        col += 2;
+                    }
+                }
+                Cone::Nonnegative(d) => {
+                    for r in 0..d {
+                        entries.push((row0 + r, col));
+                        consts.push(-1.0);
+                        col += 1;
+                    }
+                }
+                Cone::SecondOrder(_) => {
+                    entries.push((row0, col));
+                    consts.push(-1.0);
+                    col += 1;
+                }
+            }
+        }
+        let ns = col - n;
+        for s in 0..ns {
+            entries.push((m + s, n + s));
+            consts.push(-1.0);
+        }
+        let (pat, map) = CscPattern::from_entries(m + ns, n + ns, &entries);
+        let mut a = csc(&pat);
+        for (t, v) in consts.iter().enumerate() {
+            a.nzval[map[nj + t]] = *v;
+        }
+        let hp = tr.hessian_pattern();
+        let mut colptr = hp.colptr.clone();
+        colptr.extend(std::iter::repeat_n(hp.nnz(), ns));
+        let p = CscMatrix::new(
+            n + ns,
+            n + ns,
+            colptr,
+            hp.rowval.clone(),
+            vec![0.0; hp.nnz()],
+        );
+        let diag = diag_positions_upto(&p, n);
+        let mut cones: Vec<SupportedConeT<f64>> = tr.cones().iter().map(to_clarabel).collect();
+        cones.push(SupportedConeT::NonnegativeConeT(ns));
+        Self {
+            n: n + ns,
+            m: m + ns,
+            p,
+            a,
+            q: vec![0.0; n + ns],
+            b: vec![0.0; m + ns],
+            cones,
+            settings: clarabel_settings(settings),
+            solver: None,
+            diag,
+            jac_pos: Some(map[..nj].to_vec()),
+            slacks: ns,
+            builds: 0,
+        }
+    }
+
+    /// Number of elastic slacks (0 for the plain QP).
+    pub fn slacks(&self) -> usize {
+        self.slacks
+    }
+
+    /// Loads the values of an evaluation: `P = H + levenberg I`, `q = ∇f` (plus `ρ` on the slacks),
+    /// `A = -J`, `b = g`.
+    pub fn load(&mut self, ws: &Workspace, levenberg: f64, rho: f64) {
+        let nh = ws.hessian.len();
+        self.p.nzval[..nh].copy_from_slice(&ws.hessian);
+        if levenberg != 0.0 {
+            for &d in &self.diag {
+                self.p.nzval[d] += levenberg;
+            }
+        }
+        let nz = ws.gradient.len();
+        self.q[..nz].copy_from_slice(&ws.gradient);
+        self.q[nz..].fill(rho);
+        match &self.jac_pos {
+            None => {
+                for (a, j) in self.a.nzval.iter_mut().zip(&ws.jacobian) {
+                    *a = -j;
+                }
+            }
+            Some(pos) => {
+                for (t, j) in ws.jacobian.iter().enumerate() {
+                    self.a.nzval[pos[t]] = -j;
+                }
+            }
+        }
+        let mg = ws.constraints.len();
+        self.b[..mg].copy_from_slice(&ws.constraints);
+        self.b[mg..].fill(0.0);
+    }
+
+    /// Changes the solver settings (kept for the next solve).
+    pub fn set_settings(&mut self, settings: &QpSettings) {
+        self.settings = clarabel_settings(settings);
+        self.solver = None;
+    }
+
+    /// Solves the loaded QP, updating the existing Clarabel solver in place when it can.
+    pub fn solve(&mut self) -> QpOutcome {
+        let t0 = Instant::now();
+        let updated = match &mut self.solver {
+            Some(s) => s
+                .update_P(&self.p.nzval)
+                .and_then(|_| s.update_q(&self.q))
+                .and_then(|_| s.update_A(&self.a.nzval))
+                .and_then(|_| s.update_b(&self.b))
+                .is_ok(),
+            None => false,
+        };
+        if !updated {
+            match DefaultSolver::new(
+                &self.p,
+                &self.q,
+                &self.a,
+                &self.b,
+                &self.cones,
+                self.settings.clone(),
+            ) {
+                Ok(s) => {
+                    self.solver = Some(s);
+                    self.builds += 1;
+                }
+                Err(_) => {
+                    return QpOutcome {
+                        status: SolverStatus::NumericalError,
+                        iterations: 0,
+                        time: t0.elapsed().as_secs_f64(),
+                    };
+                }
+            }
+        }
+        let s = self.solver.as_mut().expect("solver just built");
+        s.solve();
+        QpOutcome {
+            status: s.solution.status,
+            iterations: s.solution.iterations,
+            time: t0.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// Primal solution of the last solve (the step `Δ`, then slacks for the elastic QP).
+    pub fn primal(&self) -> &[f64] {
+        self.solver.as_ref().map_or(&[], |s| &s.solution.x)
+    }
+    /// Dual solution (constraint multipliers) of the last solve.
+    pub fn dual(&self) -> &[f64] {
+        self.solver.as_ref().map_or(&[], |s| &s.solution.z)
+    }
+    /// Number of QP variables.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// Number of QP rows.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+}
+
+fn diag_positions_upto(p: &CscMatrix<f64>, n: usize) -> Vec<usize> {
+    (0..n)
+        .map(|j| {
+            (p.colptr[j]..p.colptr[j + 1])
+                .find(|&k| p.rowval[k] == j)
+                .expect("Hessian pattern holds the diagonal")
+        })
+        .collect()
+}

@@ -1,0 +1,645 @@
+//! Sequential quadratic programming on the transcription, with Clarabel conic subproblems.
+//!
+//! Each iteration evaluates the transcription and its derivatives, makes the Hessian PSD
+//! ([`Regularization`]), solves one conic QP ([`crate::qp`]) and takes a step chosen by a backtracking
+//! line search on the l1 merit function `φ(z) = f(z) + ν Σ viol(g(z))`, whose penalty `ν` is raised
+//! from the QP multipliers so that the QP step is a descent direction (the choice over a filter: it
+//! has one parameter and a proof of descent for every cone type; its known weakness, the Maratos
+//! effect, is mitigated by accepting a step that is a descent for the objective with a non-increasing
+//! violation).
+//!
+//! A QP that Clarabel reports infeasible is replaced by the elastic QP (every row relaxed with
+//! penalized slacks); when that still cannot reduce the violation the status is
+//! [`SqpStatus::LocallyInfeasible`] and the message names the most violated constraint group. A QP
+//! reported unbounded is retried with a growing Levenberg shift. Termination is on the scaled KKT
+//! residuals ([`KktResiduals`]), `max_iter` and `time_limit`.
+mod log;
+mod regularization;
+mod settings;
+mod solution;
+
+use std::io::Write;
+use std::time::Instant;
+
+use clarabel::solver::SolverStatus;
+
+pub use regularization::Regularization;
+pub use settings::{QpSettings, SqpSettings};
+pub use solution::{KktResiduals, SqpInfo, SqpSolution, SqpStatus, SqpTiming};
+
+use crate::problem::Cone;
+use crate::qp::ConicQp;
+use crate::transcription::{EvalRequest, Transcription, Workspace};
+use crate::{Guess, OcpError, Problem, Result};
+
+/// The SQP solver: owns the transcription, its workspaces, the QP and the current primal-dual point.
+/// Set up once per problem structure, then solve, warm-start, shift or iterate in real time.
+pub struct Sqp {
+    tr: Transcription,
+    /// Settings (may be changed between solves).
+    pub settings: SqpSettings,
+    ws: Workspace,
+    trial: Workspace,
+    qp: ConicQp,
+    elastic: Option<ConicQp>,
+    z: Vec<f64>,
+    lam: Vec<f64>,
+    z_trial: Vec<f64>,
+    reg_scratch: Vec<f64>,
+    row_cones: Vec<(usize, Cone)>,
+    row_groups: Vec<usize>,
+    penalty: f64,
+    log: Option<Box<dyn Write + Send>>,
+}
+
+impl std::fmt::Debug for Sqp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sqp")
+            .field("n", &self.tr.n())
+            .field("m", &self.tr.m())
+            .field("settings", &self.settings)
+            .finish_non_exhaustive()
+    }
+}
+
+enum Step {
+    Taken {
+        alpha: f64,
+        qp_iterations: u32,
+        elastic: bool,
+        reg: f64,
+    },
+    Stop(SqpStatus, String, u32, f64),
+}
+
+impl Sqp {
+    /// Transcribes the problem and sets up every workspace and the QP structure.
+    pub fn new(problem: &Problem, settings: SqpSettings) -> Self {
+        let tr = Transcription::new(problem);
+        let ws = Workspace::new(&tr);
+        let trial = Workspace::new(&tr);
+        let qp = ConicQp::new(&tr, &settings.qp);
+        let (n, m) = (tr.n(), tr.m());
+        let row_cones = tr.row_cones();
+        let row_groups = tr.row_groups();
+        Self {
+            z: tr
+                .pack(&Guess::new(problem))
+                .unwrap_or_else(|_| vec![0.0; n]),
+            lam: vec![0.0; m],
+            z_trial: vec![0.0; n],
+            tr,
+            penalty: settings.penalty_init,
+            settings,
+            ws,
+            trial,
+            qp,
+            elastic: None,
+            reg_scratch: Vec::new(),
+            row_cones,
+            row_groups,
+            log: None,
+        }
+    }
+
+    /// Sends the iteration table to `w` (off by default).
+    pub fn set_log(&mut self, w: Option<Box<dyn Write + Send>>) {
+        self.log = w;
+    }
+
+    /// The transcription being solved.
+    pub fn transcription(&self) -> &Transcription {
+        &self.tr
+    }
+
+    /// Changes the fixed initial state (receding horizon / real-time iterations).
+    ///
+    /// # Errors
+    /// See [`Transcription::set_initial_state`].
+    pub fn set_initial_state(&mut self, x0: &[f64]) -> Result<()> {
+        self.tr.set_initial_state(x0)
+    }
+
+    /// Solves from a guess (multipliers start at zero).
+    ///
+    /// # Errors
+    /// Only for a guess that does not match the problem; solver outcomes are statuses.
+    pub fn solve(&mut self, guess: &Guess) -> Result<SqpSolution> {
+        self.z = self.tr.pack(guess)?;
+        self.lam.fill(0.0);
+        self.penalty = self.settings.penalty_init;
+        Ok(self.run())
+    }
+
+    /// Solves from a previous solution's primal and dual point (warm start).
+    ///
+    /// # Errors
+    /// When the solution's vectors do not match this problem.
+    pub fn solve_warm(&mut self, previous: &SqpSolution) -> Result<SqpSolution> {
+        crate::error::check_vector("warm start z", &previous.z, self.tr.n())?;
+        crate::error::check_vector("warm start multipliers", &previous.multipliers, self.tr.m())?;
+        self.z.copy_from_slice(&previous.z);
+        self.lam.copy_from_slice(&previous.multipliers);
+        self.penalty = self.settings.penalty_init;
+        Ok(self.run())
+    }
+
+    /// Continues from the solver's current point (e.g. after [`Sqp::shift`]).
+    pub fn resolve(&mut self) -> SqpSolution {
+        self.run()
+    }
+
+    /// Shifts the current trajectory by one interval in every phase (receding horizon): node states and
+    /// controls move one slot earlier, the last ones are repeated. Multipliers are kept.
+    pub fn shift(&mut self) {
+        for lay in &self.tr.layout().phases {
+            for i in 0..lay.intervals {
+                let (a, b) = (lay.state(i), lay.state(i + 1));
+                self.z.copy_within(b..b + lay.nx, a);
+            }
+            for i in 0..lay.control_nodes.saturating_sub(1) {
+                let (a, b) = (lay.control(i), lay.control(i + 1));
+                self.z.copy_within(b..b + lay.nu, a);
+            }
+        }
+    }
+
+    /// Sets the current primal point from a guess, keeping multipliers.
+    ///
+    /// # Errors
+    /// When the guess does not match the problem.
+    pub fn set_guess(&mut self, guess: &Guess) -> Result<()> {
+        self.z = self.tr.pack(guess)?;
+        Ok(())
+    }
+
+    /// The current point as a trajectory.
+    pub fn current(&self) -> Guess {
+        self.tr.unpack(&self.z)
+    }
+
+    /// One real-time iteration (RTI) for model-predictive control: linearize at the current point, solve
+    /// one QP and take the full step. Returns the iteration's statistics; the new point is in
+    /// [`Sqp::current`].
+    pub fn rti_step(&mut self) -> (SqpStatus, SqpInfo) {
+        let t0 = Instant::now();
+        let mut timing = SqpTiming::default();
+        if let Err(e) = self.linearize(&mut timing) {
+            return (
+                SqpStatus::NumericalError,
+                self.info_row(0, 0.0, 0, false, 0.0, t0, &e.to_string()),
+            );
+        }
+        let reg = self.regularize();
+        self.qp.load(&self.ws, self.settings.levenberg, 0.0);
+        let out = self.qp.solve();
+        let ok = matches!(
+            out.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        );
+        if ok {
+            let n = self.tr.n();
+            for j in 0..n {
+                self.z[j] += self.qp.primal()[j];
+            }
+            self.lam.copy_from_slice(&self.qp.dual()[..self.tr.m()]);
+        }
+        let status = if ok {
+            SqpStatus::Converged
+        } else {
+            SqpStatus::QpFailure {
+                qp_status: format!("{:?}", out.status),
+            }
+        };
+        (
+            status,
+            self.info_row(
+                0,
+                if ok { 1.0 } else { 0.0 },
+                out.iterations,
+                false,
+                reg,
+                t0,
+                "",
+            ),
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn info_row(
+        &self,
+        iter: usize,
+        step: f64,
+        qp_iterations: u32,
+        elastic: bool,
+        regularization: f64,
+        t0: Instant,
+        _msg: &str,
+    ) -> SqpInfo {
+        SqpInfo {
+            iter,
+            objective: self.ws.objective,
+            residuals: self.residuals(&self.ws),
+            regularization,
+            step,
+            qp_iterations,
+            elastic,
+            time: t0.elapsed().as_secs_f64(),
+        }
+    }
+
+    fn linearize(&mut self, timing: &mut SqpTiming) -> Result<()> {
+        let t = Instant::now();
+        let r = self.tr.evaluate(
+            &self.z,
+            &mut self.ws,
+            EvalRequest::Derivatives {
+                hessian: self.settings.hessian,
+                multipliers: Some(&self.lam),
+            },
+        );
+        timing.derivatives += t.elapsed().as_secs_f64();
+        r
+    }
+
+    fn regularize(&mut self) -> f64 {
+        let reg = self.settings.regularization;
+        let scratch = &mut self.reg_scratch;
+        self.tr
+            .assemble_hessian(&mut self.ws, |b, n| reg.apply(b, n, scratch))
+    }
+
+    /// Scaled KKT residuals of the current multipliers at the point evaluated in `ws`.
+    fn residuals(&self, ws: &Workspace) -> KktResiduals {
+        let jp = self.tr.jacobian_pattern();
+        let m = self.tr.m().max(1);
+        let l1: f64 = self.lam.iter().map(|v| v.abs()).sum();
+        let sd = (100f64).max(l1 / m as f64) / 100.0;
+        let mut stat: f64 = 0.0;
+        for c in 0..jp.ncols {
+            let mut r = ws.gradient[c];
+            for k in jp.colptr[c]..jp.colptr[c + 1] {
+                r -= ws.jacobian[k] * self.lam[jp.rowval[k]];
+            }
+            stat = stat.max(r.abs());
+        }
+        let (mut prim, mut comp): (f64, f64) = (0.0, 0.0);
+        for &(r0, cone) in &self.row_cones {
+            let d = cone.dim();
+            let g = &ws.constraints[r0..r0 + d];
+            prim = prim.max(cone.max_violation(g));
+            match cone {
+                Cone::Zero(_) => {}
+                Cone::Nonnegative(_) => {
+                    for (gi, li) in g.iter().zip(&self.lam[r0..r0 + d]) {
+                        comp = comp.max((gi * li).abs());
+                    }
+                }
+                Cone::SecondOrder(_) => {
+                    let dot: f64 = g
+                        .iter()
+                        .zip(&self.lam[r0..r0 + d])
+                        .map(|(a, b)| a * b)
+                        .sum();
+                    comp = comp.max(dot.abs());
+                }
+            }
+        }
+        KktResiduals {
+            stationarity: stat / sd,
+            primal: prim,
+            complementarity: comp / sd,
+        }
+    }
+
+    fn violation_l1(&self, g: &[f64]) -> f64 {
+        self.row_cones
+            .iter()
+            .map(|&(r0, c)| c.violation(&g[r0..r0 + c.dim()]))
+            .sum()
+    }
+
+    /// The constraint group with the largest violation at the evaluated point.
+    fn worst_group(&self, g: &[f64]) -> (String, f64) {
+        let mut best = (0usize, 0.0f64);
+        for &(r0, c) in &self.row_cones {
+            let v = c.max_violation(&g[r0..r0 + c.dim()]);
+            if v > best.1 {
+                best = (self.row_groups[r0], v);
+            }
+        }
+        (
+            self.tr
+                .group_names()
+                .get(best.0)
+                .cloned()
+                .unwrap_or_default(),
+            best.1,
+        )
+    }
+
+    fn merit_at(
+        &mut self,
+        alpha: f64,
+        dz: &[f64],
+        nu: f64,
+        timing: &mut SqpTiming,
+    ) -> Option<(f64, f64, f64)> {
+        for (j, zt) in self.z_trial.iter_mut().enumerate() {
+            *zt = self.z[j] + alpha * dz[j];
+        }
+        let t = Instant::now();
+        let r = self
+            .tr
+            .evaluate(&self.z_trial, &mut self.trial, EvalRequest::Values);
+        timing.line_search += t.elapsed().as_secs_f64();
+        r.ok()?;
+        let v = self.violation_l1(&self.trial.constraints);
+        let f = self.trial.objective;
+        (f.is_finite() && v.is_finite()).then_some((f + nu * v, f, v))
+    }
+
+    fn step(&mut self, timing: &mut SqpTiming) -> Step {
+        let reg = self.regularize();
+        let (n, m) = (self.tr.n(), self.tr.m());
+        let mut lev = self.settings.levenberg;
+        let mut out = None;
+        for _ in 0..4 {
+            self.qp.load(&self.ws, lev, 0.0);
+            let o = self.qp.solve();
+            timing.qp += o.time;
+            if matches!(
+                o.status,
+                SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible
+            ) {
+                // Unbounded model: the Hessian is too flat along a feasible direction. Shift it.
+                lev = if lev == 0.0 { 1e-6 } else { lev * 100.0 };
+                continue;
+            }
+            out = Some(o);
+            break;
+        }
+        let Some(out) = out else {
+            return Step::Stop(
+                SqpStatus::QpFailure { qp_status: "DualInfeasible".into() },
+                "the QP stayed unbounded after Levenberg shifts up to 1e0: the problem may be unbounded below".into(),
+                0,
+                reg,
+            );
+        };
+        let accept_almost = self.settings.qp.accept_almost_solved;
+        let solved = out.status == SolverStatus::Solved
+            || (accept_almost && out.status == SolverStatus::AlmostSolved);
+        let infeasible = matches!(
+            out.status,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
+        );
+        let viol = self.violation_l1(&self.ws.constraints);
+        let (dz, lam_qp, viol_lin, elastic, qp_its): (Vec<f64>, Vec<f64>, f64, bool, u32);
+        if solved {
+            dz = self.qp.primal()[..n].to_vec();
+            lam_qp = self.qp.dual()[..m].to_vec();
+            viol_lin = 0.0;
+            elastic = false;
+            qp_its = out.iterations;
+        } else if infeasible {
+            let rho = (self.penalty * 10.0).max(10.0);
+            let el = self
+                .elastic
+                .get_or_insert_with(|| ConicQp::elastic(&self.tr, &self.settings.qp));
+            el.load(&self.ws, lev.max(1e-8), rho);
+            let o = el.solve();
+            timing.qp += o.time;
+            if !matches!(o.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+                return Step::Stop(
+                    SqpStatus::QpFailure {
+                        qp_status: format!("{:?}", o.status),
+                    },
+                    format!(
+                        "the QP was infeasible and the elastic QP failed ({:?})",
+                        o.status
+                    ),
+                    o.iterations,
+                    reg,
+                );
+            }
+            dz = el.primal()[..n].to_vec();
+            lam_qp = el.dual()[..m].to_vec();
+            viol_lin = el.primal()[n..].iter().sum();
+            elastic = true;
+            qp_its = out.iterations + o.iterations;
+            self.penalty = self.penalty.max(rho);
+            let dz_max = dz.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            let z_max = self.z.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            if viol_lin > self.settings.tol_feasibility
+                && (viol - viol_lin) <= 1e-6 * (1.0 + viol)
+                && dz_max <= 1e-8 * (1.0 + z_max)
+            {
+                let (g, v) = self.worst_group(&self.ws.constraints);
+                return Step::Stop(
+                    SqpStatus::LocallyInfeasible,
+                    format!(
+                        "the constraints cannot be satisfied: the infeasibility stalls at {viol:.3e}; most violated: {g} (by {v:.3e})"
+                    ),
+                    qp_its,
+                    reg,
+                );
+            }
+        } else {
+            return Step::Stop(
+                SqpStatus::QpFailure {
+                    qp_status: format!("{:?}", out.status),
+                },
+                format!("Clarabel could not solve the QP: {:?}", out.status),
+                out.iterations,
+                reg,
+            );
+        }
+        // Penalty from the multipliers (dual norm per cone block), then the l1-merit line search.
+        let mut lam_max: f64 = 0.0;
+        for &(r0, c) in &self.row_cones {
+            let l = &lam_qp[r0..r0 + c.dim()];
+            lam_max = lam_max.max(match c {
+                Cone::SecondOrder(_) => l.iter().map(|v| v * v).sum::<f64>().sqrt(),
+                _ => l.iter().fold(0.0, |a, b| a.max(b.abs())),
+            });
+        }
+        if self.penalty < 1.1 * lam_max {
+            self.penalty = 2.0 * lam_max;
+        }
+        let nu = self.penalty;
+        let f0 = self.ws.objective;
+        let phi0 = f0 + nu * viol;
+        let gdz: f64 = self.ws.gradient.iter().zip(&dz).map(|(g, d)| g * d).sum();
+        let dphi = gdz - nu * (viol - viol_lin);
+        let mut alpha = 1.0;
+        let tiny = 1e-14 * (1.0 + phi0.abs());
+        loop {
+            if let Some((phi, f, v)) = self.merit_at(alpha, &dz, nu, timing) {
+                let armijo = phi <= phi0 + self.settings.armijo * alpha * dphi.min(0.0) + tiny;
+                // Maratos safeguard: a full step that lowers the objective model's target without
+                // raising the violation is accepted too.
+                let safe = alpha == 1.0 && v <= viol + tiny && f <= f0 + tiny;
+                if armijo || safe {
+                    break;
+                }
+            }
+            alpha *= self.settings.backtrack;
+            if alpha < self.settings.min_step {
+                let (g, v) = self.worst_group(&self.ws.constraints);
+                return Step::Stop(
+                    SqpStatus::NumericalError,
+                    format!(
+                        "line search failed (directional derivative {dphi:.3e}); most violated: {g} ({v:.3e})"
+                    ),
+                    qp_its,
+                    reg,
+                );
+            }
+        }
+        for j in 0..n {
+            self.z[j] += alpha * dz[j];
+        }
+        for (l, lq) in self.lam.iter_mut().zip(&lam_qp) {
+            *l += alpha * (lq - *l);
+        }
+        Step::Taken {
+            alpha,
+            qp_iterations: qp_its,
+            elastic,
+            reg,
+        }
+    }
+
+    fn run(&mut self) -> SqpSolution {
+        let t0 = Instant::now();
+        let mut timing = SqpTiming::default();
+        let mut info: Vec<SqpInfo> = Vec::new();
+        if let Some(w) = self.log.as_mut() {
+            let _ = log::header(w.as_mut());
+        }
+        let status;
+        let message;
+        let mut iter = 0;
+        let mut stall = 0usize;
+        let mut last_viol = f64::INFINITY;
+        loop {
+            if let Err(e) = self.linearize(&mut timing) {
+                status = SqpStatus::NumericalError;
+                message = match e {
+                    OcpError::NonFiniteEvaluation { .. } => e.to_string(),
+                    other => format!("evaluation failed: {other}"),
+                };
+                break;
+            }
+            let res = self.residuals(&self.ws);
+            let row = SqpInfo {
+                iter,
+                objective: self.ws.objective,
+                residuals: res,
+                regularization: 0.0,
+                step: 0.0,
+                qp_iterations: 0,
+                elastic: false,
+                time: t0.elapsed().as_secs_f64(),
+            };
+            info.push(row);
+            let s = &self.settings;
+            if res.stationarity <= s.tol_stationarity
+                && res.primal <= s.tol_feasibility
+                && res.complementarity <= s.tol_complementarity
+            {
+                status = SqpStatus::Converged;
+                message = format!("converged in {iter} iterations");
+                self.log_row(info.last());
+                break;
+            }
+            if iter >= s.max_iter {
+                status = SqpStatus::MaxIterations;
+                message = format!(
+                    "{} iterations without convergence (residuals {:.2e} / {:.2e} / {:.2e})",
+                    s.max_iter, res.primal, res.stationarity, res.complementarity
+                );
+                self.log_row(info.last());
+                break;
+            }
+            if t0.elapsed().as_secs_f64() >= s.time_limit {
+                status = SqpStatus::TimeLimit;
+                message = format!(
+                    "time limit of {} s reached after {iter} iterations",
+                    s.time_limit
+                );
+                self.log_row(info.last());
+                break;
+            }
+            let step = self.step(&mut timing);
+            let last = info.last_mut().expect("row pushed");
+            match step {
+                Step::Taken {
+                    alpha,
+                    qp_iterations,
+                    elastic,
+                    reg,
+                } => {
+                    last.step = alpha;
+                    last.qp_iterations = qp_iterations;
+                    last.elastic = elastic;
+                    last.regularization = reg;
+                    // Elastic steps that no longer reduce the violation mean local infeasibility.
+                    if elastic {
+                        if res.primal > 0.999 * last_viol {
+                            stall += 1;
+                        } else {
+                            stall = 0;
+                        }
+                        last_viol = last_viol.min(res.primal);
+                    } else {
+                        stall = 0;
+                    }
+                }
+                Step::Stop(st, msg, qp_iterations, reg) => {
+                    last.qp_iterations = qp_iterations;
+                    last.regularization = reg;
+                    status = st;
+                    message = msg;
+                    iter += 1;
+                    self.log_row(info.last());
+                    break;
+                }
+            }
+            self.log_row(info.last());
+            iter += 1;
+            if stall >= 5 {
+                let (g, v) = self.worst_group(&self.ws.constraints);
+                status = SqpStatus::LocallyInfeasible;
+                message = format!(
+                    "the constraints cannot be satisfied: elastic steps stopped reducing the violation; most violated: {g} (by {v:.3e})"
+                );
+                break;
+            }
+        }
+        timing.total = t0.elapsed().as_secs_f64();
+        if let Some(w) = self.log.as_mut() {
+            let _ = writeln!(w, "status: {status:?}: {message}");
+        }
+        let residuals = info.last().map(|r| r.residuals).unwrap_or_default();
+        SqpSolution {
+            status,
+            message,
+            objective: self.ws.objective,
+            trajectory: self.tr.unpack(&self.z),
+            z: self.z.clone(),
+            multipliers: self.lam.clone(),
+            residuals,
+            iterations: iter,
+            timing,
+            info,
+        }
+    }
+
+    fn log_row(&mut self, row: Option<&SqpInfo>) {
+        if let (Some(w), Some(r)) = (self.log.as_mut(), row) {
+            let _ = log::row(w.as_mut(), r);
+        }
+    }
+}

@@ -1,0 +1,89 @@
+//! Solver settings (Clarabel's style: a plain struct with public fields and `Default`).
+use serde::{Deserialize, Serialize};
+
+use super::Regularization;
+use crate::HessianMode;
+
+/// Settings of the inner Clarabel QP solves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QpSettings {
+    /// Absolute duality-gap tolerance.
+    pub tol_gap_abs: f64,
+    /// Relative duality-gap tolerance.
+    pub tol_gap_rel: f64,
+    /// Primal/dual feasibility tolerance.
+    pub tol_feas: f64,
+    /// Interior-point iteration limit.
+    pub max_iter: u32,
+    /// Clarabel's iterative refinement of the KKT solves.
+    pub iterative_refinement: bool,
+    /// Clarabel's Ruiz equilibration.
+    pub equilibrate: bool,
+    /// Accept Clarabel's reduced-accuracy "almost solved" status as a step.
+    pub accept_almost_solved: bool,
+}
+
+impl Default for QpSettings {
+    fn default() -> Self {
+        Self {
+            tol_gap_abs: 1e-10,
+            tol_gap_rel: 1e-10,
+            tol_feas: 1e-10,
+            max_iter: 200,
+            iterative_refinement: true,
+            equilibrate: true,
+            accept_almost_solved: true,
+        }
+    }
+}
+
+/// Settings of the SQP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SqpSettings {
+    /// Maximum number of SQP iterations (QP solves).
+    pub max_iter: usize,
+    /// Wall-clock limit in seconds.
+    pub time_limit: f64,
+    /// Tolerance on the scaled stationarity residual `||∇f - Jᵀλ||_∞ / s_d`.
+    pub tol_stationarity: f64,
+    /// Tolerance on the primal infeasibility (largest violation of any cone, gaps included).
+    pub tol_feasibility: f64,
+    /// Tolerance on the scaled complementarity `max |<λ_K, g_K>|` over inequality and SOC blocks.
+    pub tol_complementarity: f64,
+    /// How the Hessian is formed.
+    pub hessian: HessianMode,
+    /// How it is made PSD.
+    pub regularization: Regularization,
+    /// Constant Levenberg shift added to the diagonal (0 keeps Newton steps exact on LQ problems).
+    pub levenberg: f64,
+    /// Armijo sufficient-decrease constant of the line search.
+    pub armijo: f64,
+    /// Backtracking factor.
+    pub backtrack: f64,
+    /// Smallest step length tried before the line search gives up.
+    pub min_step: f64,
+    /// Initial l1 penalty parameter of the merit function (raised from the QP multipliers).
+    pub penalty_init: f64,
+    /// Inner QP settings.
+    pub qp: QpSettings,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        Self {
+            max_iter: 100,
+            time_limit: f64::INFINITY,
+            tol_stationarity: 1e-6,
+            tol_feasibility: 1e-8,
+            tol_complementarity: 1e-6,
+            hessian: HessianMode::Exact,
+            regularization: Regularization::default(),
+            levenberg: 0.0,
+            armijo: 1e-4,
+            backtrack: 0.5,
+            min_step: 1e-10,
+            penalty_init: 1.0,
+            qp: QpSettings::default(),
+        }
+    }
+}

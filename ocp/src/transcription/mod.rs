@@ -1,0 +1,589 @@
+//! Direct multiple shooting (thesis §4.5.2): the decision vector holds the node states, the controls,
+//! the free durations and the parameters ([`Layout`]); continuity ("gap") constraints
+//! `Φ(x_i, u_i, T, p) - x_{i+1} = 0` tie the intervals together, so the states of a guess may be
+//! discontinuous. Each phase is integrated on normalized time with its vector field scaled by its
+//! duration: an interval lasts `T_k / N_k`.
+//!
+//! Every constraint reads `g(z) ∈ K` with `K` a product of cones ordered zero, nonnegative, then
+//! second-order (Clarabel's convention). The Jacobian of `g` and the upper triangle of the Hessian of
+//! the Lagrangian `f(z) - λᵀ g(z)` have sparsity patterns computed once in [`Transcription::new`];
+//! [`Transcription::evaluate`] refills values in place in a [`Workspace`] and does not allocate.
+//!
+//! Sensitivities come from forward-mode dual numbers propagated through RK4 (no finite differences):
+//! first-order vector duals in chunks of [`W1`](crate::autodiff::W1) directions for Jacobians and
+//! gradients, hyper-duals in `W2 x W2` blocks for second derivatives.
+mod eval;
+mod layout;
+mod sparse;
+
+use serde::{Deserialize, Serialize};
+
+pub use eval::{EvalRequest, Workspace};
+pub use layout::{Layout, PhaseLayout};
+pub use sparse::CscPattern;
+
+use crate::problem::{Cone, CostForm, Placement, Problem};
+
+/// How the Hessian of the Lagrangian is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum HessianMode {
+    /// Gauss-Newton: least-squares terms contribute `2 Jᵀ W J` with `J` the exact residual Jacobian
+    /// through the integrator; general cost terms contribute their exact Hessian with respect to the
+    /// node variables, projected by the first-order stage sensitivities (`Sᵀ ∇²l S`, the curvature of
+    /// the trajectory itself being neglected); constraint and dynamics curvature is ignored. Cheapest.
+    #[default]
+    GaussNewton,
+    /// Least squares by Gauss-Newton, everything else exact (general costs, dynamics and constraints
+    /// weighted by their multipliers, by second-order duals through the integrator).
+    Mixed,
+    /// The exact Hessian of the Lagrangian, least-squares terms included.
+    Exact,
+}
+
+/// What a row block of the constraint vector is.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum BlockKind {
+    /// Continuity of interval `i` of phase `k`.
+    Gap { k: usize, i: usize },
+    /// A user constraint term `term` of phase `k` at node `i`.
+    Node { k: usize, i: usize, term: usize },
+    /// Start of phase `k` from the end of phase `k - 1` (identity when `map` is false).
+    Transition { k: usize, map: bool },
+    /// `x_0 - x0 = 0` for the fixed initial state.
+    InitialState,
+    /// `sign * (z[var] - value) >= 0` (or `= 0` for equal bounds).
+    Bound { var: usize, sign: f64, value: f64 },
+}
+
+/// A block of consecutive constraint rows sharing one cone.
+#[derive(Debug, Clone)]
+pub(crate) struct Block {
+    pub kind: BlockKind,
+    pub row0: usize,
+    pub rows: usize,
+    pub cone: Cone,
+    pub group: usize,
+    /// Columns of the dense part of the Jacobian (row-major slots from `slot`).
+    pub vars: Vec<usize>,
+    /// Constant entries `(row offset, column, value)` after the dense part.
+    pub linear: Vec<(usize, usize, f64)>,
+    /// First Jacobian triplet slot of this block.
+    pub slot: usize,
+}
+
+/// A dense Hessian contribution (an interval, a node or a transition) over a list of columns.
+#[derive(Debug, Clone)]
+pub(crate) struct HessBlock {
+    pub vars: Vec<usize>,
+    /// Offset in the workspace's dense block storage.
+    pub offset: usize,
+    /// For every local upper-triangle entry `(a, b)`, `a <= b` in local order: its CSC slot.
+    pub slots: Vec<usize>,
+}
+
+/// The transcribed NLP of a [`Problem`]: variable layout, constraint rows and cones, fixed sparsity
+/// patterns. Immutable once built, apart from the fixed initial state (which real-time iterations
+/// update through [`Transcription::set_initial_state`]).
+#[derive(Debug, Clone)]
+pub struct Transcription {
+    pub(crate) problem: Problem,
+    pub(crate) layout: Layout,
+    pub(crate) blocks: Vec<Block>,
+    pub(crate) groups: Vec<String>,
+    pub(crate) m: usize,
+    pub(crate) cones: Vec<Cone>,
+    pub(crate) jac: CscPattern,
+    pub(crate) jac_map: Vec<usize>,
+    pub(crate) hess: CscPattern,
+    pub(crate) hblocks: Vec<HessBlock>,
+    pub(crate) hblock_len: usize,
+    pub(crate) x0: Vec<f64>,
+    pub(crate) node_hblock: Vec<Vec<Option<usize>>>,
+    pub(crate) interval_hblock: Vec<Vec<usize>>,
+    pub(crate) transition_hblock: Vec<Option<usize>>,
+    pub(crate) gap_index: Vec<Vec<usize>>,
+}
+
+impl Transcription {
+    /// Transcribes a problem: layout, rows, cones and both sparsity patterns, computed once.
+    pub fn new(problem: &Problem) -> Self {
+        let layout = Layout::new(problem);
+        let mut groups: Vec<String> = Vec::new();
+        let mut group_of = |name: String| -> usize {
+            if let Some(g) = groups.iter().position(|n| *n == name) {
+                g
+            } else {
+                groups.push(name);
+                groups.len() - 1
+            }
+        };
+        let mut blocks: Vec<Block> = Vec::new();
+        let mut vars = Vec::new();
+        let push = |blocks: &mut Vec<Block>, kind, rows, cone, group, vars: Vec<usize>, linear| {
+            blocks.push(Block {
+                kind,
+                row0: 0,
+                rows,
+                cone,
+                group,
+                vars,
+                linear,
+                slot: 0,
+            })
+        };
+        let fixed_x0 = problem.initial_state.is_some();
+        for (k, ph) in problem.phases.iter().enumerate() {
+            let lay = &layout.phases[k];
+            let g = group_of(format!("dynamics continuity (phase {k} '{}')", ph.name));
+            for i in 0..ph.intervals {
+                layout.interval_vars(k, i, &mut vars);
+                let next = lay.state(i + 1);
+                let linear = (0..ph.nx).map(|j| (j, next + j, -1.0)).collect();
+                push(
+                    &mut blocks,
+                    BlockKind::Gap { k, i },
+                    ph.nx,
+                    Cone::Zero(ph.nx),
+                    g,
+                    vars.clone(),
+                    linear,
+                );
+            }
+            if k > 0 {
+                let g = group_of(format!("transition into phase {k} '{}'", ph.name));
+                let prev = &layout.phases[k - 1];
+                let first = lay.state(0);
+                let mut linear: Vec<(usize, usize, f64)> =
+                    (0..ph.nx).map(|j| (j, first + j, -1.0)).collect();
+                if ph.transition.is_some() {
+                    layout.node_vars(k - 1, prev.intervals, &mut vars);
+                    push(
+                        &mut blocks,
+                        BlockKind::Transition { k, map: true },
+                        ph.nx,
+                        Cone::Zero(ph.nx),
+                        g,
+                        vars.clone(),
+                        linear,
+                    );
+                } else {
+                    let last = prev.state(prev.intervals);
+                    linear.extend((0..ph.nx).map(|j| (j, last + j, 1.0)));
+                    push(
+                        &mut blocks,
+                        BlockKind::Transition { k, map: false },
+                        ph.nx,
+                        Cone::Zero(ph.nx),
+                        g,
+                        Vec::new(),
+                        linear,
+                    );
+                }
+            }
+            for (t, c) in ph.constraints.iter().enumerate() {
+                let g = group_of(format!("constraint '{}' (phase {k} '{}')", c.name, ph.name));
+                let nodes: Vec<usize> = match c.placement {
+                    Placement::Path => (0..=ph.intervals).collect(),
+                    Placement::Initial => vec![0],
+                    Placement::Terminal => vec![ph.intervals],
+                };
+                for i in nodes {
+                    layout.node_vars(k, i, &mut vars);
+                    push(
+                        &mut blocks,
+                        BlockKind::Node { k, i, term: t },
+                        c.cone.dim(),
+                        c.cone,
+                        g,
+                        vars.clone(),
+                        Vec::new(),
+                    );
+                }
+            }
+            // Box bounds, skipping nodes already pinned by an equality (fixed x0, identity transition):
+            // duplicated active rows would make the QP degenerate.
+            let bound = |blocks: &mut Vec<Block>, g: usize, var: usize, lo: f64, hi: f64| {
+                if lo == hi {
+                    push(
+                        blocks,
+                        BlockKind::Bound {
+                            var,
+                            sign: 1.0,
+                            value: lo,
+                        },
+                        1,
+                        Cone::Zero(1),
+                        g,
+                        Vec::new(),
+                        vec![(0, var, 1.0)],
+                    );
+                    return;
+                }
+                if lo.is_finite() {
+                    push(
+                        blocks,
+                        BlockKind::Bound {
+                            var,
+                            sign: 1.0,
+                            value: lo,
+                        },
+                        1,
+                        Cone::Nonnegative(1),
+                        g,
+                        Vec::new(),
+                        vec![(0, var, 1.0)],
+                    );
+                }
+                if hi.is_finite() {
+                    push(
+                        blocks,
+                        BlockKind::Bound {
+                            var,
+                            sign: -1.0,
+                            value: hi,
+                        },
+                        1,
+                        Cone::Nonnegative(1),
+                        g,
+                        Vec::new(),
+                        vec![(0, var, -1.0)],
+                    );
+                }
+            };
+            if let Some((lo, hi)) = &ph.state_bounds {
+                let g = group_of(format!("state bounds (phase {k} '{}')", ph.name));
+                let pinned = (k == 0 && fixed_x0) || (k > 0 && ph.transition.is_none());
+                for i in usize::from(pinned)..=ph.intervals {
+                    for j in 0..ph.nx {
+                        bound(&mut blocks, g, lay.state(i) + j, lo[j], hi[j]);
+                    }
+                }
+            }
+            if let Some((lo, hi)) = &ph.control_bounds {
+                let g = group_of(format!("control bounds (phase {k} '{}')", ph.name));
+                for i in 0..lay.control_nodes {
+                    for j in 0..ph.nu {
+                        bound(&mut blocks, g, lay.control(i) + j, lo[j], hi[j]);
+                    }
+                }
+            }
+            if let (Some(v), crate::problem::Duration::Free { lower, upper, .. }) =
+                (lay.duration, ph.duration)
+            {
+                let g = group_of(format!("duration bounds (phase {k} '{}')", ph.name));
+                bound(&mut blocks, g, v, lower, upper);
+            }
+        }
+        for j in 0..layout.np {
+            let g = group_of("parameter bounds".to_string());
+            let var = layout.parameters + j;
+            let (lo, hi) = (problem.params.lower[j], problem.params.upper[j]);
+            if lo == hi {
+                push(
+                    &mut blocks,
+                    BlockKind::Bound {
+                        var,
+                        sign: 1.0,
+                        value: lo,
+                    },
+                    1,
+                    Cone::Zero(1),
+                    g,
+                    Vec::new(),
+                    vec![(0, var, 1.0)],
+                );
+                continue;
+            }
+            if lo.is_finite() {
+                push(
+                    &mut blocks,
+                    BlockKind::Bound {
+                        var,
+                        sign: 1.0,
+                        value: lo,
+                    },
+                    1,
+                    Cone::Nonnegative(1),
+                    g,
+                    Vec::new(),
+                    vec![(0, var, 1.0)],
+                );
+            }
+            if hi.is_finite() {
+                push(
+                    &mut blocks,
+                    BlockKind::Bound {
+                        var,
+                        sign: -1.0,
+                        value: hi,
+                    },
+                    1,
+                    Cone::Nonnegative(1),
+                    g,
+                    Vec::new(),
+                    vec![(0, var, -1.0)],
+                );
+            }
+        }
+        if let Some(x0) = &problem.initial_state {
+            let g = group_of("initial state".to_string());
+            let first = layout.phases[0].state(0);
+            let linear = (0..x0.len()).map(|j| (j, first + j, 1.0)).collect();
+            push(
+                &mut blocks,
+                BlockKind::InitialState,
+                x0.len(),
+                Cone::Zero(x0.len()),
+                g,
+                Vec::new(),
+                linear,
+            );
+        }
+        // Rows ordered by cone kind (stable: stage order is kept inside each kind).
+        blocks.sort_by_key(|b| b.cone.rank());
+        let mut row = 0;
+        let mut slot = 0;
+        let mut entries = Vec::new();
+        for b in &mut blocks {
+            b.row0 = row;
+            b.slot = slot;
+            for r in 0..b.rows {
+                for &c in &b.vars {
+                    entries.push((row + r, c));
+                }
+            }
+            for &(r, c, _) in &b.linear {
+                entries.push((row + r, c));
+            }
+            slot += b.rows * b.vars.len() + b.linear.len();
+            row += b.rows;
+        }
+        let m = row;
+        let (jac, jac_map) = CscPattern::from_entries(m, layout.n, &entries);
+        let mut cones: Vec<Cone> = Vec::new();
+        for b in &blocks {
+            match (cones.last_mut(), b.cone) {
+                (Some(Cone::Zero(n)), Cone::Zero(d)) => *n += d,
+                (Some(Cone::Nonnegative(n)), Cone::Nonnegative(d)) => *n += d,
+                (_, c) => cones.push(c),
+            }
+        }
+        // Hessian blocks: every interval; every node holding a cost or constraint term; mapped transitions.
+        let mut hblocks = Vec::new();
+        let mut offset = 0;
+        let mut interval_hblock = Vec::new();
+        let mut node_hblock = Vec::new();
+        let mut transition_hblock = vec![None; problem.phases.len()];
+        let mut add = |hblocks: &mut Vec<HessBlock>, vars: &[usize]| -> usize {
+            hblocks.push(HessBlock {
+                vars: vars.to_vec(),
+                offset,
+                slots: Vec::new(),
+            });
+            offset += vars.len() * vars.len();
+            hblocks.len() - 1
+        };
+        for (k, ph) in problem.phases.iter().enumerate() {
+            let mut iv = Vec::new();
+            for i in 0..ph.intervals {
+                layout.interval_vars(k, i, &mut vars);
+                iv.push(add(&mut hblocks, &vars));
+            }
+            interval_hblock.push(iv);
+            let mut nv = vec![None; ph.intervals + 1];
+            for (i, slot) in nv.iter_mut().enumerate() {
+                let has_cost = i == ph.intervals && !ph.terminal.is_empty();
+                let has_con = ph.constraints.iter().any(|c| match c.placement {
+                    Placement::Path => true,
+                    Placement::Initial => i == 0,
+                    Placement::Terminal => i == ph.intervals,
+                });
+                if has_cost || has_con {
+                    layout.node_vars(k, i, &mut vars);
+                    *slot = Some(add(&mut hblocks, &vars));
+                }
+            }
+            node_hblock.push(nv);
+            if k > 0 && ph.transition.is_some() {
+                layout.node_vars(k - 1, layout.phases[k - 1].intervals, &mut vars);
+                transition_hblock[k] = Some(add(&mut hblocks, &vars));
+            }
+        }
+        let mut hentries = Vec::new();
+        for hb in &hblocks {
+            let n = hb.vars.len();
+            for a in 0..n {
+                for b in a..n {
+                    let (r, c) = (hb.vars[a], hb.vars[b]);
+                    hentries.push((r.min(c), r.max(c)));
+                }
+            }
+        }
+        // The full diagonal is always in the pattern: regularization shifts need it.
+        hentries.extend((0..layout.n).map(|j| (j, j)));
+        let (hess, hmap) = CscPattern::from_entries(layout.n, layout.n, &hentries);
+        let mut t = 0;
+        for hb in &mut hblocks {
+            let n = hb.vars.len();
+            hb.slots = hmap[t..t + n * (n + 1) / 2].to_vec();
+            t += n * (n + 1) / 2;
+        }
+        let x0 = problem.initial_state.clone().unwrap_or_default();
+        let mut gap_index: Vec<Vec<usize>> = problem
+            .phases
+            .iter()
+            .map(|p| vec![0; p.intervals])
+            .collect();
+        for (bi, b) in blocks.iter().enumerate() {
+            if let BlockKind::Gap { k, i } = b.kind {
+                gap_index[k][i] = bi;
+            }
+        }
+        Self {
+            problem: problem.clone(),
+            layout,
+            blocks,
+            groups,
+            m,
+            cones,
+            jac,
+            jac_map,
+            hess,
+            hblocks,
+            hblock_len: offset,
+            x0,
+            node_hblock,
+            interval_hblock,
+            transition_hblock,
+            gap_index,
+        }
+    }
+
+    /// The transcribed problem.
+    pub fn problem(&self) -> &Problem {
+        &self.problem
+    }
+    /// The variable layout.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+    /// Number of variables.
+    pub fn n(&self) -> usize {
+        self.layout.n
+    }
+    /// Number of constraint rows.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+    /// The cones of the constraint rows, in row order (consecutive zero/nonnegative cones merged).
+    pub fn cones(&self) -> &[Cone] {
+        &self.cones
+    }
+    /// The pattern of the constraint Jacobian (`m x n`).
+    pub fn jacobian_pattern(&self) -> &CscPattern {
+        &self.jac
+    }
+    /// The pattern of the upper triangle of the Hessian of the Lagrangian (`n x n`).
+    pub fn hessian_pattern(&self) -> &CscPattern {
+        &self.hess
+    }
+    /// Names of the constraint groups (dynamics continuity, each constraint term, bounds...).
+    pub fn group_names(&self) -> &[String] {
+        &self.groups
+    }
+    /// For every constraint row, the index of its group in [`Transcription::group_names`].
+    pub fn row_groups(&self) -> Vec<usize> {
+        let mut g = vec![0; self.m];
+        for b in &self.blocks {
+            g[b.row0..b.row0 + b.rows].fill(b.group);
+        }
+        g
+    }
+    /// The cone of every row block as `(first row, cone)`, unmerged, in row order.
+    pub fn row_cones(&self) -> Vec<(usize, Cone)> {
+        self.blocks.iter().map(|b| (b.row0, b.cone)).collect()
+    }
+
+    /// The current fixed initial state (empty when the initial state is free).
+    pub fn initial_state(&self) -> &[f64] {
+        &self.x0
+    }
+
+    /// Changes the fixed initial state (for receding-horizon and real-time iterations).
+    ///
+    /// # Errors
+    /// When the problem has no fixed initial state or the vector has the wrong size or is not finite.
+    pub fn set_initial_state(&mut self, x0: &[f64]) -> crate::Result<()> {
+        if self.problem.initial_state.is_none() {
+            return Err(crate::OcpError::Structure(
+                "set_initial_state on a problem whose initial state is free".into(),
+            ));
+        }
+        crate::error::check_vector("initial state", x0, self.x0.len())?;
+        self.x0.copy_from_slice(x0);
+        Ok(())
+    }
+
+    /// Packs a guess into a decision vector.
+    ///
+    /// # Errors
+    /// When the guess does not match the problem (see [`crate::Guess::validate`]).
+    pub fn pack(&self, guess: &crate::Guess) -> crate::Result<Vec<f64>> {
+        guess.validate(&self.problem)?;
+        let mut z = vec![0.0; self.layout.n];
+        for (k, (g, lay)) in guess.phases.iter().zip(&self.layout.phases).enumerate() {
+            if let Some(v) = lay.duration {
+                z[v] = g.duration;
+            }
+            for (i, x) in g.states.iter().enumerate() {
+                z[lay.state(i)..lay.state(i) + lay.nx].copy_from_slice(x);
+            }
+            for (i, u) in g.controls.iter().enumerate() {
+                z[lay.control(i)..lay.control(i) + lay.nu].copy_from_slice(u);
+            }
+            let _ = k;
+        }
+        z[self.layout.parameters..].copy_from_slice(&guess.parameters);
+        Ok(z)
+    }
+
+    /// Unpacks a decision vector into per-phase states, controls, durations and parameters.
+    pub fn unpack(&self, z: &[f64]) -> crate::Guess {
+        let phases = self
+            .layout
+            .phases
+            .iter()
+            .zip(&self.problem.phases)
+            .map(|(lay, ph)| crate::PhaseGuess {
+                states: (0..=lay.intervals)
+                    .map(|i| z[lay.state(i)..lay.state(i) + lay.nx].to_vec())
+                    .collect(),
+                controls: (0..lay.control_nodes)
+                    .map(|i| z[lay.control(i)..lay.control(i) + lay.nu].to_vec())
+                    .collect(),
+                duration: lay.duration.map_or(ph.duration.initial(), |v| z[v]),
+            })
+            .collect();
+        crate::Guess {
+            phases,
+            parameters: z[self.layout.parameters..].to_vec(),
+        }
+    }
+
+    /// Duration of phase `k` at the point `z`.
+    pub fn phase_duration(&self, k: usize, z: &[f64]) -> f64 {
+        self.layout.phases[k]
+            .duration
+            .map_or(self.problem.phases[k].duration.initial(), |v| z[v])
+    }
+
+    /// Whether any cost term is of the given form (used to pick defaults).
+    pub fn has_general_costs(&self) -> bool {
+        self.problem.phases.iter().any(|p| {
+            p.running
+                .iter()
+                .chain(&p.terminal)
+                .any(|t| matches!(t.form, CostForm::General))
+        })
+    }
+}

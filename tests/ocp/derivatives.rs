@@ -1,0 +1,160 @@
+//! The derivative test factory (Crocoddyl's idea): every model of `models::factory()` and of the
+//! examples, evaluated by dual numbers, against central finite differences of plain evaluations.
+use ocp::{EvalRequest, HessianMode, Transcription, Workspace};
+
+use super::models::factory;
+
+/// Deterministic pseudo-random numbers in [-1, 1) (a tiny LCG keeps the test free of RNG crates).
+pub fn lcg(seed: &mut u64) -> f64 {
+    *seed = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+}
+
+fn random_point(tr: &Transcription, seed: &mut u64) -> Vec<f64> {
+    let mut z: Vec<f64> = (0..tr.n()).map(|_| 0.5 * lcg(seed)).collect();
+    // Durations must stay positive and inside their bounds.
+    for (k, lay) in tr.layout().phases.iter().enumerate() {
+        if let Some(v) = lay.duration {
+            z[v] = 0.8 + 0.1 * k as f64 + 0.1 * lcg(seed);
+        }
+    }
+    let p0 = tr.layout().parameters;
+    for j in 0..tr.layout().np {
+        z[p0 + j] = 1.0 + 0.3 * lcg(seed);
+    }
+    z
+}
+
+fn dense_sym(tr: &Transcription, ws: &Workspace) -> Vec<Vec<f64>> {
+    let mut h = tr.hessian_pattern().to_dense(&ws.hessian);
+    let n = tr.n();
+    for i in 0..n {
+        for j in 0..i {
+            h[i][j] = h[j][i];
+        }
+    }
+    h
+}
+
+/// `|a - b| <= tol * max(1, |a|, |b|)`: relative for large entries, absolute near zero.
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * 1f64.max(a.abs()).max(b.abs())
+}
+
+fn sweep(name: &str, tr: &Transcription, seed: &mut u64) {
+    let n = tr.n();
+    let m = tr.m();
+    let z = random_point(tr, seed);
+    let lam: Vec<f64> = (0..m).map(|_| lcg(seed)).collect();
+    let mut ws = Workspace::new(tr);
+    let mut wp = Workspace::new(tr);
+    let mut wm = Workspace::new(tr);
+    tr.evaluate(
+        &z,
+        &mut ws,
+        EvalRequest::Derivatives {
+            hessian: HessianMode::Exact,
+            multipliers: Some(&lam),
+        },
+    )
+    .unwrap();
+    let jac = tr.jacobian_pattern().to_dense(&ws.jacobian);
+    let hess = dense_sym(tr, &ws);
+    // Central differences: truncation O(h^2) ~ 1e-12 and round-off ~ eps/h ~ 1e-10 at h = 1e-6, far
+    // below the 1e-6 tolerance on first derivatives.
+    let h1 = 1e-6;
+    // Second derivatives by differences of dual gradients: h = 1e-5 keeps both errors near 1e-10,
+    // below the 1e-4 tolerance.
+    let h2 = 1e-5;
+    let lag_grad = |w: &Workspace| -> Vec<f64> {
+        let jd = tr.jacobian_pattern().to_dense(&w.jacobian);
+        (0..n)
+            .map(|c| w.gradient[c] - (0..m).map(|r| jd[r][c] * lam[r]).sum::<f64>())
+            .collect()
+    };
+    for j in 0..n {
+        let mut zp = z.clone();
+        let mut zm = z.clone();
+        zp[j] += h1;
+        zm[j] -= h1;
+        tr.evaluate(&zp, &mut wp, EvalRequest::Values).unwrap();
+        tr.evaluate(&zm, &mut wm, EvalRequest::Values).unwrap();
+        let fd = (wp.objective - wm.objective) / (2.0 * h1);
+        assert!(
+            close(ws.gradient[j], fd, 1e-6),
+            "{name}: gradient[{j}] dual {} vs fd {fd}",
+            ws.gradient[j]
+        );
+        for r in 0..m {
+            let fd = (wp.constraints[r] - wm.constraints[r]) / (2.0 * h1);
+            assert!(
+                close(jac[r][j], fd, 1e-6),
+                "{name}: jacobian[{r}][{j}] dual {} vs fd {fd}",
+                jac[r][j]
+            );
+        }
+        let mut zp = z.clone();
+        let mut zm = z.clone();
+        zp[j] += h2;
+        zm[j] -= h2;
+        let req = EvalRequest::Derivatives {
+            hessian: HessianMode::GaussNewton,
+            multipliers: None,
+        };
+        tr.evaluate(&zp, &mut wp, req).unwrap();
+        tr.evaluate(&zm, &mut wm, req).unwrap();
+        let (gp, gm) = (lag_grad(&wp), lag_grad(&wm));
+        for i in 0..n {
+            let fd = (gp[i] - gm[i]) / (2.0 * h2);
+            assert!(
+                close(hess[i][j], fd, 1e-4),
+                "{name}: hessian[{i}][{j}] exact {} vs fd {fd}",
+                hess[i][j]
+            );
+        }
+    }
+}
+
+#[test]
+fn every_model_matches_central_differences() {
+    let mut seed = 7;
+    for (name, problem) in factory().into_iter().chain(super::examples::problems()) {
+        let tr = Transcription::new(&problem);
+        sweep(name, &tr, &mut seed);
+    }
+}
+
+#[test]
+fn gauss_newton_equals_exact_hessian_on_linear_least_squares() {
+    // Linear dynamics, fixed duration and least-squares costs of affine residuals: the Gauss-Newton
+    // Hessian is the exact one, so the two modes must agree to round-off.
+    let (_, problem) = factory().remove(0);
+    let tr = Transcription::new(&problem);
+    let mut seed = 3;
+    let z = random_point(&tr, &mut seed);
+    let mut a = Workspace::new(&tr);
+    let mut b = Workspace::new(&tr);
+    tr.evaluate(
+        &z,
+        &mut a,
+        EvalRequest::Derivatives {
+            hessian: HessianMode::GaussNewton,
+            multipliers: None,
+        },
+    )
+    .unwrap();
+    tr.evaluate(
+        &z,
+        &mut b,
+        EvalRequest::Derivatives {
+            hessian: HessianMode::Exact,
+            multipliers: None,
+        },
+    )
+    .unwrap();
+    for (x, y) in a.hessian.iter().zip(&b.hessian) {
+        assert!(close(*x, *y, 1e-12), "GN {x} vs exact {y}");
+    }
+}

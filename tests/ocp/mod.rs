@@ -1,0 +1,5 @@
+//! Tests of the `ocp` crate.
+mod derivatives;
+mod examples;
+mod models;
+mod transcription;

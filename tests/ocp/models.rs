@@ -1,0 +1,246 @@
+//! Test models: one of every dynamics, cost and constraint kind the ocp crate offers, and the
+//! problems built from them (the derivative test factory sweeps all of them).
+#![allow(dead_code)]
+use ocp::{Affine, Cone, Dynamics, Function, Phase, Problem, Scalar};
+
+/// x' = v, v' = u (linear).
+pub struct DoubleIntegrator;
+impl Dynamics for DoubleIntegrator {
+    fn nx(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        dx[0] = x[1];
+        dx[1] = u[0];
+    }
+}
+
+/// Damped pendulum with a parameter: θ'' = -p0 sin θ - 0.1 θ' + u (nonlinear, global parameter).
+pub struct Pendulum;
+impl Dynamics for Pendulum {
+    fn nx(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn np(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], dx: &mut [D]) {
+        dx[0] = x[1];
+        dx[1] = -p[0] * x[0].sin() - x[1] * 0.1 + u[0];
+    }
+}
+
+/// Centroidal-like dynamics (thesis eq. 4.5): state (c, c', L), control (f, tau), m = 1:
+/// c'' = f + g, L' = tau - c x f.
+pub struct Centroidal;
+impl Dynamics for Centroidal {
+    fn nx(&self) -> usize {
+        9
+    }
+    fn nu(&self) -> usize {
+        6
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        let (c, f) = (&x[0..3], &u[0..3]);
+        dx[0] = x[3];
+        dx[1] = x[4];
+        dx[2] = x[5];
+        dx[3] = f[0];
+        dx[4] = f[1];
+        dx[5] = f[2] - 9.81;
+        dx[6] = u[3] - (c[1] * f[2] - c[2] * f[1]);
+        dx[7] = u[4] - (c[2] * f[0] - c[0] * f[2]);
+        dx[8] = u[5] - (c[0] * f[1] - c[1] * f[0]);
+    }
+}
+
+/// Quadratic residual of all controls.
+pub struct ControlResidual(pub usize, pub usize);
+impl Function for ControlResidual {
+    fn dim(&self) -> usize {
+        self.1
+    }
+    fn eval<D: Scalar>(&self, _x: &[D], u: &[D], _p: &[D], r: &mut [D]) {
+        let _ = self.0;
+        r.copy_from_slice(&u[..self.1]);
+    }
+}
+
+/// Nonlinear residual mixing states and controls: (x0 * u0, sin(x1) + p).
+pub struct MixedResidual;
+impl Function for MixedResidual {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], r: &mut [D]) {
+        r[0] = x[0] * u[0];
+        r[1] = x[1].sin() + p.first().copied().unwrap_or(D::from(0.0));
+    }
+}
+
+/// A general scalar cost: the negative log-density of a 2-D Gaussian mixture at (x0, x1), plus u0^4.
+pub struct NegLogMixture;
+impl Function for NegLogMixture {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], out: &mut [D]) {
+        let comp = |mx: f64, my: f64, s: f64| {
+            let dx = x[0] - mx;
+            let dy = x[1] - my;
+            -(dx * dx + dy * dy) * (0.5 / (s * s))
+        };
+        let a = comp(0.0, 0.0, 1.0);
+        let b = comp(1.0, -0.5, 0.7);
+        let m = if a.re() > b.re() { a } else { b };
+        let lse = m + ((a - m).exp() * 0.6 + (b - m).exp() * 0.4).ln();
+        out[0] = -lse + u[0].powi(4);
+    }
+}
+
+/// The constant 1: as a running cost, its integral is the phase duration (minimum time).
+pub struct One;
+impl Function for One {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, _x: &[D], _u: &[D], _p: &[D], out: &mut [D]) {
+        out[0] = D::from(1.0);
+    }
+}
+
+/// A nonlinear second-order cone on the state: (1 + x0^2, x1, u0) in SOC(3).
+pub struct NonlinearSoc;
+impl Function for NonlinearSoc {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], g: &mut [D]) {
+        g[0] = x[0] * x[0] + 1.0;
+        g[1] = x[1];
+        g[2] = u[0];
+    }
+}
+
+/// A nonlinear inequality: 4 - x0^2 - x1^2 >= 0.
+pub struct Disk;
+impl Function for Disk {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
+        g[0] = -(x[0] * x[0]) - x[1] * x[1] + 4.0;
+    }
+}
+
+/// A transition map between phases: (x0 + 0.1 x1^2, 0.5 x1).
+pub struct Bounce;
+impl Function for Bounce {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
+        g[0] = x[0] + x[1] * x[1] * 0.1;
+        g[1] = x[1] * 0.5;
+    }
+}
+
+/// The wrench-cone-like SOC on the centroidal control: (2 + f_z, f_x, f_y, tau) in SOC(6) (affine).
+pub fn centroidal_soc() -> Affine {
+    // [x (9); u (6)] -> 6 rows.
+    let cols = 15;
+    let mut a = vec![0.0; 6 * cols];
+    a[11] = 1.0; // row 0: f_z
+    a[cols + 9] = 1.0; // row 1: f_x
+    a[2 * cols + 10] = 1.0; // row 2: f_y
+    a[3 * cols + 12] = 0.5;
+    a[4 * cols + 13] = 0.5;
+    a[5 * cols + 14] = 0.5;
+    Affine::new(6, cols, a, vec![2.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap()
+}
+
+/// Every kind in one list: (name, problem). Small sizes so finite differences are cheap.
+pub fn factory() -> Vec<(&'static str, Problem)> {
+    let mut v = Vec::new();
+    v.push((
+        "double integrator, LS, terminal equality, bounds",
+        Problem::builder()
+            .phase(
+                Phase::new("a", DoubleIntegrator, 4)
+                    .substeps(2)
+                    .duration(1.5)
+                    .running_least_squares("u", ControlResidual(1, 1), &[2.0])
+                    .terminal_constraint(
+                        "rest",
+                        Affine::select(3, &[(0, 1.0, -1.0), (1, 1.0, 0.0)]).unwrap(),
+                        Cone::Zero(2),
+                    )
+                    .control_bounds(&[-1.0], &[1.0]),
+            )
+            .initial_state(&[0.0, 0.0])
+            .build()
+            .unwrap(),
+    ));
+    v.push((
+        "pendulum, free duration, parameter, general cost, nonlinear SOC and inequality",
+        Problem::builder()
+            .phase(
+                Phase::new("swing", Pendulum, 3)
+                    .substeps(2)
+                    .free_duration(0.5, 4.0, 1.3)
+                    .running_cost("neglog", NegLogMixture)
+                    .running_least_squares("mixed", MixedResidual, &[1.0, 0.5])
+                    .path_constraint("soc", NonlinearSoc, Cone::SecondOrder(3))
+                    .path_constraint("disk", Disk, Cone::Nonnegative(1))
+                    .terminal_cost("final", NegLogMixture)
+                    .terminal_least_squares("final ls", MixedResidual, &[0.3, 0.7]),
+            )
+            .parameters(&[0.5], &[2.0], &[1.2])
+            .build()
+            .unwrap(),
+    ));
+    v.push((
+        "two phases, piecewise-linear controls, mapped transition, free durations",
+        Problem::builder()
+            .phase(
+                Phase::new("first", Pendulum, 2)
+                    .free_duration(0.2, 3.0, 0.8)
+                    .piecewise_linear_controls()
+                    .running_least_squares("mixed", MixedResidual, &[1.0, 1.0])
+                    .running_cost("neglog", NegLogMixture),
+            )
+            .phase(
+                Phase::new("second", Pendulum, 3)
+                    .substeps(3)
+                    .free_duration(0.2, 3.0, 1.1)
+                    .transition(Bounce)
+                    .running_cost("neglog", NegLogMixture)
+                    .terminal_constraint("disk", Disk, Cone::Nonnegative(1)),
+            )
+            .parameters(&[0.5], &[2.0], &[0.9])
+            .initial_state(&[0.3, -0.2])
+            .build()
+            .unwrap(),
+    ));
+    v.push((
+        "centroidal cross-product dynamics with a 6-D SOC on the control",
+        Problem::builder()
+            .phase(
+                Phase::new("stance", Centroidal, 3)
+                    .substeps(2)
+                    .free_duration(0.5, 2.0, 0.9)
+                    .running_least_squares("effort", ControlResidual(6, 6), &[1.0; 6])
+                    .path_constraint("wrench cone", centroidal_soc(), Cone::SecondOrder(6)),
+            )
+            .initial_state(&[0.0, 0.0, 0.9, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+            .build()
+            .unwrap(),
+    ));
+    v
+}

@@ -1,0 +1,303 @@
+//! RK4 order, variable layout, bad input and the no-allocation promise of the transcription.
+use std::cell::Cell;
+
+use ocp::integrators::simulate;
+use ocp::{
+    Cone, EvalRequest, Guess, HessianMode, OcpError, Phase, Problem, Transcription, Workspace,
+};
+
+use super::models::{ControlResidual, DoubleIntegrator, Pendulum, factory};
+
+/// x' = A x with A = [[0, 1], [-1, 0]]: x(t) = (cos t, -sin t) from (1, 0).
+struct Rotation;
+impl ocp::Dynamics for Rotation {
+    fn nx(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        0
+    }
+    fn eval<D: ocp::Scalar>(&self, x: &[D], _u: &[D], _p: &[D], dx: &mut [D]) {
+        dx[0] = x[1];
+        dx[1] = -x[0];
+    }
+}
+
+#[test]
+fn rk4_is_fourth_order() {
+    // Halving the step divides the global error by 2^4 = 16; the issue allows +-10%.
+    let t: f64 = 2.0;
+    let exact = [t.cos(), -t.sin()];
+    let err = |steps: usize| {
+        let x = simulate(&Rotation, &[1.0, 0.0], &[], &[], t, steps);
+        ((x[0] - exact[0]).powi(2) + (x[1] - exact[1]).powi(2)).sqrt()
+    };
+    for steps in [10, 20, 40] {
+        let ratio = err(steps) / err(2 * steps);
+        assert!(
+            (ratio - 16.0).abs() <= 1.6,
+            "steps {steps}: error ratio {ratio}"
+        );
+    }
+}
+
+#[test]
+fn two_phase_layout_is_as_documented() {
+    let (_, problem) = factory().remove(2);
+    let tr = Transcription::new(&problem);
+    let l = tr.layout();
+    // Phase 0: [T0] x0 u0 x1 u1 x2 u2 (piecewise linear: u2 exists), nx = 2, nu = 1, N = 2.
+    let p0 = &l.phases[0];
+    assert_eq!(p0.duration, Some(0));
+    assert_eq!(
+        (
+            p0.state(0),
+            p0.control(0),
+            p0.state(1),
+            p0.control(1),
+            p0.state(2),
+            p0.control(2)
+        ),
+        (1, 3, 4, 6, 7, 9)
+    );
+    assert_eq!(p0.end, 10);
+    // Phase 1: [T1] x0 u0 x1 u1 x2 u2 x3, piecewise constant, N = 3.
+    let p1 = &l.phases[1];
+    assert_eq!(p1.duration, Some(10));
+    assert_eq!((p1.state(0), p1.control(0), p1.state(3)), (11, 13, 20));
+    assert_eq!(p1.node_control(3), p1.control(2));
+    assert_eq!(p1.end, 22);
+    assert_eq!((l.parameters, l.np, l.n), (22, 1, 23));
+    // Packing a guess puts every entry where the layout says.
+    let mut g = Guess::new(&problem);
+    g.phases[1].states[3] = vec![7.0, 8.0];
+    g.phases[0].duration = 0.8;
+    let z = tr.pack(&g).unwrap();
+    assert_eq!((z[20], z[21], z[0]), (7.0, 8.0, 0.8));
+    assert_eq!(tr.unpack(&z), g);
+}
+
+#[test]
+fn free_duration_sensitivity_matches_finite_differences() {
+    // d x_end / d T for the pendulum phase, through the scaled vector field.
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("p", Pendulum, 1)
+                .substeps(5)
+                .free_duration(0.1, 5.0, 1.0),
+        )
+        .parameters(&[0.0], &[3.0], &[1.0])
+        .build()
+        .unwrap();
+    let tr = Transcription::new(&problem);
+    let mut ws = Workspace::new(&tr);
+    let mut g = Guess::new(&problem);
+    g.phases[0].states[0] = vec![0.7, -0.3];
+    g.phases[0].controls[0] = vec![0.4];
+    let z = tr.pack(&g).unwrap();
+    tr.evaluate(
+        &z,
+        &mut ws,
+        EvalRequest::Derivatives {
+            hessian: HessianMode::GaussNewton,
+            multipliers: None,
+        },
+    )
+    .unwrap();
+    let jac = tr.jacobian_pattern().to_dense(&ws.jacobian);
+    let t_col = tr.layout().phases[0].duration.unwrap();
+    let h = 1e-6;
+    for r in 0..2 {
+        let end = |dt: f64| {
+            ocp::integrators::simulate(&Pendulum, &[0.7, -0.3], &[0.4], &[1.0], 1.0 + dt, 5)[r]
+        };
+        let fd = (end(h) - end(-h)) / (2.0 * h);
+        // Gap rows are the first rows (zero cone); tolerance 1e-7 relative: central differences at
+        // h = 1e-6 are accurate to ~1e-10 here.
+        assert!(
+            (jac[r][t_col] - fd).abs() <= 1e-7 * fd.abs().max(1.0),
+            "row {r}: {} vs {fd}",
+            jac[r][t_col]
+        );
+    }
+}
+
+fn err_of(r: ocp::Result<Problem>) -> OcpError {
+    r.expect_err("build must fail")
+}
+
+#[test]
+fn bad_input_is_a_typed_error_naming_the_item() {
+    let e = err_of(
+        Problem::builder()
+            .phase(Phase::new("walk", DoubleIntegrator, 0))
+            .build(),
+    );
+    assert!(
+        matches!(&e, OcpError::InvalidValue { what, .. } if what.contains("walk") && what.contains("intervals")),
+        "{e}"
+    );
+    let e = err_of(
+        Problem::builder()
+            .phase(Phase::new("a", DoubleIntegrator, 3).control_bounds(&[1.0], &[0.0]))
+            .build(),
+    );
+    assert!(
+        matches!(&e, OcpError::InvertedBounds { what, lower, upper, .. } if what.contains("control bounds") && *lower == 1.0 && *upper == 0.0),
+        "{e}"
+    );
+    let e = err_of(
+        Problem::builder()
+            .phase(Phase::new("a", DoubleIntegrator, 3).state_bounds(&[f64::NAN, 0.0], &[1.0, 1.0]))
+            .build(),
+    );
+    assert!(
+        matches!(&e, OcpError::NotFinite { what, index: 0, .. } if what.contains("state bounds")),
+        "{e}"
+    );
+    let e = err_of(
+        Problem::builder()
+            .phase(Phase::new("a", DoubleIntegrator, 3).state_bounds(&[0.0], &[1.0]))
+            .build(),
+    );
+    assert!(
+        matches!(
+            &e,
+            OcpError::DimensionMismatch {
+                expected: 2,
+                got: 1,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let e = err_of(
+        Problem::builder()
+            .phase(Phase::new("a", DoubleIntegrator, 3).running_least_squares(
+                "u",
+                ControlResidual(1, 1),
+                &[1.0, 2.0],
+            ))
+            .build(),
+    );
+    assert!(
+        matches!(&e, OcpError::DimensionMismatch { what, expected: 1, got: 2 } if what.contains("'u'")),
+        "{e}"
+    );
+    let e = err_of(
+        Problem::builder()
+            .phase(Phase::new("a", DoubleIntegrator, 3).path_constraint(
+                "c",
+                ControlResidual(1, 1),
+                Cone::SecondOrder(3),
+            ))
+            .build(),
+    );
+    assert!(
+        matches!(&e, OcpError::DimensionMismatch { what, .. } if what.contains("'c'")),
+        "{e}"
+    );
+    let e = err_of(
+        Problem::builder()
+            .phase(Phase::new("a", DoubleIntegrator, 3))
+            .initial_state(&[0.0])
+            .build(),
+    );
+    assert!(
+        matches!(&e, OcpError::DimensionMismatch { what, .. } if what == "initial state"),
+        "{e}"
+    );
+    let e = err_of(
+        Problem::builder()
+            .phase(Phase::new("a", DoubleIntegrator, 3).free_duration(2.0, 1.0, 1.5))
+            .build(),
+    );
+    assert!(
+        matches!(&e, OcpError::InvertedBounds { what, .. } if what.contains("duration")),
+        "{e}"
+    );
+    let e = err_of(Problem::builder().build());
+    assert!(matches!(e, OcpError::Structure(_)));
+    // A guess with NaN or the wrong shape.
+    let p = Problem::builder()
+        .phase(Phase::new("a", DoubleIntegrator, 3))
+        .build()
+        .unwrap();
+    let tr = Transcription::new(&p);
+    let mut g = Guess::new(&p);
+    g.phases[0].states[2][1] = f64::NAN;
+    let e = tr.pack(&g).unwrap_err();
+    assert!(
+        matches!(&e, OcpError::NotFinite { what, index: 1, .. } if what.contains("state 2")),
+        "{e}"
+    );
+    g.phases[0].states.pop();
+    assert!(matches!(
+        tr.pack(&g).unwrap_err(),
+        OcpError::DimensionMismatch {
+            expected: 4,
+            got: 3,
+            ..
+        }
+    ));
+    // A decision vector of the wrong size.
+    let mut ws = Workspace::new(&tr);
+    assert!(matches!(
+        tr.evaluate(&[0.0; 2], &mut ws, EvalRequest::Values),
+        Err(OcpError::DimensionMismatch { .. })
+    ));
+}
+
+// A counting allocator: counts allocations made by the current thread only, so tests running in
+// parallel do not disturb each other.
+struct Counting;
+thread_local! {
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: std::alloc::Layout) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { std::alloc::System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: std::alloc::Layout, n: usize) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { std::alloc::System.realloc(p, l, n) }
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn evaluation_does_not_allocate() {
+    for (name, problem) in factory() {
+        let tr = Transcription::new(&problem);
+        let mut ws = Workspace::new(&tr);
+        let z = tr.pack(&Guess::new(&problem)).unwrap();
+        let lam = vec![0.5; tr.m()];
+        for req in [
+            EvalRequest::Values,
+            EvalRequest::Derivatives {
+                hessian: HessianMode::GaussNewton,
+                multipliers: None,
+            },
+            EvalRequest::Derivatives {
+                hessian: HessianMode::Exact,
+                multipliers: Some(&lam),
+            },
+        ] {
+            tr.evaluate(&z, &mut ws, req).unwrap(); // warm-up
+            let before = ALLOCS.with(|c| c.get());
+            tr.evaluate(&z, &mut ws, req).unwrap();
+            let after = ALLOCS.with(|c| c.get());
+            assert_eq!(
+                after - before,
+                0,
+                "{name}: {req:?} allocated {} times",
+                after - before
+            );
+        }
+    }
+}
