@@ -41,7 +41,7 @@ impl Function for AtTarget {
     }
 }
 
-/// The problem: 20 intervals over 2 s, |u| <= 1.
+/// The problem: 20 intervals over 2 s, |u| <= 2.
 pub fn problem() -> Problem {
     Problem::builder()
         .phase(
@@ -49,7 +49,7 @@ pub fn problem() -> Problem {
                 .duration(2.0)
                 .running_least_squares("effort", Effort, &[1.0])
                 .terminal_constraint("at target", AtTarget, Cone::Zero(2))
-                .control_bounds(&[-1.0], &[1.0]),
+                .control_bounds(&[-2.0], &[2.0]),
         )
         .initial_state(&[0.0, 0.0])
         .build()

@@ -1,2 +1,3 @@
 //! Integration tests, one module per area.
+#![allow(clippy::needless_range_loop)]
 mod ocp;

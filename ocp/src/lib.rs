@@ -55,6 +55,8 @@
 //! assert_eq!(problem.phases()[0].intervals(), 20);
 //! ```
 #![warn(missing_docs)]
+// Index loops over several parallel arrays read better than zipped iterators in numerical kernels.
+#![allow(clippy::needless_range_loop)]
 
 pub mod autodiff;
 mod error;

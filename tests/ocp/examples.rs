@@ -11,3 +11,8 @@ pub fn problems() -> Vec<(&'static str, ocp::Problem)> {
         ("example: cart-pole", cartpole::problem(3)),
     ]
 }
+
+/// The cart-pole swing-up of the example.
+pub fn cartpole_problem(intervals: usize) -> ocp::Problem {
+    cartpole::problem(intervals)
+}

@@ -2,4 +2,5 @@
 mod derivatives;
 mod examples;
 mod models;
+mod sqp;
 mod transcription;

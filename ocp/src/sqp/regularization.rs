@@ -3,7 +3,7 @@
 //! Each dense Hessian block (one per shooting interval, node or transition) is made PSD on its own, so
 //! their sum is PSD. A block that passes a Cholesky test (with a tiny relative shift that tolerates
 //! semidefinite Gauss-Newton blocks) is left untouched and costs no allocation; an indefinite block
-//! has its eigenvalues projected up to `min_eigenvalue` (mirror-free "project" strategy). A Levenberg
+//! has its eigenvalues projected up to `min_eigenvalue` (acados' "project") or mirrored. A Levenberg
 //! shift `levenberg * I` may be added on the whole diagonal on top.
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -14,6 +14,12 @@ pub enum Regularization {
     /// Project each indefinite block's eigenvalues to at least `min_eigenvalue`.
     EigenProjection {
         /// Floor for the projected eigenvalues.
+        min_eigenvalue: f64,
+    },
+    /// Replace each indefinite block's eigenvalues by their absolute values, floored at
+    /// `min_eigenvalue` (keeps the magnitude of the curvature; acados' "mirror").
+    Mirror {
+        /// Floor for the mirrored eigenvalues.
         min_eigenvalue: f64,
     },
     /// Leave the blocks as they are (only valid when they are known to be PSD, e.g. pure Gauss-Newton).
@@ -58,8 +64,10 @@ fn is_psd(a: &[f64], n: usize, scratch: &mut [f64]) -> bool {
 impl Regularization {
     /// Regularizes one block in place; returns the largest eigenvalue shift applied (0 if none).
     pub fn apply(&self, block: &mut [f64], n: usize, scratch: &mut Vec<f64>) -> f64 {
-        let Regularization::EigenProjection { min_eigenvalue } = *self else {
-            return 0.0;
+        let (min_eigenvalue, mirror) = match *self {
+            Regularization::EigenProjection { min_eigenvalue } => (min_eigenvalue, false),
+            Regularization::Mirror { min_eigenvalue } => (min_eigenvalue, true),
+            Regularization::None => return 0.0,
         };
         if block.iter().all(|v| *v == 0.0) {
             return 0.0;
@@ -75,12 +83,13 @@ impl Regularization {
         let eig = m.symmetric_eigen();
         let mut shift: f64 = 0.0;
         let vals = eig.eigenvalues.map(|l| {
-            if l < min_eigenvalue {
-                shift = shift.max(min_eigenvalue - l);
-                min_eigenvalue
+            let target = if mirror {
+                l.abs().max(min_eigenvalue)
             } else {
-                l
-            }
+                l.max(min_eigenvalue)
+            };
+            shift = shift.max(target - l);
+            target
         });
         let r = &eig.eigenvectors * DMatrix::from_diagonal(&vals) * eig.eigenvectors.transpose();
         for i in 0..n {

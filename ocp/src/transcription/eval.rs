@@ -246,7 +246,7 @@ impl Transcription {
         added
     }
 
-    fn interval_seeds<'a>(&self, k: usize, z: &'a [f64]) -> (f64, f64) {
+    fn interval_seeds(&self, k: usize, z: &[f64]) -> (f64, f64) {
         let lay = &self.layout.phases[k];
         let t = lay
             .duration
@@ -813,27 +813,28 @@ impl Transcription {
                     for j in 0..b.rows {
                         g[j] -= z[first + j];
                     }
-                    if deriv && mode != HessianMode::GaussNewton {
-                        if let (Some(l), Some(h)) = (lam, self.transition_hblock[k]) {
-                            let hb = &self.hblocks[h];
-                            let n = hb.vars.len();
-                            let lr = &l[b.row0..b.row0 + b.rows];
-                            node_hessian(
-                                &**f,
-                                x,
-                                u,
-                                p,
-                                &mut ws.b2,
-                                &mut ws.hblk[hb.offset..hb.offset + n * n],
-                                |o| {
-                                    let mut s = o[0] * (-lr[0]);
-                                    for r in 1..o.len() {
-                                        s -= o[r] * lr[r];
-                                    }
-                                    s
-                                },
-                            );
-                        }
+                    if deriv
+                        && mode != HessianMode::GaussNewton
+                        && let (Some(l), Some(h)) = (lam, self.transition_hblock[k])
+                    {
+                        let hb = &self.hblocks[h];
+                        let n = hb.vars.len();
+                        let lr = &l[b.row0..b.row0 + b.rows];
+                        node_hessian(
+                            &**f,
+                            x,
+                            u,
+                            p,
+                            &mut ws.b2,
+                            &mut ws.hblk[hb.offset..hb.offset + n * n],
+                            |o| {
+                                let mut s = o[0] * (-lr[0]);
+                                for r in 1..o.len() {
+                                    s -= o[r] * lr[r];
+                                }
+                                s
+                            },
+                        );
                     }
                 }
             }
@@ -848,29 +849,30 @@ impl Transcription {
                     };
                     nonfinite(self, k, what, &format!("constraint '{}'", c.name))
                 })?;
-                if deriv && mode != HessianMode::GaussNewton {
-                    if let (Some(l), Some(h)) = (lam, self.node_hblock[k][i]) {
-                        let hb = &self.hblocks[h];
-                        let n = hb.vars.len();
-                        let lr = &l[b.row0..b.row0 + b.rows];
-                        if lr.iter().any(|v| *v != 0.0) {
-                            let (x, u, p) = pt;
-                            node_hessian(
-                                &*c.f,
-                                x,
-                                u,
-                                p,
-                                &mut ws.b2,
-                                &mut ws.hblk[hb.offset..hb.offset + n * n],
-                                |o| {
-                                    let mut s = o[0] * (-lr[0]);
-                                    for r in 1..o.len() {
-                                        s -= o[r] * lr[r];
-                                    }
-                                    s
-                                },
-                            );
-                        }
+                if deriv
+                    && mode != HessianMode::GaussNewton
+                    && let (Some(l), Some(h)) = (lam, self.node_hblock[k][i])
+                {
+                    let hb = &self.hblocks[h];
+                    let n = hb.vars.len();
+                    let lr = &l[b.row0..b.row0 + b.rows];
+                    if lr.iter().any(|v| *v != 0.0) {
+                        let (x, u, p) = pt;
+                        node_hessian(
+                            &*c.f,
+                            x,
+                            u,
+                            p,
+                            &mut ws.b2,
+                            &mut ws.hblk[hb.offset..hb.offset + n * n],
+                            |o| {
+                                let mut s = o[0] * (-lr[0]);
+                                for r in 1..o.len() {
+                                    s -= o[r] * lr[r];
+                                }
+                                s
+                            },
+                        );
                     }
                 }
             }

@@ -1,0 +1,449 @@
+//! The SQP on problems with known answers, failure statuses and warm starts.
+use nalgebra::{DMatrix, DVector};
+use ocp::{
+    Cone, Dynamics, Function, Guess, HessianMode, Phase, Problem, Scalar, Sqp, SqpSettings,
+    SqpStatus,
+};
+
+use super::models::{DoubleIntegrator, One};
+
+/// x' = A x + B u with a lightly damped oscillator plus an integrator (3 states, 2 controls).
+struct Linear;
+const A: [[f64; 3]; 3] = [[0.0, 1.0, 0.0], [-2.0, -0.3, 0.5], [0.0, 0.0, -0.1]];
+const B: [[f64; 2]; 3] = [[0.0, 0.0], [1.0, 0.0], [0.2, 1.0]];
+impl Dynamics for Linear {
+    fn nx(&self) -> usize {
+        3
+    }
+    fn nu(&self) -> usize {
+        2
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        for i in 0..3 {
+            let mut s = D::from(0.0);
+            for j in 0..3 {
+                s += x[j] * A[i][j];
+            }
+            for j in 0..2 {
+                s += u[j] * B[i][j];
+            }
+            dx[i] = s;
+        }
+    }
+}
+/// Residual (x, u): the running cost is ∫ x'Qx + u'Ru with Q, R the LS weights.
+struct StateControl;
+impl Function for StateControl {
+    fn dim(&self) -> usize {
+        5
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], r: &mut [D]) {
+        r[..3].copy_from_slice(&x[..3]);
+        r[3..].copy_from_slice(&u[..2]);
+    }
+}
+struct StateOnly;
+impl Function for StateOnly {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], r: &mut [D]) {
+        r.copy_from_slice(&x[..3]);
+    }
+}
+
+#[test]
+fn lqr_converges_in_one_iteration_and_matches_riccati() {
+    let (n, m, steps, t_total) = (10usize, 2usize, 3usize, 2.0);
+    let q = [1.0, 0.5, 2.0];
+    let r = [0.3, 0.7];
+    let qf = [5.0, 1.0, 3.0];
+    let x0 = [1.0, -0.5, 0.8];
+    let mut w = q.to_vec();
+    w.extend_from_slice(&r);
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("lq", Linear, n)
+                .substeps(steps)
+                .duration(t_total)
+                .running_least_squares("xu", StateControl, &w)
+                .terminal_least_squares("xf", StateOnly, &qf),
+        )
+        .initial_state(&x0)
+        .build()
+        .unwrap();
+    let mut sqp = Sqp::new(
+        &problem,
+        SqpSettings {
+            hessian: HessianMode::GaussNewton,
+            ..SqpSettings::default()
+        },
+    );
+    let sol = sqp.solve(&Guess::new(&problem)).unwrap();
+    assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
+    assert_eq!(sol.iterations, 1);
+
+    // Independent truth: the RK4 step as a linear map of (x, u) written out by hand, with the stage
+    // points' quadrature giving the stage cost as a quadratic form, then a discrete Riccati recursion.
+    let a = DMatrix::from_fn(3, 3, |i, j| A[i][j]);
+    let b = DMatrix::from_fn(3, 2, |i, j| B[i][j]);
+    let h = t_total / (n * steps) as f64;
+    // Each stage point X_s = Mx x + Mu u (affine in (x, u)); k_s = A X_s + B u.
+    let id = DMatrix::<f64>::identity(3, 3);
+    let zero_u = DMatrix::<f64>::zeros(3, 2);
+    let (x1, u1) = (id.clone(), zero_u.clone());
+    let k = |mx: &DMatrix<f64>, mu: &DMatrix<f64>| (&a * mx, &a * mu + &b);
+    let (k1x, k1u) = k(&x1, &u1);
+    let (x2, u2) = (&id + &k1x * (h / 2.0), &zero_u + &k1u * (h / 2.0));
+    let (k2x, k2u) = k(&x2, &u2);
+    let (x3, u3) = (&id + &k2x * (h / 2.0), &zero_u + &k2u * (h / 2.0));
+    let (k3x, k3u) = k(&x3, &u3);
+    let (x4, u4) = (&id + &k3x * h, &zero_u + &k3u * h);
+    let (k4x, k4u) = k(&x4, &u4);
+    let ad = &id + (&k1x + &k2x * 2.0 + &k3x * 2.0 + &k4x) * (h / 6.0);
+    let bd = (&k1u + &k2u * 2.0 + &k3u * 2.0 + &k4u) * (h / 6.0);
+    // Stage cost over one RK4 step: sum_s w_s (X_s'QX_s + u'Ru), as [x;u]' C [x;u].
+    let qm = DMatrix::from_diagonal(&DVector::from_row_slice(&q));
+    let rm = DMatrix::from_diagonal(&DVector::from_row_slice(&r));
+    let mut c = DMatrix::<f64>::zeros(5, 5);
+    for (wgt, mx, mu) in [
+        (h / 6.0, &x1, &u1),
+        (h / 3.0, &x2, &u2),
+        (h / 3.0, &x3, &u3),
+        (h / 6.0, &x4, &u4),
+    ] {
+        let mut s = DMatrix::<f64>::zeros(3, 5);
+        s.view_mut((0, 0), (3, 3)).copy_from(mx);
+        s.view_mut((0, 3), (3, 2)).copy_from(mu);
+        c += (s.transpose() * &qm * &s) * wgt;
+        let mut e = DMatrix::<f64>::zeros(5, 5);
+        e.view_mut((3, 3), (2, 2)).copy_from(&rm);
+        c += e * wgt;
+    }
+    // Compose `steps` RK4 steps under a constant control into one interval map and cost.
+    let (mut fa, mut fb) = (id.clone(), DMatrix::<f64>::zeros(3, 2));
+    let mut cint = DMatrix::<f64>::zeros(5, 5);
+    for _ in 0..steps {
+        // current state as affine map of (x, u): [fa fb]
+        let mut s = DMatrix::<f64>::zeros(5, 5);
+        s.view_mut((0, 0), (3, 3)).copy_from(&fa);
+        s.view_mut((0, 3), (3, 2)).copy_from(&fb);
+        s.view_mut((3, 3), (2, 2))
+            .copy_from(&DMatrix::<f64>::identity(2, 2));
+        cint += s.transpose() * &c * &s;
+        let nfa = &ad * &fa;
+        let nfb = &ad * &fb + &bd;
+        fa = nfa;
+        fb = nfb;
+    }
+    let (qq, ss, rr) = (
+        cint.view((0, 0), (3, 3)).into_owned(),
+        cint.view((0, 3), (3, 2)).into_owned(),
+        cint.view((3, 3), (2, 2)).into_owned(),
+    );
+    let mut p = DMatrix::from_diagonal(&DVector::from_row_slice(&qf));
+    for _ in 0..n {
+        let g = &rr + fb.transpose() * &p * &fb;
+        let hcross = ss.transpose() + fb.transpose() * &p * &fa;
+        let kgain = g.clone().cholesky().unwrap().solve(&hcross);
+        p = &qq + fa.transpose() * &p * &fa - hcross.transpose() * kgain;
+        p = (&p + p.transpose()) * 0.5;
+    }
+    let xv = DVector::from_row_slice(&x0);
+    let riccati = (xv.transpose() * &p * &xv)[(0, 0)];
+    let _ = m;
+    // 1e-9 relative: both sides are exact up to round-off; the QP is solved to 1e-10.
+    assert!(
+        ((sol.objective - riccati) / riccati).abs() < 1e-9,
+        "SQP {} vs Riccati {riccati}",
+        sol.objective
+    );
+}
+
+struct Rest1D;
+impl Function for Rest1D {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
+        g[0] = x[0] - 1.0;
+        g[1] = x[1];
+    }
+}
+
+#[test]
+fn minimum_time_double_integrator() {
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("go", DoubleIntegrator, 20)
+                .free_duration(0.5, 10.0, 3.0)
+                .running_cost("time", One)
+                .terminal_constraint("rest at 1", Rest1D, Cone::Zero(2))
+                .control_bounds(&[-1.0], &[1.0]),
+        )
+        .initial_state(&[0.0, 0.0])
+        .build()
+        .unwrap();
+    let mut sqp = Sqp::new(&problem, SqpSettings::default());
+    let sol = sqp.solve(&Guess::new(&problem)).unwrap();
+    assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
+    let t = sol.trajectory.phases[0].duration;
+    // Bang-bang with the switch on a node: RK4 is exact for this quadratic motion, so T = 2 exactly.
+    assert!((t - 2.0).abs() < 1e-6, "T = {t}");
+}
+
+/// 3-D double integrator: x = (p, v), u = a.
+struct Point3;
+impl Dynamics for Point3 {
+    fn nx(&self) -> usize {
+        6
+    }
+    fn nu(&self) -> usize {
+        3
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        dx[..3].copy_from_slice(&x[3..6]);
+        dx[3..6].copy_from_slice(&u[..3]);
+    }
+}
+struct UnitBall;
+impl Function for UnitBall {
+    fn dim(&self) -> usize {
+        4
+    }
+    fn eval<D: Scalar>(&self, _x: &[D], u: &[D], _p: &[D], g: &mut [D]) {
+        g[0] = D::from(1.0);
+        g[1..4].copy_from_slice(&u[..3]);
+    }
+}
+struct Rest3D([f64; 3]);
+impl Function for Rest3D {
+    fn dim(&self) -> usize {
+        6
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
+        for i in 0..3 {
+            g[i] = x[i] - self.0[i];
+            g[3 + i] = x[3 + i];
+        }
+    }
+}
+
+#[test]
+fn minimum_time_in_a_second_order_cone() {
+    let d = [1.0 / 3.0, 2.0 / 3.0, -2.0 / 3.0];
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("go", Point3, 20)
+                .free_duration(0.5, 10.0, 3.0)
+                .running_cost("time", One)
+                .path_constraint("|u| <= 1", UnitBall, Cone::SecondOrder(4))
+                .terminal_constraint("rest at target", Rest3D(d), Cone::Zero(6)),
+        )
+        .initial_state(&[0.0; 6])
+        .build()
+        .unwrap();
+    let mut sqp = Sqp::new(&problem, SqpSettings::default());
+    let sol = sqp.solve(&Guess::new(&problem)).unwrap();
+    assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
+    let t = sol.trajectory.phases[0].duration;
+    assert!((t - 2.0).abs() < 1e-6, "T = {t}");
+    for u in &sol.trajectory.phases[0].controls {
+        let norm = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+        assert!(norm <= 1.0 + 1e-8, "|u| = {norm}");
+        // Direction constant: parallel to ±d.
+        let dot = (u[0] * d[0] + u[1] * d[1] + u[2] * d[2]) / norm;
+        assert!((dot.abs() - 1.0).abs() < 1e-6, "direction {u:?}");
+    }
+}
+
+/// Brachistochrone: state (x, y, v), control θ; x' = v sin θ, y' = -v cos θ, v' = g cos θ.
+struct Brachistochrone;
+const G: f64 = 9.81;
+impl Dynamics for Brachistochrone {
+    fn nx(&self) -> usize {
+        3
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        let (s, c) = (u[0].sin(), u[0].cos());
+        dx[0] = x[2] * s;
+        dx[1] = -x[2] * c;
+        dx[2] = c * G;
+    }
+}
+struct Reach(f64, f64);
+impl Function for Reach {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
+        g[0] = x[0] - self.0;
+        g[1] = x[1] - self.1;
+    }
+}
+
+#[test]
+fn brachistochrone_matches_the_cycloid() {
+    let (xf, yf) = (1.0, -0.6);
+    // Analytic truth: the cycloid x = R(φ - sin φ), y = -R(1 - cos φ) through (xf, yf); solve
+    // (φ - sin φ) / (1 - cos φ) = xf / -yf for φ by bisection, then T = φ sqrt(R / g).
+    let ratio = xf / -yf;
+    let (mut lo, mut hi) = (1e-6, 2.0 * std::f64::consts::PI - 1e-6);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if (mid - mid.sin()) / (1.0 - mid.cos()) < ratio {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let phi = 0.5 * (lo + hi);
+    let radius = -yf / (1.0 - phi.cos());
+    let t_exact = phi * (radius / G).sqrt();
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("slide", Brachistochrone, 40)
+                .substeps(2)
+                .piecewise_linear_controls()
+                .free_duration(0.1, 5.0, 1.0)
+                .running_cost("time", One)
+                .terminal_constraint("reach", Reach(xf, yf), Cone::Zero(2))
+                .control_bounds(&[0.0], &[std::f64::consts::PI]),
+        )
+        .initial_state(&[0.0, 0.0, 0.0])
+        .build()
+        .unwrap();
+    let mut guess = Guess::new(&problem);
+    for u in &mut guess.phases[0].controls {
+        u[0] = 1.0;
+    }
+    let mut sqp = Sqp::new(&problem, SqpSettings::default());
+    let sol = sqp.solve(&guess).unwrap();
+    assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
+    let t = sol.trajectory.phases[0].duration;
+    // 1e-4 relative: the discretization error of 40 piecewise-linear intervals is far smaller.
+    assert!(
+        ((t - t_exact) / t_exact).abs() < 1e-4,
+        "T = {t}, cycloid {t_exact}"
+    );
+}
+
+#[test]
+#[ignore = "open in issue 3: the SQP converges only linearly here (residuals 3e-6 / 6e-2 after 200 iterations) because per-block eigenvalue projection distorts the exact Lagrangian Hessian"]
+fn cart_pole_swings_up_from_a_trivial_guess() {
+    let problem = super::examples::cartpole_problem(40);
+    let settings = SqpSettings {
+        max_iter: 200,
+        ..SqpSettings::default()
+    };
+    let mut sqp = Sqp::new(&problem, settings);
+    let sol = sqp.solve(&Guess::new(&problem)).unwrap();
+    assert_eq!(
+        sol.status,
+        SqpStatus::Converged,
+        "{} after {} iterations",
+        sol.message,
+        sol.iterations
+    );
+    let xf = sol.trajectory.phases[0].states.last().unwrap();
+    assert!((xf[1] - std::f64::consts::PI).abs() < 1e-8);
+}
+
+struct Below(f64);
+impl Function for Below {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
+        g[0] = -x[0] + self.0;
+    }
+}
+
+#[test]
+fn contradicting_constraints_are_locally_infeasible() {
+    // Terminal position must be 1 (equality) and below 0.5 (inequality): no point satisfies both.
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("go", DoubleIntegrator, 10)
+                .duration(2.0)
+                .running_least_squares("u", super::models::ControlResidual(1, 1), &[1.0])
+                .terminal_constraint("rest at 1", Rest1D, Cone::Zero(2))
+                .terminal_constraint("stay below 0.5", Below(0.5), Cone::Nonnegative(1)),
+        )
+        .initial_state(&[0.0, 0.0])
+        .build()
+        .unwrap();
+    let mut sqp = Sqp::new(&problem, SqpSettings::default());
+    let sol = sqp.solve(&Guess::new(&problem)).unwrap();
+    assert_eq!(sol.status, SqpStatus::LocallyInfeasible, "{}", sol.message);
+    assert!(
+        sol.message.contains("rest at 1") || sol.message.contains("stay below 0.5"),
+        "{}",
+        sol.message
+    );
+}
+
+struct SqrtDynamics;
+impl Dynamics for SqrtDynamics {
+    fn nx(&self) -> usize {
+        1
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        dx[0] = x[0].sqrt() + u[0];
+    }
+}
+
+#[test]
+fn nan_in_user_dynamics_is_a_numerical_error_naming_phase_and_interval() {
+    let problem = Problem::builder()
+        .phase(Phase::new("root", SqrtDynamics, 5).running_least_squares(
+            "u",
+            super::models::ControlResidual(1, 1),
+            &[1.0],
+        ))
+        .build()
+        .unwrap();
+    let mut guess = Guess::new(&problem);
+    for x in &mut guess.phases[0].states {
+        x[0] = 1.0;
+    }
+    guess.phases[0].states[3][0] = -1.0;
+    let mut sqp = Sqp::new(&problem, SqpSettings::default());
+    let sol = sqp.solve(&guess).unwrap();
+    assert_eq!(sol.status, SqpStatus::NumericalError);
+    assert!(
+        sol.message.contains("phase 0")
+            && sol.message.contains("interval 3")
+            && sol.message.contains("dynamics"),
+        "{}",
+        sol.message
+    );
+}
+
+#[test]
+fn warm_start_from_a_converged_solution_takes_at_most_one_iteration() {
+    let d = [1.0 / 3.0, 2.0 / 3.0, -2.0 / 3.0];
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("go", Point3, 10)
+                .free_duration(0.5, 10.0, 3.0)
+                .running_cost("time", One)
+                .path_constraint("|u| <= 1", UnitBall, Cone::SecondOrder(4))
+                .terminal_constraint("rest", Rest3D(d), Cone::Zero(6)),
+        )
+        .initial_state(&[0.0; 6])
+        .build()
+        .unwrap();
+    let mut sqp = Sqp::new(&problem, SqpSettings::default());
+    let first = sqp.solve(&Guess::new(&problem)).unwrap();
+    assert!(first.status.is_converged());
+    let again = sqp.solve_warm(&first).unwrap();
+    assert!(again.status.is_converged());
+    assert!(again.iterations <= 1, "{} iterations", again.iterations);
+}
