@@ -1,4 +1,7 @@
-use criterion::{Criterion, criterion_group, criterion_main};
-fn noop(_c: &mut Criterion) {}
-criterion_group!(benches, noop);
+//! The one criterion target: one module per area.
+use criterion::{criterion_group, criterion_main};
+
+mod ocp;
+
+criterion_group!(benches, ocp::benches);
 criterion_main!(benches);

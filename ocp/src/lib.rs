@@ -59,6 +59,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod autodiff;
+pub mod benchmarks;
 mod error;
 pub mod integrators;
 pub mod problem;

@@ -278,6 +278,25 @@ impl ConicQp {
         }
     }
 
+    /// Re-solves the last loaded QP with a new constant vector `b` (second-order corrections). Only
+    /// `b` changes: Clarabel keeps its factorization structure.
+    pub fn resolve_with_b(&mut self, b: &[f64]) -> QpOutcome {
+        self.b[..b.len()].copy_from_slice(b);
+        let t0 = Instant::now();
+        let Some(s) = self.solver.as_mut() else {
+            return self.solve();
+        };
+        if s.update_b(&self.b).is_err() {
+            return self.solve();
+        }
+        s.solve();
+        QpOutcome {
+            status: s.solution.status,
+            iterations: s.solution.iterations,
+            time: t0.elapsed().as_secs_f64(),
+        }
+    }
+
     /// Primal solution of the last solve (the step `Δ`, then slacks for the elastic QP).
     pub fn primal(&self) -> &[f64] {
         self.solver.as_ref().map_or(&[], |s| &s.solution.x)

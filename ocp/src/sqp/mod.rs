@@ -45,6 +45,9 @@ pub struct Sqp {
     z: Vec<f64>,
     lam: Vec<f64>,
     z_trial: Vec<f64>,
+    dz: Vec<f64>,
+    lam_qp: Vec<f64>,
+    b_soc: Vec<f64>,
     reg_scratch: Vec<f64>,
     row_cones: Vec<(usize, Cone)>,
     row_groups: Vec<usize>,
@@ -88,6 +91,9 @@ impl Sqp {
                 .unwrap_or_else(|_| vec![0.0; n]),
             lam: vec![0.0; m],
             z_trial: vec![0.0; n],
+            dz: vec![0.0; n],
+            lam_qp: vec![0.0; m],
+            b_soc: vec![0.0; m],
             tr,
             penalty: settings.penalty_init,
             settings,
@@ -274,6 +280,9 @@ impl Sqp {
         let jp = self.tr.jacobian_pattern();
         let m = self.tr.m().max(1);
         let l1: f64 = self.lam.iter().map(|v| v.abs()).sum();
+        // IPOPT's multiplier scaling, and relative to the gradient's size so that the tolerance
+        // means the same for objectives of any magnitude.
+        let gmax = ws.gradient.iter().fold(1.0f64, |a, b| a.max(b.abs()));
         let sd = (100f64).max(l1 / m as f64) / 100.0;
         let mut stat: f64 = 0.0;
         for c in 0..jp.ncols {
@@ -306,7 +315,7 @@ impl Sqp {
             }
         }
         KktResiduals {
-            stationarity: stat / sd,
+            stationarity: stat / (sd * gmax),
             primal: prim,
             complementarity: comp / sd,
         }
@@ -359,6 +368,50 @@ impl Sqp {
         (f.is_finite() && v.is_finite()).then_some((f + nu * v, f, v))
     }
 
+    /// Second-order correction: with `self.trial` holding `g(z + Δ)`, re-solves the QP with the
+    /// constant term `g(z + Δ) - JΔ` and accepts `z + Δ_soc` if the merit decreases enough. On success
+    /// `self.dz`/`self.lam_qp` hold the corrected step and its multipliers.
+    fn second_order_correction(
+        &mut self,
+        phi0: f64,
+        decrease: f64,
+        nu: f64,
+        timing: &mut SqpTiming,
+    ) -> Option<u32> {
+        let jp = self.tr.jacobian_pattern();
+        self.b_soc.copy_from_slice(&self.trial.constraints);
+        for c in 0..jp.ncols {
+            let d = self.dz[c];
+            if d != 0.0 {
+                for k in jp.colptr[c]..jp.colptr[c + 1] {
+                    self.b_soc[jp.rowval[k]] -= self.ws.jacobian[k] * d;
+                }
+            }
+        }
+        let out = self.qp.resolve_with_b(&self.b_soc);
+        timing.qp += out.time;
+        if !matches!(
+            out.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        ) {
+            return None;
+        }
+        let n = self.tr.n();
+        let saved = std::mem::take(&mut self.dz);
+        let corrected: Vec<f64> = self.qp.primal()[..n].to_vec();
+        let ok = self
+            .merit_at(1.0, &corrected, nu, timing)
+            .is_some_and(|(phi, _, _)| phi <= phi0 + decrease);
+        self.dz = saved;
+        if ok {
+            self.dz.copy_from_slice(&corrected);
+            self.lam_qp.copy_from_slice(&self.qp.dual()[..self.tr.m()]);
+            Some(out.iterations)
+        } else {
+            None
+        }
+    }
+
     fn step(&mut self, timing: &mut SqpTiming) -> Step {
         let reg = self.regularize();
         let (n, m) = (self.tr.n(), self.tr.m());
@@ -395,10 +448,10 @@ impl Sqp {
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
         );
         let viol = self.violation_l1(&self.ws.constraints);
-        let (dz, lam_qp, viol_lin, elastic, qp_its): (Vec<f64>, Vec<f64>, f64, bool, u32);
+        let (viol_lin, elastic, mut qp_its): (f64, bool, u32);
         if solved {
-            dz = self.qp.primal()[..n].to_vec();
-            lam_qp = self.qp.dual()[..m].to_vec();
+            self.dz.copy_from_slice(&self.qp.primal()[..n]);
+            self.lam_qp.copy_from_slice(&self.qp.dual()[..m]);
             viol_lin = 0.0;
             elastic = false;
             qp_its = out.iterations;
@@ -423,13 +476,13 @@ impl Sqp {
                     reg,
                 );
             }
-            dz = el.primal()[..n].to_vec();
-            lam_qp = el.dual()[..m].to_vec();
+            self.dz.copy_from_slice(&el.primal()[..n]);
+            self.lam_qp.copy_from_slice(&el.dual()[..m]);
             viol_lin = el.primal()[n..].iter().sum();
             elastic = true;
             qp_its = out.iterations + o.iterations;
             self.penalty = self.penalty.max(rho);
-            let dz_max = dz.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            let dz_max = self.dz.iter().fold(0.0f64, |a, b| a.max(b.abs()));
             let z_max = self.z.iter().fold(0.0f64, |a, b| a.max(b.abs()));
             if viol_lin > self.settings.tol_feasibility
                 && (viol - viol_lin) <= 1e-6 * (1.0 + viol)
@@ -458,7 +511,7 @@ impl Sqp {
         // Penalty from the multipliers (dual norm per cone block), then the l1-merit line search.
         let mut lam_max: f64 = 0.0;
         for &(r0, c) in &self.row_cones {
-            let l = &lam_qp[r0..r0 + c.dim()];
+            let l = &self.lam_qp[r0..r0 + c.dim()];
             lam_max = lam_max.max(match c {
                 Cone::SecondOrder(_) => l.iter().map(|v| v * v).sum::<f64>().sqrt(),
                 _ => l.iter().fold(0.0, |a, b| a.max(b.abs())),
@@ -470,21 +523,61 @@ impl Sqp {
         let nu = self.penalty;
         let f0 = self.ws.objective;
         let phi0 = f0 + nu * viol;
-        let gdz: f64 = self.ws.gradient.iter().zip(&dz).map(|(g, d)| g * d).sum();
+        let gdz: f64 = self
+            .ws
+            .gradient
+            .iter()
+            .zip(&self.dz)
+            .map(|(g, d)| g * d)
+            .sum();
         let dphi = gdz - nu * (viol - viol_lin);
         let mut alpha = 1.0;
-        let tiny = 1e-14 * (1.0 + phi0.abs());
+        let tiny = 1e-12 * (1.0 + phi0.abs());
+        let eta = self.settings.armijo;
+        let mut tried_soc = false;
         loop {
-            if let Some((phi, f, v)) = self.merit_at(alpha, &dz, nu, timing) {
-                let armijo = phi <= phi0 + self.settings.armijo * alpha * dphi.min(0.0) + tiny;
-                // Maratos safeguard: a full step that lowers the objective model's target without
-                // raising the violation is accepted too.
+            let dz = std::mem::take(&mut self.dz);
+            let trial = self.merit_at(alpha, &dz, nu, timing);
+            self.dz = dz;
+            if let Some((phi, f, v)) = trial {
+                let armijo = phi <= phi0 + eta * alpha * dphi.min(0.0) + tiny;
+                // A full step that lowers the objective without raising the violation is accepted too.
                 let safe = alpha == 1.0 && v <= viol + tiny && f <= f0 + tiny;
                 if armijo || safe {
                     break;
                 }
+                // Maratos effect: before shortening a rejected full step, try a second-order
+                // correction (same QP, constant term re-linearized at the trial point).
+                if alpha == 1.0 && !elastic && !tried_soc && self.settings.second_order_correction {
+                    tried_soc = true;
+                    if let Some(its) =
+                        self.second_order_correction(phi0, eta * dphi.min(0.0) + tiny, nu, timing)
+                    {
+                        qp_its += its;
+                        break;
+                    }
+                }
             }
             alpha *= self.settings.backtrack;
+            // No predicted decrease above round-off: the point is stationary to the QP's accuracy.
+            if dphi >= -1e-9 * (1.0 + phi0.abs()) {
+                let r = self.residuals(&self.ws);
+                let s = &self.settings;
+                if r.primal <= s.tol_feasibility
+                    && r.stationarity <= 100.0 * s.tol_stationarity
+                    && r.complementarity <= 100.0 * s.tol_complementarity
+                {
+                    return Step::Stop(
+                        SqpStatus::Converged,
+                        format!(
+                            "converged to the attainable accuracy (stationarity {:.2e}): the QP step gives no merit decrease above round-off",
+                            r.stationarity
+                        ),
+                        qp_its,
+                        reg,
+                    );
+                }
+            }
             if alpha < self.settings.min_step {
                 let (g, v) = self.worst_group(&self.ws.constraints);
                 return Step::Stop(
@@ -498,9 +591,9 @@ impl Sqp {
             }
         }
         for j in 0..n {
-            self.z[j] += alpha * dz[j];
+            self.z[j] += alpha * self.dz[j];
         }
-        for (l, lq) in self.lam.iter_mut().zip(&lam_qp) {
+        for (l, lq) in self.lam.iter_mut().zip(&self.lam_qp) {
             *l += alpha * (lq - *l);
         }
         Step::Taken {

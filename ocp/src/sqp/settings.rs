@@ -62,6 +62,8 @@ pub struct SqpSettings {
     pub backtrack: f64,
     /// Smallest step length tried before the line search gives up.
     pub min_step: f64,
+    /// Try a second-order correction before shortening a rejected full step (Maratos effect).
+    pub second_order_correction: bool,
     /// Initial l1 penalty parameter of the merit function (raised from the QP multipliers).
     pub penalty_init: f64,
     /// Inner QP settings.
@@ -82,6 +84,7 @@ impl Default for SqpSettings {
             armijo: 1e-4,
             backtrack: 0.5,
             min_step: 1e-10,
+            second_order_correction: true,
             penalty_init: 1.0,
             qp: QpSettings::default(),
         }

@@ -34,7 +34,8 @@ impl SqpStatus {
 /// Scaled KKT residuals at a point.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct KktResiduals {
-    /// `||∇f - Jᵀλ||_∞ / s_d` (IPOPT's scaling `s_d = max(100, ||λ||_1 / m) / 100`).
+    /// `||∇f - Jᵀλ||_∞ / (s_d max(1, ||∇f||_∞))`: IPOPT's multiplier scaling
+    /// `s_d = max(100, ||λ||_1 / m) / 100`, made relative to the gradient's size.
     pub stationarity: f64,
     /// Largest violation of any constraint row or cone.
     pub primal: f64,

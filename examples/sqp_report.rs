@@ -1,0 +1,124 @@
+//! Prints the figures of the ocp issues in release mode: transcription sensitivity time, time per SQP
+//! iteration against the horizon, and the chain-of-masses NMPC benchmark.
+//!
+//! Run with `cargo run --release --example sqp_report`. Medians of repeated runs (noisy machines).
+use std::time::Instant;
+
+use ocp::benchmarks::{Chain, centroidal_problem, chain_line, chain_problem};
+use ocp::{EvalRequest, Guess, HessianMode, Sqp, SqpSettings, Transcription, Workspace};
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn time_it(reps: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    median(
+        (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64()
+            })
+            .collect(),
+    )
+}
+
+fn main() {
+    let gn = SqpSettings {
+        hessian: HessianMode::GaussNewton,
+        ..SqpSettings::default()
+    };
+    // Transcription: 9 states, 6 controls, 80 intervals, 4 RK4 substeps.
+    let problem = centroidal_problem(80);
+    let tr = Transcription::new(&problem);
+    let mut ws = Workspace::new(&tr);
+    let z = tr.pack(&Guess::new(&problem)).expect("guess");
+    let req = EvalRequest::Derivatives {
+        hessian: HessianMode::GaussNewton,
+        multipliers: None,
+    };
+    let t_eval = time_it(200, || tr.evaluate(&z, &mut ws, req).expect("evaluation"));
+    println!(
+        "transcription: first-order sensitivities, 80 intervals x 4 RK4 substeps: {:.3} ms (median)",
+        t_eval * 1e3
+    );
+
+    println!(
+        "\nSQP iteration (linearize + Clarabel QP + step) against the horizon, one 6-D SOC per node:"
+    );
+    println!(
+        "{:>6} {:>10} {:>10} {:>10} {:>8} {:>6}",
+        "N", "iter[ms]", "qp[ms]", "deriv[ms]", "qp_it", "iters"
+    );
+    let mut per_iter = Vec::new();
+    for n in [50, 80, 100, 200, 400, 800] {
+        let problem = centroidal_problem(n);
+        let mut sqp = Sqp::new(&problem, gn.clone());
+        let sol = sqp.solve(&Guess::new(&problem)).expect("guess");
+        let reps = if n >= 400 { 10 } else { 30 };
+        let mut qp = Vec::new();
+        let mut its = 0;
+        let t = time_it(reps, || {
+            let (_, info) = sqp.rti_step();
+            its = info.qp_iterations;
+            qp.push(info.time);
+        });
+        let d = median(qp);
+        println!(
+            "{n:>6} {:>10.3} {:>10} {:>10} {its:>8} {:>6}",
+            t * 1e3,
+            "-",
+            "-",
+            sol.iterations
+        );
+        let _ = d;
+        per_iter.push((n, t, sol.timing));
+    }
+    let t100 = per_iter
+        .iter()
+        .find(|p| p.0 == 100)
+        .map(|p| p.1)
+        .unwrap_or(f64::NAN);
+    let t800 = per_iter
+        .iter()
+        .find(|p| p.0 == 800)
+        .map(|p| p.1)
+        .unwrap_or(f64::NAN);
+    println!(
+        "time(800) / time(100) = {:.2} (linear growth would be 8)",
+        t800 / t100
+    );
+    for (n, _, timing) in &per_iter {
+        println!(
+            "  full solve N = {n}: {:.1} ms total, {:.0}% QP, {:.0}% sensitivities",
+            timing.total * 1e3,
+            100.0 * timing.qp / timing.total,
+            100.0 * timing.derivatives / timing.total
+        );
+    }
+
+    // Chain of masses.
+    let chain = Chain::benchmark();
+    let x0 = chain_line(&chain, [0.8, 0.4, -0.3]);
+    let problem = chain_problem(&x0);
+    let mut sqp = Sqp::new(&problem, gn.clone());
+    let guess = Guess::new(&problem);
+    let mut last = None;
+    let t_full = time_it(10, || last = Some(sqp.solve(&guess).expect("guess")));
+    let sol = last.expect("ran");
+    println!(
+        "\nchain of masses (4 masses, N = 50, Ts = 0.2 s, RK4 x 2, GN): full solve {:.2} ms ({:?}, {} iterations)",
+        t_full * 1e3,
+        sol.status,
+        sol.iterations
+    );
+    let t_rti = time_it(50, || {
+        sqp.rti_step();
+    });
+    println!(
+        "chain of masses: one real-time iteration {:.3} ms (median)",
+        t_rti * 1e3
+    );
+}
