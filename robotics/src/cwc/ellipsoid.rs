@@ -1,0 +1,364 @@
+//! Minimum-volume enclosing ellipsoids (Löwner-John, thesis eq. 4.19).
+//!
+//! [`MveeSolver`] solves the dual `max log det sum_i u_i q_i q_i^T` over the simplex with the
+//! Todd-Yildirim (Khachiyan with away steps) coordinate algorithm. Rank-one Sherman-Morrison updates keep
+//! each iteration at `O(n^2 + N n)` flops.
+//! - centred problem (ellipsoid centred at 0, step iv): the ellipsoid is `{x: x^T (n M)^{-1} x <= 1}`;
+//! - general problem (step ii): lift `q_i = (z_i, 1)`; then `c = sum u_i z_i` and
+//!   `A = ((sum u_i z_i z_i^T - c c^T) d)^{-1}`, the ellipsoid being `{z: (z - c)^T A (z - c) <= 1}`.
+//!
+//! [`mvee_conic`] is the independent check: the same problem as a conic program for Clarabel, with the
+//! ellipsoid written `{z: ||R z - g|| <= 1}`, `R` upper triangular with positive diagonal (a Cholesky
+//! factor, so every ellipsoid has exactly one such `R`), `max sum_j log R_jj` through exponential cones
+//! `(t_j, 1, R_jj) in K_exp` and the containment through `(1, R z_i - g) in SOC(d + 1)`.
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+    SupportedConeT::{ExponentialConeT, SecondOrderConeT},
+};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use super::CwcError;
+
+/// An ellipsoid `{z: (z - center)^T shape (z - center) <= 1}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Ellipsoid {
+    /// Centre.
+    pub center: DVector<f64>,
+    /// Symmetric positive definite shape matrix.
+    pub shape: DMatrix<f64>,
+}
+
+impl Ellipsoid {
+    /// `log` of the volume divided by the unit-ball volume: `-1/2 log det shape`.
+    ///
+    /// Returns NaN if the shape is not positive definite.
+    pub fn log_volume_ratio(&self) -> f64 {
+        match self.shape.clone().cholesky() {
+            Some(ch) => -ch.l().diagonal().iter().map(|v| v.ln()).sum::<f64>(),
+            None => f64::NAN,
+        }
+    }
+
+    /// `(z - c)^T A (z - c)`: at most 1 inside.
+    pub fn level(&self, z: &DVector<f64>) -> f64 {
+        let e = z - &self.center;
+        e.dot(&(&self.shape * &e))
+    }
+}
+
+/// Settings of the MVEE algorithm.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MveeSettings {
+    /// Stop when `max kappa <= n (1 + tol)` and `min_{u_i > 0} kappa >= n (1 - tol)`. The log-volume is then
+    /// within `n log(1 + tol)` of the optimum.
+    pub tol: f64,
+    /// Iteration cap.
+    pub max_iter: usize,
+}
+
+impl Default for MveeSettings {
+    fn default() -> Self {
+        Self {
+            tol: 1e-6,
+            max_iter: 100_000,
+        }
+    }
+}
+
+/// The MVEE algorithm with its settings; records the iteration count of the last solve.
+///
+/// Each solve allocates a few small matrices (points x dimension); it runs once per contact phase, not in
+/// the membership hot path.
+#[derive(Debug, Clone, Default)]
+pub struct MveeSolver {
+    /// Iterations used by the last solve.
+    pub iterations: usize,
+    /// Settings.
+    pub settings: MveeSettings,
+}
+
+impl MveeSolver {
+    /// A solver with the given settings.
+    pub fn new(settings: MveeSettings) -> Self {
+        Self {
+            iterations: 0,
+            settings,
+        }
+    }
+
+    /// The minimum-volume ellipsoid centred at the origin containing the columns of `z`.
+    ///
+    /// # Errors
+    /// [`CwcError::NotFullDimensional`] if the points do not span the space,
+    /// [`CwcError::DimensionMismatch`] if `z` does not fit the workspace,
+    /// [`CwcError::EllipsoidNotConverged`] at the iteration cap.
+    pub fn centered(&mut self, z: &DMatrix<f64>) -> Result<Ellipsoid, CwcError> {
+        let d = z.nrows();
+        Self::check(z)?;
+        let (m, _) = self.run(z.clone())?;
+        let shape = m
+            .try_inverse()
+            .ok_or(CwcError::NotFullDimensional { rank_ratio: 0.0 })?
+            / d as f64;
+        Ok(Ellipsoid {
+            center: DVector::zeros(d),
+            shape,
+        })
+    }
+
+    /// The minimum-volume ellipsoid (any centre) containing the columns of `z`.
+    ///
+    /// # Errors
+    /// As [`Self::centered`].
+    pub fn general(&mut self, z: &DMatrix<f64>) -> Result<Ellipsoid, CwcError> {
+        let d = z.nrows();
+        Self::check(z)?;
+        let np = z.ncols();
+        let mut q = DMatrix::from_element(d + 1, np, 1.0);
+        q.view_mut((0, 0), (d, np)).copy_from(z);
+        let (_, u) = self.run(q)?;
+        let zz = z;
+        let center: DVector<f64> = zz * &u;
+        let mut cov = DMatrix::zeros(d, d);
+        for j in 0..np {
+            if u[j] > 0.0 {
+                let c = zz.column(j);
+                cov.ger(u[j], &c, &c, 1.0);
+            }
+        }
+        cov.ger(-1.0, &center, &center, 1.0);
+        let shape = cov
+            .try_inverse()
+            .ok_or(CwcError::NotFullDimensional { rank_ratio: 0.0 })?
+            / d as f64;
+        Ok(Ellipsoid { center, shape })
+    }
+
+    fn check(z: &DMatrix<f64>) -> Result<(), CwcError> {
+        if z.ncols() <= z.nrows() {
+            return Err(CwcError::DimensionMismatch {
+                what: "MVEE points (need more points than dimensions)",
+                expected: z.nrows() + 1,
+                got: z.ncols(),
+            });
+        }
+        if z.iter().any(|v| !v.is_finite()) {
+            return Err(CwcError::NonFinite {
+                what: "MVEE points",
+            });
+        }
+        Ok(())
+    }
+
+    /// Runs the algorithm on the columns of `q`; returns `M(u) = sum u q q^T` and `u`.
+    fn run(&mut self, q: DMatrix<f64>) -> Result<(DMatrix<f64>, DVector<f64>), CwcError> {
+        let (n, np) = q.shape();
+        let mut u = DVector::from_element(np, 1.0 / np as f64);
+        let m = &q * DMatrix::from_diagonal(&u) * q.transpose();
+        let eig = m.clone().symmetric_eigen();
+        let (lo, hi) = eig
+            .eigenvalues
+            .iter()
+            .fold((f64::INFINITY, 0.0_f64), |(a, b), &v| (a.min(v), b.max(v)));
+        if !(lo > 1e-12 * hi) {
+            return Err(CwcError::NotFullDimensional {
+                rank_ratio: lo / hi,
+            });
+        }
+        let mut minv = m
+            .try_inverse()
+            .ok_or(CwcError::NotFullDimensional { rank_ratio: 0.0 })?;
+        let nf = n as f64;
+        let tol = self.settings.tol;
+        let mut kappa = DVector::zeros(np);
+        let refresh = |minv: &DMatrix<f64>, kappa: &mut DVector<f64>| {
+            for j in 0..np {
+                let c = q.column(j);
+                kappa[j] = c.dot(&(minv * c));
+            }
+        };
+        refresh(&minv, &mut kappa);
+        let mut w = DVector::zeros(n);
+        let mut g = DVector::zeros(np);
+        let mut it = 0;
+        loop {
+            let (mut jmax, mut kmax) = (0, f64::NEG_INFINITY);
+            let (mut jmin, mut kmin) = (usize::MAX, f64::INFINITY);
+            for j in 0..np {
+                if kappa[j] > kmax {
+                    kmax = kappa[j];
+                    jmax = j;
+                }
+                if u[j] > 0.0 && kappa[j] < kmin {
+                    kmin = kappa[j];
+                    jmin = j;
+                }
+            }
+            let up_gap = kmax / nf - 1.0;
+            let away_gap = 1.0 - kmin / nf;
+            if up_gap <= tol && away_gap <= tol {
+                break;
+            }
+            if it >= self.settings.max_iter {
+                return Err(CwcError::EllipsoidNotConverged {
+                    iterations: it,
+                    gap: up_gap.max(away_gap),
+                });
+            }
+            it += 1;
+            // Exact line search on log det along e_j - u: lambda = (kappa_j / n - 1) / (kappa_j - 1).
+            let (j, mut lambda) = if up_gap >= away_gap {
+                (jmax, (kmax / nf - 1.0) / (kmax - 1.0))
+            } else {
+                (jmin, (kmin / nf - 1.0) / (kmin - 1.0))
+            };
+            if lambda < 0.0 {
+                // Away step: do not drive u_j below zero.
+                lambda = lambda.max(-u[j] / (1.0 - u[j]));
+            }
+            let kj = kappa[j];
+            let t = lambda / (1.0 - lambda);
+            w.gemv(1.0, &minv, &q.column(j), 0.0);
+            g.gemv_tr(1.0, &q, &w, 0.0);
+            let denom = 1.0 + t * kj;
+            let s = 1.0 / (1.0 - lambda);
+            minv.ger(-t / denom, &w, &w, 1.0);
+            minv *= s;
+            for i in 0..np {
+                kappa[i] = s * (kappa[i] - t * g[i] * g[i] / denom);
+            }
+            u *= 1.0 - lambda;
+            u[j] += lambda;
+            if u[j] < 1e-14 {
+                u[j] = 0.0;
+            }
+            // Re-factorise now and then so rounding in the rank-one updates cannot accumulate.
+            if it % 200 == 0 {
+                let m = &q * DMatrix::from_diagonal(&u) * q.transpose();
+                minv = m
+                    .try_inverse()
+                    .ok_or(CwcError::NotFullDimensional { rank_ratio: 0.0 })?;
+                refresh(&minv, &mut kappa);
+            }
+        }
+        self.iterations = it;
+        let m = &q * DMatrix::from_diagonal(&u) * q.transpose();
+        Ok((m, u))
+    }
+}
+
+/// The minimum-volume enclosing ellipsoid as a conic program solved by Clarabel (independent of
+/// [`MveeSolver`]); `centered` fixes the centre at the origin.
+///
+/// # Errors
+/// [`CwcError::ConicSolve`] if Clarabel does not report `Solved`.
+pub fn mvee_conic(z: &DMatrix<f64>, centered: bool) -> Result<Ellipsoid, CwcError> {
+    let d = z.nrows();
+    let np = z.ncols();
+    // Variables: R (upper triangle, column by column), then g (unless centred), then t.
+    let mut ridx = vec![vec![usize::MAX; d]; d];
+    let mut nv = 0;
+    for (c, _) in (0..d).enumerate() {
+        for row in ridx.iter_mut().take(c + 1) {
+            row[c] = nv;
+            nv += 1;
+        }
+    }
+    let g0 = nv;
+    if !centered {
+        nv += d;
+    }
+    let t0 = nv;
+    nv += d;
+    let (mut ii, mut jj, mut vv) = (Vec::new(), Vec::new(), Vec::new());
+    let mut b = Vec::new();
+    let mut cones: Vec<SupportedConeT<f64>> = Vec::new();
+    let mut row = 0;
+    for p in 0..np {
+        // s = (1, R z_p - g) in SOC(d + 1).
+        b.push(1.0);
+        row += 1;
+        for r in 0..d {
+            for c in r..d {
+                ii.push(row);
+                jj.push(ridx[r][c]);
+                vv.push(-z[(c, p)]);
+            }
+            if !centered {
+                ii.push(row);
+                jj.push(g0 + r);
+                vv.push(1.0);
+            }
+            b.push(0.0);
+            row += 1;
+        }
+        cones.push(SecondOrderConeT(d + 1));
+    }
+    for j in 0..d {
+        // s = (t_j, 1, R_jj) in K_exp  <=>  t_j <= log R_jj.
+        ii.push(row);
+        jj.push(t0 + j);
+        vv.push(-1.0);
+        b.push(0.0);
+        b.push(1.0);
+        ii.push(row + 2);
+        jj.push(ridx[j][j]);
+        vv.push(-1.0);
+        b.push(0.0);
+        row += 3;
+        cones.push(ExponentialConeT());
+    }
+    let a = CscMatrix::new_from_triplets(row, nv, ii, jj, vv);
+    let p = CscMatrix::zeros((nv, nv));
+    let mut q = vec![0.0; nv];
+    for v in q.iter_mut().skip(t0) {
+        *v = -1.0;
+    }
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(1e-11)
+        .tol_gap_rel(1e-11)
+        .tol_feas(1e-11)
+        .build()
+        .map_err(|e| CwcError::ConicSolve {
+            what: "MVEE settings",
+            status: format!("{e:?}"),
+        })?;
+    let mut solver =
+        DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| CwcError::ConicSolve {
+            what: "MVEE setup",
+            status: format!("{e:?}"),
+        })?;
+    solver.solve();
+    let sol = &solver.solution;
+    if !matches!(
+        sol.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    ) {
+        return Err(CwcError::ConicSolve {
+            what: "MVEE",
+            status: format!("{:?}", sol.status),
+        });
+    }
+    let mut r = DMatrix::zeros(d, d);
+    for rr in 0..d {
+        for c in rr..d {
+            r[(rr, c)] = sol.x[ridx[rr][c]];
+        }
+    }
+    let center = if centered {
+        DVector::zeros(d)
+    } else {
+        let g = DVector::from_iterator(d, (0..d).map(|k| sol.x[g0 + k]));
+        r.clone()
+            .try_inverse()
+            .ok_or(CwcError::NotFullDimensional { rank_ratio: 0.0 })?
+            * g
+    };
+    Ok(Ellipsoid {
+        center,
+        shape: r.transpose() * r,
+    })
+}
