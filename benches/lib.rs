@@ -1,4 +1,7 @@
-use criterion::{Criterion, criterion_group, criterion_main};
-fn noop(_c: &mut Criterion) {}
-criterion_group!(benches, noop);
+//! The one criterion target: one module per area.
+use criterion::{criterion_group, criterion_main};
+
+mod cwc;
+
+criterion_group!(benches, cwc::bench);
 criterion_main!(benches);

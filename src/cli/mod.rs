@@ -1,6 +1,8 @@
 //! Subcommands of the `stride` program. Each lives in its own file with a clap `Args` struct and a `run`.
 use clap::{Parser, Subcommand};
 
+pub mod cwc;
+
 /// stride: multi-contact locomotion by optimal control.
 #[derive(Debug, Parser)]
 #[command(name = "stride", version, about)]
@@ -12,9 +14,14 @@ pub struct Cli {
 
 /// The subcommands.
 #[derive(Debug, Subcommand)]
-pub enum Command {}
+pub enum Command {
+    /// Centroidal wrench cone of a contact phase: approximations, containment table, LIPM section SVG.
+    Cwc(cwc::CwcArgs),
+}
 
 /// Dispatches a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {}
+    match cli.command {
+        Command::Cwc(a) => cwc::run(a),
+    }
 }

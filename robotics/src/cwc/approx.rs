@@ -175,6 +175,16 @@ impl LorentzApproximation {
         if lam.iter().any(|v| !v.is_finite()) {
             return Err(CwcError::NonFinite { what: "rays" });
         }
+        // The rays must span R^6 for a cone with a 5-D elliptic section (one or two point contacts do not).
+        let sv = lam.singular_values();
+        let rank_ratio = if lam.ncols() < 6 {
+            0.0
+        } else {
+            sv.min() / sv.max()
+        };
+        if !(rank_ratio > 1e-9) {
+            return Err(CwcError::NotFullDimensional { rank_ratio });
+        }
         let (n0, qp_used) = initial_direction(&lam, settings.qp_margin)?;
         let mut mvee = MveeSolver::new(settings.mvee);
         let mut iterations = 0;

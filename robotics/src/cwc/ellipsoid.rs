@@ -209,15 +209,19 @@ impl MveeSolver {
             }
             it += 1;
             // Exact line search on log det along e_j - u: lambda = (kappa_j / n - 1) / (kappa_j - 1).
-            let (j, mut lambda) = if up_gap >= away_gap {
+            let (j, lambda) = if up_gap >= away_gap {
                 (jmax, (kmax / nf - 1.0) / (kmax - 1.0))
             } else {
-                (jmin, (kmin / nf - 1.0) / (kmin - 1.0))
+                // Away step, never driving u_j below zero. With kappa_j <= 1 (possible for points near the
+                // centre of a centred problem) log det grows all the way to the bound: drop the point.
+                let drop = -u[jmin] / (1.0 - u[jmin]);
+                let l = if kmin <= 1.0 {
+                    drop
+                } else {
+                    ((kmin / nf - 1.0) / (kmin - 1.0)).max(drop)
+                };
+                (jmin, l)
             };
-            if lambda < 0.0 {
-                // Away step: do not drive u_j below zero.
-                lambda = lambda.max(-u[j] / (1.0 - u[j]));
-            }
             let kj = kappa[j];
             let t = lambda / (1.0 - lambda);
             w.gemv(1.0, &minv, &q.column(j), 0.0);
