@@ -63,7 +63,7 @@ fn mvee_closed_form_2d_diamond() {
     // The MVEE of the diamond (+-a, 0), (0, +-b) is the ellipse with semi-axes a, b (affine image of the
     // square's circumscribed circle). Interior points must not change it. Tolerance 1e-5 relative.
     let (a, b) = (2.0, 0.5);
-    let mut cols = vec![
+    let mut cols = [
         [a, 0.0],
         [-a, 0.0],
         [0.0, b],

@@ -28,6 +28,8 @@
 //! `y = S y~`, `S = diag(s_f I_3, s_tau I_3)`, the constraint on `y~` is `R S y~ in SOC(6)` where `R` are
 //! the rows of [`WrenchCone::rows`]: see [`WrenchCone::rows_scaled`] (the result is a general SOC(6) row
 //! block, no longer of the `(d, L)` form unless `s_f = s_tau`).
+// Index loops mirror the matrix formulas of the thesis in these small dense kernels.
+#![allow(clippy::needless_range_loop)]
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT::NonnegativeConeT,
@@ -182,7 +184,7 @@ impl LorentzApproximation {
         } else {
             sv.min() / sv.max()
         };
-        if !(rank_ratio > 1e-9) {
+        if rank_ratio.is_nan() || rank_ratio <= 1e-9 {
             return Err(CwcError::NotFullDimensional { rank_ratio });
         }
         let (n0, qp_used) = initial_direction(&lam, settings.qp_margin)?;
@@ -352,7 +354,7 @@ fn bisector_direction(
     let mut w = Matrix6::zeros();
     for k in 0..eig.eigenvalues.len() {
         let ev = eig.eigenvalues[k];
-        if !(ev > 0.0) {
+        if ev.is_nan() || ev <= 0.0 {
             return Err(CwcError::NotFullDimensional { rank_ratio: 0.0 });
         }
         let r = 1.0 / ev.sqrt();

@@ -11,6 +11,8 @@
 //! ellipsoid written `{z: ||R z - g|| <= 1}`, `R` upper triangular with positive diagonal (a Cholesky
 //! factor, so every ellipsoid has exactly one such `R`), `max sum_j log R_jj` through exponential cones
 //! `(t_j, 1, R_jj) in K_exp` and the containment through `(1, R z_i - g) in SOC(d + 1)`.
+// Index loops mirror the matrix formulas in these small dense kernels.
+#![allow(clippy::needless_range_loop)]
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -162,7 +164,7 @@ impl MveeSolver {
             .eigenvalues
             .iter()
             .fold((f64::INFINITY, 0.0_f64), |(a, b), &v| (a.min(v), b.max(v)));
-        if !(lo > 1e-12 * hi) {
+        if lo.is_nan() || lo <= 1e-12 * hi {
             return Err(CwcError::NotFullDimensional {
                 rank_ratio: lo / hi,
             });

@@ -13,6 +13,9 @@ use super::escape;
 use crate::cwc::validation::GRAVITY;
 use crate::cwc::{CwcError, ExactCwc, LinearCwc, LorentzApproximation, WrenchRays};
 
+/// `(base, dir) -> max r` with `base + r dir` in a cone.
+type RayScale<'a> = dyn Fn(&[f64; 6], &[f64; 6]) -> Result<f64, CwcError> + 'a;
+
 /// What to compute.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SectionSettings {
@@ -86,7 +89,7 @@ pub fn lipm_section(
     let exact = ExactCwc::new(rays)?;
     let linear = LinearCwc::new(rays)?;
     let mut out = Vec::new();
-    let mut conic = |label: &str, f: &dyn Fn(&[f64; 6], &[f64; 6]) -> Result<f64, CwcError>| {
+    let mut conic = |label: &str, f: &RayScale| {
         let pts: Result<Vec<[f64; 2]>, CwcError> = dirs
             .iter()
             .map(|u| f(&base, &dir6(u)).map(|r| [r * u[0], r * u[1]]))
