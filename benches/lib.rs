@@ -1,7 +1,8 @@
 //! The one criterion target: one module per area.
 use criterion::{criterion_group, criterion_main};
 
+mod cwc;
 mod ocp;
 
-criterion_group!(benches, ocp::benches);
+criterion_group!(benches, ocp::benches, cwc::bench);
 criterion_main!(benches);

@@ -1,3 +1,5 @@
 //! Integration tests, one module per area.
 #![allow(clippy::needless_range_loop)]
+mod contact;
+mod cwc;
 mod ocp;

@@ -167,80 +167,80 @@ pub fn centroidal_soc() -> Affine {
 
 /// Every kind in one list: (name, problem). Small sizes so finite differences are cheap.
 pub fn factory() -> Vec<(&'static str, Problem)> {
-    let mut v = Vec::new();
-    v.push((
-        "double integrator, LS, terminal equality, bounds",
-        Problem::builder()
-            .phase(
-                Phase::new("a", DoubleIntegrator, 4)
-                    .substeps(2)
-                    .duration(1.5)
-                    .running_least_squares("u", ControlResidual(1, 1), &[2.0])
-                    .terminal_constraint(
-                        "rest",
-                        Affine::select(3, &[(0, 1.0, -1.0), (1, 1.0, 0.0)]).unwrap(),
-                        Cone::Zero(2),
-                    )
-                    .control_bounds(&[-1.0], &[1.0]),
-            )
-            .initial_state(&[0.0, 0.0])
-            .build()
-            .unwrap(),
-    ));
-    v.push((
-        "pendulum, free duration, parameter, general cost, nonlinear SOC and inequality",
-        Problem::builder()
-            .phase(
-                Phase::new("swing", Pendulum, 3)
-                    .substeps(2)
-                    .free_duration(0.5, 4.0, 1.3)
-                    .running_cost("neglog", NegLogMixture)
-                    .running_least_squares("mixed", MixedResidual, &[1.0, 0.5])
-                    .path_constraint("soc", NonlinearSoc, Cone::SecondOrder(3))
-                    .path_constraint("disk", Disk, Cone::Nonnegative(1))
-                    .terminal_cost("final", NegLogMixture)
-                    .terminal_least_squares("final ls", MixedResidual, &[0.3, 0.7]),
-            )
-            .parameters(&[0.5], &[2.0], &[1.2])
-            .build()
-            .unwrap(),
-    ));
-    v.push((
-        "two phases, piecewise-linear controls, mapped transition, free durations",
-        Problem::builder()
-            .phase(
-                Phase::new("first", Pendulum, 2)
-                    .free_duration(0.2, 3.0, 0.8)
-                    .piecewise_linear_controls()
-                    .running_least_squares("mixed", MixedResidual, &[1.0, 1.0])
-                    .running_cost("neglog", NegLogMixture),
-            )
-            .phase(
-                Phase::new("second", Pendulum, 3)
-                    .substeps(3)
-                    .free_duration(0.2, 3.0, 1.1)
-                    .transition(Bounce)
-                    .running_cost("neglog", NegLogMixture)
-                    .terminal_constraint("disk", Disk, Cone::Nonnegative(1)),
-            )
-            .parameters(&[0.5], &[2.0], &[0.9])
-            .initial_state(&[0.3, -0.2])
-            .build()
-            .unwrap(),
-    ));
-    v.push((
-        "centroidal cross-product dynamics with a 6-D SOC on the control",
-        Problem::builder()
-            .phase(
-                Phase::new("stance", Centroidal, 3)
-                    .substeps(2)
-                    .free_duration(0.5, 2.0, 0.9)
-                    .running_least_squares("effort", ControlResidual(6, 6), &[1.0; 6])
-                    .path_constraint("wrench cone", centroidal_soc(), Cone::SecondOrder(6)),
-            )
-            .initial_state(&[0.0, 0.0, 0.9, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
-            .build()
-            .unwrap(),
-    ));
-    v
+    vec![
+        (
+            "double integrator, LS, terminal equality, bounds",
+            Problem::builder()
+                .phase(
+                    Phase::new("a", DoubleIntegrator, 4)
+                        .substeps(2)
+                        .duration(1.5)
+                        .running_least_squares("u", ControlResidual(1, 1), &[2.0])
+                        .terminal_constraint(
+                            "rest",
+                            Affine::select(3, &[(0, 1.0, -1.0), (1, 1.0, 0.0)]).unwrap(),
+                            Cone::Zero(2),
+                        )
+                        .control_bounds(&[-1.0], &[1.0]),
+                )
+                .initial_state(&[0.0, 0.0])
+                .build()
+                .unwrap(),
+        ),
+        (
+            "pendulum, free duration, parameter, general cost, nonlinear SOC and inequality",
+            Problem::builder()
+                .phase(
+                    Phase::new("swing", Pendulum, 3)
+                        .substeps(2)
+                        .free_duration(0.5, 4.0, 1.3)
+                        .running_cost("neglog", NegLogMixture)
+                        .running_least_squares("mixed", MixedResidual, &[1.0, 0.5])
+                        .path_constraint("soc", NonlinearSoc, Cone::SecondOrder(3))
+                        .path_constraint("disk", Disk, Cone::Nonnegative(1))
+                        .terminal_cost("final", NegLogMixture)
+                        .terminal_least_squares("final ls", MixedResidual, &[0.3, 0.7]),
+                )
+                .parameters(&[0.5], &[2.0], &[1.2])
+                .build()
+                .unwrap(),
+        ),
+        (
+            "two phases, piecewise-linear controls, mapped transition, free durations",
+            Problem::builder()
+                .phase(
+                    Phase::new("first", Pendulum, 2)
+                        .free_duration(0.2, 3.0, 0.8)
+                        .piecewise_linear_controls()
+                        .running_least_squares("mixed", MixedResidual, &[1.0, 1.0])
+                        .running_cost("neglog", NegLogMixture),
+                )
+                .phase(
+                    Phase::new("second", Pendulum, 3)
+                        .substeps(3)
+                        .free_duration(0.2, 3.0, 1.1)
+                        .transition(Bounce)
+                        .running_cost("neglog", NegLogMixture)
+                        .terminal_constraint("disk", Disk, Cone::Nonnegative(1)),
+                )
+                .parameters(&[0.5], &[2.0], &[0.9])
+                .initial_state(&[0.3, -0.2])
+                .build()
+                .unwrap(),
+        ),
+        (
+            "centroidal cross-product dynamics with a 6-D SOC on the control",
+            Problem::builder()
+                .phase(
+                    Phase::new("stance", Centroidal, 3)
+                        .substeps(2)
+                        .free_duration(0.5, 2.0, 0.9)
+                        .running_least_squares("effort", ControlResidual(6, 6), &[1.0; 6])
+                        .path_constraint("wrench cone", centroidal_soc(), Cone::SecondOrder(6)),
+                )
+                .initial_state(&[0.0, 0.0, 0.9, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+                .build()
+                .unwrap(),
+        ),
+    ]
 }
