@@ -229,6 +229,20 @@ impl ConicQp {
         self.b[mg..].fill(0.0);
     }
 
+    /// Sets the QP tolerances for the next solves (gap and feasibility), with iterative refinement on
+    /// only when `tol` is tighter than `refine_below`. Cheap: Clarabel updates its settings in place.
+    pub fn set_tolerance(&mut self, tol: f64, refine_below: f64) {
+        self.settings.tol_gap_abs = tol;
+        self.settings.tol_gap_rel = tol;
+        self.settings.tol_feas = tol;
+        self.settings.iterative_refinement_enable = tol < refine_below;
+        if let Some(s) = self.solver.as_mut() {
+            if s.update_settings(self.settings.clone()).is_err() {
+                self.solver = None;
+            }
+        }
+    }
+
     /// Changes the solver settings (kept for the next solve).
     pub fn set_settings(&mut self, settings: &QpSettings) {
         self.settings = clarabel_settings(settings);

@@ -412,7 +412,13 @@ impl Sqp {
         }
     }
 
-    fn step(&mut self, timing: &mut SqpTiming) -> Step {
+    fn step(&mut self, timing: &mut SqpTiming, res: KktResiduals) -> Step {
+        let q = &self.settings.qp;
+        if q.adaptive_tolerance {
+            let tol = (0.01 * res.primal.max(res.stationarity))
+                .clamp(q.tol_gap_abs, q.loose_tol.max(q.tol_gap_abs));
+            self.qp.set_tolerance(tol, q.refine_below);
+        }
         let reg = self.regularize();
         let (n, m) = (self.tr.n(), self.tr.m());
         let mut lev = self.settings.levenberg;
@@ -665,7 +671,7 @@ impl Sqp {
                 self.log_row(info.last());
                 break;
             }
-            let step = self.step(&mut timing);
+            let step = self.step(&mut timing, res);
             let last = info.last_mut().expect("row pushed");
             match step {
                 Step::Taken {

@@ -19,6 +19,13 @@ pub struct QpSettings {
     pub iterative_refinement: bool,
     /// Clarabel's Ruiz equilibration.
     pub equilibrate: bool,
+    /// Match the QP tolerance to the outer iteration: `clamp(0.01 * max(primal, stationarity), tol_gap_abs,
+    /// loose_tol)`, so early SQP iterations do not pay for digits the line search throws away.
+    pub adaptive_tolerance: bool,
+    /// Loosest QP tolerance used by the adaptive rule.
+    pub loose_tol: f64,
+    /// Iterative refinement is enabled only for tolerances tighter than this.
+    pub refine_below: f64,
     /// Accept Clarabel's reduced-accuracy "almost solved" status as a step.
     pub accept_almost_solved: bool,
 }
@@ -32,6 +39,9 @@ impl Default for QpSettings {
             max_iter: 200,
             iterative_refinement: true,
             equilibrate: true,
+            adaptive_tolerance: true,
+            loose_tol: 1e-6,
+            refine_below: 1e-8,
             accept_almost_solved: true,
         }
     }
