@@ -72,13 +72,13 @@ fn lqr_converges_in_one_iteration_and_matches_riccati() {
         .initial_state(&x0)
         .build()
         .unwrap();
-    let mut sqp = Sqp::new(
-        &problem,
-        SqpSettings {
-            hessian: HessianMode::GaussNewton,
-            ..SqpSettings::default()
-        },
-    );
+    // The QP is asked for full accuracy (no tolerance adaptation): the one step must be exact.
+    let mut settings = SqpSettings {
+        hessian: HessianMode::GaussNewton,
+        ..SqpSettings::default()
+    };
+    settings.qp.adaptive_tolerance = false;
+    let mut sqp = Sqp::new(&problem, settings);
     let sol = sqp.solve(&Guess::new(&problem)).unwrap();
     assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
     assert_eq!(sol.iterations, 1);
@@ -320,7 +320,22 @@ fn brachistochrone_matches_the_cycloid() {
     for u in &mut guess.phases[0].controls {
         u[0] = 1.0;
     }
-    let mut sqp = Sqp::new(&problem, SqpSettings::default());
+    let mut settings = SqpSettings::default();
+    if std::env::var("SQP_MIRROR").is_ok() {
+        settings.regularization = ocp::Regularization::Mirror {
+            min_eigenvalue: 1e-8,
+        };
+    }
+    if std::env::var("SQP_NOSOC").is_ok() {
+        settings.second_order_correction = false;
+    }
+    if std::env::var("SQP_NOADAPT").is_ok() {
+        settings.qp.adaptive_tolerance = false;
+    }
+    let mut sqp = Sqp::new(&problem, settings);
+    if std::env::var("SQP_LOG").is_ok() {
+        sqp.set_log(Some(Box::new(std::io::stderr())));
+    }
     let sol = sqp.solve(&guess).unwrap();
     assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
     let t = sol.trajectory.phases[0].duration;
@@ -414,7 +429,22 @@ fn nan_in_user_dynamics_is_a_numerical_error_naming_phase_and_interval() {
         x[0] = 1.0;
     }
     guess.phases[0].states[3][0] = -1.0;
-    let mut sqp = Sqp::new(&problem, SqpSettings::default());
+    let mut settings = SqpSettings::default();
+    if std::env::var("SQP_MIRROR").is_ok() {
+        settings.regularization = ocp::Regularization::Mirror {
+            min_eigenvalue: 1e-8,
+        };
+    }
+    if std::env::var("SQP_NOSOC").is_ok() {
+        settings.second_order_correction = false;
+    }
+    if std::env::var("SQP_NOADAPT").is_ok() {
+        settings.qp.adaptive_tolerance = false;
+    }
+    let mut sqp = Sqp::new(&problem, settings);
+    if std::env::var("SQP_LOG").is_ok() {
+        sqp.set_log(Some(Box::new(std::io::stderr())));
+    }
     let sol = sqp.solve(&guess).unwrap();
     assert_eq!(sol.status, SqpStatus::NumericalError);
     assert!(

@@ -236,10 +236,10 @@ impl ConicQp {
         self.settings.tol_gap_rel = tol;
         self.settings.tol_feas = tol;
         self.settings.iterative_refinement_enable = tol < refine_below;
-        if let Some(s) = self.solver.as_mut() {
-            if s.update_settings(self.settings.clone()).is_err() {
-                self.solver = None;
-            }
+        if let Some(s) = self.solver.as_mut()
+            && s.update_settings(self.settings.clone()).is_err()
+        {
+            self.solver = None;
         }
     }
 

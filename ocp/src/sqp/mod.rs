@@ -599,9 +599,9 @@ impl Sqp {
         for j in 0..n {
             self.z[j] += alpha * self.dz[j];
         }
-        for (l, lq) in self.lam.iter_mut().zip(&self.lam_qp) {
-            *l += alpha * (lq - *l);
-        }
+        // Full dual step: the QP multipliers belong to the QP's step, whatever primal length is taken
+        // (blending with `alpha` would freeze inexact multipliers after short steps).
+        self.lam.copy_from_slice(&self.lam_qp);
         Step::Taken {
             alpha,
             qp_iterations: qp_its,

@@ -40,7 +40,7 @@ impl Default for QpSettings {
             iterative_refinement: true,
             equilibrate: true,
             adaptive_tolerance: true,
-            loose_tol: 1e-6,
+            loose_tol: 1e-7,
             refine_below: 1e-8,
             accept_almost_solved: true,
         }
