@@ -76,6 +76,7 @@ fn clarabel_settings(s: &QpSettings) -> DefaultSettings<f64> {
         .max_iter(s.max_iter)
         .iterative_refinement_enable(s.iterative_refinement)
         .equilibrate_enable(s.equilibrate)
+        .direct_solve_method(s.linear_solver.clone())
         .build()
         .expect("valid Clarabel settings")
 }

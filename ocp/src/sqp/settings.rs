@@ -26,6 +26,8 @@ pub struct QpSettings {
     pub loose_tol: f64,
     /// Iterative refinement is enabled only for tolerances tighter than this.
     pub refine_below: f64,
+    /// Clarabel's sparse LDL backend: `"qdldl"` or `"auto"` (the `faer` backend measured no faster here).
+    pub linear_solver: String,
     /// Accept Clarabel's reduced-accuracy "almost solved" status as a step.
     pub accept_almost_solved: bool,
 }
@@ -39,6 +41,7 @@ impl Default for QpSettings {
             max_iter: 200,
             iterative_refinement: true,
             equilibrate: true,
+            linear_solver: "qdldl".to_string(),
             adaptive_tolerance: true,
             loose_tol: 1e-7,
             refine_below: 1e-8,
