@@ -1,0 +1,316 @@
+//! Self-collision checking on the URDF collision geometry with `parry3d` (f32).
+//!
+//! A [`CollisionModel`] is built once per robot: primitives become parry shapes, STL meshes become
+//! their convex hulls (computed once, shared between links using the same file and scale), and the
+//! list of pairs to test is fixed: pairs of geometries on different bodies, minus the SRDF's
+//! `disable_collisions` pairs, minus (optionally) pairs on adjacent bodies (parent and child through a
+//! moving joint, after fixed-joint merging). It is `Send + Sync`: share it between threads and give
+//! each thread its own [`CollisionData`].
+//!
+//! Pair counts on TALOS (`talos_reduced.urdf` + `talos.srdf`): 1235 pairs of geometries on different
+//! bodies, 887 after removing the disabled pairs (as the reference), 883 after also skipping adjacent
+//! bodies (the four pairs between each gripper's moving finger body and `arm_*_7_link`'s merged
+//! fingers, which the SRDF does not list).
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
+use parry3d::math::{Mat3, Pose, Rotation, Vector};
+use parry3d::shape::{ConvexPolyhedron, SharedShape};
+use serde::{Deserialize, Serialize};
+
+use crate::kinematics::forward_kinematics;
+use crate::model::spatial::{self, Placement};
+use crate::model::{GeometryShape, ModelError, RobotData, RobotModel};
+
+/// Which pairs are tested.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CollisionSettings {
+    /// Remove the model's disabled pairs (from its SRDF).
+    pub use_disabled_pairs: bool,
+    /// Skip pairs of geometries on adjacent bodies.
+    pub skip_adjacent: bool,
+}
+
+impl Default for CollisionSettings {
+    fn default() -> Self {
+        Self { use_disabled_pairs: true, skip_adjacent: true }
+    }
+}
+
+/// Sizes of the pair list at each filtering step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PairCounts {
+    /// Pairs of geometries on different bodies.
+    pub different_bodies: usize,
+    /// After removing disabled pairs (if enabled).
+    pub after_disabled: usize,
+    /// After skipping adjacent bodies (if enabled): the pairs tested.
+    pub tested: usize,
+}
+
+/// One collision object.
+#[derive(Clone, Debug)]
+pub struct CollisionObject {
+    /// URDF link.
+    pub link: String,
+    /// Body carrying it.
+    pub body: usize,
+    /// Placement of the parry shape in the body frame (includes the z-to-y turn of cylinders).
+    pub placement: Placement,
+    /// The shape.
+    pub shape: SharedShape,
+    local_aabb: Aabb,
+}
+
+/// The collision model of a robot (built once).
+#[derive(Clone, Debug)]
+pub struct CollisionModel {
+    /// Objects, one per `<collision>` element.
+    pub objects: Vec<CollisionObject>,
+    /// Pairs of object indices tested.
+    pub pairs: Vec<(usize, usize)>,
+    /// Pair counts.
+    pub counts: PairCounts,
+}
+
+/// A colliding pair.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CollisionPair {
+    /// First link.
+    pub link_a: String,
+    /// Second link.
+    pub link_b: String,
+    /// Object indices.
+    pub objects: (usize, usize),
+}
+
+/// Per-thread working values for collision checks.
+#[derive(Clone, Debug)]
+pub struct CollisionData {
+    /// Kinematics workspace.
+    pub robot: RobotData,
+    poses: Vec<Pose>,
+    aabbs: Vec<Aabb>,
+}
+
+impl CollisionData {
+    /// Workspace for `model` and `cmodel`.
+    pub fn new(model: &RobotModel, cmodel: &CollisionModel) -> Self {
+        let n = cmodel.objects.len();
+        Self {
+            robot: RobotData::new(model),
+            poses: vec![Pose::IDENTITY; n],
+            aabbs: vec![Aabb::new_invalid(); n],
+        }
+    }
+}
+
+fn to_pose(p: &Placement) -> Pose {
+    let r = &p.rotation;
+    let col = |k: usize| Vector::new(r[0][k] as f32, r[1][k] as f32, r[2][k] as f32);
+    let rot = Rotation::from_mat3(&Mat3::from_cols(col(0), col(1), col(2))).normalize();
+    let t = Vector::new(p.translation[0] as f32, p.translation[1] as f32, p.translation[2] as f32);
+    Pose::from_parts(t, rot)
+}
+
+fn load_hull(path: &PathBuf, scale: [f64; 3]) -> Result<SharedShape, ModelError> {
+    let bad = |problem: String| ModelError::BadMesh { file: path.clone(), problem };
+    let is_stl = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("stl"));
+    if !is_stl {
+        return Err(bad("only STL meshes are supported".into()));
+    }
+    let mut f = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
+    let mesh = stl_io::read_stl(&mut f).map_err(|e| bad(e.to_string()))?;
+    let pts: Vec<Vector> = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            Vector::new(v.0[0] * scale[0] as f32, v.0[1] * scale[1] as f32, v.0[2] * scale[2] as f32)
+        })
+        .collect();
+    if pts.len() < 4 {
+        return Err(bad(format!("{} vertices: no volume", pts.len())));
+    }
+    let hull = ConvexPolyhedron::from_convex_hull(&pts).ok_or_else(|| bad("convex hull failed".into()))?;
+    Ok(SharedShape::new(hull))
+}
+
+impl CollisionModel {
+    /// Builds the collision model of `model`.
+    ///
+    /// # Errors
+    /// [`ModelError::BadMesh`] when a mesh cannot be read or has no convex hull;
+    /// [`ModelError::InvalidValue`] for a non-positive primitive size.
+    pub fn new(model: &RobotModel, settings: &CollisionSettings) -> Result<Self, ModelError> {
+        let mut hulls: BTreeMap<(PathBuf, [u64; 3]), SharedShape> = BTreeMap::new();
+        let mut objects = Vec::with_capacity(model.geometries.len());
+        let positive = |what: &'static str, x: f64| {
+            if x > 0.0 && x.is_finite() { Ok(x as f32) } else { Err(ModelError::InvalidValue { what, value: x }) }
+        };
+        // parry's cylinders and capsules run along y; URDF's along z: turn by +90 deg about x.
+        let z_to_y = Placement {
+            rotation: [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],
+            translation: [0.0; 3],
+        };
+        for g in &model.geometries {
+            let (shape, placement) = match &g.shape {
+                GeometryShape::Box { size } => (
+                    SharedShape::cuboid(
+                        positive("box size", size[0])? / 2.0,
+                        positive("box size", size[1])? / 2.0,
+                        positive("box size", size[2])? / 2.0,
+                    ),
+                    g.placement,
+                ),
+                GeometryShape::Sphere { radius } => (SharedShape::ball(positive("sphere radius", *radius)?), g.placement),
+                GeometryShape::Cylinder { radius, length } => (
+                    SharedShape::cylinder(positive("cylinder length", *length)? / 2.0, positive("cylinder radius", *radius)?),
+                    g.placement.compose(&z_to_y),
+                ),
+                GeometryShape::Capsule { radius, length } => (
+                    SharedShape::capsule_z(positive("capsule length", *length)? / 2.0, positive("capsule radius", *radius)?),
+                    g.placement,
+                ),
+                GeometryShape::Mesh { path, scale, .. } => {
+                    let key = (path.clone(), scale.map(f64::to_bits));
+                    let s = match hulls.get(&key) {
+                        Some(s) => s.clone(),
+                        None => {
+                            let s = load_hull(path, *scale)?;
+                            hulls.insert(key, s.clone());
+                            s
+                        }
+                    };
+                    (s, g.placement)
+                }
+            };
+            let local_aabb = shape.compute_local_aabb();
+            objects.push(CollisionObject { link: g.link.clone(), body: g.body, placement, shape, local_aabb });
+        }
+        let disabled: BTreeSet<(&str, &str)> = model
+            .disabled_collisions
+            .iter()
+            .flat_map(|(a, b)| [(a.as_str(), b.as_str()), (b.as_str(), a.as_str())])
+            .collect();
+        let mut counts = PairCounts { different_bodies: 0, after_disabled: 0, tested: 0 };
+        let mut pairs = Vec::new();
+        for i in 0..objects.len() {
+            for j in i + 1..objects.len() {
+                let (a, b) = (&objects[i], &objects[j]);
+                if a.body == b.body {
+                    continue;
+                }
+                counts.different_bodies += 1;
+                if settings.use_disabled_pairs && disabled.contains(&(a.link.as_str(), b.link.as_str())) {
+                    continue;
+                }
+                counts.after_disabled += 1;
+                if settings.skip_adjacent && model.adjacent_bodies(a.body, b.body) {
+                    continue;
+                }
+                pairs.push((i, j));
+            }
+        }
+        counts.tested = pairs.len();
+        Ok(Self { objects, pairs, counts })
+    }
+
+    fn update(&self, model: &RobotModel, data: &mut CollisionData, q: &[f64]) -> Result<(), ModelError> {
+        forward_kinematics(model, &mut data.robot, q)?;
+        for (k, o) in self.objects.iter().enumerate() {
+            let pl = data.robot.body_placements[o.body].compose(&o.placement);
+            let pose = to_pose(&pl);
+            data.aabbs[k] = o.local_aabb.transform_by(&pose);
+            data.poses[k] = pose;
+        }
+        Ok(())
+    }
+
+    fn pair_collides(&self, data: &CollisionData, i: usize, j: usize) -> bool {
+        if !data.aabbs[i].intersects(&data.aabbs[j]) {
+            return false;
+        }
+        let (a, b) = (&self.objects[i], &self.objects[j]);
+        // An unsupported shape pair cannot occur with the shapes built above; count it as a
+        // collision rather than silently accepting the configuration.
+        parry3d::query::intersection_test(&data.poses[i], a.shape.as_ref(), &data.poses[j], b.shape.as_ref())
+            .map(|r| r.intersecting)
+            .unwrap_or(true)
+    }
+
+    fn pair(&self, i: usize, j: usize) -> CollisionPair {
+        CollisionPair { link_a: self.objects[i].link.clone(), link_b: self.objects[j].link.clone(), objects: (i, j) }
+    }
+
+    /// The first colliding pair at `q`, or `None` when collision-free.
+    ///
+    /// # Errors
+    /// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+    pub fn first_collision(
+        &self,
+        model: &RobotModel,
+        data: &mut CollisionData,
+        q: &[f64],
+    ) -> Result<Option<CollisionPair>, ModelError> {
+        self.update(model, data, q)?;
+        Ok(self.pairs.iter().find(|&&(i, j)| self.pair_collides(data, i, j)).map(|&(i, j)| self.pair(i, j)))
+    }
+
+    /// Whether `q` is in self-collision.
+    ///
+    /// # Errors
+    /// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+    pub fn in_collision(&self, model: &RobotModel, data: &mut CollisionData, q: &[f64]) -> Result<bool, ModelError> {
+        self.update(model, data, q)?;
+        Ok(self.pairs.iter().any(|&(i, j)| self.pair_collides(data, i, j)))
+    }
+
+    /// Every colliding pair at `q` (allocates; for diagnostics).
+    ///
+    /// # Errors
+    /// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+    pub fn all_collisions(
+        &self,
+        model: &RobotModel,
+        data: &mut CollisionData,
+        q: &[f64],
+    ) -> Result<Vec<CollisionPair>, ModelError> {
+        self.update(model, data, q)?;
+        Ok(self.pairs.iter().filter(|&&(i, j)| self.pair_collides(data, i, j)).map(|&(i, j)| self.pair(i, j)).collect())
+    }
+}
+
+/// Collision-free test over every pair of geometries on different bodies regardless of settings,
+/// used by tests to see what the filters removed.
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+pub fn unfiltered_collisions(
+    model: &RobotModel,
+    cmodel: &CollisionModel,
+    data: &mut CollisionData,
+    q: &[f64],
+) -> Result<Vec<CollisionPair>, ModelError> {
+    cmodel.update(model, data, q)?;
+    let n = cmodel.objects.len();
+    let mut out = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            if cmodel.objects[i].body != cmodel.objects[j].body && cmodel.pair_collides(data, i, j) {
+                out.push(cmodel.pair(i, j));
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[allow(dead_code)]
+fn _assert_send_sync() {
+    fn f<T: Send + Sync>() {}
+    f::<CollisionModel>();
+    f::<RobotModel>();
+}
+
+#[allow(dead_code)]
+fn _unused(_: spatial::V3<f64>) {}

@@ -1,0 +1,467 @@
+//! Kinematic algorithms as free functions over `(&RobotModel, &mut RobotData, q)`, as Pinocchio:
+//! forward kinematics, frame placements, centre of mass (CoM), CoM Jacobian, frame Jacobians
+//! (world-aligned and local), the centroidal momentum matrix `A_g(q)` of thesis eq. (4.3) with
+//! `h_g = A_g(q) v`, and the CoM expressed in any frame (thesis §4.3.2.2).
+//!
+//! The `f64` functions write into [`RobotData`] and do not allocate. The `*_generic` functions take
+//! any scalar `D: DualNum<Primitive = f64> + Copy`, so dual numbers pass through them (they allocate
+//! their per-body placements). Both run the same generic core, so they agree to the last bit.
+//!
+//! Jacobians follow the velocity convention of [`crate::model`]: base twist in the base frame, rows
+//! `[linear; angular]`. A world-aligned frame Jacobian gives the velocity of the frame origin and the
+//! angular velocity in world axes (Pinocchio's `LOCAL_WORLD_ALIGNED`); a local one gives both in the
+//! frame's own axes (`LOCAL`).
+use nalgebra::{Matrix3xX, Matrix6xX, Vector6};
+use serde::{Deserialize, Serialize};
+
+use crate::model::spatial::{self, M3, Placement, Scalar, V3, add, cross, mv, scale, sub};
+use crate::model::{JointKind, ModelError, RobotData, RobotModel};
+
+/// In which axes a frame Jacobian is expressed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ReferenceFrame {
+    /// Velocity of the frame origin and angular velocity, both in world axes.
+    WorldAligned,
+    /// Both in the frame's own axes.
+    Local,
+}
+
+#[inline]
+fn rotate_elementary<D: Scalar>(r: &mut M3<D>, k: usize, s: D, co: D) {
+    // r <- r * R_k(theta), acting on the columns of r.
+    let (i, j) = match k {
+        0 => (1, 2),
+        1 => (2, 0),
+        _ => (0, 1),
+    };
+    for row in r.iter_mut() {
+        let (a, b) = (row[i], row[j]);
+        row[i] = a * co + b * s;
+        row[j] = b * co - a * s;
+    }
+}
+
+/// Forward kinematics core: body placements in the world for any scalar.
+pub(crate) fn fk_core<D: Scalar>(model: &RobotModel, q: &[D], out: &mut [Placement<D>]) {
+    for (i, j) in model.joints.iter().enumerate() {
+        let base: Placement<D> = match j.parent {
+            None => j.placement.lift(),
+            Some(p) => {
+                let pp = out[p];
+                if j.identity_rotation {
+                    Placement {
+                        rotation: pp.rotation,
+                        translation: pp.act(&spatial::lift_v(&j.placement.translation)),
+                    }
+                } else {
+                    pp.compose(&j.placement.lift())
+                }
+            }
+        };
+        out[i] = match j.kind {
+            JointKind::Anchor => base,
+            JointKind::FreeFlyer => {
+                let qi = &q[j.idx_q..j.idx_q + 7];
+                let m = Placement {
+                    rotation: spatial::quat_to_matrix(qi[3], qi[4], qi[5], qi[6]),
+                    translation: [qi[0], qi[1], qi[2]],
+                };
+                base.compose(&m)
+            }
+            JointKind::Revolute { axis, .. } => {
+                let mut r = base;
+                match j.elementary {
+                    Some((k, sign)) => {
+                        let (s, co) = q[j.idx_q].sin_cos();
+                        rotate_elementary(&mut r.rotation, k, s * sign, co);
+                    }
+                    None => r.rotation = spatial::mm(&r.rotation, &spatial::axis_angle(&axis, q[j.idx_q])),
+                }
+                r
+            }
+            JointKind::Prismatic { axis } => {
+                let mut r = base;
+                let d = mv(&r.rotation, &spatial::lift_v(&axis));
+                r.translation = add(&r.translation, &scale(&d, q[j.idx_q]));
+                r
+            }
+        };
+    }
+}
+
+/// Forward kinematics: fills `data.body_placements` and the world joint axes.
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] when `q.len() != model.nq`.
+pub fn forward_kinematics(model: &RobotModel, data: &mut RobotData, q: &[f64]) -> Result<(), ModelError> {
+    model.check_q(q)?;
+    fk_core(model, q, &mut data.body_placements);
+    for (i, j) in model.joints.iter().enumerate() {
+        let r = &data.body_placements[i].rotation;
+        data.joint_axes[i] = match (j.kind, j.elementary) {
+            (_, Some((k, s))) => [r[0][k] * s, r[1][k] * s, r[2][k] * s],
+            (JointKind::Revolute { axis, .. } | JointKind::Prismatic { axis }, None) => mv(r, &axis),
+            _ => [0.0; 3],
+        };
+    }
+    Ok(())
+}
+
+/// Frame placements from the body placements of the last [`forward_kinematics`].
+pub fn update_frame_placements(model: &RobotModel, data: &mut RobotData) {
+    for (f, out) in model.frames.iter().zip(data.frame_placements.iter_mut()) {
+        *out = data.body_placements[f.body].compose(&f.placement);
+    }
+}
+
+/// Placement of one frame from the body placements of the last [`forward_kinematics`].
+pub fn frame_placement(model: &RobotModel, data: &RobotData, frame: usize) -> Placement {
+    let f = &model.frames[frame];
+    data.body_placements[f.body].compose(&f.placement)
+}
+
+fn fill_com(model: &RobotModel, data: &mut RobotData) {
+    let mut acc = [0.0; 3];
+    for (i, b) in model.bodies.iter().enumerate() {
+        let c = data.body_placements[i].act(&b.inertia.com);
+        data.body_coms[i] = c;
+        acc = add(&acc, &scale(&c, b.inertia.mass));
+    }
+    data.com = scale(&acc, 1.0 / data.mass);
+}
+
+/// Centre of mass in the world (runs forward kinematics). Also stored in `data.com`.
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+pub fn center_of_mass(model: &RobotModel, data: &mut RobotData, q: &[f64]) -> Result<V3<f64>, ModelError> {
+    forward_kinematics(model, data, q)?;
+    fill_com(model, data);
+    Ok(data.com)
+}
+
+fn subtree_first_moments(model: &RobotModel, data: &mut RobotData) {
+    for (i, b) in model.bodies.iter().enumerate() {
+        data.sub_mass[i] = b.inertia.mass;
+        data.sub_first[i] = scale(&data.body_coms[i], b.inertia.mass);
+    }
+    for i in (1..model.bodies.len()).rev() {
+        if let Some(p) = model.joints[i].parent {
+            data.sub_mass[p] += data.sub_mass[i];
+            data.sub_first[p] = add(&data.sub_first[p], &data.sub_first[i]);
+        }
+    }
+}
+
+fn col3(m: &M3<f64>, k: usize) -> V3<f64> {
+    [m[0][k], m[1][k], m[2][k]]
+}
+
+/// CoM Jacobian `J_com` (3 x nv) such that `dc/dt = J_com v` (runs forward kinematics and the CoM).
+/// The columns are built from subtree masses: a revolute joint of world axis `a` at `p` contributes
+/// `a x (m_sub (c_sub - p)) / M`.
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+pub fn com_jacobian<'a>(
+    model: &RobotModel,
+    data: &'a mut RobotData,
+    q: &[f64],
+) -> Result<&'a Matrix3xX<f64>, ModelError> {
+    center_of_mass(model, data, q)?;
+    subtree_first_moments(model, data);
+    let inv_m = 1.0 / data.mass;
+    for (i, j) in model.joints.iter().enumerate() {
+        let a = data.joint_axes[i];
+        let iv = j.idx_v;
+        match j.kind {
+            JointKind::Anchor => {}
+            JointKind::FreeFlyer => {
+                let r = data.body_placements[i].rotation;
+                let p = data.body_placements[i].translation;
+                let ms = data.sub_mass[i] * inv_m;
+                let d = sub(&scale(&data.sub_first[i], inv_m), &scale(&p, ms));
+                for k in 0..3 {
+                    let e = col3(&r, k);
+                    let lin = scale(&e, ms);
+                    let ang = cross(&e, &d);
+                    for row in 0..3 {
+                        data.com_jacobian[(row, iv + k)] = lin[row];
+                        data.com_jacobian[(row, iv + 3 + k)] = ang[row];
+                    }
+                }
+            }
+            JointKind::Revolute { .. } => {
+                let p = data.body_placements[i].translation;
+                let d = sub(&data.sub_first[i], &scale(&p, data.sub_mass[i]));
+                let col = scale(&cross(&a, &d), inv_m);
+                for row in 0..3 {
+                    data.com_jacobian[(row, iv)] = col[row];
+                }
+            }
+            JointKind::Prismatic { .. } => {
+                let col = scale(&a, data.sub_mass[i] * inv_m);
+                for row in 0..3 {
+                    data.com_jacobian[(row, iv)] = col[row];
+                }
+            }
+        }
+    }
+    Ok(&data.com_jacobian)
+}
+
+/// Jacobian of a frame (6 x nv, rows `[linear; angular]`), by the column construction along the
+/// chain from the frame's body to the root; other columns are zero. Runs forward kinematics.
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on a wrong `q` length; [`ModelError::UnknownFrame`] for a frame
+/// index out of range.
+pub fn frame_jacobian<'a>(
+    model: &RobotModel,
+    data: &'a mut RobotData,
+    q: &[f64],
+    frame: usize,
+    reference: ReferenceFrame,
+) -> Result<&'a Matrix6xX<f64>, ModelError> {
+    if frame >= model.frames.len() {
+        return Err(ModelError::UnknownFrame { name: format!("#{frame}") });
+    }
+    forward_kinematics(model, data, q)?;
+    let of = frame_placement(model, data, frame);
+    let pf = of.translation;
+    let rt = spatial::transpose(&of.rotation);
+    let local = reference == ReferenceFrame::Local;
+    let jac = &mut data.frame_jacobian;
+    jac.fill(0.0);
+    let mut set = |c: usize, lin: V3<f64>, ang: V3<f64>| {
+        let (lin, ang) = if local { (mv(&rt, &lin), mv(&rt, &ang)) } else { (lin, ang) };
+        for r in 0..3 {
+            jac[(r, c)] = lin[r];
+            jac[(r + 3, c)] = ang[r];
+        }
+    };
+    let mut b = Some(model.frames[frame].body);
+    while let Some(i) = b {
+        let j = &model.joints[i];
+        let pl = &data.body_placements[i];
+        let a = data.joint_axes[i];
+        match j.kind {
+            JointKind::Anchor => {}
+            JointKind::FreeFlyer => {
+                let d = sub(&pf, &pl.translation);
+                for k in 0..3 {
+                    let e = col3(&pl.rotation, k);
+                    set(j.idx_v + k, e, [0.0; 3]);
+                    set(j.idx_v + 3 + k, cross(&e, &d), e);
+                }
+            }
+            JointKind::Revolute { .. } => set(j.idx_v, cross(&a, &sub(&pf, &pl.translation)), a),
+            JointKind::Prismatic { .. } => set(j.idx_v, a, [0.0; 3]),
+        }
+        b = j.parent;
+    }
+    Ok(&data.frame_jacobian)
+}
+
+/// Centroidal momentum matrix `A_g(q)` (6 x nv, thesis eq. 4.3): `h_g = A_g v` stacks the linear
+/// momentum and the angular momentum about the CoM. Each column is the momentum of the subtree moved
+/// by that velocity coordinate, from subtree composite inertias about the world origin. Runs forward
+/// kinematics and the CoM.
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+pub fn centroidal_momentum_matrix<'a>(
+    model: &RobotModel,
+    data: &'a mut RobotData,
+    q: &[f64],
+) -> Result<&'a Matrix6xX<f64>, ModelError> {
+    center_of_mass(model, data, q)?;
+    subtree_first_moments(model, data);
+    // Rotational inertia of each subtree about the world origin, world axes.
+    for (i, b) in model.bodies.iter().enumerate() {
+        let r = &data.body_placements[i].rotation;
+        let c = data.body_coms[i];
+        let m = b.inertia.mass;
+        let mut iw = spatial::mm(&spatial::mm(r, &b.inertia.rotational), &spatial::transpose(r));
+        let c2 = spatial::dot(&c, &c);
+        for (a, row) in iw.iter_mut().enumerate() {
+            for (k, x) in row.iter_mut().enumerate() {
+                *x += m * (if a == k { c2 } else { 0.0 } - c[a] * c[k]);
+            }
+        }
+        data.sub_inertia[i] = iw;
+    }
+    for i in (1..model.bodies.len()).rev() {
+        if let Some(p) = model.joints[i].parent {
+            let child = data.sub_inertia[i];
+            for a in 0..3 {
+                for k in 0..3 {
+                    data.sub_inertia[p][a][k] += child[a][k];
+                }
+            }
+        }
+    }
+    let com = data.com;
+    let ag = &mut data.ag;
+    for (i, j) in model.joints.iter().enumerate() {
+        let (m, s, iw) = (data.sub_mass[i], data.sub_first[i], data.sub_inertia[i]);
+        // Momentum of the subtree for a twist (v_o, w) given at the world origin.
+        let mut put = |col: usize, v_o: V3<f64>, w: V3<f64>| {
+            let l = add(&scale(&v_o, m), &cross(&w, &s));
+            let k_o = add(&cross(&s, &v_o), &mv(&iw, &w));
+            let k_g = sub(&k_o, &cross(&com, &l));
+            for r in 0..3 {
+                ag[(r, col)] = l[r];
+                ag[(r + 3, col)] = k_g[r];
+            }
+        };
+        let pl = &data.body_placements[i];
+        let a = data.joint_axes[i];
+        match j.kind {
+            JointKind::Anchor => {}
+            JointKind::FreeFlyer => {
+                for k in 0..3 {
+                    let e = col3(&pl.rotation, k);
+                    put(j.idx_v + k, e, [0.0; 3]);
+                    put(j.idx_v + 3 + k, cross(&pl.translation, &e), e);
+                }
+            }
+            JointKind::Revolute { .. } => put(j.idx_v, cross(&pl.translation, &a), a),
+            JointKind::Prismatic { .. } => put(j.idx_v, a, [0.0; 3]),
+        }
+    }
+    Ok(&data.ag)
+}
+
+/// Centroidal momentum `h_g = A_g(q) v` (linear; angular about the CoM), stored in `data.hg`.
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on a wrong `q` or `v` length.
+pub fn centroidal_momentum(
+    model: &RobotModel,
+    data: &mut RobotData,
+    q: &[f64],
+    v: &[f64],
+) -> Result<Vector6<f64>, ModelError> {
+    if v.len() != model.nv {
+        return Err(ModelError::DimensionMismatch { what: "v", expected: model.nv, got: v.len() });
+    }
+    centroidal_momentum_matrix(model, data, q)?;
+    let mut h = Vector6::zeros();
+    for (c, &vc) in v.iter().enumerate() {
+        for r in 0..6 {
+            h[r] += data.ag[(r, c)] * vc;
+        }
+    }
+    data.hg = h;
+    Ok(h)
+}
+
+/// The CoM expressed in a frame: `R_f^T (c - p_f)` (runs forward kinematics).
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`], [`ModelError::UnknownFrame`].
+pub fn com_in_frame(
+    model: &RobotModel,
+    data: &mut RobotData,
+    q: &[f64],
+    frame: usize,
+) -> Result<V3<f64>, ModelError> {
+    if frame >= model.frames.len() {
+        return Err(ModelError::UnknownFrame { name: format!("#{frame}") });
+    }
+    let c = center_of_mass(model, data, q)?;
+    Ok(frame_placement(model, data, frame).act_inv(&c))
+}
+
+/// Body placements for any scalar (allocates).
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+pub fn forward_kinematics_generic<D: Scalar>(
+    model: &RobotModel,
+    q: &[D],
+) -> Result<Vec<Placement<D>>, ModelError> {
+    model.check_q(q)?;
+    let mut out = vec![Placement::<D>::identity(); model.bodies.len()];
+    fk_core(model, q, &mut out);
+    Ok(out)
+}
+
+/// Centre of mass for any scalar.
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+pub fn center_of_mass_generic<D: Scalar>(model: &RobotModel, q: &[D]) -> Result<V3<D>, ModelError> {
+    let omi = forward_kinematics_generic(model, q)?;
+    let mut acc = [D::from(0.0); 3];
+    for (b, pl) in model.bodies.iter().zip(&omi) {
+        let c = pl.act(&spatial::lift_v(&b.inertia.com));
+        acc = add(&acc, &scale(&c, D::from(b.inertia.mass)));
+    }
+    Ok(scale(&acc, D::from(1.0 / model.total_mass())))
+}
+
+/// Placement of a frame for any scalar.
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`], [`ModelError::UnknownFrame`].
+pub fn frame_placement_generic<D: Scalar>(
+    model: &RobotModel,
+    q: &[D],
+    frame: usize,
+) -> Result<Placement<D>, ModelError> {
+    let f = model.frames.get(frame).ok_or_else(|| ModelError::UnknownFrame { name: format!("#{frame}") })?;
+    let omi = forward_kinematics_generic(model, q)?;
+    Ok(omi[f.body].compose(&f.placement.lift()))
+}
+
+/// CoM expressed in a frame, for any scalar (the occupancy cost's argument, thesis §4.3.2.2).
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`], [`ModelError::UnknownFrame`].
+pub fn com_in_frame_generic<D: Scalar>(
+    model: &RobotModel,
+    q: &[D],
+    frame: usize,
+) -> Result<V3<D>, ModelError> {
+    let c = center_of_mass_generic(model, q)?;
+    Ok(frame_placement_generic(model, q, frame)?.act_inv(&c))
+}
+
+/// `q ⊕ v dt`: joints add `v dt`; the base moves by `p += R v_lin dt`, `R <- R exp(w dt)` (a
+/// retraction with the same first derivative as Pinocchio's `integrate`, so finite differences along
+/// it give the Jacobians of the local base-twist convention).
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on wrong lengths.
+pub fn integrate(model: &RobotModel, q: &[f64], v: &[f64], dt: f64, out: &mut [f64]) -> Result<(), ModelError> {
+    model.check_q(q)?;
+    model.check_q(out)?;
+    if v.len() != model.nv {
+        return Err(ModelError::DimensionMismatch { what: "v", expected: model.nv, got: v.len() });
+    }
+    for j in &model.joints {
+        match j.kind {
+            JointKind::Anchor => {}
+            JointKind::FreeFlyer => {
+                let (iq, iv) = (j.idx_q, j.idx_v);
+                let r = spatial::quat_to_matrix(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]);
+                let dp = mv(&r, &[v[iv] * dt, v[iv + 1] * dt, v[iv + 2] * dt]);
+                let rn = spatial::mm(&r, &spatial::exp_so3(&[v[iv + 3] * dt, v[iv + 4] * dt, v[iv + 5] * dt]));
+                let qu = spatial::matrix_to_quat(&rn);
+                for k in 0..3 {
+                    out[iq + k] = q[iq + k] + dp[k];
+                }
+                // Keep the quaternion in the hemisphere of the input, so small steps stay small.
+                let dotq: f64 = (0..4).map(|k| qu[k] * q[iq + 3 + k]).sum();
+                let sgn = if dotq < 0.0 { -1.0 } else { 1.0 };
+                for k in 0..4 {
+                    out[iq + 3 + k] = sgn * qu[k];
+                }
+            }
+            _ => out[j.idx_q] = q[j.idx_q] + v[j.idx_v] * dt,
+        }
+    }
+    Ok(())
+}
