@@ -22,7 +22,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-// BUILTIN_USE
+pub use builtin::{AnthropometricParams, HumanoidPreset, SEGMENT_TABLE, SegmentRow};
 pub use description::{
     CollisionDesc, DescJointType, GeometryShape, InertialDesc, JointDesc, LinkDesc, RobotDescription,
 };
