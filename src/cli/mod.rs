@@ -1,6 +1,8 @@
 //! Subcommands of the `stride` program. Each lives in its own file with a clap `Args` struct and a `run`.
 use clap::{Parser, Subcommand};
 
+pub mod inspect;
+
 /// stride: multi-contact locomotion by optimal control.
 #[derive(Debug, Parser)]
 #[command(name = "stride", version, about)]
@@ -13,10 +15,13 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Print a robot's mass, CoM and frames as JSON.
+    Inspect(inspect::InspectArgs),
 }
 
 /// Dispatches a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Inspect(a) => inspect::run(a),
     }
 }
