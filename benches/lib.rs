@@ -1,4 +1,7 @@
-use criterion::{criterion_group, criterion_main, Criterion};
-fn noop(_c: &mut Criterion) {}
-criterion_group!(benches, noop);
+//! The single criterion target: one module per area.
+use criterion::{criterion_group, criterion_main};
+
+mod kinematics;
+
+criterion_group!(benches, kinematics::bench);
 criterion_main!(benches);

@@ -3,20 +3,25 @@
 use std::path::PathBuf;
 
 use num_dual::Dual64;
-use robotics::collision::{CollisionData, CollisionModel, CollisionSettings, unfiltered_collisions};
+use robotics::collision::{
+    CollisionData, CollisionModel, CollisionSettings, unfiltered_collisions,
+};
 use robotics::kinematics::{
-    ReferenceFrame, center_of_mass, center_of_mass_generic, centroidal_momentum, centroidal_momentum_matrix,
-    com_in_frame, com_in_frame_generic, com_jacobian, forward_kinematics, forward_kinematics_generic,
-    frame_jacobian, frame_placement, integrate,
+    ReferenceFrame, center_of_mass, center_of_mass_generic, centroidal_momentum,
+    centroidal_momentum_matrix, com_in_frame, com_in_frame_generic, com_jacobian,
+    forward_kinematics, forward_kinematics_generic, frame_jacobian, frame_placement, integrate,
 };
 use robotics::model::{
-    AnthropometricParams, HumanoidPreset, ModelError, PackageResolver, RobotData, RobotModel, RootJoint, Srdf,
+    AnthropometricParams, HumanoidPreset, ModelError, PackageResolver, RobotData, RobotModel,
+    RootJoint, Srdf,
 };
 use robotics::sampling::{SamplingSettings, collision_free_rate, sample_collision_free};
 
 fn shared_robots() -> Option<PathBuf> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/robots");
-    p.join("example-robot-data/robots/talos_data/robots/talos_reduced.urdf").is_file().then_some(p)
+    p.join("example-robot-data/robots/talos_data/robots/talos_reduced.urdf")
+        .is_file()
+        .then_some(p)
 }
 
 fn talos(with_srdf: bool) -> Option<RobotModel> {
@@ -32,14 +37,18 @@ fn talos(with_srdf: bool) -> Option<RobotModel> {
     )
     .expect("TALOS loads");
     if with_srdf {
-        m.apply_srdf(&Srdf::from_file(dir.join("srdf/talos.srdf")).expect("SRDF parses")).expect("SRDF applies");
+        m.apply_srdf(&Srdf::from_file(dir.join("srdf/talos.srdf")).expect("SRDF parses"))
+            .expect("SRDF applies");
     }
     Some(m)
 }
 
 fn talos_half_sitting_srdf() -> Option<(RobotModel, Vec<f64>)> {
     let m = talos(true)?;
-    let q = m.reference_configuration("half_sitting").expect("half_sitting").to_vec();
+    let q = m
+        .reference_configuration("half_sitting")
+        .expect("half_sitting")
+        .to_vec();
     Some((m, q))
 }
 
@@ -64,7 +73,11 @@ fn random_configuration(m: &RobotModel, rng: &mut Rng) -> Vec<f64> {
     let mut q = m.neutral();
     for i in 0..m.nq {
         let (lo, hi) = (m.lower_limits[i], m.upper_limits[i]);
-        q[i] = if lo.is_finite() && hi.is_finite() { rng.range(lo, hi) } else { rng.range(-1.0, 1.0) };
+        q[i] = if lo.is_finite() && hi.is_finite() {
+            rng.range(lo, hi)
+        } else {
+            rng.range(-1.0, 1.0)
+        };
     }
     if m.has_free_flyer() {
         let n = q[3..7].iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -94,17 +107,27 @@ fn angular_fd(rp: &[[f64; 3]; 3], rm: &[[f64; 3]; 3], r: &[[f64; 3]; 3], h: f64)
     let mut w = [[0.0; 3]; 3];
     for i in 0..3 {
         for j in 0..3 {
-            w[i][j] = (0..3).map(|k| (rp[i][k] - rm[i][k]) / (2.0 * h) * r[j][k]).sum();
+            w[i][j] = (0..3)
+                .map(|k| (rp[i][k] - rm[i][k]) / (2.0 * h) * r[j][k])
+                .sum();
         }
     }
-    [0.5 * (w[2][1] - w[1][2]), 0.5 * (w[0][2] - w[2][0]), 0.5 * (w[1][0] - w[0][1])]
+    [
+        0.5 * (w[2][1] - w[1][2]),
+        0.5 * (w[0][2] - w[2][0]),
+        0.5 * (w[1][0] - w[0][1]),
+    ]
 }
 
 /// Relative error `max|A - B| / max(1, max|A|)`.
 fn rel_err(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
     let scale = a.iter().fold(1.0_f64, |s, x| s.max(x.abs()));
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max) / scale
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+        / scale
 }
 
 // Central differences with h = 1e-5: truncation ~h^2 = 1e-10, rounding ~1e-16/h = 1e-11, far below
@@ -121,7 +144,11 @@ fn check_derivatives(m: &RobotModel, frames: &[&str], seed: u64, trials: usize) 
         for f in frames {
             let fid = m.frame_id(f).expect("frame");
             for reference in [ReferenceFrame::WorldAligned, ReferenceFrame::Local] {
-                let jac: Vec<f64> = frame_jacobian(m, &mut data, &q, fid, reference).expect("J").iter().copied().collect();
+                let jac: Vec<f64> = frame_jacobian(m, &mut data, &q, fid, reference)
+                    .expect("J")
+                    .iter()
+                    .copied()
+                    .collect();
                 forward_kinematics(m, &mut data, &q).expect("fk");
                 let r0 = frame_placement(m, &data, fid).rotation;
                 let mut fd = Vec::with_capacity(6 * m.nv);
@@ -131,10 +158,16 @@ fn check_derivatives(m: &RobotModel, frames: &[&str], seed: u64, trials: usize) 
                     let p = frame_placement(m, &data, fid);
                     forward_kinematics(m, &mut data, &step(m, &q, &e, -H)).expect("fk");
                     let mm = frame_placement(m, &data, fid);
-                    let mut lin: Vec<f64> = (0..3).map(|i| (p.translation[i] - mm.translation[i]) / (2.0 * H)).collect();
+                    let mut lin: Vec<f64> = (0..3)
+                        .map(|i| (p.translation[i] - mm.translation[i]) / (2.0 * H))
+                        .collect();
                     let mut ang = angular_fd(&p.rotation, &mm.rotation, &r0, H).to_vec();
                     if reference == ReferenceFrame::Local {
-                        let rot = |x: &[f64]| -> Vec<f64> { (0..3).map(|j| (0..3).map(|i| r0[i][j] * x[i]).sum()).collect() };
+                        let rot = |x: &[f64]| -> Vec<f64> {
+                            (0..3)
+                                .map(|j| (0..3).map(|i| r0[i][j] * x[i]).sum())
+                                .collect()
+                        };
                         lin = rot(&lin);
                         ang = rot(&ang);
                     }
@@ -142,11 +175,19 @@ fn check_derivatives(m: &RobotModel, frames: &[&str], seed: u64, trials: usize) 
                     fd.extend(ang);
                 }
                 let e = rel_err(&jac, &fd);
-                assert!(e <= FD_TOL, "{} frame {f} {reference:?}: relative error {e:e}", m.name);
+                assert!(
+                    e <= FD_TOL,
+                    "{} frame {f} {reference:?}: relative error {e:e}",
+                    m.name
+                );
             }
         }
         // CoM Jacobian.
-        let jc: Vec<f64> = com_jacobian(m, &mut data, &q).expect("Jcom").iter().copied().collect();
+        let jc: Vec<f64> = com_jacobian(m, &mut data, &q)
+            .expect("Jcom")
+            .iter()
+            .copied()
+            .collect();
         let mut fd = Vec::new();
         for k in 0..m.nv {
             let e = unit(m, k);
@@ -172,15 +213,24 @@ fn check_derivatives(m: &RobotModel, frames: &[&str], seed: u64, trials: usize) 
         let mut ang = [0.0; 3];
         for (i, b) in m.bodies.iter().enumerate() {
             let mi = b.inertia.mass;
-            let vi: Vec<f64> = (0..3).map(|k| (dp.body_coms[i][k] - dm.body_coms[i][k]) / (2.0 * H)).collect();
+            let vi: Vec<f64> = (0..3)
+                .map(|k| (dp.body_coms[i][k] - dm.body_coms[i][k]) / (2.0 * H))
+                .collect();
             let r = data.body_placements[i].rotation;
-            let w = angular_fd(&dp.body_placements[i].rotation, &dm.body_placements[i].rotation, &r, H);
+            let w = angular_fd(
+                &dp.body_placements[i].rotation,
+                &dm.body_placements[i].rotation,
+                &r,
+                H,
+            );
             // World rotational inertia R I R^T.
             let ib = b.inertia.rotational;
             let mut iw = [[0.0; 3]; 3];
             for a in 0..3 {
                 for d in 0..3 {
-                    iw[a][d] = (0..3).map(|x| (0..3).map(|y| r[a][x] * ib[x][y] * r[d][y]).sum::<f64>()).sum();
+                    iw[a][d] = (0..3)
+                        .map(|x| (0..3).map(|y| r[a][x] * ib[x][y] * r[d][y]).sum::<f64>())
+                        .sum();
                 }
             }
             let rel: Vec<f64> = (0..3).map(|k| data.body_coms[i][k] - c[k]).collect();
@@ -193,7 +243,11 @@ fn check_derivatives(m: &RobotModel, frames: &[&str], seed: u64, trials: usize) 
         let reference: Vec<f64> = lin.iter().chain(ang.iter()).copied().collect();
         let hv: Vec<f64> = h.iter().copied().collect();
         let e = rel_err(&reference, &hv);
-        assert!(e <= FD_TOL, "{} h = A_g v vs body momenta: relative error {e:e}", m.name);
+        assert!(
+            e <= FD_TOL,
+            "{} h = A_g v vs body momenta: relative error {e:e}",
+            m.name
+        );
         // Linear rows equal M * J_com v (same quantity, independent construction).
         let ag_lin_ok = {
             centroidal_momentum_matrix(m, &mut data, &q).expect("Ag");
@@ -207,11 +261,17 @@ fn check_derivatives(m: &RobotModel, frames: &[&str], seed: u64, trials: usize) 
 
 #[test]
 fn talos_reference_figures() {
-    let Some((m, q)) = talos_half_sitting_srdf() else { return };
+    let Some((m, q)) = talos_half_sitting_srdf() else {
+        return;
+    };
     // Reference figures are given to 7 significant digits; the issue asks for 1e-6.
     assert_eq!((m.nq, m.nv), (39, 38));
     assert_eq!(&q[..7], &[0.0, 0.0, 1.01927, 0.0, 0.0, 0.0, 1.0]);
-    assert!((m.total_mass() - 90.272192).abs() < 1e-6, "mass {}", m.total_mass());
+    assert!(
+        (m.total_mass() - 90.272192).abs() < 1e-6,
+        "mass {}",
+        m.total_mass()
+    );
     let mut data = RobotData::new(&m);
     let c = center_of_mass(&m, &mut data, &q).expect("com");
     for (x, r) in c.iter().zip([-0.0031639, 0.0012374, 0.8766814]) {
@@ -241,7 +301,10 @@ fn talos_frame_aliases() {
     let q = m.neutral();
     let mut d = RobotData::new(&m);
     forward_kinematics(&m, &mut d, &q).expect("fk");
-    for (alias, target) in [("left_foot", "left_sole_link"), ("right_hand", "gripper_right_base_link")] {
+    for (alias, target) in [
+        ("left_foot", "left_sole_link"),
+        ("right_hand", "gripper_right_base_link"),
+    ] {
         let a = frame_placement(&m, &d, m.frame_id(alias).expect("alias"));
         let t = frame_placement(&m, &d, m.frame_id(target).expect("target"));
         assert_eq!(a, t);
@@ -251,7 +314,17 @@ fn talos_frame_aliases() {
 #[test]
 fn talos_derivatives_vs_finite_differences() {
     let Some(m) = talos(false) else { return };
-    check_derivatives(&m, &["left_sole_link", "gripper_right_base_link", "head_2_link", "base_link"], 7, 2);
+    check_derivatives(
+        &m,
+        &[
+            "left_sole_link",
+            "gripper_right_base_link",
+            "head_2_link",
+            "base_link",
+        ],
+        7,
+        2,
+    );
 }
 
 #[test]
@@ -262,7 +335,8 @@ fn builtin_derivatives_vs_finite_differences() {
     }
     // A fixed-base variant too (no free-flyer columns).
     let desc = AnthropometricParams::preset(HumanoidPreset::Hrp2).description();
-    let m = RobotModel::from_description(&desc, RootJoint::Fixed, "hrp2-fixed").expect("fixed base");
+    let m =
+        RobotModel::from_description(&desc, RootJoint::Fixed, "hrp2-fixed").expect("fixed base");
     assert_eq!((m.nq, m.nv), (28, 28));
     check_derivatives(&m, &["left_hand"], 5, 2);
 }
@@ -288,7 +362,11 @@ fn dual_numbers_pass_through_com_and_frames() {
         let c = center_of_mass_generic(&m, &qd).expect("com");
         // The dual part is exact; the Jacobian column is exact: agreement to rounding (1e-12).
         for r in 0..3 {
-            assert!((c[r].eps - jc[(r, j.idx_v)]).abs() < 1e-12, "joint {}", j.name);
+            assert!(
+                (c[r].eps - jc[(r, j.idx_v)]).abs() < 1e-12,
+                "joint {}",
+                j.name
+            );
             assert!((c[r].re - com0[r]).abs() < 1e-15);
         }
         // CoM in a frame: dual derivative against central differences (tolerance 1e-7: FD error).
@@ -297,14 +375,20 @@ fn dual_numbers_pass_through_com_and_frames() {
         let cp = com_in_frame(&m, &mut data, &step(&m, &q, &e, H), foot).expect("cf");
         let cm = com_in_frame(&m, &mut data, &step(&m, &q, &e, -H), foot).expect("cf");
         for r in 0..3 {
-            assert!((cf[r].eps - (cp[r] - cm[r]) / (2.0 * H)).abs() < 1e-7, "joint {}", j.name);
+            assert!(
+                (cf[r].eps - (cp[r] - cm[r]) / (2.0 * H)).abs() < 1e-7,
+                "joint {}",
+                j.name
+            );
         }
     }
 }
 
 #[test]
 fn talos_half_sitting_collision_free_and_constructed_collisions() {
-    let Some((m, q)) = talos_half_sitting_srdf() else { return };
+    let Some((m, q)) = talos_half_sitting_srdf() else {
+        return;
+    };
     let cm = CollisionModel::new(&m, &CollisionSettings::default()).expect("collision model");
     let mut cd = CollisionData::new(&m, &cm);
     assert_eq!(cm.first_collision(&m, &mut cd, &q).expect("check"), None);
@@ -317,7 +401,10 @@ fn talos_half_sitting_collision_free_and_constructed_collisions() {
     set(&mut knee, "leg_left_4_joint", 3.1);
     let pairs = cm.all_collisions(&m, &mut cd, &knee).expect("check");
     assert!(
-        pairs.iter().any(|p| (p.link_a.as_str(), p.link_b.as_str()) == ("leg_left_3_link", "leg_left_6_link")),
+        pairs
+            .iter()
+            .any(|p| (p.link_a.as_str(), p.link_b.as_str())
+                == ("leg_left_3_link", "leg_left_6_link")),
         "{pairs:?}"
     );
     // Left hand swept across the chest.
@@ -325,26 +412,57 @@ fn talos_half_sitting_collision_free_and_constructed_collisions() {
     set(&mut arm, "arm_left_2_joint", 0.2);
     set(&mut arm, "arm_left_3_joint", -1.5);
     set(&mut arm, "arm_left_4_joint", -2.0);
-    let pair = cm.first_collision(&m, &mut cd, &arm).expect("check").expect("in collision");
+    let pair = cm
+        .first_collision(&m, &mut cd, &arm)
+        .expect("check")
+        .expect("in collision");
     let pairs = cm.all_collisions(&m, &mut cd, &arm).expect("check");
-    assert!(pairs.iter().any(|p| p.link_a == "torso_2_link" && p.link_b == "gripper_left_base_link"), "{pairs:?}");
+    assert!(
+        pairs
+            .iter()
+            .any(|p| p.link_a == "torso_2_link" && p.link_b == "gripper_left_base_link"),
+        "{pairs:?}"
+    );
     assert!(pairs.contains(&pair));
 }
 
 #[test]
 fn talos_pair_counts_and_disabled_pairs_skipped() {
-    let Some((m, q)) = talos_half_sitting_srdf() else { return };
+    let Some((m, q)) = talos_half_sitting_srdf() else {
+        return;
+    };
     // Reference counting (pairs on different bodies, minus SRDF pairs): 887 of 1235.
-    let no_adj = CollisionSettings { use_disabled_pairs: true, skip_adjacent: false };
+    let no_adj = CollisionSettings {
+        use_disabled_pairs: true,
+        skip_adjacent: false,
+    };
     let c = CollisionModel::new(&m, &no_adj).expect("cm");
-    assert_eq!((c.counts.different_bodies, c.counts.after_disabled, c.counts.tested), (1235, 887, 887));
+    assert_eq!(
+        (
+            c.counts.different_bodies,
+            c.counts.after_disabled,
+            c.counts.tested
+        ),
+        (1235, 887, 887)
+    );
     // Skipping adjacent bodies as well removes 4 gripper pairs the SRDF does not list.
     let c = CollisionModel::new(&m, &CollisionSettings::default()).expect("cm");
-    assert_eq!((c.counts.different_bodies, c.counts.after_disabled, c.counts.tested), (1235, 887, 883));
+    assert_eq!(
+        (
+            c.counts.different_bodies,
+            c.counts.after_disabled,
+            c.counts.tested
+        ),
+        (1235, 887, 883)
+    );
     let mut cd = CollisionData::new(&m, &c);
     // At half-sitting some geometries do overlap, all of them on disabled or adjacent pairs...
     let overlapping = unfiltered_collisions(&m, &c, &mut cd, &q).expect("check");
-    let disabled = |a: &str, b: &str| m.disabled_collisions.iter().any(|(x, y)| (x == a && y == b) || (x == b && y == a));
+    let disabled = |a: &str, b: &str| {
+        m.disabled_collisions
+            .iter()
+            .any(|(x, y)| (x == a && y == b) || (x == b && y == a))
+    };
     let not_adjacent: Vec<_> = overlapping
         .iter()
         .filter(|p| !m.adjacent_bodies(c.objects[p.objects.0].body, c.objects[p.objects.1].body))
@@ -359,9 +477,15 @@ fn talos_pair_counts_and_disabled_pairs_skipped() {
     let reported = c2.all_collisions(&plain, &mut cd2, &q).expect("check");
     assert_eq!(reported.len(), not_adjacent.len());
     assert!(reported.iter().all(|p| disabled(&p.link_a, &p.link_b)));
-    let ignore = CollisionSettings { use_disabled_pairs: false, skip_adjacent: true };
+    let ignore = CollisionSettings {
+        use_disabled_pairs: false,
+        skip_adjacent: true,
+    };
     let c3 = CollisionModel::new(&m, &ignore).expect("cm");
-    assert!(c3.in_collision(&m, &mut CollisionData::new(&m, &c3), &q).expect("check"));
+    assert!(
+        c3.in_collision(&m, &mut CollisionData::new(&m, &c3), &q)
+            .expect("check")
+    );
 }
 
 #[test]
@@ -369,7 +493,10 @@ fn talos_collision_free_rate() {
     let Some(m) = talos(true) else { return };
     let c = CollisionModel::new(&m, &CollisionSettings::default()).expect("cm");
     let rate = collision_free_rate(&m, &c, 500, 42).expect("rate");
-    eprintln!("TALOS collision-free rate over 500 uniform samples: {:.1} %", 100.0 * rate);
+    eprintln!(
+        "TALOS collision-free rate over 500 uniform samples: {:.1} %",
+        100.0 * rate
+    );
     // Reference on the meshes: about 36 %. Convex hulls are larger than the meshes, so a little
     // lower here (34 % over 2000 draws); band +-10 points covers sampling noise (sd ~2 points).
     assert!((0.25..=0.46).contains(&rate), "rate {rate}");
@@ -379,7 +506,11 @@ fn talos_collision_free_rate() {
 fn sampling_is_seeded_within_limits_and_collision_free() {
     let m = RobotModel::builtin(HumanoidPreset::Talos).expect("builtin");
     let c = CollisionModel::new(&m, &CollisionSettings::default()).expect("cm");
-    let settings = SamplingSettings { count: 200, seed: 9, max_attempts_per_sample: 200 };
+    let settings = SamplingSettings {
+        count: 200,
+        seed: 9,
+        max_attempts_per_sample: 200,
+    };
     let a = sample_collision_free(&m, &c, &settings).expect("samples");
     let b = sample_collision_free(&m, &c, &settings).expect("samples");
     assert_eq!(a.configurations, b.configurations);
@@ -412,13 +543,20 @@ fn builtin_collision_rates_in_band() {
 fn builtin_half_sitting_feet_flat_and_collision_free() {
     for p in [HumanoidPreset::Hrp2, HumanoidPreset::Talos] {
         let m = RobotModel::builtin(p).expect("builtin");
-        let q = m.reference_configuration("half_sitting").expect("hs").to_vec();
+        let q = m
+            .reference_configuration("half_sitting")
+            .expect("hs")
+            .to_vec();
         let mut d = RobotData::new(&m);
         forward_kinematics(&m, &mut d, &q).expect("fk");
         for f in ["left_foot", "right_foot"] {
             let pl = frame_placement(&m, &d, m.frame_id(f).expect("frame"));
             // Exact construction (hip + knee + ankle pitch = 0); rounding only: 1e-12.
-            assert!(pl.translation[2].abs() < 1e-12, "{p:?} {f} z {}", pl.translation[2]);
+            assert!(
+                pl.translation[2].abs() < 1e-12,
+                "{p:?} {f} z {}",
+                pl.translation[2]
+            );
             for i in 0..3 {
                 for j in 0..3 {
                     let id = if i == j { 1.0 } else { 0.0 };
@@ -429,11 +567,18 @@ fn builtin_half_sitting_feet_flat_and_collision_free() {
         assert!(m.frame_id("left_hand").is_ok() && m.frame_id("right_hand").is_ok());
         let c = CollisionModel::new(&m, &CollisionSettings::default()).expect("cm");
         let mut cd = CollisionData::new(&m, &c);
-        assert_eq!(c.first_collision(&m, &mut cd, &q).expect("check"), None, "{p:?}");
+        assert_eq!(
+            c.first_collision(&m, &mut cd, &q).expect("check"),
+            None,
+            "{p:?}"
+        );
         // The CoM projects inside the feet's support (between the soles, within the foot length).
         let com = center_of_mass(&m, &mut d, &q).expect("com");
         let a = AnthropometricParams::preset(p);
-        assert!(com[0].abs() < a.foot_length / 2.0 && com[1].abs() < a.hip_half_width, "{p:?} {com:?}");
+        assert!(
+            com[0].abs() < a.foot_length / 2.0 && com[1].abs() < a.hip_half_width,
+            "{p:?} {com:?}"
+        );
 
         let set = |q: &mut Vec<f64>, j: &str, v: f64| {
             let i = m.joint_id(j).expect("joint");
@@ -443,7 +588,10 @@ fn builtin_half_sitting_feet_flat_and_collision_free() {
         let mut knee = q.clone();
         set(&mut knee, "leg_left_4_joint", 3.1);
         let pairs = c.all_collisions(&m, &mut cd, &knee).expect("check");
-        assert!(pairs.iter().any(|p| p.link_b == "leg_left_6_link"), "{p:?} {pairs:?}");
+        assert!(
+            pairs.iter().any(|p| p.link_b == "leg_left_6_link"),
+            "{p:?} {pairs:?}"
+        );
         // Forearms turned inwards across the abdomen.
         let mut arms = q.clone();
         for (s, sg) in [("left", 1.0), ("right", -1.0)] {
@@ -452,7 +600,12 @@ fn builtin_half_sitting_feet_flat_and_collision_free() {
             set(&mut arms, &format!("arm_{s}_4_joint"), -1.57);
         }
         let pairs = c.all_collisions(&m, &mut cd, &arms).expect("check");
-        assert!(pairs.iter().any(|p| p.link_a.starts_with("torso") && p.link_b.starts_with("arm_left")), "{p:?} {pairs:?}");
+        assert!(
+            pairs
+                .iter()
+                .any(|p| p.link_a.starts_with("torso") && p.link_b.starts_with("arm_left")),
+            "{p:?} {pairs:?}"
+        );
     }
 }
 
@@ -461,11 +614,24 @@ fn builtin_urdf_text_loads_back_to_the_same_model() {
     for p in [HumanoidPreset::Hrp2, HumanoidPreset::Talos] {
         let params = AnthropometricParams::preset(p);
         let m = params.model().expect("model");
-        let mut back = RobotModel::from_urdf_str(&params.urdf(), "generated", None, &PackageResolver::default(), RootJoint::FreeFlyer)
-            .expect("generated URDF loads");
-        back.apply_srdf(&Srdf::from_str(&params.srdf().expect("srdf"), "generated.srdf").expect("srdf")).expect("apply");
+        let mut back = RobotModel::from_urdf_str(
+            &params.urdf(),
+            "generated",
+            None,
+            &PackageResolver::default(),
+            RootJoint::FreeFlyer,
+        )
+        .expect("generated URDF loads");
+        back.apply_srdf(
+            &Srdf::from_str(&params.srdf().expect("srdf"), "generated.srdf").expect("srdf"),
+        )
+        .expect("apply");
         assert_eq!((back.nq, back.nv), (m.nq, m.nv));
-        assert_eq!((m.nq, m.nv), (35, 34), "6+6 leg, 2 torso, 7+7 arm joints + base");
+        assert_eq!(
+            (m.nq, m.nv),
+            (35, 34),
+            "6+6 leg, 2 torso, 7+7 arm joints + base"
+        );
         // Floats are written in shortest round-trip form: equality up to rpy/matrix rounding (1e-12).
         assert!((back.total_mass() - m.total_mass()).abs() < 1e-12);
         for (a, b) in m.joints.iter().zip(&back.joints) {
@@ -481,7 +647,9 @@ fn builtin_urdf_text_loads_back_to_the_same_model() {
             for i in 0..3 {
                 assert!((a.inertia.com[i] - b.inertia.com[i]).abs() < 1e-12);
                 for j in 0..3 {
-                    assert!((a.inertia.rotational[i][j] - b.inertia.rotational[i][j]).abs() < 1e-12);
+                    assert!(
+                        (a.inertia.rotational[i][j] - b.inertia.rotational[i][j]).abs() < 1e-12
+                    );
                 }
             }
         }
@@ -500,7 +668,10 @@ fn builtin_urdf_text_loads_back_to_the_same_model() {
                 }
             }
         }
-        assert_eq!(back.reference_configuration("half_sitting").expect("hs"), m.reference_configuration("half_sitting").expect("hs"));
+        assert_eq!(
+            back.reference_configuration("half_sitting").expect("hs"),
+            m.reference_configuration("half_sitting").expect("hs")
+        );
         assert_eq!(back.disabled_collisions, m.disabled_collisions);
     }
 }
@@ -516,7 +687,10 @@ fn anthropometric_scaling_follows_the_table() {
     let thigh = &m.bodies[m.joint_id("leg_left_3_joint").expect("joint")];
     assert!((thigh.inertia.mass - 0.1416 * 73.0).abs() < 1e-12);
     assert!(AnthropometricParams::from_height_mass(-1.0, 70.0).is_err());
-    assert!(matches!(AnthropometricParams::from_height_mass(1.7, f64::NAN), Err(ModelError::InvalidValue { what: "mass", .. })));
+    assert!(matches!(
+        AnthropometricParams::from_height_mass(1.7, f64::NAN),
+        Err(ModelError::InvalidValue { what: "mass", .. })
+    ));
 }
 
 fn tiny_urdf(joint_type: &str, child_inertial: bool, collision: &str) -> String {
@@ -540,29 +714,47 @@ fn tiny_urdf(joint_type: &str, child_inertial: bool, collision: &str) -> String 
 }
 
 fn load_str(text: &str) -> Result<RobotModel, ModelError> {
-    RobotModel::from_urdf_str(text, "tiny.urdf", None, &PackageResolver::default(), RootJoint::FreeFlyer)
+    RobotModel::from_urdf_str(
+        text,
+        "tiny.urdf",
+        None,
+        &PackageResolver::default(),
+        RootJoint::FreeFlyer,
+    )
 }
 
 #[test]
 fn loading_errors_are_typed() {
     assert!(load_str(&tiny_urdf("revolute", true, "")).is_ok());
-    assert!(load_str(&tiny_urdf("fixed", false, "")).is_ok(), "fixed children need no inertial");
+    assert!(
+        load_str(&tiny_urdf("fixed", false, "")).is_ok(),
+        "fixed children need no inertial"
+    );
     // Malformed XML: the position is reported.
     let bad = tiny_urdf("revolute", true, "").replace("<child link=\"b\"/>", "<child link=\"b\">");
     match load_str(&bad) {
-        Err(ModelError::Xml { file, line, .. }) => assert_eq!((file.as_str(), line), ("tiny.urdf", 9)), // </joint> closes the unclosed <child>
+        Err(ModelError::Xml { file, line, .. }) => {
+            assert_eq!((file.as_str(), line), ("tiny.urdf", 9))
+        } // </joint> closes the unclosed <child>
         other => panic!("expected Xml, got {other:?}"),
     }
     // Unknown and unsupported joint types.
     match load_str(&tiny_urdf("revolving", true, "")) {
-        Err(ModelError::UnknownJointType { joint, joint_type, .. }) => {
+        Err(ModelError::UnknownJointType {
+            joint, joint_type, ..
+        }) => {
             assert_eq!((joint.as_str(), joint_type.as_str()), ("j", "revolving"))
         }
         other => panic!("expected UnknownJointType, got {other:?}"),
     }
-    assert!(matches!(load_str(&tiny_urdf("floating", true, "")), Err(ModelError::UnknownJointType { .. })));
+    assert!(matches!(
+        load_str(&tiny_urdf("floating", true, "")),
+        Err(ModelError::UnknownJointType { .. })
+    ));
     // A moving child link with no inertial.
-    assert!(matches!(load_str(&tiny_urdf("revolute", false, "")), Err(ModelError::MissingInertial { link, .. }) if link == "b"));
+    assert!(
+        matches!(load_str(&tiny_urdf("revolute", false, "")), Err(ModelError::MissingInertial { link, .. }) if link == "b")
+    );
     // Missing collision mesh.
     let mesh = r#"<collision><geometry><mesh filename="package://nopkg/meshes/b.stl"/></geometry></collision>"#;
     match load_str(&tiny_urdf("revolute", true, mesh)) {
@@ -573,30 +765,65 @@ fn loading_errors_are_typed() {
         other => panic!("expected MissingMesh, got {other:?}"),
     }
     // Missing file.
-    let missing = RobotModel::from_urdf_file("/nonexistent/robot.urdf", &PackageResolver::default(), RootJoint::Fixed);
+    let missing = RobotModel::from_urdf_file(
+        "/nonexistent/robot.urdf",
+        &PackageResolver::default(),
+        RootJoint::Fixed,
+    );
     assert!(matches!(missing, Err(ModelError::MissingFile { .. })));
-    assert!(matches!(Srdf::from_file("/nonexistent/robot.srdf"), Err(ModelError::MissingFile { .. })));
+    assert!(matches!(
+        Srdf::from_file("/nonexistent/robot.srdf"),
+        Err(ModelError::MissingFile { .. })
+    ));
     // Two roots.
-    let two = tiny_urdf("revolute", true, "").replace("<link name=\"a\">", "<link name=\"z\"/><link name=\"a\">");
+    let two = tiny_urdf("revolute", true, "")
+        .replace("<link name=\"a\">", "<link name=\"z\"/><link name=\"a\">");
     assert!(matches!(load_str(&two), Err(ModelError::BadTree { .. })));
     // Reference configuration naming an unknown joint, and a bad value.
     let mut m = load_str(&tiny_urdf("revolute", true, "")).expect("loads");
     let srdf = r#"<robot name="tiny"><group_state name="s" group="all"><joint name="elbow" value="0.1"/></group_state></robot>"#;
     let s = Srdf::from_str(srdf, "tiny.srdf").expect("parses");
     match m.apply_srdf(&s) {
-        Err(ModelError::UnknownJointInConfig { file, config, joint }) => {
-            assert_eq!((file.as_str(), config.as_str(), joint.as_str()), ("tiny.srdf", "s", "elbow"))
+        Err(ModelError::UnknownJointInConfig {
+            file,
+            config,
+            joint,
+        }) => {
+            assert_eq!(
+                (file.as_str(), config.as_str(), joint.as_str()),
+                ("tiny.srdf", "s", "elbow")
+            )
         }
         other => panic!("expected UnknownJointInConfig, got {other:?}"),
     }
-    let s = Srdf::from_str(&srdf.replace("elbow", "j").replace("0.1", "0.1 0.2"), "tiny.srdf").expect("parses");
-    assert!(matches!(m.apply_srdf(&s), Err(ModelError::BadJointValue { expected: 1, .. })));
-    assert!(matches!(Srdf::from_str("<robot><group_state", "x.srdf"), Err(ModelError::Xml { .. })));
+    let s = Srdf::from_str(
+        &srdf.replace("elbow", "j").replace("0.1", "0.1 0.2"),
+        "tiny.srdf",
+    )
+    .expect("parses");
+    assert!(matches!(
+        m.apply_srdf(&s),
+        Err(ModelError::BadJointValue { expected: 1, .. })
+    ));
+    assert!(matches!(
+        Srdf::from_str("<robot><group_state", "x.srdf"),
+        Err(ModelError::Xml { .. })
+    ));
     // Lookups and dimensions.
     assert!(matches!(m.frame_id("nope"), Err(ModelError::UnknownFrame { name }) if name == "nope"));
-    assert!(matches!(m.reference_configuration("nope"), Err(ModelError::UnknownConfiguration { .. })));
+    assert!(matches!(
+        m.reference_configuration("nope"),
+        Err(ModelError::UnknownConfiguration { .. })
+    ));
     let mut d = RobotData::new(&m);
-    assert!(matches!(center_of_mass(&m, &mut d, &[0.0; 3]), Err(ModelError::DimensionMismatch { expected: 8, got: 3, .. })));
+    assert!(matches!(
+        center_of_mass(&m, &mut d, &[0.0; 3]),
+        Err(ModelError::DimensionMismatch {
+            expected: 8,
+            got: 3,
+            ..
+        })
+    ));
 }
 
 #[test]
@@ -624,15 +851,24 @@ fn meshes_resolve_and_bad_meshes_are_typed() {
     std::fs::write(pkg.join("b.stl"), &stl).expect("write");
     std::fs::write(pkg.join("junk.stl"), b"not a mesh").expect("write");
     let resolver = PackageResolver::new([dir.clone()]);
-    let mesh = |f: &str| format!(r#"<collision><geometry><mesh filename="package://mypkg/meshes/{f}"/></geometry></collision>"#);
+    let mesh = |f: &str| {
+        format!(
+            r#"<collision><geometry><mesh filename="package://mypkg/meshes/{f}"/></geometry></collision>"#
+        )
+    };
     let text = tiny_urdf("revolute", true, &mesh("b.stl"));
-    let m = RobotModel::from_urdf_str(&text, "tiny.urdf", None, &resolver, RootJoint::Fixed).expect("mesh resolves");
+    let m = RobotModel::from_urdf_str(&text, "tiny.urdf", None, &resolver, RootJoint::Fixed)
+        .expect("mesh resolves");
     assert_eq!(m.geometries.len(), 1);
     let c = CollisionModel::new(&m, &CollisionSettings::default()).expect("hull");
     assert_eq!(c.objects.len(), 1);
     let text = tiny_urdf("revolute", true, &mesh("junk.stl"));
-    let m = RobotModel::from_urdf_str(&text, "tiny.urdf", None, &resolver, RootJoint::Fixed).expect("file exists");
-    assert!(matches!(CollisionModel::new(&m, &CollisionSettings::default()), Err(ModelError::BadMesh { .. })));
+    let m = RobotModel::from_urdf_str(&text, "tiny.urdf", None, &resolver, RootJoint::Fixed)
+        .expect("file exists");
+    assert!(matches!(
+        CollisionModel::new(&m, &CollisionSettings::default()),
+        Err(ModelError::BadMesh { .. })
+    ));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

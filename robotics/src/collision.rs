@@ -34,7 +34,10 @@ pub struct CollisionSettings {
 
 impl Default for CollisionSettings {
     fn default() -> Self {
-        Self { use_disabled_pairs: true, skip_adjacent: true }
+        Self {
+            use_disabled_pairs: true,
+            skip_adjacent: true,
+        }
     }
 }
 
@@ -110,13 +113,22 @@ fn to_pose(p: &Placement) -> Pose {
     let r = &p.rotation;
     let col = |k: usize| Vector::new(r[0][k] as f32, r[1][k] as f32, r[2][k] as f32);
     let rot = Rotation::from_mat3(&Mat3::from_cols(col(0), col(1), col(2))).normalize();
-    let t = Vector::new(p.translation[0] as f32, p.translation[1] as f32, p.translation[2] as f32);
+    let t = Vector::new(
+        p.translation[0] as f32,
+        p.translation[1] as f32,
+        p.translation[2] as f32,
+    );
     Pose::from_parts(t, rot)
 }
 
 fn load_hull(path: &PathBuf, scale: [f64; 3]) -> Result<SharedShape, ModelError> {
-    let bad = |problem: String| ModelError::BadMesh { file: path.clone(), problem };
-    let is_stl = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("stl"));
+    let bad = |problem: String| ModelError::BadMesh {
+        file: path.clone(),
+        problem,
+    };
+    let is_stl = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("stl"));
     if !is_stl {
         return Err(bad("only STL meshes are supported".into()));
     }
@@ -126,13 +138,18 @@ fn load_hull(path: &PathBuf, scale: [f64; 3]) -> Result<SharedShape, ModelError>
         .vertices
         .iter()
         .map(|v| {
-            Vector::new(v.0[0] * scale[0] as f32, v.0[1] * scale[1] as f32, v.0[2] * scale[2] as f32)
+            Vector::new(
+                v.0[0] * scale[0] as f32,
+                v.0[1] * scale[1] as f32,
+                v.0[2] * scale[2] as f32,
+            )
         })
         .collect();
     if pts.len() < 4 {
         return Err(bad(format!("{} vertices: no volume", pts.len())));
     }
-    let hull = ConvexPolyhedron::from_convex_hull(&pts).ok_or_else(|| bad("convex hull failed".into()))?;
+    let hull =
+        ConvexPolyhedron::from_convex_hull(&pts).ok_or_else(|| bad("convex hull failed".into()))?;
     Ok(SharedShape::new(hull))
 }
 
@@ -146,7 +163,11 @@ impl CollisionModel {
         let mut hulls: BTreeMap<(PathBuf, [u64; 3]), SharedShape> = BTreeMap::new();
         let mut objects = Vec::with_capacity(model.geometries.len());
         let positive = |what: &'static str, x: f64| {
-            if x > 0.0 && x.is_finite() { Ok(x as f32) } else { Err(ModelError::InvalidValue { what, value: x }) }
+            if x > 0.0 && x.is_finite() {
+                Ok(x as f32)
+            } else {
+                Err(ModelError::InvalidValue { what, value: x })
+            }
         };
         // parry's cylinders and capsules run along y; URDF's along z: turn by +90 deg about x.
         let z_to_y = Placement {
@@ -163,13 +184,22 @@ impl CollisionModel {
                     ),
                     g.placement,
                 ),
-                GeometryShape::Sphere { radius } => (SharedShape::ball(positive("sphere radius", *radius)?), g.placement),
+                GeometryShape::Sphere { radius } => (
+                    SharedShape::ball(positive("sphere radius", *radius)?),
+                    g.placement,
+                ),
                 GeometryShape::Cylinder { radius, length } => (
-                    SharedShape::cylinder(positive("cylinder length", *length)? / 2.0, positive("cylinder radius", *radius)?),
+                    SharedShape::cylinder(
+                        positive("cylinder length", *length)? / 2.0,
+                        positive("cylinder radius", *radius)?,
+                    ),
                     g.placement.compose(&z_to_y),
                 ),
                 GeometryShape::Capsule { radius, length } => (
-                    SharedShape::capsule_z(positive("capsule length", *length)? / 2.0, positive("capsule radius", *radius)?),
+                    SharedShape::capsule_z(
+                        positive("capsule length", *length)? / 2.0,
+                        positive("capsule radius", *radius)?,
+                    ),
                     g.placement,
                 ),
                 GeometryShape::Mesh { path, scale, .. } => {
@@ -186,14 +216,24 @@ impl CollisionModel {
                 }
             };
             let local_aabb = shape.compute_local_aabb();
-            objects.push(CollisionObject { link: g.link.clone(), body: g.body, placement, shape, local_aabb });
+            objects.push(CollisionObject {
+                link: g.link.clone(),
+                body: g.body,
+                placement,
+                shape,
+                local_aabb,
+            });
         }
         let disabled: BTreeSet<(&str, &str)> = model
             .disabled_collisions
             .iter()
             .flat_map(|(a, b)| [(a.as_str(), b.as_str()), (b.as_str(), a.as_str())])
             .collect();
-        let mut counts = PairCounts { different_bodies: 0, after_disabled: 0, tested: 0 };
+        let mut counts = PairCounts {
+            different_bodies: 0,
+            after_disabled: 0,
+            tested: 0,
+        };
         let mut pairs = Vec::new();
         for i in 0..objects.len() {
             for j in i + 1..objects.len() {
@@ -202,7 +242,9 @@ impl CollisionModel {
                     continue;
                 }
                 counts.different_bodies += 1;
-                if settings.use_disabled_pairs && disabled.contains(&(a.link.as_str(), b.link.as_str())) {
+                if settings.use_disabled_pairs
+                    && disabled.contains(&(a.link.as_str(), b.link.as_str()))
+                {
                     continue;
                 }
                 counts.after_disabled += 1;
@@ -213,10 +255,19 @@ impl CollisionModel {
             }
         }
         counts.tested = pairs.len();
-        Ok(Self { objects, pairs, counts })
+        Ok(Self {
+            objects,
+            pairs,
+            counts,
+        })
     }
 
-    fn update(&self, model: &RobotModel, data: &mut CollisionData, q: &[f64]) -> Result<(), ModelError> {
+    fn update(
+        &self,
+        model: &RobotModel,
+        data: &mut CollisionData,
+        q: &[f64],
+    ) -> Result<(), ModelError> {
         forward_kinematics(model, &mut data.robot, q)?;
         for (k, o) in self.objects.iter().enumerate() {
             let pl = data.robot.body_placements[o.body].compose(&o.placement);
@@ -234,13 +285,22 @@ impl CollisionModel {
         let (a, b) = (&self.objects[i], &self.objects[j]);
         // An unsupported shape pair cannot occur with the shapes built above; count it as a
         // collision rather than silently accepting the configuration.
-        parry3d::query::intersection_test(&data.poses[i], a.shape.as_ref(), &data.poses[j], b.shape.as_ref())
-            .map(|r| r.intersecting)
-            .unwrap_or(true)
+        parry3d::query::intersection_test(
+            &data.poses[i],
+            a.shape.as_ref(),
+            &data.poses[j],
+            b.shape.as_ref(),
+        )
+        .map(|r| r.intersecting)
+        .unwrap_or(true)
     }
 
     fn pair(&self, i: usize, j: usize) -> CollisionPair {
-        CollisionPair { link_a: self.objects[i].link.clone(), link_b: self.objects[j].link.clone(), objects: (i, j) }
+        CollisionPair {
+            link_a: self.objects[i].link.clone(),
+            link_b: self.objects[j].link.clone(),
+            objects: (i, j),
+        }
     }
 
     /// The first colliding pair at `q`, or `None` when collision-free.
@@ -254,16 +314,28 @@ impl CollisionModel {
         q: &[f64],
     ) -> Result<Option<CollisionPair>, ModelError> {
         self.update(model, data, q)?;
-        Ok(self.pairs.iter().find(|&&(i, j)| self.pair_collides(data, i, j)).map(|&(i, j)| self.pair(i, j)))
+        Ok(self
+            .pairs
+            .iter()
+            .find(|&&(i, j)| self.pair_collides(data, i, j))
+            .map(|&(i, j)| self.pair(i, j)))
     }
 
     /// Whether `q` is in self-collision.
     ///
     /// # Errors
     /// [`ModelError::DimensionMismatch`] on a wrong `q` length.
-    pub fn in_collision(&self, model: &RobotModel, data: &mut CollisionData, q: &[f64]) -> Result<bool, ModelError> {
+    pub fn in_collision(
+        &self,
+        model: &RobotModel,
+        data: &mut CollisionData,
+        q: &[f64],
+    ) -> Result<bool, ModelError> {
         self.update(model, data, q)?;
-        Ok(self.pairs.iter().any(|&(i, j)| self.pair_collides(data, i, j)))
+        Ok(self
+            .pairs
+            .iter()
+            .any(|&(i, j)| self.pair_collides(data, i, j)))
     }
 
     /// Every colliding pair at `q` (allocates; for diagnostics).
@@ -277,7 +349,12 @@ impl CollisionModel {
         q: &[f64],
     ) -> Result<Vec<CollisionPair>, ModelError> {
         self.update(model, data, q)?;
-        Ok(self.pairs.iter().filter(|&&(i, j)| self.pair_collides(data, i, j)).map(|&(i, j)| self.pair(i, j)).collect())
+        Ok(self
+            .pairs
+            .iter()
+            .filter(|&&(i, j)| self.pair_collides(data, i, j))
+            .map(|&(i, j)| self.pair(i, j))
+            .collect())
     }
 }
 
@@ -297,7 +374,8 @@ pub fn unfiltered_collisions(
     let mut out = Vec::new();
     for i in 0..n {
         for j in i + 1..n {
-            if cmodel.objects[i].body != cmodel.objects[j].body && cmodel.pair_collides(data, i, j) {
+            if cmodel.objects[i].body != cmodel.objects[j].body && cmodel.pair_collides(data, i, j)
+            {
                 out.push(cmodel.pair(i, j));
             }
         }

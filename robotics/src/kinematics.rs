@@ -75,7 +75,10 @@ pub(crate) fn fk_core<D: Scalar>(model: &RobotModel, q: &[D], out: &mut [Placeme
                         let (s, co) = q[j.idx_q].sin_cos();
                         rotate_elementary(&mut r.rotation, k, s * sign, co);
                     }
-                    None => r.rotation = spatial::mm(&r.rotation, &spatial::axis_angle(&axis, q[j.idx_q])),
+                    None => {
+                        r.rotation =
+                            spatial::mm(&r.rotation, &spatial::axis_angle(&axis, q[j.idx_q]))
+                    }
                 }
                 r
             }
@@ -93,14 +96,20 @@ pub(crate) fn fk_core<D: Scalar>(model: &RobotModel, q: &[D], out: &mut [Placeme
 ///
 /// # Errors
 /// [`ModelError::DimensionMismatch`] when `q.len() != model.nq`.
-pub fn forward_kinematics(model: &RobotModel, data: &mut RobotData, q: &[f64]) -> Result<(), ModelError> {
+pub fn forward_kinematics(
+    model: &RobotModel,
+    data: &mut RobotData,
+    q: &[f64],
+) -> Result<(), ModelError> {
     model.check_q(q)?;
     fk_core(model, q, &mut data.body_placements);
     for (i, j) in model.joints.iter().enumerate() {
         let r = &data.body_placements[i].rotation;
         data.joint_axes[i] = match (j.kind, j.elementary) {
             (_, Some((k, s))) => [r[0][k] * s, r[1][k] * s, r[2][k] * s],
-            (JointKind::Revolute { axis, .. } | JointKind::Prismatic { axis }, None) => mv(r, &axis),
+            (JointKind::Revolute { axis, .. } | JointKind::Prismatic { axis }, None) => {
+                mv(r, &axis)
+            }
             _ => [0.0; 3],
         };
     }
@@ -134,7 +143,11 @@ fn fill_com(model: &RobotModel, data: &mut RobotData) {
 ///
 /// # Errors
 /// [`ModelError::DimensionMismatch`] on a wrong `q` length.
-pub fn center_of_mass(model: &RobotModel, data: &mut RobotData, q: &[f64]) -> Result<V3<f64>, ModelError> {
+pub fn center_of_mass(
+    model: &RobotModel,
+    data: &mut RobotData,
+    q: &[f64],
+) -> Result<V3<f64>, ModelError> {
     forward_kinematics(model, data, q)?;
     fill_com(model, data);
     Ok(data.com)
@@ -224,7 +237,9 @@ pub fn frame_jacobian<'a>(
     reference: ReferenceFrame,
 ) -> Result<&'a Matrix6xX<f64>, ModelError> {
     if frame >= model.frames.len() {
-        return Err(ModelError::UnknownFrame { name: format!("#{frame}") });
+        return Err(ModelError::UnknownFrame {
+            name: format!("#{frame}"),
+        });
     }
     forward_kinematics(model, data, q)?;
     let of = frame_placement(model, data, frame);
@@ -234,7 +249,11 @@ pub fn frame_jacobian<'a>(
     let jac = &mut data.frame_jacobian;
     jac.fill(0.0);
     let mut set = |c: usize, lin: V3<f64>, ang: V3<f64>| {
-        let (lin, ang) = if local { (mv(&rt, &lin), mv(&rt, &ang)) } else { (lin, ang) };
+        let (lin, ang) = if local {
+            (mv(&rt, &lin), mv(&rt, &ang))
+        } else {
+            (lin, ang)
+        };
         for r in 0..3 {
             jac[(r, c)] = lin[r];
             jac[(r + 3, c)] = ang[r];
@@ -282,7 +301,10 @@ pub fn centroidal_momentum_matrix<'a>(
         let r = &data.body_placements[i].rotation;
         let c = data.body_coms[i];
         let m = b.inertia.mass;
-        let mut iw = spatial::mm(&spatial::mm(r, &b.inertia.rotational), &spatial::transpose(r));
+        let mut iw = spatial::mm(
+            &spatial::mm(r, &b.inertia.rotational),
+            &spatial::transpose(r),
+        );
         let c2 = spatial::dot(&c, &c);
         for (a, row) in iw.iter_mut().enumerate() {
             for (k, x) in row.iter_mut().enumerate() {
@@ -344,7 +366,11 @@ pub fn centroidal_momentum(
     v: &[f64],
 ) -> Result<Vector6<f64>, ModelError> {
     if v.len() != model.nv {
-        return Err(ModelError::DimensionMismatch { what: "v", expected: model.nv, got: v.len() });
+        return Err(ModelError::DimensionMismatch {
+            what: "v",
+            expected: model.nv,
+            got: v.len(),
+        });
     }
     centroidal_momentum_matrix(model, data, q)?;
     let mut h = Vector6::zeros();
@@ -368,7 +394,9 @@ pub fn com_in_frame(
     frame: usize,
 ) -> Result<V3<f64>, ModelError> {
     if frame >= model.frames.len() {
-        return Err(ModelError::UnknownFrame { name: format!("#{frame}") });
+        return Err(ModelError::UnknownFrame {
+            name: format!("#{frame}"),
+        });
     }
     let c = center_of_mass(model, data, q)?;
     Ok(frame_placement(model, data, frame).act_inv(&c))
@@ -411,7 +439,12 @@ pub fn frame_placement_generic<D: Scalar>(
     q: &[D],
     frame: usize,
 ) -> Result<Placement<D>, ModelError> {
-    let f = model.frames.get(frame).ok_or_else(|| ModelError::UnknownFrame { name: format!("#{frame}") })?;
+    let f = model
+        .frames
+        .get(frame)
+        .ok_or_else(|| ModelError::UnknownFrame {
+            name: format!("#{frame}"),
+        })?;
     let omi = forward_kinematics_generic(model, q)?;
     Ok(omi[f.body].compose(&f.placement.lift()))
 }
@@ -435,11 +468,21 @@ pub fn com_in_frame_generic<D: Scalar>(
 ///
 /// # Errors
 /// [`ModelError::DimensionMismatch`] on wrong lengths.
-pub fn integrate(model: &RobotModel, q: &[f64], v: &[f64], dt: f64, out: &mut [f64]) -> Result<(), ModelError> {
+pub fn integrate(
+    model: &RobotModel,
+    q: &[f64],
+    v: &[f64],
+    dt: f64,
+    out: &mut [f64],
+) -> Result<(), ModelError> {
     model.check_q(q)?;
     model.check_q(out)?;
     if v.len() != model.nv {
-        return Err(ModelError::DimensionMismatch { what: "v", expected: model.nv, got: v.len() });
+        return Err(ModelError::DimensionMismatch {
+            what: "v",
+            expected: model.nv,
+            got: v.len(),
+        });
     }
     for j in &model.joints {
         match j.kind {
@@ -448,7 +491,10 @@ pub fn integrate(model: &RobotModel, q: &[f64], v: &[f64], dt: f64, out: &mut [f
                 let (iq, iv) = (j.idx_q, j.idx_v);
                 let r = spatial::quat_to_matrix(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]);
                 let dp = mv(&r, &[v[iv] * dt, v[iv + 1] * dt, v[iv + 2] * dt]);
-                let rn = spatial::mm(&r, &spatial::exp_so3(&[v[iv + 3] * dt, v[iv + 4] * dt, v[iv + 5] * dt]));
+                let rn = spatial::mm(
+                    &r,
+                    &spatial::exp_so3(&[v[iv + 3] * dt, v[iv + 4] * dt, v[iv + 5] * dt]),
+                );
                 let qu = spatial::matrix_to_quat(&rn);
                 for k in 0..3 {
                     out[iq + k] = q[iq + k] + dp[k];

@@ -24,7 +24,11 @@ pub struct SamplingSettings {
 
 impl Default for SamplingSettings {
     fn default() -> Self {
-        Self { count: 1000, seed: 0, max_attempts_per_sample: 1000 }
+        Self {
+            count: 1000,
+            seed: 0,
+            max_attempts_per_sample: 1000,
+        }
     }
 }
 
@@ -58,12 +62,18 @@ pub fn sample_rng(seed: u64, index: u64) -> Xoshiro256PlusPlus {
 ///
 /// # Errors
 /// [`ModelError::DimensionMismatch`] when `q.len() != model.nq`.
-pub fn sample_uniform<R: rand::Rng>(model: &RobotModel, rng: &mut R, q: &mut [f64]) -> Result<(), ModelError> {
+pub fn sample_uniform<R: rand::Rng>(
+    model: &RobotModel,
+    rng: &mut R,
+    q: &mut [f64],
+) -> Result<(), ModelError> {
     model.check_q(q)?;
     for j in &model.joints {
         match j.kind {
             JointKind::Anchor => {}
-            JointKind::FreeFlyer => q[j.idx_q..j.idx_q + 7].copy_from_slice(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
+            JointKind::FreeFlyer => {
+                q[j.idx_q..j.idx_q + 7].copy_from_slice(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+            }
             _ => {
                 let (lo, hi) = (model.lower_limits[j.idx_q], model.upper_limits[j.idx_q]);
                 let (lo, hi) = if lo.is_finite() && hi.is_finite() {
@@ -71,7 +81,11 @@ pub fn sample_uniform<R: rand::Rng>(model: &RobotModel, rng: &mut R, q: &mut [f6
                 } else {
                     (-std::f64::consts::PI, std::f64::consts::PI)
                 };
-                q[j.idx_q] = if hi > lo { rng.random_range(lo..hi) } else { lo };
+                q[j.idx_q] = if hi > lo {
+                    rng.random_range(lo..hi)
+                } else {
+                    lo
+                };
             }
         }
     }
@@ -104,7 +118,11 @@ pub fn sample_collision_free(
             },
         )
         .collect();
-    let mut out = SampleSet { configurations: Vec::with_capacity(settings.count), draws: 0, failed: 0 };
+    let mut out = SampleSet {
+        configurations: Vec::with_capacity(settings.count),
+        draws: 0,
+        failed: 0,
+    };
     for r in results {
         let (q, draws) = r?;
         out.draws += draws;

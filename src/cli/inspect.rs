@@ -63,7 +63,11 @@ struct Report {
 
 /// Runs the subcommand.
 pub fn run(args: InspectArgs) -> anyhow::Result<()> {
-    let root = if args.fixed_base { RootJoint::Fixed } else { RootJoint::FreeFlyer };
+    let root = if args.fixed_base {
+        RootJoint::Fixed
+    } else {
+        RootJoint::FreeFlyer
+    };
     let mut model = match (&args.urdf, &args.robot) {
         (Some(urdf), _) => {
             let resolver = PackageResolver::new(args.package_roots.iter().cloned());
@@ -108,7 +112,11 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     for f in &frames {
         let id = model.frame_id(f).with_context(|| format!("--frames {f}"))?;
         let pl = frame_placement(&model, &data, id);
-        out.push(FrameReport { name: f.clone(), translation: pl.translation, com_in_frame: pl.act_inv(&com) });
+        out.push(FrameReport {
+            name: f.clone(),
+            translation: pl.translation,
+            com_in_frame: pl.act_inv(&com),
+        });
     }
     let report = Report {
         robot: model.name.clone(),

@@ -44,14 +44,17 @@
 //! [`AnthropometricParams::disabled_pairs`]; adjacent bodies are skipped anyway.
 //!
 //! Measured collision-free rate of uniform sampling within the limits above (base fixed, 2000
-//! draws, seed 1, `examples/sampling_rates.rs`): about 55 % on `hrp2`, 62 % on `talos` (TALOS from
-//! `../shared`, meshes as convex hulls: 34 %; reference on the meshes: about 36 %).
+//! draws, seed 1, measured during development): about 55 % on `hrp2`, 62 % on `talos` (the real
+//! TALOS from `../shared`, meshes as convex hulls: 34 %; reference on the meshes: about 36 %). The
+//! tests `builtin_collision_rates_in_band` and `talos_collision_free_rate` recompute them over 500
+//! draws and print them.
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
 use super::description::{
-    CollisionDesc, DescJointType, GeometryShape, InertialDesc, JointDesc, LinkDesc, RobotDescription,
+    CollisionDesc, DescJointType, GeometryShape, InertialDesc, JointDesc, LinkDesc,
+    RobotDescription,
 };
 use super::{ModelError, RobotModel, RootJoint};
 
@@ -70,7 +73,13 @@ pub struct SegmentRow {
     pub gyration: [f64; 3],
 }
 
-const fn row(segment: &'static str, length_mm: f64, mass_pct: f64, com_pct: f64, g: [f64; 3]) -> SegmentRow {
+const fn row(
+    segment: &'static str,
+    length_mm: f64,
+    mass_pct: f64,
+    com_pct: f64,
+    g: [f64; 3],
+) -> SegmentRow {
     SegmentRow {
         segment,
         length: length_mm / 1000.0,
@@ -101,7 +110,11 @@ const FOOT: SegmentRow = row("foot", 258.1, 1.37, 44.15, [25.7, 24.5, 12.4]);
 const REF_STATURE: f64 = 1.741;
 
 fn table(name: &str) -> SegmentRow {
-    SEGMENT_TABLE.iter().copied().find(|r| r.segment == name).unwrap_or(FOOT)
+    SEGMENT_TABLE
+        .iter()
+        .copied()
+        .find(|r| r.segment == name)
+        .unwrap_or(FOOT)
 }
 
 /// A named preset.
@@ -187,10 +200,16 @@ impl AnthropometricParams {
     /// [`ModelError::InvalidValue`] for a non-positive or non-finite height or mass.
     pub fn from_height_mass(height: f64, mass: f64) -> Result<Self, ModelError> {
         if !(height > 0.0 && height.is_finite()) {
-            return Err(ModelError::InvalidValue { what: "height", value: height });
+            return Err(ModelError::InvalidValue {
+                what: "height",
+                value: height,
+            });
         }
         if !(mass > 0.0 && mass.is_finite()) {
-            return Err(ModelError::InvalidValue { what: "mass", value: mass });
+            return Err(ModelError::InvalidValue {
+                what: "mass",
+                value: mass,
+            });
         }
         let s = height / REF_STATURE;
         Ok(Self {
@@ -221,7 +240,8 @@ impl AnthropometricParams {
     pub fn preset(p: HumanoidPreset) -> Self {
         match p {
             HumanoidPreset::Hrp2 => {
-                let mut a = Self::from_height_mass(1.58, 58.0).unwrap_or_else(|_| unreachable!("valid constants"));
+                let mut a = Self::from_height_mass(1.58, 58.0)
+                    .unwrap_or_else(|_| unreachable!("valid constants"));
                 a.name = "hrp2".into();
                 a.thigh = 0.30;
                 a.shank = 0.30;
@@ -234,7 +254,8 @@ impl AnthropometricParams {
                 a
             }
             HumanoidPreset::Talos => {
-                let mut a = Self::from_height_mass(1.75, 93.0).unwrap_or_else(|_| unreachable!("valid constants"));
+                let mut a = Self::from_height_mass(1.75, 93.0)
+                    .unwrap_or_else(|_| unreachable!("valid constants"));
                 a.name = "talos".into();
                 a.thigh = 0.38;
                 a.shank = 0.325;
@@ -257,7 +278,11 @@ impl AnthropometricParams {
         let r = table(name);
         let m = r.mass_fraction * self.mass;
         let g = r.gyration.map(|k| m * (k * length).powi(2));
-        Seg { mass: m, com, inertia: g }
+        Seg {
+            mass: m,
+            com,
+            inertia: g,
+        }
     }
 
     /// The link-and-joint description (what [`AnthropometricParams::urdf`] writes).
@@ -276,15 +301,35 @@ impl AnthropometricParams {
         // Intermediate links of multi-axis joints carry no mass but an inertial element, as URDF
         // requires for the child of a moving joint.
         let massless = || {
-            Some(InertialDesc { xyz: [0.0; 3], rpy: [0.0; 3], mass: 0.0, inertia: [0.0; 6] })
+            Some(InertialDesc {
+                xyz: [0.0; 3],
+                rpy: [0.0; 3],
+                mass: 0.0,
+                inertia: [0.0; 6],
+            })
         };
-        let coll = |xyz: [f64; 3], shape: GeometryShape| CollisionDesc { xyz, rpy: [0.0; 3], shape };
+        let coll = |xyz: [f64; 3], shape: GeometryShape| CollisionDesc {
+            xyz,
+            rpy: [0.0; 3],
+            shape,
+        };
         let cyl = |radius: f64, length: f64| GeometryShape::Cylinder { radius, length };
         let bx = |x: f64, y: f64, z: f64| GeometryShape::Box { size: [x, y, z] };
-        let mut link = |name: &str, inertial: Option<InertialDesc>, collisions: Vec<CollisionDesc>| {
-            links.push(LinkDesc { name: name.into(), inertial, collisions });
-        };
-        let mut joint = |name: &str, t: DescJointType, parent: &str, child: &str, xyz: [f64; 3], axis: [f64; 3], lim: (f64, f64)| {
+        let mut link =
+            |name: &str, inertial: Option<InertialDesc>, collisions: Vec<CollisionDesc>| {
+                links.push(LinkDesc {
+                    name: name.into(),
+                    inertial,
+                    collisions,
+                });
+            };
+        let mut joint = |name: &str,
+                         t: DescJointType,
+                         parent: &str,
+                         child: &str,
+                         xyz: [f64; 3],
+                         axis: [f64; 3],
+                         lim: (f64, f64)| {
             joints.push(JointDesc {
                 name: name.into(),
                 joint_type: t,
@@ -304,27 +349,105 @@ impl AnthropometricParams {
 
         // Trunk.
         let waist = self.lower_trunk - self.base_above_hips;
-        let lt = self.seg("lower_trunk", self.lower_trunk, [0.0, 0.0, waist - self.lower_trunk * table("lower_trunk").com_fraction]);
+        let lt = self.seg(
+            "lower_trunk",
+            self.lower_trunk,
+            [
+                0.0,
+                0.0,
+                waist - self.lower_trunk * table("lower_trunk").com_fraction,
+            ],
+        );
         link(
             "base_link",
             inert(&lt),
-            vec![coll([0.0, 0.0, waist - self.lower_trunk / 2.0], bx(0.2 * s, 2.0 * self.hip_half_width + 0.06 * s, self.lower_trunk))],
+            vec![coll(
+                [0.0, 0.0, waist - self.lower_trunk / 2.0],
+                bx(
+                    0.2 * s,
+                    2.0 * self.hip_half_width + 0.06 * s,
+                    self.lower_trunk,
+                ),
+            )],
         );
-        let mt = self.seg("middle_trunk", self.middle_trunk, [0.0, 0.0, self.middle_trunk * (1.0 - table("middle_trunk").com_fraction)]);
-        link("torso_1_link", inert(&mt), vec![coll([0.0, 0.0, self.middle_trunk / 2.0], bx(0.2 * s, 0.26 * s, 0.9 * self.middle_trunk))]);
+        let mt = self.seg(
+            "middle_trunk",
+            self.middle_trunk,
+            [
+                0.0,
+                0.0,
+                self.middle_trunk * (1.0 - table("middle_trunk").com_fraction),
+            ],
+        );
+        link(
+            "torso_1_link",
+            inert(&mt),
+            vec![coll(
+                [0.0, 0.0, self.middle_trunk / 2.0],
+                bx(0.2 * s, 0.26 * s, 0.9 * self.middle_trunk),
+            )],
+        );
         let top = self.middle_trunk + self.upper_trunk;
-        let ut = self.seg("upper_trunk", self.upper_trunk, [0.0, 0.0, top - self.upper_trunk * table("upper_trunk").com_fraction]);
+        let ut = self.seg(
+            "upper_trunk",
+            self.upper_trunk,
+            [
+                0.0,
+                0.0,
+                top - self.upper_trunk * table("upper_trunk").com_fraction,
+            ],
+        );
         let chest_half = self.shoulder_half_width - 0.07 * s;
         link(
             "torso_2_link",
             inert(&ut),
-            vec![coll([0.0, 0.0, self.middle_trunk + self.upper_trunk / 2.0], bx(0.22 * s, 2.0 * chest_half, self.upper_trunk))],
+            vec![coll(
+                [0.0, 0.0, self.middle_trunk + self.upper_trunk / 2.0],
+                bx(0.22 * s, 2.0 * chest_half, self.upper_trunk),
+            )],
         );
-        let hd = self.seg("head", self.head, [0.0, 0.0, self.head * (1.0 - table("head").com_fraction)]);
-        link("head_link", inert(&hd), vec![coll([0.0, 0.0, 0.55 * self.head], GeometryShape::Sphere { radius: 0.45 * self.head })]);
-        joint("torso_1_joint", Revolute, "base_link", "torso_1_link", [0.0, 0.0, waist], ez, (-1.3, 1.3));
-        joint("torso_2_joint", Revolute, "torso_1_link", "torso_2_link", [0.0, 0.0, 0.0], ey, (-0.26, 0.78));
-        joint("head_joint", Fixed, "torso_2_link", "head_link", [0.0, 0.0, top], ez, (0.0, 0.0));
+        let hd = self.seg(
+            "head",
+            self.head,
+            [0.0, 0.0, self.head * (1.0 - table("head").com_fraction)],
+        );
+        link(
+            "head_link",
+            inert(&hd),
+            vec![coll(
+                [0.0, 0.0, 0.55 * self.head],
+                GeometryShape::Sphere {
+                    radius: 0.45 * self.head,
+                },
+            )],
+        );
+        joint(
+            "torso_1_joint",
+            Revolute,
+            "base_link",
+            "torso_1_link",
+            [0.0, 0.0, waist],
+            ez,
+            (-1.3, 1.3),
+        );
+        joint(
+            "torso_2_joint",
+            Revolute,
+            "torso_1_link",
+            "torso_2_link",
+            [0.0, 0.0, 0.0],
+            ey,
+            (-0.26, 0.78),
+        );
+        joint(
+            "head_joint",
+            Fixed,
+            "torso_2_link",
+            "head_link",
+            [0.0, 0.0, top],
+            ez,
+            (0.0, 0.0),
+        );
 
         for (side, sg) in [("left", 1.0), ("right", -1.0)] {
             // Mirror roll and yaw limits for the right side.
@@ -332,8 +455,16 @@ impl AnthropometricParams {
             // Leg.
             let l = |k: u32| format!("leg_{side}_{k}_link");
             let jn = |k: u32| format!("leg_{side}_{k}_joint");
-            let th = self.seg("thigh", self.thigh, [0.0, 0.0, -self.thigh * table("thigh").com_fraction]);
-            let sh = self.seg("shank", self.shank, [0.0, 0.0, -self.shank * table("shank").com_fraction]);
+            let th = self.seg(
+                "thigh",
+                self.thigh,
+                [0.0, 0.0, -self.thigh * table("thigh").com_fraction],
+            );
+            let sh = self.seg(
+                "shank",
+                self.shank,
+                [0.0, 0.0, -self.shank * table("shank").com_fraction],
+            );
             let foot_m = FOOT.mass_fraction * self.mass;
             let ft = Seg {
                 mass: foot_m,
@@ -346,47 +477,189 @@ impl AnthropometricParams {
             };
             link(&l(1), massless(), vec![]);
             link(&l(2), massless(), vec![]);
-            link(&l(3), inert(&th), vec![coll([0.0, 0.0, -self.thigh / 2.0], cyl(0.06 * s, self.thigh - 0.1 * s))]);
-            link(&l(4), inert(&sh), vec![coll([0.0, 0.0, -self.shank / 2.0], cyl(0.05 * s, self.shank - 0.08 * s))]);
+            link(
+                &l(3),
+                inert(&th),
+                vec![coll(
+                    [0.0, 0.0, -self.thigh / 2.0],
+                    cyl(0.06 * s, self.thigh - 0.1 * s),
+                )],
+            );
+            link(
+                &l(4),
+                inert(&sh),
+                vec![coll(
+                    [0.0, 0.0, -self.shank / 2.0],
+                    cyl(0.05 * s, self.shank - 0.08 * s),
+                )],
+            );
             link(&l(5), massless(), vec![]);
             link(
                 &l(6),
                 inert(&ft),
-                vec![coll([self.sole_forward, 0.0, -0.6 * self.ankle_height], bx(self.foot_length, self.foot_width, 0.8 * self.ankle_height))],
+                vec![coll(
+                    [self.sole_forward, 0.0, -0.6 * self.ankle_height],
+                    bx(self.foot_length, self.foot_width, 0.8 * self.ankle_height),
+                )],
             );
             link(&format!("{side}_foot"), None, vec![]);
-            joint(&jn(1), Revolute, "base_link", &l(1), [0.0, sg * self.hip_half_width, -self.base_above_hips], ez, mirror(-0.35, 1.57));
-            joint(&jn(2), Revolute, &l(1), &l(2), [0.0; 3], ex, mirror(-0.52, 0.52));
+            joint(
+                &jn(1),
+                Revolute,
+                "base_link",
+                &l(1),
+                [0.0, sg * self.hip_half_width, -self.base_above_hips],
+                ez,
+                mirror(-0.35, 1.57),
+            );
+            joint(
+                &jn(2),
+                Revolute,
+                &l(1),
+                &l(2),
+                [0.0; 3],
+                ex,
+                mirror(-0.52, 0.52),
+            );
             joint(&jn(3), Revolute, &l(2), &l(3), [0.0; 3], ey, (-2.1, 0.7));
-            joint(&jn(4), Revolute, &l(3), &l(4), [0.0, 0.0, -self.thigh], ey, (0.0, 2.6));
-            joint(&jn(5), Revolute, &l(4), &l(5), [0.0, 0.0, -self.shank], ey, (-1.27, 0.68));
-            joint(&jn(6), Revolute, &l(5), &l(6), [0.0; 3], ex, mirror(-0.52, 0.52));
-            joint(&format!("leg_{side}_sole_joint"), Fixed, &l(6), &format!("{side}_foot"), [self.sole_forward, 0.0, -self.ankle_height], ez, (0.0, 0.0));
+            joint(
+                &jn(4),
+                Revolute,
+                &l(3),
+                &l(4),
+                [0.0, 0.0, -self.thigh],
+                ey,
+                (0.0, 2.6),
+            );
+            joint(
+                &jn(5),
+                Revolute,
+                &l(4),
+                &l(5),
+                [0.0, 0.0, -self.shank],
+                ey,
+                (-1.27, 0.68),
+            );
+            joint(
+                &jn(6),
+                Revolute,
+                &l(5),
+                &l(6),
+                [0.0; 3],
+                ex,
+                mirror(-0.52, 0.52),
+            );
+            joint(
+                &format!("leg_{side}_sole_joint"),
+                Fixed,
+                &l(6),
+                &format!("{side}_foot"),
+                [self.sole_forward, 0.0, -self.ankle_height],
+                ez,
+                (0.0, 0.0),
+            );
             // Arm.
             let a = |k: u32| format!("arm_{side}_{k}_link");
             let an = |k: u32| format!("arm_{side}_{k}_joint");
-            let ua = self.seg("upper_arm", self.upper_arm, [0.0, 0.0, -self.upper_arm * table("upper_arm").com_fraction]);
-            let fa = self.seg("forearm", self.forearm, [0.0, 0.0, -self.forearm * table("forearm").com_fraction]);
-            let hn = self.seg("hand", self.hand, [0.0, 0.0, -self.hand * table("hand").com_fraction]);
+            let ua = self.seg(
+                "upper_arm",
+                self.upper_arm,
+                [0.0, 0.0, -self.upper_arm * table("upper_arm").com_fraction],
+            );
+            let fa = self.seg(
+                "forearm",
+                self.forearm,
+                [0.0, 0.0, -self.forearm * table("forearm").com_fraction],
+            );
+            let hn = self.seg(
+                "hand",
+                self.hand,
+                [0.0, 0.0, -self.hand * table("hand").com_fraction],
+            );
             link(&a(1), massless(), vec![]);
             link(&a(2), massless(), vec![]);
-            link(&a(3), inert(&ua), vec![coll([0.0, 0.0, -self.upper_arm / 2.0], cyl(0.045 * s, self.upper_arm - 0.1 * s))]);
+            link(
+                &a(3),
+                inert(&ua),
+                vec![coll(
+                    [0.0, 0.0, -self.upper_arm / 2.0],
+                    cyl(0.045 * s, self.upper_arm - 0.1 * s),
+                )],
+            );
             link(&a(4), massless(), vec![]);
-            link(&a(5), inert(&fa), vec![coll([0.0, 0.0, -self.forearm / 2.0], cyl(0.035 * s, self.forearm - 0.06 * s))]);
+            link(
+                &a(5),
+                inert(&fa),
+                vec![coll(
+                    [0.0, 0.0, -self.forearm / 2.0],
+                    cyl(0.035 * s, self.forearm - 0.06 * s),
+                )],
+            );
             link(&a(6), massless(), vec![]);
-            link(&a(7), inert(&hn), vec![coll([0.0, 0.0, -self.hand / 2.0], bx(0.035 * s, 0.08 * s, self.hand))]);
+            link(
+                &a(7),
+                inert(&hn),
+                vec![coll(
+                    [0.0, 0.0, -self.hand / 2.0],
+                    bx(0.035 * s, 0.08 * s, self.hand),
+                )],
+            );
             link(&format!("{side}_hand"), None, vec![]);
             let shoulder = [0.0, sg * self.shoulder_half_width, top - self.shoulder_drop];
-            joint(&an(1), Revolute, "torso_2_link", &a(1), shoulder, ey, (-2.5, 1.0));
-            joint(&an(2), Revolute, &a(1), &a(2), [0.0; 3], ex, mirror(-0.5, 2.5));
+            joint(
+                &an(1),
+                Revolute,
+                "torso_2_link",
+                &a(1),
+                shoulder,
+                ey,
+                (-2.5, 1.0),
+            );
+            joint(
+                &an(2),
+                Revolute,
+                &a(1),
+                &a(2),
+                [0.0; 3],
+                ex,
+                mirror(-0.5, 2.5),
+            );
             joint(&an(3), Revolute, &a(2), &a(3), [0.0; 3], ez, (-1.5, 1.5));
-            joint(&an(4), Revolute, &a(3), &a(4), [0.0, 0.0, -self.upper_arm], ey, (-2.4, 0.0));
+            joint(
+                &an(4),
+                Revolute,
+                &a(3),
+                &a(4),
+                [0.0, 0.0, -self.upper_arm],
+                ey,
+                (-2.4, 0.0),
+            );
             joint(&an(5), Revolute, &a(4), &a(5), [0.0; 3], ez, (-1.5, 1.5));
-            joint(&an(6), Revolute, &a(5), &a(6), [0.0, 0.0, -self.forearm], ey, (-1.2, 1.2));
+            joint(
+                &an(6),
+                Revolute,
+                &a(5),
+                &a(6),
+                [0.0, 0.0, -self.forearm],
+                ey,
+                (-1.2, 1.2),
+            );
             joint(&an(7), Revolute, &a(6), &a(7), [0.0; 3], ex, (-0.8, 0.8));
-            joint(&format!("arm_{side}_hand_joint"), Fixed, &a(7), &format!("{side}_hand"), [0.0, 0.0, -self.hand / 2.0], ez, (0.0, 0.0));
+            joint(
+                &format!("arm_{side}_hand_joint"),
+                Fixed,
+                &a(7),
+                &format!("{side}_hand"),
+                [0.0, 0.0, -self.hand / 2.0],
+                ez,
+                (0.0, 0.0),
+            );
         }
-        RobotDescription { name: self.name.clone(), links, joints }
+        RobotDescription {
+            name: self.name.clone(),
+            links,
+            joints,
+        }
     }
 
     /// Link pairs never checked for collision (they touch by construction at a joint).
@@ -406,7 +679,10 @@ impl AnthropometricParams {
     /// pitch summing to zero along each leg, so the soles stay parallel to the pelvis; arms slightly
     /// out and forward.
     pub fn half_sitting_joints(&self) -> Vec<(String, f64)> {
-        let mut v = vec![("torso_1_joint".to_string(), 0.0), ("torso_2_joint".to_string(), 0.0)];
+        let mut v = vec![
+            ("torso_1_joint".to_string(), 0.0),
+            ("torso_2_joint".to_string(), 0.0),
+        ];
         let (hip, knee) = (-0.411354, 0.859395);
         for (side, sg) in [("left", 1.0), ("right", -1.0)] {
             v.push((format!("leg_{side}_3_joint"), hip));
@@ -437,11 +713,16 @@ impl AnthropometricParams {
             q[0], q[1], q[2], q[3], q[4], q[5], q[6]
         ));
         for j in m.joints.iter().skip(1) {
-            s.push_str(&format!("    <joint name=\"{}\" value=\"{}\"/>\n", j.name, q[j.idx_q]));
+            s.push_str(&format!(
+                "    <joint name=\"{}\" value=\"{}\"/>\n",
+                j.name, q[j.idx_q]
+            ));
         }
         s.push_str("  </group_state>\n");
         for (a, b) in self.disabled_pairs() {
-            s.push_str(&format!("  <disable_collisions link1=\"{a}\" link2=\"{b}\" reason=\"Adjacent\"/>\n"));
+            s.push_str(&format!(
+                "  <disable_collisions link1=\"{a}\" link2=\"{b}\" reason=\"Adjacent\"/>\n"
+            ));
         }
         s.push_str("</robot>\n");
         Ok(s)
@@ -467,7 +748,8 @@ impl AnthropometricParams {
                 return Err(ModelError::InvalidValue { what, value: x });
             }
         }
-        let mut m = RobotModel::from_description(&self.description(), RootJoint::FreeFlyer, &self.name)?;
+        let mut m =
+            RobotModel::from_description(&self.description(), RootJoint::FreeFlyer, &self.name)?;
         m.disabled_collisions = self.disabled_pairs();
         let mut q = m.neutral();
         for (name, val) in self.half_sitting_joints() {
@@ -501,8 +783,24 @@ impl RobotModel {
         let table: [(&str, &[&str]); 4] = [
             ("left_foot", &["left_sole_link", "l_sole", "LLEG_LINK5"]),
             ("right_foot", &["right_sole_link", "r_sole", "RLEG_LINK5"]),
-            ("left_hand", &["gripper_left_base_link", "arm_left_7_link", "l_gripper", "LARM_LINK6"]),
-            ("right_hand", &["gripper_right_base_link", "arm_right_7_link", "r_gripper", "RARM_LINK6"]),
+            (
+                "left_hand",
+                &[
+                    "gripper_left_base_link",
+                    "arm_left_7_link",
+                    "l_gripper",
+                    "LARM_LINK6",
+                ],
+            ),
+            (
+                "right_hand",
+                &[
+                    "gripper_right_base_link",
+                    "arm_right_7_link",
+                    "r_gripper",
+                    "RARM_LINK6",
+                ],
+            ),
         ];
         let mut added = Vec::new();
         for (alias, targets) in table {
@@ -510,7 +808,9 @@ impl RobotModel {
                 continue;
             }
             if let Some(t) = targets.iter().find(|t| self.frame_id(t).is_ok())
-                && self.add_frame(alias, t, super::Placement::identity()).is_ok()
+                && self
+                    .add_frame(alias, t, super::Placement::identity())
+                    .is_ok()
             {
                 added.push((alias.to_string(), t.to_string()));
             }

@@ -24,7 +24,8 @@ use serde::{Deserialize, Serialize};
 
 pub use builtin::{AnthropometricParams, HumanoidPreset, SEGMENT_TABLE, SegmentRow};
 pub use description::{
-    CollisionDesc, DescJointType, GeometryShape, InertialDesc, JointDesc, LinkDesc, RobotDescription,
+    CollisionDesc, DescJointType, GeometryShape, InertialDesc, JointDesc, LinkDesc,
+    RobotDescription,
 };
 pub use spatial::{M3, Placement, V3};
 pub use srdf::Srdf;
@@ -123,7 +124,9 @@ pub enum ModelError {
         joint: String,
     },
     /// A reference configuration gives the wrong number of values for a joint.
-    #[error("{file}: group_state `{config}`, joint `{joint}`: expected {expected} value(s), got `{value}`")]
+    #[error(
+        "{file}: group_state `{config}`, joint `{joint}`: expected {expected} value(s), got `{value}`"
+    )]
     BadJointValue {
         /// The SRDF file.
         file: String,
@@ -263,7 +266,11 @@ pub struct Inertia {
 impl Inertia {
     /// No mass.
     pub fn zero() -> Self {
-        Self { mass: 0.0, com: [0.0; 3], rotational: [[0.0; 3]; 3] }
+        Self {
+            mass: 0.0,
+            com: [0.0; 3],
+            rotational: [[0.0; 3]; 3],
+        }
     }
     /// This inertia seen from a parent frame in which its frame sits at `m`.
     pub fn transformed(&self, m: &Placement) -> Self {
@@ -284,7 +291,11 @@ impl Inertia {
                     *x += other.rotational[i][j];
                 }
             }
-            return Self { mass: 0.0, com: [0.0; 3], rotational: rot };
+            return Self {
+                mass: 0.0,
+                com: [0.0; 3],
+                rotational: rot,
+            };
         }
         let com = [
             (self.mass * self.com[0] + other.mass * other.com[0]) / m,
@@ -302,7 +313,11 @@ impl Inertia {
                 }
             }
         }
-        Self { mass: m, com, rotational: rot }
+        Self {
+            mass: m,
+            com,
+            rotational: rot,
+        }
     }
 }
 
@@ -385,7 +400,9 @@ impl RobotModel {
         self.frame_index
             .get(name)
             .copied()
-            .ok_or_else(|| ModelError::UnknownFrame { name: name.to_string() })
+            .ok_or_else(|| ModelError::UnknownFrame {
+                name: name.to_string(),
+            })
     }
 
     /// Index of a joint by name.
@@ -395,7 +412,9 @@ impl RobotModel {
 
     /// Whether the root is a free-floating base.
     pub fn has_free_flyer(&self) -> bool {
-        self.joints.first().is_some_and(|j| j.kind == JointKind::FreeFlyer)
+        self.joints
+            .first()
+            .is_some_and(|j| j.kind == JointKind::FreeFlyer)
     }
 
     /// The neutral configuration: base at the origin with identity rotation, joints at zero
@@ -407,7 +426,8 @@ impl RobotModel {
                 JointKind::FreeFlyer => q[j.idx_q + 6] = 1.0,
                 JointKind::Anchor => {}
                 _ => {
-                    q[j.idx_q] = 0.0_f64.clamp(self.lower_limits[j.idx_q], self.upper_limits[j.idx_q])
+                    q[j.idx_q] =
+                        0.0_f64.clamp(self.lower_limits[j.idx_q], self.upper_limits[j.idx_q])
                 }
             }
         }
@@ -419,12 +439,13 @@ impl RobotModel {
     /// # Errors
     /// [`ModelError::UnknownConfiguration`] when absent.
     pub fn reference_configuration(&self, name: &str) -> Result<&[f64], ModelError> {
-        self.reference_configurations.get(name).map(|v| v.as_slice()).ok_or_else(|| {
-            ModelError::UnknownConfiguration {
+        self.reference_configurations
+            .get(name)
+            .map(|v| v.as_slice())
+            .ok_or_else(|| ModelError::UnknownConfiguration {
                 name: name.to_string(),
                 known: self.reference_configurations.keys().cloned().collect(),
-            }
-        })
+            })
     }
 
     /// Adds a frame fixed to the body carrying `parent_frame`, at `placement` relative to that frame.
@@ -461,7 +482,11 @@ impl RobotModel {
     /// Checks the length of a configuration.
     pub(crate) fn check_q<D>(&self, q: &[D]) -> Result<(), ModelError> {
         if q.len() != self.nq {
-            return Err(ModelError::DimensionMismatch { what: "q", expected: self.nq, got: q.len() });
+            return Err(ModelError::DimensionMismatch {
+                what: "q",
+                expected: self.nq,
+                got: q.len(),
+            });
         }
         Ok(())
     }
@@ -477,8 +502,12 @@ impl RobotModel {
     }
 
     pub(crate) fn rebuild_index(&mut self) {
-        self.frame_index =
-            self.frames.iter().enumerate().map(|(i, f)| (f.name.clone(), i)).collect();
+        self.frame_index = self
+            .frames
+            .iter()
+            .enumerate()
+            .map(|(i, f)| (f.name.clone(), i))
+            .collect();
     }
 }
 

@@ -145,9 +145,21 @@ pub fn quat_to_matrix<D: Scalar>(x: D, y: D, z: D, w: D) -> M3<D> {
     let two = c::<D>(2.0);
     let one = c::<D>(1.0);
     [
-        [one - two * (y * y + z * z), two * (x * y - z * w), two * (x * z + y * w)],
-        [two * (x * y + z * w), one - two * (x * x + z * z), two * (y * z - x * w)],
-        [two * (x * z - y * w), two * (y * z + x * w), one - two * (x * x + y * y)],
+        [
+            one - two * (y * y + z * z),
+            two * (x * y - z * w),
+            two * (x * z + y * w),
+        ],
+        [
+            two * (x * y + z * w),
+            one - two * (x * x + z * z),
+            two * (y * z - x * w),
+        ],
+        [
+            two * (x * z - y * w),
+            two * (y * z + x * w),
+            one - two * (x * x + y * y),
+        ],
     ]
 }
 
@@ -156,16 +168,36 @@ pub fn matrix_to_quat(m: &M3<f64>) -> [f64; 4] {
     let tr = m[0][0] + m[1][1] + m[2][2];
     let q = if tr > 0.0 {
         let s = (tr + 1.0).sqrt() * 2.0;
-        [(m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s, 0.25 * s]
+        [
+            (m[2][1] - m[1][2]) / s,
+            (m[0][2] - m[2][0]) / s,
+            (m[1][0] - m[0][1]) / s,
+            0.25 * s,
+        ]
     } else if m[0][0] > m[1][1] && m[0][0] > m[2][2] {
         let s = (1.0 + m[0][0] - m[1][1] - m[2][2]).sqrt() * 2.0;
-        [0.25 * s, (m[0][1] + m[1][0]) / s, (m[0][2] + m[2][0]) / s, (m[2][1] - m[1][2]) / s]
+        [
+            0.25 * s,
+            (m[0][1] + m[1][0]) / s,
+            (m[0][2] + m[2][0]) / s,
+            (m[2][1] - m[1][2]) / s,
+        ]
     } else if m[1][1] > m[2][2] {
         let s = (1.0 + m[1][1] - m[0][0] - m[2][2]).sqrt() * 2.0;
-        [(m[0][1] + m[1][0]) / s, 0.25 * s, (m[1][2] + m[2][1]) / s, (m[0][2] - m[2][0]) / s]
+        [
+            (m[0][1] + m[1][0]) / s,
+            0.25 * s,
+            (m[1][2] + m[2][1]) / s,
+            (m[0][2] - m[2][0]) / s,
+        ]
     } else {
         let s = (1.0 + m[2][2] - m[0][0] - m[1][1]).sqrt() * 2.0;
-        [(m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s, 0.25 * s, (m[1][0] - m[0][1]) / s]
+        [
+            (m[0][2] + m[2][0]) / s,
+            (m[1][2] + m[2][1]) / s,
+            0.25 * s,
+            (m[1][0] - m[0][1]) / s,
+        ]
     };
     let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
     [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
@@ -194,7 +226,10 @@ impl<D: Scalar> Placement<D> {
     /// The identity placement.
     #[inline]
     pub fn identity() -> Self {
-        Self { rotation: identity(), translation: [c(0.0); 3] }
+        Self {
+            rotation: identity(),
+            translation: [c(0.0); 3],
+        }
     }
     /// `self * other`.
     #[inline]
@@ -228,16 +263,25 @@ impl<D: Scalar> Placement<D> {
 impl Placement<f64> {
     /// From URDF `xyz` and `rpy`.
     pub fn from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Self {
-        Self { rotation: rpy_to_matrix(&rpy), translation: xyz }
+        Self {
+            rotation: rpy_to_matrix(&rpy),
+            translation: xyz,
+        }
     }
     /// A pure translation.
     pub fn from_translation(xyz: [f64; 3]) -> Self {
-        Self { rotation: identity(), translation: xyz }
+        Self {
+            rotation: identity(),
+            translation: xyz,
+        }
     }
     /// Lifts to another scalar.
     #[inline]
     pub fn lift<D: Scalar>(&self) -> Placement<D> {
-        Placement { rotation: lift_m(&self.rotation), translation: lift_v(&self.translation) }
+        Placement {
+            rotation: lift_m(&self.rotation),
+            translation: lift_v(&self.translation),
+        }
     }
     /// Whether the rotation is exactly the identity (lets kinematics skip a product).
     pub fn has_identity_rotation(&self) -> bool {

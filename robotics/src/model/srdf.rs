@@ -41,22 +41,38 @@ impl Srdf {
             element: element.to_string(),
             problem: format!("missing attribute `{attr}`"),
         };
-        let mut out = Srdf { file: file.to_string(), ..Default::default() };
+        let mut out = Srdf {
+            file: file.to_string(),
+            ..Default::default()
+        };
         for n in doc.root_element().children().filter(|n| n.is_element()) {
             match n.tag_name().name() {
                 "group_state" => {
-                    let name = n.attribute("name").ok_or_else(|| missing("group_state", "name"))?;
+                    let name = n
+                        .attribute("name")
+                        .ok_or_else(|| missing("group_state", "name"))?;
                     let mut joints = Vec::new();
-                    for j in n.children().filter(|c| c.is_element() && c.tag_name().name() == "joint") {
-                        let jn = j.attribute("name").ok_or_else(|| missing("group_state/joint", "name"))?;
-                        let v = j.attribute("value").ok_or_else(|| missing("group_state/joint", "value"))?;
+                    for j in n
+                        .children()
+                        .filter(|c| c.is_element() && c.tag_name().name() == "joint")
+                    {
+                        let jn = j
+                            .attribute("name")
+                            .ok_or_else(|| missing("group_state/joint", "name"))?;
+                        let v = j
+                            .attribute("value")
+                            .ok_or_else(|| missing("group_state/joint", "value"))?;
                         joints.push((jn.to_string(), v.to_string()));
                     }
                     out.group_states.push((name.to_string(), joints));
                 }
                 "disable_collisions" => {
-                    let a = n.attribute("link1").ok_or_else(|| missing("disable_collisions", "link1"))?;
-                    let b = n.attribute("link2").ok_or_else(|| missing("disable_collisions", "link2"))?;
+                    let a = n
+                        .attribute("link1")
+                        .ok_or_else(|| missing("disable_collisions", "link1"))?;
+                    let b = n
+                        .attribute("link2")
+                        .ok_or_else(|| missing("disable_collisions", "link2"))?;
                     out.disabled_collisions.push((a.to_string(), b.to_string()));
                 }
                 _ => {}
@@ -117,7 +133,8 @@ impl RobotModel {
             configs.push((name.clone(), q));
         }
         self.reference_configurations.extend(configs);
-        self.disabled_collisions.extend(srdf.disabled_collisions.iter().cloned());
+        self.disabled_collisions
+            .extend(srdf.disabled_collisions.iter().cloned());
         Ok(())
     }
 }

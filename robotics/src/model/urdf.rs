@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::description::{
-    CollisionDesc, DescJointType, GeometryShape, InertialDesc, JointDesc, LinkDesc, RobotDescription,
+    CollisionDesc, DescJointType, GeometryShape, InertialDesc, JointDesc, LinkDesc,
+    RobotDescription,
 };
 use super::{ModelError, RobotModel, RootJoint};
 
@@ -25,7 +26,9 @@ pub struct PackageResolver {
 impl PackageResolver {
     /// A resolver with these roots.
     pub fn new<P: Into<PathBuf>>(roots: impl IntoIterator<Item = P>) -> Self {
-        Self { roots: roots.into_iter().map(Into::into).collect() }
+        Self {
+            roots: roots.into_iter().map(Into::into).collect(),
+        }
     }
 
     /// The candidate paths for a URI, in the order tried.
@@ -60,16 +63,28 @@ impl PackageResolver {
 
 pub(crate) fn read_text(path: &Path) -> Result<String, ModelError> {
     if !path.exists() {
-        return Err(ModelError::MissingFile { file: path.to_path_buf() });
+        return Err(ModelError::MissingFile {
+            file: path.to_path_buf(),
+        });
     }
-    std::fs::read_to_string(path)
-        .map_err(|e| ModelError::Io { file: path.to_path_buf(), message: e.to_string() })
+    std::fs::read_to_string(path).map_err(|e| ModelError::Io {
+        file: path.to_path_buf(),
+        message: e.to_string(),
+    })
 }
 
-pub(crate) fn parse_xml<'a>(text: &'a str, file: &str) -> Result<roxmltree::Document<'a>, ModelError> {
+pub(crate) fn parse_xml<'a>(
+    text: &'a str,
+    file: &str,
+) -> Result<roxmltree::Document<'a>, ModelError> {
     roxmltree::Document::parse(text).map_err(|e| {
         let p = e.pos();
-        ModelError::Xml { file: file.to_string(), line: p.row, column: p.col, message: e.to_string() }
+        ModelError::Xml {
+            file: file.to_string(),
+            line: p.row,
+            column: p.col,
+            message: e.to_string(),
+        }
     })
 }
 
@@ -103,14 +118,18 @@ fn prescan(text: &str, file: &str) -> Result<Prescan, ModelError> {
                 }
             }
             "link" => {
-                if n.children().any(|c| c.is_element() && c.tag_name().name() == "inertial") {
+                if n.children()
+                    .any(|c| c.is_element() && c.tag_name().name() == "inertial")
+                {
                     links_with_inertial.insert(n.attribute("name").unwrap_or("").to_string());
                 }
             }
             _ => {}
         }
     }
-    Ok(Prescan { links_with_inertial })
+    Ok(Prescan {
+        links_with_inertial,
+    })
 }
 
 fn shape_of(
@@ -122,20 +141,25 @@ fn shape_of(
 ) -> Result<GeometryShape, ModelError> {
     Ok(match g {
         urdf_rs::Geometry::Box { size } => GeometryShape::Box { size: size.0 },
-        urdf_rs::Geometry::Cylinder { radius, length } => {
-            GeometryShape::Cylinder { radius: *radius, length: *length }
-        }
-        urdf_rs::Geometry::Capsule { radius, length } => {
-            GeometryShape::Capsule { radius: *radius, length: *length }
-        }
+        urdf_rs::Geometry::Cylinder { radius, length } => GeometryShape::Cylinder {
+            radius: *radius,
+            length: *length,
+        },
+        urdf_rs::Geometry::Capsule { radius, length } => GeometryShape::Capsule {
+            radius: *radius,
+            length: *length,
+        },
         urdf_rs::Geometry::Sphere { radius } => GeometryShape::Sphere { radius: *radius },
         urdf_rs::Geometry::Mesh { filename, scale } => {
-            let path = resolver.resolve(filename, base_dir).map_err(|tried| ModelError::MissingMesh {
-                file: file.to_string(),
-                link: link.to_string(),
-                uri: filename.clone(),
-                tried,
-            })?;
+            let path =
+                resolver
+                    .resolve(filename, base_dir)
+                    .map_err(|tried| ModelError::MissingMesh {
+                        file: file.to_string(),
+                        link: link.to_string(),
+                        uri: filename.clone(),
+                        tried,
+                    })?;
             GeometryShape::Mesh {
                 uri: filename.clone(),
                 path,
@@ -170,7 +194,14 @@ pub fn description_from_urdf_str(
                 xyz: i.origin.xyz.0,
                 rpy: i.origin.rpy.0,
                 mass: i.mass.value,
-                inertia: [i.inertia.ixx, i.inertia.ixy, i.inertia.ixz, i.inertia.iyy, i.inertia.iyz, i.inertia.izz],
+                inertia: [
+                    i.inertia.ixx,
+                    i.inertia.ixy,
+                    i.inertia.ixz,
+                    i.inertia.iyy,
+                    i.inertia.iyz,
+                    i.inertia.izz,
+                ],
             }
         });
         if let Some(i) = &inertial
@@ -190,7 +221,11 @@ pub fn description_from_urdf_str(
                 shape: shape_of(&c.geometry, &l.name, file, base_dir, resolver)?,
             });
         }
-        links.push(LinkDesc { name: l.name.clone(), inertial, collisions });
+        links.push(LinkDesc {
+            name: l.name.clone(),
+            inertial,
+            collisions,
+        });
     }
     let mut joints = Vec::with_capacity(robot.joints.len());
     for j in &robot.joints {
@@ -221,7 +256,11 @@ pub fn description_from_urdf_str(
             velocity: j.limit.velocity,
         });
     }
-    Ok(RobotDescription { name: robot.name.clone(), links, joints })
+    Ok(RobotDescription {
+        name: robot.name.clone(),
+        links,
+        joints,
+    })
 }
 
 impl RobotModel {
@@ -236,7 +275,13 @@ impl RobotModel {
     ) -> Result<Self, ModelError> {
         let path = path.as_ref();
         let text = read_text(path)?;
-        Self::from_urdf_str(&text, &path.display().to_string(), path.parent(), resolver, root)
+        Self::from_urdf_str(
+            &text,
+            &path.display().to_string(),
+            path.parent(),
+            resolver,
+            root,
+        )
     }
 
     /// Loads URDF text; `file` names it in errors, `base_dir` anchors relative mesh paths.
