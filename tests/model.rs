@@ -1,5 +1,8 @@
 //! Robot models: loading (URDF/SRDF, errors), reference figures, derivatives against finite
 //! differences, self-collision and sampling, built-in humanoids.
+// Index loops over q mirror the limit arrays they read.
+#![allow(clippy::needless_range_loop)]
+
 use std::path::PathBuf;
 
 use num_dual::Dual64;

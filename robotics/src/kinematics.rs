@@ -11,6 +11,9 @@
 //! `[linear; angular]`. A world-aligned frame Jacobian gives the velocity of the frame origin and the
 //! angular velocity in world axes (Pinocchio's `LOCAL_WORLD_ALIGNED`); a local one gives both in the
 //! frame's own axes (`LOCAL`).
+// Fixed 3x3 index loops read as the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Matrix3xX, Matrix6xX, Vector6};
 use serde::{Deserialize, Serialize};
 

@@ -92,6 +92,9 @@ pub fn sample_uniform<R: rand::Rng>(
     Ok(())
 }
 
+/// One sample's outcome: the configuration (if found) and the draws it took.
+type Draw = (Option<Vec<f64>>, usize);
+
 /// Draws `settings.count` collision-free configurations in parallel (rayon).
 ///
 /// # Errors
@@ -101,7 +104,7 @@ pub fn sample_collision_free(
     cmodel: &CollisionModel,
     settings: &SamplingSettings,
 ) -> Result<SampleSet, ModelError> {
-    let results: Vec<Result<(Option<Vec<f64>>, usize), ModelError>> = (0..settings.count)
+    let results: Vec<Result<Draw, ModelError>> = (0..settings.count)
         .into_par_iter()
         .map_init(
             || CollisionData::new(model, cmodel),

@@ -124,7 +124,7 @@ impl RobotModel {
                 if j.kind == JointKind::FreeFlyer {
                     let s = &mut q[j.idx_q + 3..j.idx_q + 7];
                     let n = s.iter().map(|x| x * x).sum::<f64>().sqrt();
-                    if !(n > 0.0) {
+                    if n.is_nan() || n <= 0.0 {
                         return Err(bad());
                     }
                     s.iter_mut().for_each(|x| *x /= n);

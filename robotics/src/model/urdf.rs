@@ -117,12 +117,11 @@ fn prescan(text: &str, file: &str) -> Result<Prescan, ModelError> {
                     });
                 }
             }
-            "link" => {
+            "link"
                 if n.children()
-                    .any(|c| c.is_element() && c.tag_name().name() == "inertial")
-                {
-                    links_with_inertial.insert(n.attribute("name").unwrap_or("").to_string());
-                }
+                    .any(|c| c.is_element() && c.tag_name().name() == "inertial") =>
+            {
+                links_with_inertial.insert(n.attribute("name").unwrap_or("").to_string());
             }
             _ => {}
         }
