@@ -20,7 +20,7 @@ use parry3d::shape::{ConvexPolyhedron, SharedShape};
 use serde::{Deserialize, Serialize};
 
 use crate::kinematics::forward_kinematics;
-use crate::model::spatial::{self, Placement};
+use crate::model::spatial::Placement;
 use crate::model::{GeometryShape, ModelError, RobotData, RobotModel};
 
 /// Which pairs are tested.
@@ -383,12 +383,14 @@ pub fn unfiltered_collisions(
     Ok(out)
 }
 
-#[allow(dead_code)]
-fn _assert_send_sync() {
-    fn f<T: Send + Sync>() {}
-    f::<CollisionModel>();
-    f::<RobotModel>();
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-#[allow(dead_code)]
-fn _unused(_: spatial::V3<f64>) {}
+    #[test]
+    fn shared_between_threads() {
+        fn f<T: Send + Sync>() {}
+        f::<CollisionModel>();
+        f::<RobotModel>();
+    }
+}

@@ -514,3 +514,65 @@ pub fn integrate(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    //! The f64 hot paths must not allocate once `RobotData` exists: a counting allocator (per
+    //! thread, so parallel tests do not interfere) checks it.
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    use super::*;
+    use crate::collision::{CollisionData, CollisionModel, CollisionSettings};
+    use crate::model::HumanoidPreset;
+
+    struct Counting;
+    thread_local! {
+        static ALLOCS: Cell<usize> = const { Cell::new(0) };
+    }
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+            ALLOCS.with(|c| c.set(c.get() + 1));
+            // SAFETY: forwarded unchanged to the system allocator.
+            unsafe { System.alloc(l) }
+        }
+        unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+            // SAFETY: forwarded unchanged to the system allocator.
+            unsafe { System.dealloc(p, l) }
+        }
+    }
+    #[global_allocator]
+    static GLOBAL: Counting = Counting;
+
+    fn allocations(f: impl FnOnce()) -> usize {
+        let before = ALLOCS.with(|c| c.get());
+        f();
+        ALLOCS.with(|c| c.get()) - before
+    }
+
+    #[test]
+    fn hot_paths_do_not_allocate() {
+        let m = RobotModel::builtin(HumanoidPreset::Talos).expect("builtin");
+        let q = m
+            .reference_configuration("half_sitting")
+            .expect("hs")
+            .to_vec();
+        let v = vec![0.1; m.nv];
+        let mut d = RobotData::new(&m);
+        let foot = m.frame_id("left_foot").expect("frame");
+        let cm = CollisionModel::new(&m, &CollisionSettings::default()).expect("cm");
+        let mut cd = CollisionData::new(&m, &cm);
+        let n = allocations(|| {
+            center_of_mass(&m, &mut d, &q).expect("com");
+            com_jacobian(&m, &mut d, &q).expect("jcom");
+            frame_jacobian(&m, &mut d, &q, foot, ReferenceFrame::Local).expect("J");
+            centroidal_momentum(&m, &mut d, &q, &v).expect("h");
+            com_in_frame(&m, &mut d, &q, foot).expect("cf");
+            update_frame_placements(&m, &mut d);
+            cm.in_collision(&m, &mut cd, &q).expect("collision");
+        });
+        assert_eq!(n, 0);
+        // The counter does see allocations.
+        assert!(allocations(|| drop(std::hint::black_box(vec![1u8; 16]))) > 0);
+    }
+}
