@@ -882,3 +882,75 @@ fn models_are_send_and_sync_for_rayon() {
     assert_send_sync::<CollisionModel>();
     assert_send_sync::<RobotData>();
 }
+
+fn run_inspect(args: &[&str]) -> serde_json::Value {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
+        .arg("inspect")
+        .args(args)
+        .output()
+        .expect("stride runs");
+    assert!(
+        out.status.success(),
+        "stride inspect failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
+#[test]
+fn cli_inspect_builtin_and_talos() {
+    let j = run_inspect(&["--robot", "talos"]);
+    assert_eq!(j["nq"], 35);
+    assert!((j["total_mass"].as_f64().expect("mass") - 93.0).abs() < 1e-9);
+    let frames = j["frames"].as_array().expect("frames");
+    assert_eq!(frames.len(), 4);
+    // Feet flat at z = 0 in half-sitting, and the CoM seen from the left foot is the CoM minus the
+    // foot position (identity rotation): rounding-level agreement.
+    let com: Vec<f64> = (0..3).map(|i| j["com"][i].as_f64().expect("com")).collect();
+    let f = &frames[0];
+    assert_eq!(f["name"], "left_foot");
+    for i in 0..3 {
+        let t = f["translation"][i].as_f64().expect("t");
+        let c = f["com_in_frame"][i].as_f64().expect("c");
+        assert!((com[i] - t - c).abs() < 1e-12);
+    }
+    // Errors are reported, not panics: non-zero exit and a message.
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
+        .args(["inspect", "--robot", "hrp2", "--frames", "nope"])
+        .output()
+        .expect("stride runs");
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown frame `nope`"));
+
+    let Some(root) = shared_robots() else {
+        eprintln!("skipped TALOS part: ../shared/robots is absent");
+        return;
+    };
+    let dir = root.join("example-robot-data/robots/talos_data");
+    let (urdf, srdf) = (
+        dir.join("robots/talos_reduced.urdf"),
+        dir.join("srdf/talos.srdf"),
+    );
+    let j = run_inspect(&[
+        "--urdf",
+        urdf.to_str().expect("path"),
+        "--srdf",
+        srdf.to_str().expect("path"),
+        "--config",
+        "half_sitting",
+        "--package-root",
+        root.to_str().expect("path"),
+        "--frames",
+        "left_sole_link",
+        "--base",
+        "0,0,1.01927",
+    ]);
+    // Same reference figures as `talos_reference_figures`, through the CLI (1e-6).
+    assert!((j["total_mass"].as_f64().expect("mass") - 90.272192).abs() < 1e-6);
+    for (i, r) in [-0.0031639, 0.0012374, 0.8766814].iter().enumerate() {
+        assert!((j["com"][i].as_f64().expect("com") - r).abs() < 1e-6);
+    }
+    for (i, r) in [0.0056831, -0.0850771, 0.8765394].iter().enumerate() {
+        assert!((j["frames"][0]["com_in_frame"][i].as_f64().expect("c") - r).abs() < 1e-6);
+    }
+}

@@ -11,6 +11,11 @@
 //! bodies, 887 after removing the disabled pairs (as the reference), 883 after also skipping adjacent
 //! bodies (the four pairs between each gripper's moving finger body and `arm_*_7_link`'s merged
 //! fingers, which the SRDF does not list).
+//!
+//! Measured collision-free rate of uniform sampling on TALOS (base fixed): 34 % with the default
+//! settings (883 pairs), 21 % with the 887 reference pairs (the four extra gripper pairs overlap
+//! often as convex hulls). The reference, on the triangle meshes themselves, is about 36 %: convex
+//! hulls are conservative (larger), so a few configurations free on the meshes are rejected here.
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 

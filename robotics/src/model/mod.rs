@@ -11,6 +11,9 @@
 //!   as in Pinocchio: `v_lin` is the velocity of the base origin in base coordinates. Then one entry per
 //!   revolute, continuous (an angle, `nq = 1`) or prismatic joint, in depth-first order of the tree.
 //! - Jacobians have rows `[linear; angular]`, as Pinocchio.
+//! - URDF `mimic` tags are ignored: a mimicking revolute joint is an independent coordinate (TALOS'
+//!   mimicking finger joints are `fixed`, so they merge). A continuous joint is one angle (`nq = 1`),
+//!   not Pinocchio's `(cos, sin)` pair.
 mod builtin;
 mod description;
 pub mod spatial;
@@ -449,6 +452,7 @@ impl RobotModel {
     }
 
     /// Adds a frame fixed to the body carrying `parent_frame`, at `placement` relative to that frame.
+    /// Create [`RobotData`] after adding frames (its frame placements are sized at creation).
     ///
     /// # Errors
     /// [`ModelError::UnknownFrame`] for an unknown parent; [`ModelError::InvalidElement`] when the
