@@ -101,7 +101,7 @@ pub const SEGMENT_TABLE: [SegmentRow; 9] = [
     row("forearm", 268.9, 1.62, 45.74, [27.6, 26.5, 12.1]),
     row("hand", 86.2, 0.61, 79.00, [62.8, 51.3, 40.1]),
     row("thigh", 422.2, 14.16, 40.95, [32.9, 32.9, 14.9]),
-    row("shank", 434.0, 4.33, 44.59, [25.5, 24.9, 10.3]),
+    row("shank", 434.0, 4.33, 43.95, [25.1, 24.6, 10.2]),
 ];
 
 /// Foot of the table (separate because its long axis is x): length 258.1 mm, 1.37 %, CoM 44.15 %,
