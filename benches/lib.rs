@@ -2,7 +2,8 @@
 use criterion::{criterion_group, criterion_main};
 
 mod cwc;
+mod kinematics;
 mod ocp;
 
-criterion_group!(benches, ocp::benches, cwc::bench);
+criterion_group!(benches, ocp::benches, cwc::bench, kinematics::bench);
 criterion_main!(benches);

@@ -2,4 +2,5 @@
 #![allow(clippy::needless_range_loop)]
 mod contact;
 mod cwc;
+mod model;
 mod ocp;

@@ -1,6 +1,10 @@
 //! The robotics front-end of stride, built on [`ocp`].
 #![warn(missing_docs)]
 
+pub mod collision;
 pub mod contact;
 pub mod cwc;
+pub mod kinematics;
+pub mod model;
 pub mod plot;
+pub mod sampling;

@@ -2,6 +2,7 @@
 use clap::{Parser, Subcommand};
 
 pub mod cwc;
+pub mod inspect;
 
 /// stride: multi-contact locomotion by optimal control.
 #[derive(Debug, Parser)]
@@ -17,11 +18,14 @@ pub struct Cli {
 pub enum Command {
     /// Centroidal wrench cone of a contact phase: approximations, containment table, LIPM section SVG.
     Cwc(cwc::CwcArgs),
+    /// Print a robot's mass, CoM and frames as JSON.
+    Inspect(inspect::InspectArgs),
 }
 
 /// Dispatches a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Cwc(a) => cwc::run(a),
+        Command::Inspect(a) => inspect::run(a),
     }
 }
