@@ -1,0 +1,499 @@
+//! Expectation-maximization for Gaussian mixtures with full covariances (Dempster et al. 1977).
+//!
+//! - **Initialization**: k-means++ seeding (Arthur & Vassilvitskii 2007) from a seeded stream, then
+//!   Lloyd iterations until the assignments stop changing (at most [`EmSettings::kmeans_max_iter`]);
+//!   the hard clusters give the initial weights, means and covariances (as scikit-learn's `kmeans`
+//!   initialization does).
+//! - **Covariance floor**: [`EmSettings::reg_covar`] is added to the diagonal of every covariance
+//!   after each M-step (absolute, in squared data units; default `1e-6`, scikit-learn's default), so
+//!   that a component collapsing onto few points keeps an SPD covariance. Counts get `10 eps` added.
+//! - **Convergence**: stop when the mean log-likelihood per sample changes by less than
+//!   [`EmSettings::tol`] (default `1e-3`) between iterations.
+//! - **Restarts**: [`EmSettings::restarts`] independent initializations; the fit with the highest final
+//!   mean log-likelihood is kept.
+//! - **Numerics**: the E-step is a log-sum-exp over components; the M-step statistics are accumulated
+//!   relative to the previous means (shifted sums), which avoids the cancellation of
+//!   `E[x x^T] - mu mu^T`. E and M are fused in one pass over the data.
+//! - **Parallelism and determinism**: the data are cut into fixed chunks of [`CHUNK`] samples, each
+//!   chunk accumulates its own statistics in parallel (rayon), and the chunk sums are added in chunk
+//!   order. The result therefore does not depend on the number of threads, bit for bit.
+//! - **No allocation in the loop**: all buffers are sized once per fit.
+
+use rand::{RngExt, SeedableRng};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::OccupancyError;
+use super::OccupancyRng;
+use super::gmm::GaussianMixture;
+use super::linalg::{cholesky_in_place, lower_inverse, stream_seed};
+
+/// Number of samples per parallel chunk. Fixed (not derived from the thread count) for determinism.
+pub const CHUNK: usize = 1024;
+
+const TAG_INIT: u64 = 0x454d_5f49_4e49_5400; // "EM_INIT"
+
+/// Settings of [`fit_gmm`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct EmSettings {
+    /// Convergence tolerance on the change of the mean log-likelihood per sample (nats).
+    pub tol: f64,
+    /// Maximum number of EM iterations per restart.
+    pub max_iter: usize,
+    /// Number of independent initializations (at least 1); the best likelihood is kept.
+    pub restarts: usize,
+    /// Added to the diagonal of each covariance (squared data units).
+    pub reg_covar: f64,
+    /// Maximum number of Lloyd iterations of the k-means initialization.
+    pub kmeans_max_iter: usize,
+    /// Seed of the initializations (restart `r` uses the stream `(seed, r)`).
+    pub seed: u64,
+}
+
+impl Default for EmSettings {
+    fn default() -> Self {
+        EmSettings { tol: 1e-3, max_iter: 300, restarts: 3, reg_covar: 1e-6, kmeans_max_iter: 100, seed: 0 }
+    }
+}
+
+/// Result of [`fit_gmm`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EmFit {
+    /// The best mixture over the restarts.
+    pub gmm: GaussianMixture,
+    /// Its mean log-likelihood per sample on the training data.
+    pub mean_log_likelihood: f64,
+    /// EM iterations of the kept restart.
+    pub iterations: usize,
+    /// Whether the kept restart met the tolerance before `max_iter`.
+    pub converged: bool,
+    /// Index of the kept restart.
+    pub best_restart: usize,
+    /// Final mean log-likelihood of every restart, in order.
+    pub restart_log_likelihoods: Vec<f64>,
+}
+
+/// Working parameters in flat arrays (row-major), refreshed in place.
+struct Params {
+    d: usize,
+    k: usize,
+    weights: Vec<f64>,
+    means: Vec<f64>,
+    covs: Vec<f64>,
+    prec_chol: Vec<f64>,
+    log_norm: Vec<f64>,
+    chol: Vec<f64>,
+}
+
+impl Params {
+    fn new(d: usize, k: usize) -> Self {
+        Params {
+            d,
+            k,
+            weights: vec![0.0; k],
+            means: vec![0.0; k * d],
+            covs: vec![0.0; k * d * d],
+            prec_chol: vec![0.0; k * d * d],
+            log_norm: vec![0.0; k],
+            chol: vec![0.0; d * d],
+        }
+    }
+
+    /// Recomputes `P_k` and the log-normalizers from weights and covariances.
+    fn refresh(&mut self) -> Result<(), OccupancyError> {
+        let d = self.d;
+        let dd = d * d;
+        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        for c in 0..self.k {
+            self.chol.copy_from_slice(&self.covs[c * dd..(c + 1) * dd]);
+            if !cholesky_in_place(d, &mut self.chol) {
+                return Err(OccupancyError::NotPositiveDefinite { component: c });
+            }
+            lower_inverse(d, &self.chol, &mut self.prec_chol[c * dd..(c + 1) * dd]);
+            let log_det: f64 = (0..d).map(|i| self.chol[i * d + i].ln()).sum();
+            self.log_norm[c] = self.weights[c].ln() - d as f64 * half_log_2pi - log_det;
+        }
+        Ok(())
+    }
+
+    /// M-step from summed statistics `[ll, nk(K), s1(K d), s2(K d d)]` (shifted by the old means).
+    fn update_from(&mut self, stats: &[f64], n: usize, reg: f64) -> Result<(), OccupancyError> {
+        let (d, k) = (self.d, self.k);
+        let dd = d * d;
+        let nk = &stats[1..1 + k];
+        let s1 = &stats[1 + k..1 + k + k * d];
+        let s2 = &stats[1 + k + k * d..1 + k + k * d + k * dd];
+        for c in 0..k {
+            let nc = nk[c] + 10.0 * f64::EPSILON;
+            self.weights[c] = nc / n as f64;
+            let cov = &mut self.covs[c * dd..(c + 1) * dd];
+            for i in 0..d {
+                let di = s1[c * d + i] / nc;
+                for j in i..d {
+                    let dj = s1[c * d + j] / nc;
+                    let v = s2[c * dd + i * d + j] / nc - di * dj;
+                    cov[i * d + j] = v;
+                    cov[j * d + i] = v;
+                }
+                cov[i * d + i] += reg;
+            }
+            for i in 0..d {
+                self.means[c * d + i] += s1[c * d + i] / nc;
+            }
+        }
+        self.refresh()
+    }
+}
+
+/// Per-chunk buffers: statistics and scratch.
+struct ChunkWs {
+    /// `[ll, nk(K), s1(K d), s2(K d d)]`.
+    stats: Vec<f64>,
+    /// Log-probabilities / responsibilities (K).
+    lp: Vec<f64>,
+    /// Differences `x - mu_k` (K d).
+    diff: Vec<f64>,
+}
+
+fn stats_len(d: usize, k: usize) -> usize {
+    1 + k + k * d + k * d * d
+}
+
+/// Fused E+M pass over one chunk: log-likelihood and responsibility-weighted shifted sums.
+/// `DC` is the dimension when known at compile time (0 for the dynamic fallback).
+fn soft_pass<const DC: usize>(d_rt: usize, p: &Params, data: &[f64], ws: &mut ChunkWs, accumulate: bool) {
+    let d = if DC > 0 { DC } else { d_rt };
+    let k = p.k;
+    let dd = d * d;
+    ws.stats.fill(0.0);
+    let (ll, rest) = ws.stats.split_at_mut(1);
+    let (nk, rest) = rest.split_at_mut(k);
+    let (s1, s2) = rest.split_at_mut(k * d);
+    let lp = &mut ws.lp[..];
+    let diff = &mut ws.diff[..];
+    let mut ll_acc = 0.0;
+    for x in data.chunks_exact(d) {
+        let mut m = f64::NEG_INFINITY;
+        for c in 0..k {
+            let mu = &p.means[c * d..c * d + d];
+            let pc = &p.prec_chol[c * dd..c * dd + dd];
+            let df = &mut diff[c * d..c * d + d];
+            for i in 0..d {
+                df[i] = x[i] - mu[i];
+            }
+            let mut maha = 0.0;
+            for i in 0..d {
+                let mut z = 0.0;
+                for j in 0..=i {
+                    z += pc[i * d + j] * df[j];
+                }
+                maha += z * z;
+            }
+            let l = p.log_norm[c] - 0.5 * maha;
+            lp[c] = l;
+            if l > m {
+                m = l;
+            }
+        }
+        let mut s = 0.0;
+        for v in lp.iter_mut() {
+            *v = (*v - m).exp();
+            s += *v;
+        }
+        ll_acc += m + s.ln();
+        if !accumulate {
+            continue;
+        }
+        let inv = 1.0 / s;
+        for c in 0..k {
+            let r = lp[c] * inv;
+            nk[c] += r;
+            let df = &diff[c * d..c * d + d];
+            let s1c = &mut s1[c * d..c * d + d];
+            let s2c = &mut s2[c * dd..c * dd + dd];
+            for i in 0..d {
+                let ri = r * df[i];
+                s1c[i] += ri;
+                for j in i..d {
+                    s2c[i * d + j] += ri * df[j];
+                }
+            }
+        }
+    }
+    ll[0] = ll_acc;
+}
+
+/// Hard (k-means) pass over one chunk: nearest centre, label changes, shifted sums.
+/// Stats layout as in [`soft_pass`], with `ll` holding the number of changed labels.
+fn hard_pass<const DC: usize>(d_rt: usize, p: &Params, data: &[f64], labels: &mut [u32], ws: &mut ChunkWs) {
+    let d = if DC > 0 { DC } else { d_rt };
+    let k = p.k;
+    let dd = d * d;
+    ws.stats.fill(0.0);
+    let (changed, rest) = ws.stats.split_at_mut(1);
+    let (nk, rest) = rest.split_at_mut(k);
+    let (s1, s2) = rest.split_at_mut(k * d);
+    for (x, lab) in data.chunks_exact(d).zip(labels.iter_mut()) {
+        let mut best = 0usize;
+        let mut best_d2 = f64::INFINITY;
+        for c in 0..k {
+            let mu = &p.means[c * d..c * d + d];
+            let mut d2 = 0.0;
+            for i in 0..d {
+                let t = x[i] - mu[i];
+                d2 += t * t;
+            }
+            if d2 < best_d2 {
+                best_d2 = d2;
+                best = c;
+            }
+        }
+        if *lab != best as u32 {
+            changed[0] += 1.0;
+            *lab = best as u32;
+        }
+        let c = best;
+        nk[c] += 1.0;
+        let mu = &p.means[c * d..c * d + d];
+        for i in 0..d {
+            let di = x[i] - mu[i];
+            s1[c * d + i] += di;
+            for j in i..d {
+                s2[c * dd + i * d + j] += di * (x[j] - mu[j]);
+            }
+        }
+    }
+}
+
+/// Runs `f` on every chunk in parallel, then sums the chunk statistics in chunk order into `total`.
+fn reduce_in_order(chunks: &[ChunkWs], total: &mut [f64]) {
+    total.fill(0.0);
+    for ws in chunks {
+        for (t, s) in total.iter_mut().zip(&ws.stats) {
+            *t += s;
+        }
+    }
+}
+
+struct Workspace {
+    d: usize,
+    chunks: Vec<ChunkWs>,
+    total: Vec<f64>,
+    labels: Vec<u32>,
+    dist2: Vec<f64>,
+}
+
+impl Workspace {
+    fn new(n: usize, d: usize, k: usize) -> Self {
+        let nc = n.div_ceil(CHUNK);
+        let chunks = (0..nc)
+            .map(|_| ChunkWs { stats: vec![0.0; stats_len(d, k)], lp: vec![0.0; k], diff: vec![0.0; k * d] })
+            .collect();
+        Workspace { d, chunks, total: vec![0.0; stats_len(d, k)], labels: vec![u32::MAX; n], dist2: vec![0.0; n] }
+    }
+
+    fn soft(&mut self, p: &Params, data: &[f64], accumulate: bool) -> f64 {
+        let d = self.d;
+        self.chunks.par_iter_mut().zip(data.par_chunks(CHUNK * d)).for_each(|(ws, x)| match d {
+            1 => soft_pass::<1>(d, p, x, ws, accumulate),
+            2 => soft_pass::<2>(d, p, x, ws, accumulate),
+            3 => soft_pass::<3>(d, p, x, ws, accumulate),
+            _ => soft_pass::<0>(d, p, x, ws, accumulate),
+        });
+        reduce_in_order(&self.chunks, &mut self.total);
+        self.total[0]
+    }
+
+    fn hard(&mut self, p: &Params, data: &[f64]) -> f64 {
+        let d = self.d;
+        self.chunks
+            .par_iter_mut()
+            .zip(data.par_chunks(CHUNK * d))
+            .zip(self.labels.par_chunks_mut(CHUNK))
+            .for_each(|((ws, x), lab)| match d {
+                1 => hard_pass::<1>(d, p, x, lab, ws),
+                2 => hard_pass::<2>(d, p, x, lab, ws),
+                3 => hard_pass::<3>(d, p, x, lab, ws),
+                _ => hard_pass::<0>(d, p, x, lab, ws),
+            });
+        reduce_in_order(&self.chunks, &mut self.total);
+        self.total[0]
+    }
+}
+
+/// Checks the data and settings shared by the fitting routines.
+pub(crate) fn check_data(data: &[f64], dim: usize, min_rows: usize) -> Result<usize, OccupancyError> {
+    if dim == 0 {
+        return Err(OccupancyError::DimensionMismatch { what: "data dimension", expected: 1, got: 0 });
+    }
+    if data.len() % dim != 0 {
+        return Err(OccupancyError::DimensionMismatch {
+            what: "data length (multiple of the dimension)",
+            expected: data.len().div_ceil(dim) * dim,
+            got: data.len(),
+        });
+    }
+    let n = data.len() / dim;
+    if n < min_rows {
+        return Err(OccupancyError::TooFewSamples { needed: min_rows, got: n });
+    }
+    if let Some(&x) = data.iter().find(|x| !x.is_finite()) {
+        return Err(OccupancyError::NonFinite { what: "data", value: x });
+    }
+    Ok(n)
+}
+
+fn check_settings(s: &EmSettings) -> Result<(), OccupancyError> {
+    if !(s.tol.is_finite() && s.tol > 0.0) {
+        return Err(OccupancyError::InvalidSetting { field: "tol", value: s.tol.to_string(), reason: "must be > 0" });
+    }
+    if !(s.reg_covar.is_finite() && s.reg_covar >= 0.0) {
+        return Err(OccupancyError::InvalidSetting {
+            field: "reg_covar",
+            value: s.reg_covar.to_string(),
+            reason: "must be >= 0",
+        });
+    }
+    if s.restarts == 0 {
+        return Err(OccupancyError::InvalidSetting { field: "restarts", value: "0".into(), reason: "must be >= 1" });
+    }
+    if s.max_iter == 0 {
+        return Err(OccupancyError::InvalidSetting { field: "max_iter", value: "0".into(), reason: "must be >= 1" });
+    }
+    Ok(())
+}
+
+/// k-means++ seeding: the first centre uniformly, each next one with probability proportional to the
+/// squared distance to the nearest centre already chosen.
+fn kmeans_pp(data: &[f64], d: usize, p: &mut Params, dist2: &mut [f64], rng: &mut OccupancyRng) {
+    let n = data.len() / d;
+    let first = rng.random_range(0..n);
+    p.means[..d].copy_from_slice(&data[first * d..first * d + d]);
+    for (i, x) in data.chunks_exact(d).enumerate() {
+        dist2[i] = sq_dist(x, &p.means[..d]);
+    }
+    for c in 1..p.k {
+        let total: f64 = dist2.iter().sum();
+        let idx = if total > 0.0 {
+            let u = rng.random::<f64>() * total;
+            let mut acc = 0.0;
+            let mut idx = n - 1;
+            for (i, &w) in dist2.iter().enumerate() {
+                acc += w;
+                if u < acc {
+                    idx = i;
+                    break;
+                }
+            }
+            idx
+        } else {
+            rng.random_range(0..n)
+        };
+        let (head, tail) = p.means.split_at_mut(c * d);
+        let _ = head;
+        tail[..d].copy_from_slice(&data[idx * d..idx * d + d]);
+        let centre = &p.means[c * d..c * d + d];
+        for (i, x) in data.chunks_exact(d).enumerate() {
+            let v = sq_dist(x, centre);
+            if v < dist2[i] {
+                dist2[i] = v;
+            }
+        }
+    }
+}
+
+fn sq_dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// Fits a `k`-component Gaussian mixture with full covariances to row-major data (`n x dim`).
+///
+/// # Errors
+/// [`OccupancyError::DimensionMismatch`] / [`OccupancyError::NonFinite`] on bad data,
+/// [`OccupancyError::TooFewSamples`] if `n < max(k, 2)`, [`OccupancyError::InvalidSetting`] on bad
+/// settings, [`OccupancyError::NotPositiveDefinite`] if a covariance degenerates (only possible
+/// with `reg_covar = 0`).
+pub fn fit_gmm(data: &[f64], dim: usize, k: usize, settings: &EmSettings) -> Result<EmFit, OccupancyError> {
+    if k == 0 {
+        return Err(OccupancyError::InvalidSetting { field: "k", value: "0".into(), reason: "must be >= 1" });
+    }
+    check_settings(settings)?;
+    let n = check_data(data, dim, k.max(2))?;
+    let d = dim;
+    let mut ws = Workspace::new(n, d, k);
+    let mut p = Params::new(d, k);
+    let mut best: Option<(f64, Params, usize, bool, usize)> = None;
+    let mut restart_lls = Vec::with_capacity(settings.restarts);
+    for r in 0..settings.restarts {
+        let mut rng = OccupancyRng::seed_from_u64(stream_seed(settings.seed, TAG_INIT, r as u64));
+        initialize(data, &mut ws, &mut p, &mut rng, settings)?;
+        let mut prev = f64::NEG_INFINITY;
+        let mut converged = false;
+        let mut iterations = 0;
+        for _ in 0..settings.max_iter {
+            iterations += 1;
+            let ll = ws.soft(&p, data, true) / n as f64;
+            let total = std::mem::take(&mut ws.total);
+            let res = p.update_from(&total, n, settings.reg_covar);
+            ws.total = total;
+            res?;
+            if (ll - prev).abs() < settings.tol {
+                converged = true;
+                break;
+            }
+            prev = ll;
+        }
+        let ll = ws.soft(&p, data, false) / n as f64;
+        restart_lls.push(ll);
+        let better = best.as_ref().is_none_or(|b| ll > b.0);
+        if better {
+            let kept = std::mem::replace(&mut p, Params::new(d, k));
+            best = Some((ll, kept, iterations, converged, r));
+        }
+    }
+    let Some((ll, p, iterations, converged, best_restart)) = best else {
+        return Err(OccupancyError::InvalidSetting { field: "restarts", value: "0".into(), reason: "must be >= 1" });
+    };
+    let gmm = GaussianMixture::new(d, p.weights, p.means, p.covs)?;
+    Ok(EmFit { gmm, mean_log_likelihood: ll, iterations, converged, best_restart, restart_log_likelihoods: restart_lls })
+}
+
+/// k-means++ then Lloyd iterations, then weights, means and covariances of the hard clusters.
+fn initialize(
+    data: &[f64],
+    ws: &mut Workspace,
+    p: &mut Params,
+    rng: &mut OccupancyRng,
+    s: &EmSettings,
+) -> Result<(), OccupancyError> {
+    let (d, k) = (p.d, p.k);
+    let n = data.len() / d;
+    kmeans_pp(data, d, p, &mut ws.dist2, rng);
+    ws.labels.fill(u32::MAX);
+    let mut iter = 0;
+    loop {
+        let changed = ws.hard(p, data);
+        // Lloyd update of the centres from the shifted sums.
+        let nk = &ws.total[1..1 + k];
+        let s1 = &ws.total[1 + k..1 + k + k * d];
+        let done = changed == 0.0 || iter >= s.kmeans_max_iter;
+        if done {
+            break;
+        }
+        for c in 0..k {
+            if nk[c] > 0.0 {
+                for i in 0..d {
+                    p.means[c * d + i] += s1[c * d + i] / nk[c];
+                }
+            }
+        }
+        iter += 1;
+    }
+    // The last hard pass assigned each point to its nearest centre and accumulated its statistics
+    // relative to those centres: one M-step with hard responsibilities gives the initial mixture.
+    let total = std::mem::take(&mut ws.total);
+    let res = p.update_from(&total, n, s.reg_covar);
+    ws.total = total;
+    res
+}

@@ -1,0 +1,168 @@
+//! Learned CoM occupancy measures (thesis §4.3, eqs. 4.10-4.13).
+//!
+//! Instead of hard kinematic limits on the centre of mass, the OCP penalizes the negative
+//! log-density of the CoM expressed in the frame of each end-effector in contact (eq. 4.11, 4.13):
+//!
+//! ```text
+//! l~_s(x, u) = l_s(x, u) - sum_{i in contacts} log p_i(c),    p(c | M_i, i = 1..K_c) ∝ prod_i p_i(c)  (4.12)
+//! ```
+//!
+//! where `p_i` is the density of the CoM in the frame `M_i = (R_i, p_i)` of end-effector `i`: the image
+//! of the uniform distribution over the joint ranges through the kinematics (the centroidal occupation
+//! measure, eq. 4.10 and §4.3.1.2). It is learned offline per end-effector:
+//!
+//! 1. [`sampling`]: draw configurations uniformly within the joint limits, reject self-collisions,
+//!    record the CoM in the end-effector frame (§4.3.2.2), in parallel and deterministically;
+//! 2. [`kde`]: the kernel density estimate of the cloud (isotropic Gaussian kernels, Scott's rule),
+//!    the ground truth;
+//! 3. [`em`]: Gaussian mixtures fitted by expectation-maximization (§4.3.2.3);
+//! 4. [`kl`] and [`selection`]: the Monte-Carlo divergence KL(KDE || GMM) of Hershey & Olsen (2007)
+//!    against the number of components, and the choice of that number;
+//! 5. [`cost`]: the `-log p(c)` term for the OCP, generic over dual numbers, with a fast analytic
+//!    f64 path and a PSD Hessian approximation for the SQP;
+//! 6. [`persist`]: the learned mixtures as JSON keyed by robot and end-effector.
+
+pub mod cost;
+pub mod em;
+pub mod gmm;
+pub mod kde;
+pub mod kl;
+mod linalg;
+pub mod persist;
+pub mod sampling;
+pub mod selection;
+
+
+pub use em::{EmFit, EmSettings, fit_gmm};
+pub use gmm::{GaussianMixture, GaussianMixtureData};
+pub use cost::{GmmCost, GmmCostEval, RigidTransform};
+pub use kde::{BandwidthRule, Kde};
+pub use kl::{Density, KlEstimate, SampleDensity, kl_gaussians, kl_monte_carlo, kl_monte_carlo_from_samples};
+pub use persist::{LearnReport, LearnedMixture, OccupancyModel, learn_end_effector};
+pub use sampling::{ComSampler, Progress, SampleCloud, SampleOutcome, SamplingSettings, sample_com_cloud};
+pub use selection::{ComponentSearch, FitProgress, KlPoint, Selection, SelectionSettings, select_components};
+
+
+
+
+
+
+/// The random generator of this module: xoshiro256++ (fast, small state, a fixed algorithm so a
+/// seed reproduces the same stream across platforms). Streams are derived from `(seed, tag, index)`.
+pub type OccupancyRng = rand::rngs::Xoshiro256PlusPlus;
+
+/// Errors of the occupancy layer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum OccupancyError {
+    /// A length or dimension is inconsistent.
+    #[error("dimension mismatch in {what}: expected {expected}, got {got}")]
+    DimensionMismatch {
+        /// What was measured.
+        what: &'static str,
+        /// The expected size.
+        expected: usize,
+        /// The size found.
+        got: usize,
+    },
+    /// A value that must be finite is NaN or infinite.
+    #[error("{what} must be finite, got {value}")]
+    NonFinite {
+        /// Which input.
+        what: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// A setting is out of its range.
+    #[error("invalid setting {field} = {value}: {reason}")]
+    InvalidSetting {
+        /// Setting name.
+        field: &'static str,
+        /// Its value, printed.
+        value: String,
+        /// The rule it breaks.
+        reason: &'static str,
+    },
+    /// Not enough samples for the requested operation.
+    #[error("too few samples: need at least {needed}, got {got}")]
+    TooFewSamples {
+        /// Minimum number.
+        needed: usize,
+        /// Number given.
+        got: usize,
+    },
+    /// Mixture weights negative or not summing to one.
+    #[error("mixture weights must be nonnegative and sum to 1 (sum = {sum})")]
+    InvalidWeights {
+        /// Sum of the weights.
+        sum: f64,
+    },
+    /// A covariance matrix is not symmetric.
+    #[error("covariance of component {component} is not symmetric at ({row}, {col})")]
+    NotSymmetric {
+        /// Component index.
+        component: usize,
+        /// Row of the asymmetric entry.
+        row: usize,
+        /// Column of the asymmetric entry.
+        col: usize,
+    },
+    /// A covariance matrix is not positive definite (Cholesky failed).
+    #[error("covariance of component {component} is not positive definite")]
+    NotPositiveDefinite {
+        /// Component index.
+        component: usize,
+    },
+    /// The sampler rejected too many draws.
+    #[error("sampling for {end_effector}: {accepted} accepted of {drawn} draws, max_draws reached before {target}")]
+    SamplingExhausted {
+        /// End-effector name.
+        end_effector: String,
+        /// Accepted samples so far.
+        accepted: usize,
+        /// Draws made.
+        drawn: u64,
+        /// Samples requested.
+        target: usize,
+    },
+    /// A rotation matrix is not orthonormal with determinant +1.
+    #[error("rotation is not orthonormal (|R^T R - I| = {deviation})")]
+    NotARotation {
+        /// Frobenius norm of `R^T R - I`.
+        deviation: f64,
+    },
+    /// A stored model is invalid.
+    #[error("invalid occupancy model, end-effector {end_effector}: {source}")]
+    InvalidModel {
+        /// End-effector whose entry is invalid.
+        end_effector: String,
+        /// The underlying problem.
+        source: Box<OccupancyError>,
+    },
+    /// A stored model has an unsupported format version.
+    #[error("unsupported occupancy model format version {found} (supported: {supported})")]
+    UnsupportedVersion {
+        /// Version in the file.
+        found: u32,
+        /// Version this code reads.
+        supported: u32,
+    },
+    /// The end-effector is not in the model.
+    #[error("end-effector {name} is not in the occupancy model")]
+    UnknownEndEffector {
+        /// The requested name.
+        name: String,
+    },
+    /// JSON (de)serialization failed.
+    #[error("JSON: {message}")]
+    Json {
+        /// The serde_json message (line and column included).
+        message: String,
+    },
+    /// Writing or reading failed.
+    #[error("I/O: {message}")]
+    Io {
+        /// The I/O error, printed.
+        message: String,
+    },
+}

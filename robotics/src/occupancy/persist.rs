@@ -1,0 +1,277 @@
+//! Learned mixtures as JSON, keyed by robot and end-effector, and the learning pipeline that makes
+//! them ([`learn_end_effector`]).
+//!
+//! The JSON records everything needed to regenerate it bit for bit: the master seed, the sampling and
+//! selection settings, and for each end-effector the cloud statistics, the KL curve and the chosen
+//! mixture. Floating-point values are written in shortest round-trip form (serde_json), so a
+//! save/load cycle is exact. Loading validates (format version, weights summing to one, SPD
+//! covariances, dimension 3, `k` consistent with the mixture) and reports typed errors.
+
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+
+use serde::{Deserialize, Serialize};
+
+use super::OccupancyError;
+use super::cost::{GmmCost, RigidTransform};
+use super::gmm::{GaussianMixture, GaussianMixtureData};
+use super::linalg::{fnv1a, stream_seed};
+use super::sampling::{ComSampler, Progress, SampleCloud, SamplingSettings, sample_com_cloud};
+use super::selection::{FitProgress, KlPoint, Selection, SelectionSettings, select_components};
+
+/// Version of the JSON layout written by this code.
+pub const FORMAT_VERSION: u32 = 1;
+
+const TAG_SELECT: u64 = 0x4c45_4152_4e00_0000; // "LEARN"
+
+/// The learned occupancy of one end-effector.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LearnedMixture {
+    /// Name of the frame the mixture is expressed in (the end-effector's frame in the robot model).
+    pub frame: String,
+    /// Number of components chosen.
+    pub k: usize,
+    /// The mixture (in `frame`, 3-D).
+    pub gmm: GaussianMixture,
+    /// KL(KDE || GMM) against the number of components tried.
+    pub kl_curve: Vec<KlPoint>,
+    /// Bandwidth of the KDE used as ground truth.
+    pub kde_bandwidth: f64,
+    /// Accepted samples.
+    pub samples: usize,
+    /// Draws made.
+    pub drawn: u64,
+    /// Draws rejected.
+    pub rejected: u64,
+}
+
+/// The occupancy models of a robot: one mixture per end-effector.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OccupancyModel {
+    /// Layout version ([`FORMAT_VERSION`]).
+    pub format_version: u32,
+    /// Robot name.
+    pub robot: String,
+    /// Master seed (sampling and fitting seeds are derived from it and the end-effector name).
+    pub seed: u64,
+    /// Accepted samples per end-effector.
+    pub samples: usize,
+    /// Sampling settings used (their `seed` is the master seed).
+    pub sampling: SamplingSettings,
+    /// Selection settings used (their `seed` is replaced per end-effector, see [`learn_end_effector`]).
+    pub selection: SelectionSettings,
+    /// Learned mixtures, by end-effector name.
+    pub end_effectors: BTreeMap<String, LearnedMixture>,
+}
+
+#[derive(Deserialize)]
+struct RawLearned {
+    frame: String,
+    k: usize,
+    gmm: GaussianMixtureData,
+    kl_curve: Vec<KlPoint>,
+    kde_bandwidth: f64,
+    samples: usize,
+    drawn: u64,
+    rejected: u64,
+}
+
+#[derive(Deserialize)]
+struct RawModel {
+    format_version: u32,
+    robot: String,
+    seed: u64,
+    samples: usize,
+    sampling: SamplingSettings,
+    selection: SelectionSettings,
+    end_effectors: BTreeMap<String, RawLearned>,
+}
+
+impl LearnedMixture {
+    /// Packs a sampled cloud and a selection.
+    pub fn new(frame: &str, cloud: &SampleCloud, selection: Selection) -> Self {
+        LearnedMixture {
+            frame: frame.to_string(),
+            k: selection.chosen_k,
+            gmm: selection.gmm,
+            kl_curve: selection.curve,
+            kde_bandwidth: selection.kde_bandwidth,
+            samples: cloud.points.len(),
+            drawn: cloud.drawn,
+            rejected: cloud.rejected,
+        }
+    }
+
+    /// Checks the entry: 3-D mixture, `k` equal to its number of components, counts consistent.
+    ///
+    /// # Errors
+    /// [`OccupancyError::DimensionMismatch`] when a check fails.
+    pub fn validate(&self) -> Result<(), OccupancyError> {
+        if self.gmm.dim() != 3 {
+            return Err(OccupancyError::DimensionMismatch { what: "mixture dimension", expected: 3, got: self.gmm.dim() });
+        }
+        if self.gmm.n_components() != self.k {
+            return Err(OccupancyError::DimensionMismatch {
+                what: "k (number of components)",
+                expected: self.k,
+                got: self.gmm.n_components(),
+            });
+        }
+        if self.drawn != self.samples as u64 + self.rejected {
+            return Err(OccupancyError::DimensionMismatch {
+                what: "drawn (= samples + rejected)",
+                expected: (self.samples as u64 + self.rejected) as usize,
+                got: self.drawn as usize,
+            });
+        }
+        Ok(())
+    }
+}
+
+impl OccupancyModel {
+    /// An empty model for `robot`.
+    pub fn new(robot: &str, seed: u64, sampling: SamplingSettings, selection: SelectionSettings) -> Self {
+        OccupancyModel {
+            format_version: FORMAT_VERSION,
+            robot: robot.to_string(),
+            seed,
+            samples: sampling.samples,
+            sampling: SamplingSettings { seed, ..sampling },
+            selection,
+            end_effectors: BTreeMap::new(),
+        }
+    }
+
+    /// Validates every entry.
+    ///
+    /// # Errors
+    /// [`OccupancyError::UnsupportedVersion`], or [`OccupancyError::InvalidModel`] naming the entry.
+    pub fn validate(&self) -> Result<(), OccupancyError> {
+        if self.format_version != FORMAT_VERSION {
+            return Err(OccupancyError::UnsupportedVersion { found: self.format_version, supported: FORMAT_VERSION });
+        }
+        for (name, m) in &self.end_effectors {
+            m.validate()
+                .map_err(|e| OccupancyError::InvalidModel { end_effector: name.clone(), source: Box::new(e) })?;
+        }
+        Ok(())
+    }
+
+    /// The entry of `end_effector`.
+    ///
+    /// # Errors
+    /// [`OccupancyError::UnknownEndEffector`].
+    pub fn mixture(&self, end_effector: &str) -> Result<&LearnedMixture, OccupancyError> {
+        self.end_effectors
+            .get(end_effector)
+            .ok_or_else(|| OccupancyError::UnknownEndEffector { name: end_effector.to_string() })
+    }
+
+    /// The `-log p` cost of `end_effector` placed at `placement`.
+    ///
+    /// # Errors
+    /// [`OccupancyError::UnknownEndEffector`].
+    pub fn cost(&self, end_effector: &str, placement: RigidTransform) -> Result<GmmCost, OccupancyError> {
+        GmmCost::new(&self.mixture(end_effector)?.gmm, placement)
+    }
+
+    /// Pretty-printed JSON.
+    ///
+    /// # Errors
+    /// [`OccupancyError::Json`] (not expected for valid models).
+    pub fn to_json_string(&self) -> Result<String, OccupancyError> {
+        serde_json::to_string_pretty(self).map_err(|e| OccupancyError::Json { message: e.to_string() })
+    }
+
+    /// Writes pretty-printed JSON to `w`.
+    ///
+    /// # Errors
+    /// [`OccupancyError::Io`] on a write failure.
+    pub fn write_json(&self, w: &mut dyn Write) -> Result<(), OccupancyError> {
+        let s = self.to_json_string()?;
+        w.write_all(s.as_bytes()).map_err(|e| OccupancyError::Io { message: e.to_string() })
+    }
+
+    /// Parses and validates a model.
+    ///
+    /// # Errors
+    /// [`OccupancyError::Json`] on malformed JSON, [`OccupancyError::UnsupportedVersion`], or
+    /// [`OccupancyError::InvalidModel`] naming the end-effector whose mixture is invalid.
+    pub fn from_json_str(s: &str) -> Result<Self, OccupancyError> {
+        let raw: RawModel = serde_json::from_str(s).map_err(|e| OccupancyError::Json { message: e.to_string() })?;
+        if raw.format_version != FORMAT_VERSION {
+            return Err(OccupancyError::UnsupportedVersion { found: raw.format_version, supported: FORMAT_VERSION });
+        }
+        let mut end_effectors = BTreeMap::new();
+        for (name, r) in raw.end_effectors {
+            let wrap = |e| OccupancyError::InvalidModel { end_effector: name.clone(), source: Box::new(e) };
+            let gmm = GaussianMixture::try_from(r.gmm).map_err(wrap)?;
+            let m = LearnedMixture {
+                frame: r.frame,
+                k: r.k,
+                gmm,
+                kl_curve: r.kl_curve,
+                kde_bandwidth: r.kde_bandwidth,
+                samples: r.samples,
+                drawn: r.drawn,
+                rejected: r.rejected,
+            };
+            m.validate().map_err(wrap)?;
+            end_effectors.insert(name, m);
+        }
+        Ok(OccupancyModel {
+            format_version: raw.format_version,
+            robot: raw.robot,
+            seed: raw.seed,
+            samples: raw.samples,
+            sampling: raw.sampling,
+            selection: raw.selection,
+            end_effectors,
+        })
+    }
+
+    /// Reads, parses and validates a model from `r`.
+    ///
+    /// # Errors
+    /// [`OccupancyError::Io`] on a read failure, otherwise as [`OccupancyModel::from_json_str`].
+    pub fn read_json(r: &mut dyn Read) -> Result<Self, OccupancyError> {
+        let mut s = String::new();
+        r.read_to_string(&mut s).map_err(|e| OccupancyError::Io { message: e.to_string() })?;
+        Self::from_json_str(&s)
+    }
+}
+
+/// Timings and cloud of one [`learn_end_effector`] run (not persisted: timings are not reproducible).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnReport {
+    /// The sampled cloud.
+    pub cloud: SampleCloud,
+    /// Wall-clock seconds of each fit, aligned with the KL curve.
+    pub fit_seconds: Vec<f64>,
+}
+
+/// The full pipeline for one end-effector: sample the cloud with `model.sampling` (seeded by the
+/// master seed and the name), then select and fit with `model.selection` (seed derived from the
+/// master seed and the name), and insert the result into `model`.
+///
+/// # Errors
+/// Those of [`sample_com_cloud`] and [`select_components`].
+pub fn learn_end_effector<S: ComSampler>(
+    model: &mut OccupancyModel,
+    sampler: &S,
+    end_effector: &str,
+    frame: &str,
+    sampling_progress: &(dyn Fn(Progress) + Sync),
+    fit_progress: &(dyn Fn(FitProgress) + Sync),
+) -> Result<LearnReport, OccupancyError> {
+    let sampling = SamplingSettings { seed: model.seed, ..model.sampling.clone() };
+    let cloud = sample_com_cloud(sampler, end_effector, &sampling, sampling_progress)?;
+    let selection = SelectionSettings {
+        seed: stream_seed(model.seed, TAG_SELECT, fnv1a(end_effector)),
+        ..model.selection.clone()
+    };
+    let sel = select_components(cloud.flat(), 3, &selection, fit_progress)?;
+    let fit_seconds = sel.fit_seconds.clone();
+    model.end_effectors.insert(end_effector.to_string(), LearnedMixture::new(frame, &cloud, sel));
+    Ok(LearnReport { cloud, fit_seconds })
+}

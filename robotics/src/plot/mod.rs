@@ -1,0 +1,2 @@
+//! SVG figures.
+pub mod densities;
