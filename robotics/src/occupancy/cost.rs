@@ -46,7 +46,10 @@ pub struct RigidTransform {
 impl RigidTransform {
     /// The identity placement.
     pub fn identity() -> Self {
-        RigidTransform { rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], translation: [0.0; 3] }
+        RigidTransform {
+            rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            translation: [0.0; 3],
+        }
     }
 
     /// A placement from a rotation matrix (rows) and a translation.
@@ -57,7 +60,10 @@ impl RigidTransform {
     pub fn new(rotation: [[f64; 3]; 3], translation: [f64; 3]) -> Result<Self, OccupancyError> {
         for &v in rotation.iter().flatten().chain(translation.iter()) {
             if !v.is_finite() {
-                return Err(OccupancyError::NonFinite { what: "placement", value: v });
+                return Err(OccupancyError::NonFinite {
+                    what: "placement",
+                    value: v,
+                });
             }
         }
         let mut dev = 0.0;
@@ -69,13 +75,17 @@ impl RigidTransform {
             }
         }
         let r = &rotation;
-        let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+            - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
             + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
         let dev = dev.sqrt().max((det - 1.0).abs());
         if dev > ROTATION_TOLERANCE {
             return Err(OccupancyError::NotARotation { deviation: dev });
         }
-        Ok(RigidTransform { rotation, translation })
+        Ok(RigidTransform {
+            rotation,
+            translation,
+        })
     }
 
     /// The rotation `R` (rows).
@@ -90,7 +100,11 @@ impl RigidTransform {
 
     /// `R^T (c - t)`: a world point in the local frame.
     pub fn to_local(&self, c: &[f64; 3]) -> [f64; 3] {
-        let d = [c[0] - self.translation[0], c[1] - self.translation[1], c[2] - self.translation[2]];
+        let d = [
+            c[0] - self.translation[0],
+            c[1] - self.translation[1],
+            c[2] - self.translation[2],
+        ];
         let r = &self.rotation;
         [
             r[0][0] * d[0] + r[1][0] * d[1] + r[2][0] * d[2],
@@ -137,7 +151,10 @@ impl GmmCost {
     /// # Errors
     /// [`OccupancyError::DimensionMismatch`] unless `gmm.dim() == 3`.
     pub fn new(gmm: &GaussianMixture, placement: RigidTransform) -> Result<Self, OccupancyError> {
-        let mut c = GmmCost { terms: Vec::with_capacity(gmm.n_components()), placement };
+        let mut c = GmmCost {
+            terms: Vec::with_capacity(gmm.n_components()),
+            placement,
+        };
         c.set(gmm, placement)?;
         Ok(c)
     }
@@ -146,9 +163,17 @@ impl GmmCost {
     ///
     /// # Errors
     /// [`OccupancyError::DimensionMismatch`] unless `gmm.dim() == 3`.
-    pub fn set(&mut self, gmm: &GaussianMixture, placement: RigidTransform) -> Result<(), OccupancyError> {
+    pub fn set(
+        &mut self,
+        gmm: &GaussianMixture,
+        placement: RigidTransform,
+    ) -> Result<(), OccupancyError> {
         if gmm.dim() != 3 {
-            return Err(OccupancyError::DimensionMismatch { what: "mixture dimension", expected: 3, got: gmm.dim() });
+            return Err(OccupancyError::DimensionMismatch {
+                what: "mixture dimension",
+                expected: 3,
+                got: gmm.dim(),
+            });
         }
         self.placement = placement;
         self.terms.clear();
@@ -176,7 +201,12 @@ impl GmmCost {
                     *v = (0..3).map(|m| a[m][i] * a[m][j]).sum();
                 }
             }
-            self.terms.push(Term { a, b, log_norm: gmm.log_normalizer(k), lambda });
+            self.terms.push(Term {
+                a,
+                b,
+                log_norm: gmm.log_normalizer(k),
+                lambda,
+            });
         }
         Ok(())
     }
@@ -277,6 +307,11 @@ impl GmmCost {
             psd[i][j] = hp;
             psd[j][i] = hp;
         }
-        GmmCostEval { value: -(m + s0.ln()), gradient: [-gbar[0], -gbar[1], -gbar[2]], hessian, psd_hessian: psd }
+        GmmCostEval {
+            value: -(m + s0.ln()),
+            gradient: [-gbar[0], -gbar[1], -gbar[2]],
+            hessian,
+            psd_hessian: psd,
+        }
     }
 }

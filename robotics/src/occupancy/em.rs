@@ -53,7 +53,14 @@ pub struct EmSettings {
 
 impl Default for EmSettings {
     fn default() -> Self {
-        EmSettings { tol: 1e-3, max_iter: 300, restarts: 3, reg_covar: 1e-6, kmeans_max_iter: 100, seed: 0 }
+        EmSettings {
+            tol: 1e-3,
+            max_iter: 300,
+            restarts: 3,
+            reg_covar: 1e-6,
+            kmeans_max_iter: 100,
+            seed: 0,
+        }
     }
 }
 
@@ -162,7 +169,13 @@ fn stats_len(d: usize, k: usize) -> usize {
 
 /// Fused E+M pass over one chunk: log-likelihood and responsibility-weighted shifted sums.
 /// `DC` is the dimension when known at compile time (0 for the dynamic fallback).
-fn soft_pass<const DC: usize>(d_rt: usize, p: &Params, data: &[f64], ws: &mut ChunkWs, accumulate: bool) {
+fn soft_pass<const DC: usize>(
+    d_rt: usize,
+    p: &Params,
+    data: &[f64],
+    ws: &mut ChunkWs,
+    accumulate: bool,
+) {
     let d = if DC > 0 { DC } else { d_rt };
     let k = p.k;
     let dd = d * d;
@@ -226,7 +239,13 @@ fn soft_pass<const DC: usize>(d_rt: usize, p: &Params, data: &[f64], ws: &mut Ch
 
 /// Hard (k-means) pass over one chunk: nearest centre, label changes, shifted sums.
 /// Stats layout as in [`soft_pass`], with `ll` holding the number of changed labels.
-fn hard_pass<const DC: usize>(d_rt: usize, p: &Params, data: &[f64], labels: &mut [u32], ws: &mut ChunkWs) {
+fn hard_pass<const DC: usize>(
+    d_rt: usize,
+    p: &Params,
+    data: &[f64],
+    labels: &mut [u32],
+    ws: &mut ChunkWs,
+) {
     let d = if DC > 0 { DC } else { d_rt };
     let k = p.k;
     let dd = d * d;
@@ -288,19 +307,32 @@ impl Workspace {
     fn new(n: usize, d: usize, k: usize) -> Self {
         let nc = n.div_ceil(CHUNK);
         let chunks = (0..nc)
-            .map(|_| ChunkWs { stats: vec![0.0; stats_len(d, k)], lp: vec![0.0; k], diff: vec![0.0; k * d] })
+            .map(|_| ChunkWs {
+                stats: vec![0.0; stats_len(d, k)],
+                lp: vec![0.0; k],
+                diff: vec![0.0; k * d],
+            })
             .collect();
-        Workspace { d, chunks, total: vec![0.0; stats_len(d, k)], labels: vec![u32::MAX; n], dist2: vec![0.0; n] }
+        Workspace {
+            d,
+            chunks,
+            total: vec![0.0; stats_len(d, k)],
+            labels: vec![u32::MAX; n],
+            dist2: vec![0.0; n],
+        }
     }
 
     fn soft(&mut self, p: &Params, data: &[f64], accumulate: bool) -> f64 {
         let d = self.d;
-        self.chunks.par_iter_mut().zip(data.par_chunks(CHUNK * d)).for_each(|(ws, x)| match d {
-            1 => soft_pass::<1>(d, p, x, ws, accumulate),
-            2 => soft_pass::<2>(d, p, x, ws, accumulate),
-            3 => soft_pass::<3>(d, p, x, ws, accumulate),
-            _ => soft_pass::<0>(d, p, x, ws, accumulate),
-        });
+        self.chunks
+            .par_iter_mut()
+            .zip(data.par_chunks(CHUNK * d))
+            .for_each(|(ws, x)| match d {
+                1 => soft_pass::<1>(d, p, x, ws, accumulate),
+                2 => soft_pass::<2>(d, p, x, ws, accumulate),
+                3 => soft_pass::<3>(d, p, x, ws, accumulate),
+                _ => soft_pass::<0>(d, p, x, ws, accumulate),
+            });
         reduce_in_order(&self.chunks, &mut self.total);
         self.total[0]
     }
@@ -323,9 +355,17 @@ impl Workspace {
 }
 
 /// Checks the data and settings shared by the fitting routines.
-pub(crate) fn check_data(data: &[f64], dim: usize, min_rows: usize) -> Result<usize, OccupancyError> {
+pub(crate) fn check_data(
+    data: &[f64],
+    dim: usize,
+    min_rows: usize,
+) -> Result<usize, OccupancyError> {
     if dim == 0 {
-        return Err(OccupancyError::DimensionMismatch { what: "data dimension", expected: 1, got: 0 });
+        return Err(OccupancyError::DimensionMismatch {
+            what: "data dimension",
+            expected: 1,
+            got: 0,
+        });
     }
     if data.len() % dim != 0 {
         return Err(OccupancyError::DimensionMismatch {
@@ -336,17 +376,27 @@ pub(crate) fn check_data(data: &[f64], dim: usize, min_rows: usize) -> Result<us
     }
     let n = data.len() / dim;
     if n < min_rows {
-        return Err(OccupancyError::TooFewSamples { needed: min_rows, got: n });
+        return Err(OccupancyError::TooFewSamples {
+            needed: min_rows,
+            got: n,
+        });
     }
     if let Some(&x) = data.iter().find(|x| !x.is_finite()) {
-        return Err(OccupancyError::NonFinite { what: "data", value: x });
+        return Err(OccupancyError::NonFinite {
+            what: "data",
+            value: x,
+        });
     }
     Ok(n)
 }
 
 fn check_settings(s: &EmSettings) -> Result<(), OccupancyError> {
     if !(s.tol.is_finite() && s.tol > 0.0) {
-        return Err(OccupancyError::InvalidSetting { field: "tol", value: s.tol.to_string(), reason: "must be > 0" });
+        return Err(OccupancyError::InvalidSetting {
+            field: "tol",
+            value: s.tol.to_string(),
+            reason: "must be > 0",
+        });
     }
     if !(s.reg_covar.is_finite() && s.reg_covar >= 0.0) {
         return Err(OccupancyError::InvalidSetting {
@@ -356,10 +406,18 @@ fn check_settings(s: &EmSettings) -> Result<(), OccupancyError> {
         });
     }
     if s.restarts == 0 {
-        return Err(OccupancyError::InvalidSetting { field: "restarts", value: "0".into(), reason: "must be >= 1" });
+        return Err(OccupancyError::InvalidSetting {
+            field: "restarts",
+            value: "0".into(),
+            reason: "must be >= 1",
+        });
     }
     if s.max_iter == 0 {
-        return Err(OccupancyError::InvalidSetting { field: "max_iter", value: "0".into(), reason: "must be >= 1" });
+        return Err(OccupancyError::InvalidSetting {
+            field: "max_iter",
+            value: "0".into(),
+            reason: "must be >= 1",
+        });
     }
     Ok(())
 }
@@ -414,9 +472,18 @@ fn sq_dist(a: &[f64], b: &[f64]) -> f64 {
 /// [`OccupancyError::TooFewSamples`] if `n < max(k, 2)`, [`OccupancyError::InvalidSetting`] on bad
 /// settings, [`OccupancyError::NotPositiveDefinite`] if a covariance degenerates (only possible
 /// with `reg_covar = 0`).
-pub fn fit_gmm(data: &[f64], dim: usize, k: usize, settings: &EmSettings) -> Result<EmFit, OccupancyError> {
+pub fn fit_gmm(
+    data: &[f64],
+    dim: usize,
+    k: usize,
+    settings: &EmSettings,
+) -> Result<EmFit, OccupancyError> {
     if k == 0 {
-        return Err(OccupancyError::InvalidSetting { field: "k", value: "0".into(), reason: "must be >= 1" });
+        return Err(OccupancyError::InvalidSetting {
+            field: "k",
+            value: "0".into(),
+            reason: "must be >= 1",
+        });
     }
     check_settings(settings)?;
     let n = check_data(data, dim, k.max(2))?;
@@ -453,10 +520,21 @@ pub fn fit_gmm(data: &[f64], dim: usize, k: usize, settings: &EmSettings) -> Res
         }
     }
     let Some((ll, p, iterations, converged, best_restart)) = best else {
-        return Err(OccupancyError::InvalidSetting { field: "restarts", value: "0".into(), reason: "must be >= 1" });
+        return Err(OccupancyError::InvalidSetting {
+            field: "restarts",
+            value: "0".into(),
+            reason: "must be >= 1",
+        });
     };
     let gmm = GaussianMixture::new(d, p.weights, p.means, p.covs)?;
-    Ok(EmFit { gmm, mean_log_likelihood: ll, iterations, converged, best_restart, restart_log_likelihoods: restart_lls })
+    Ok(EmFit {
+        gmm,
+        mean_log_likelihood: ll,
+        iterations,
+        converged,
+        best_restart,
+        restart_log_likelihoods: restart_lls,
+    })
 }
 
 /// k-means++ then Lloyd iterations, then weights, means and covariances of the hard clusters.

@@ -68,13 +68,25 @@ impl GaussianMixture {
     ) -> Result<Self, OccupancyError> {
         let k = weights.len();
         if dim == 0 {
-            return Err(OccupancyError::DimensionMismatch { what: "mixture dimension", expected: 1, got: 0 });
+            return Err(OccupancyError::DimensionMismatch {
+                what: "mixture dimension",
+                expected: 1,
+                got: 0,
+            });
         }
         if k == 0 {
-            return Err(OccupancyError::DimensionMismatch { what: "number of components", expected: 1, got: 0 });
+            return Err(OccupancyError::DimensionMismatch {
+                what: "number of components",
+                expected: 1,
+                got: 0,
+            });
         }
         if means.len() != k * dim {
-            return Err(OccupancyError::DimensionMismatch { what: "means", expected: k * dim, got: means.len() });
+            return Err(OccupancyError::DimensionMismatch {
+                what: "means",
+                expected: k * dim,
+                got: means.len(),
+            });
         }
         if covariances.len() != k * dim * dim {
             return Err(OccupancyError::DimensionMismatch {
@@ -83,7 +95,11 @@ impl GaussianMixture {
                 got: covariances.len(),
             });
         }
-        for (what, v) in [("weights", &weights), ("means", &means), ("covariances", &covariances)] {
+        for (what, v) in [
+            ("weights", &weights),
+            ("means", &means),
+            ("covariances", &covariances),
+        ] {
             if let Some(&x) = v.iter().find(|x| !x.is_finite()) {
                 return Err(OccupancyError::NonFinite { what, value: x });
             }
@@ -98,7 +114,11 @@ impl GaussianMixture {
                 for j in 0..i {
                     let scale = s[i * dim + i].abs().max(s[j * dim + j].abs());
                     if (s[i * dim + j] - s[j * dim + i]).abs() > SYMMETRY_TOLERANCE * scale {
-                        return Err(OccupancyError::NotSymmetric { component: c, row: i, col: j });
+                        return Err(OccupancyError::NotSymmetric {
+                            component: c,
+                            row: i,
+                            col: j,
+                        });
                     }
                 }
             }
@@ -236,7 +256,11 @@ impl GaussianMixture {
             });
         }
         let n = data.len() / d;
-        Ok(data.chunks_exact(d).map(|x| self.log_density(x)).sum::<f64>() / n as f64)
+        Ok(data
+            .chunks_exact(d)
+            .map(|x| self.log_density(x))
+            .sum::<f64>()
+            / n as f64)
     }
 
     /// Draws one point into `out` (length `d`): a component by weight, then `mu_k + L_k z`.
@@ -280,11 +304,17 @@ impl GaussianMixture {
     pub fn marginal(&self, axis: usize) -> Result<GaussianMixture, OccupancyError> {
         let d = self.dim;
         if axis >= d {
-            return Err(OccupancyError::DimensionMismatch { what: "marginal axis (< dim)", expected: d, got: axis });
+            return Err(OccupancyError::DimensionMismatch {
+                what: "marginal axis (< dim)",
+                expected: d,
+                got: axis,
+            });
         }
         let k = self.n_components();
         let means = (0..k).map(|c| self.means[c * d + axis]).collect();
-        let covs = (0..k).map(|c| self.covariances[c * d * d + axis * d + axis]).collect();
+        let covs = (0..k)
+            .map(|c| self.covariances[c * d * d + axis * d + axis])
+            .collect();
         GaussianMixture::new(1, self.weights.clone(), means, covs)
     }
 }
@@ -296,7 +326,11 @@ impl TryFrom<GaussianMixtureData> for GaussianMixture {
         let k = raw.weights.len();
         let dim = raw.means.first().map_or(0, Vec::len);
         if raw.means.len() != k {
-            return Err(OccupancyError::DimensionMismatch { what: "number of means", expected: k, got: raw.means.len() });
+            return Err(OccupancyError::DimensionMismatch {
+                what: "number of means",
+                expected: k,
+                got: raw.means.len(),
+            });
         }
         if raw.covariances.len() != k {
             return Err(OccupancyError::DimensionMismatch {
@@ -308,14 +342,22 @@ impl TryFrom<GaussianMixtureData> for GaussianMixture {
         let mut means = Vec::with_capacity(k * dim);
         for m in &raw.means {
             if m.len() != dim {
-                return Err(OccupancyError::DimensionMismatch { what: "mean length", expected: dim, got: m.len() });
+                return Err(OccupancyError::DimensionMismatch {
+                    what: "mean length",
+                    expected: dim,
+                    got: m.len(),
+                });
             }
             means.extend_from_slice(m);
         }
         let mut covs = Vec::with_capacity(k * dim * dim);
         for c in &raw.covariances {
             if c.len() != dim {
-                return Err(OccupancyError::DimensionMismatch { what: "covariance rows", expected: dim, got: c.len() });
+                return Err(OccupancyError::DimensionMismatch {
+                    what: "covariance rows",
+                    expected: dim,
+                    got: c.len(),
+                });
             }
             for row in c {
                 if row.len() != dim {
@@ -339,7 +381,14 @@ impl From<GaussianMixture> for GaussianMixtureData {
         GaussianMixtureData {
             weights: g.weights.clone(),
             means: (0..k).map(|c| g.mean(c).to_vec()).collect(),
-            covariances: (0..k).map(|c| g.covariance(c).chunks_exact(d).map(<[f64]>::to_vec).collect()).collect(),
+            covariances: (0..k)
+                .map(|c| {
+                    g.covariance(c)
+                        .chunks_exact(d)
+                        .map(<[f64]>::to_vec)
+                        .collect()
+                })
+                .collect(),
         }
     }
 }

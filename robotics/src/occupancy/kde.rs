@@ -81,7 +81,13 @@ impl Kde {
         }
         let h2 = bandwidth * bandwidth;
         let log_norm = -(n as f64).ln() - 0.5 * dim as f64 * (2.0 * std::f64::consts::PI * h2).ln();
-        Ok(Kde { dim, centres: data.to_vec(), bandwidth, log_norm, inv_two_h2: 0.5 / h2 })
+        Ok(Kde {
+            dim,
+            centres: data.to_vec(),
+            bandwidth,
+            log_norm,
+            inv_two_h2: 0.5 / h2,
+        })
     }
 
     /// Dimension `d`.
@@ -134,7 +140,11 @@ impl Kde {
             }
             s
         };
-        let min = self.centres.chunks_exact(d).map(sq).fold(f64::INFINITY, f64::min);
+        let min = self
+            .centres
+            .chunks_exact(d)
+            .map(sq)
+            .fold(f64::INFINITY, f64::min);
         let cut = KDE_CUTOFF / self.inv_two_h2;
         let mut s = 0.0;
         for c in self.centres.chunks_exact(d) {
@@ -158,7 +168,9 @@ impl Kde {
                 got: points.len(),
             });
         }
-        out.par_iter_mut().zip(points.par_chunks(self.dim)).for_each(|(o, x)| *o = self.log_density(x));
+        out.par_iter_mut()
+            .zip(points.par_chunks(self.dim))
+            .for_each(|(o, x)| *o = self.log_density(x));
         Ok(())
     }
 

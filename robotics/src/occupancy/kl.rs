@@ -77,12 +77,14 @@ pub struct KlEstimate {
 pub fn draw_samples<P: SampleDensity + ?Sized>(p: &P, m: usize, seed: u64) -> Vec<f64> {
     let d = p.dim();
     let mut out = vec![0.0; m * d];
-    out.par_chunks_mut(SAMPLE_CHUNK * d).enumerate().for_each(|(ci, chunk)| {
-        let mut rng = OccupancyRng::seed_from_u64(stream_seed(seed, TAG_KL, ci as u64));
-        for x in chunk.chunks_exact_mut(d) {
-            p.sample_into(&mut rng, x);
-        }
-    });
+    out.par_chunks_mut(SAMPLE_CHUNK * d)
+        .enumerate()
+        .for_each(|(ci, chunk)| {
+            let mut rng = OccupancyRng::seed_from_u64(stream_seed(seed, TAG_KL, ci as u64));
+            for x in chunk.chunks_exact_mut(d) {
+                p.sample_into(&mut rng, x);
+            }
+        });
     out
 }
 
@@ -98,14 +100,21 @@ pub fn kl_monte_carlo<P: SampleDensity + ?Sized, Q: Density + ?Sized>(
     seed: u64,
 ) -> Result<KlEstimate, OccupancyError> {
     if p.dim() != q.dim() {
-        return Err(OccupancyError::DimensionMismatch { what: "dimension of q", expected: p.dim(), got: q.dim() });
+        return Err(OccupancyError::DimensionMismatch {
+            what: "dimension of q",
+            expected: p.dim(),
+            got: q.dim(),
+        });
     }
     if m < 2 {
         return Err(OccupancyError::TooFewSamples { needed: 2, got: m });
     }
     let x = draw_samples(p, m, seed);
     let mut log_p = vec![0.0; m];
-    log_p.par_iter_mut().zip(x.par_chunks(p.dim())).for_each(|(o, xi)| *o = p.log_density(xi));
+    log_p
+        .par_iter_mut()
+        .zip(x.par_chunks(p.dim()))
+        .for_each(|(o, xi)| *o = p.log_density(xi));
     kl_monte_carlo_from_samples(&x, &log_p, q)
 }
 
@@ -140,7 +149,11 @@ pub fn kl_monte_carlo_from_samples<Q: Density + ?Sized>(
     // Sequential sums in sample order: deterministic.
     let mean = diff.iter().sum::<f64>() / m as f64;
     let var = diff.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (m as f64 - 1.0);
-    Ok(KlEstimate { value: mean, std_error: (var / m as f64).sqrt(), samples: m })
+    Ok(KlEstimate {
+        value: mean,
+        std_error: (var / m as f64).sqrt(),
+        samples: m,
+    })
 }
 
 /// Closed form `KL(N(mu0, S0) || N(mu1, S1)) = 1/2 [tr(S1^-1 S0) + (mu1-mu0)^T S1^-1 (mu1-mu0) - d
@@ -149,13 +162,24 @@ pub fn kl_monte_carlo_from_samples<Q: Density + ?Sized>(
 /// # Errors
 /// [`OccupancyError::DimensionMismatch`] on inconsistent sizes, [`OccupancyError::NotPositiveDefinite`]
 /// (component 0 or 1) if a covariance is not SPD.
-pub fn kl_gaussians(mu0: &[f64], s0: &[f64], mu1: &[f64], s1: &[f64]) -> Result<f64, OccupancyError> {
+pub fn kl_gaussians(
+    mu0: &[f64],
+    s0: &[f64],
+    mu1: &[f64],
+    s1: &[f64],
+) -> Result<f64, OccupancyError> {
     let d = mu0.len();
-    for (what, got, expected) in
-        [("mu1", mu1.len(), d), ("covariance 0", s0.len(), d * d), ("covariance 1", s1.len(), d * d)]
-    {
+    for (what, got, expected) in [
+        ("mu1", mu1.len(), d),
+        ("covariance 0", s0.len(), d * d),
+        ("covariance 1", s1.len(), d * d),
+    ] {
         if got != expected {
-            return Err(OccupancyError::DimensionMismatch { what, expected, got });
+            return Err(OccupancyError::DimensionMismatch {
+                what,
+                expected,
+                got,
+            });
         }
     }
     let mut l0 = s0.to_vec();

@@ -32,20 +32,21 @@ pub mod persist;
 pub mod sampling;
 pub mod selection;
 
-
+pub use cost::{GmmCost, GmmCostEval, RigidTransform};
 pub use em::{EmFit, EmSettings, fit_gmm};
 pub use gmm::{GaussianMixture, GaussianMixtureData};
-pub use cost::{GmmCost, GmmCostEval, RigidTransform};
 pub use kde::{BandwidthRule, Kde};
-pub use kl::{Density, KlEstimate, SampleDensity, kl_gaussians, kl_monte_carlo, kl_monte_carlo_from_samples};
+pub use kl::{
+    Density, KlEstimate, SampleDensity, kl_gaussians, kl_monte_carlo, kl_monte_carlo_from_samples,
+};
 pub use persist::{LearnReport, LearnedMixture, OccupancyModel, learn_end_effector};
-pub use sampling::{ComSampler, Progress, SampleCloud, SampleOutcome, SamplingSettings, sample_com_cloud};
-pub use selection::{ComponentSearch, FitProgress, KlPoint, Selection, SelectionSettings, select_components};
-
-
-
-
-
+pub use sampling::{
+    ComSampler, Progress, SampleCloud, SampleOutcome, SamplingSettings, SyntheticLeg,
+    sample_com_cloud,
+};
+pub use selection::{
+    ComponentSearch, FitProgress, KlPoint, Selection, SelectionSettings, select_components,
+};
 
 /// The random generator of this module: xoshiro256++ (fast, small state, a fixed algorithm so a
 /// seed reproduces the same stream across platforms). Streams are derived from `(seed, tag, index)`.
@@ -114,7 +115,9 @@ pub enum OccupancyError {
         component: usize,
     },
     /// The sampler rejected too many draws.
-    #[error("sampling for {end_effector}: {accepted} accepted of {drawn} draws, max_draws reached before {target}")]
+    #[error(
+        "sampling for {end_effector}: {accepted} accepted of {drawn} draws, max_draws reached before {target}"
+    )]
     SamplingExhausted {
         /// End-effector name.
         end_effector: String,

@@ -108,7 +108,11 @@ impl LearnedMixture {
     /// [`OccupancyError::DimensionMismatch`] when a check fails.
     pub fn validate(&self) -> Result<(), OccupancyError> {
         if self.gmm.dim() != 3 {
-            return Err(OccupancyError::DimensionMismatch { what: "mixture dimension", expected: 3, got: self.gmm.dim() });
+            return Err(OccupancyError::DimensionMismatch {
+                what: "mixture dimension",
+                expected: 3,
+                got: self.gmm.dim(),
+            });
         }
         if self.gmm.n_components() != self.k {
             return Err(OccupancyError::DimensionMismatch {
@@ -130,7 +134,12 @@ impl LearnedMixture {
 
 impl OccupancyModel {
     /// An empty model for `robot`.
-    pub fn new(robot: &str, seed: u64, sampling: SamplingSettings, selection: SelectionSettings) -> Self {
+    pub fn new(
+        robot: &str,
+        seed: u64,
+        sampling: SamplingSettings,
+        selection: SelectionSettings,
+    ) -> Self {
         OccupancyModel {
             format_version: FORMAT_VERSION,
             robot: robot.to_string(),
@@ -148,11 +157,16 @@ impl OccupancyModel {
     /// [`OccupancyError::UnsupportedVersion`], or [`OccupancyError::InvalidModel`] naming the entry.
     pub fn validate(&self) -> Result<(), OccupancyError> {
         if self.format_version != FORMAT_VERSION {
-            return Err(OccupancyError::UnsupportedVersion { found: self.format_version, supported: FORMAT_VERSION });
+            return Err(OccupancyError::UnsupportedVersion {
+                found: self.format_version,
+                supported: FORMAT_VERSION,
+            });
         }
         for (name, m) in &self.end_effectors {
-            m.validate()
-                .map_err(|e| OccupancyError::InvalidModel { end_effector: name.clone(), source: Box::new(e) })?;
+            m.validate().map_err(|e| OccupancyError::InvalidModel {
+                end_effector: name.clone(),
+                source: Box::new(e),
+            })?;
         }
         Ok(())
     }
@@ -164,14 +178,20 @@ impl OccupancyModel {
     pub fn mixture(&self, end_effector: &str) -> Result<&LearnedMixture, OccupancyError> {
         self.end_effectors
             .get(end_effector)
-            .ok_or_else(|| OccupancyError::UnknownEndEffector { name: end_effector.to_string() })
+            .ok_or_else(|| OccupancyError::UnknownEndEffector {
+                name: end_effector.to_string(),
+            })
     }
 
     /// The `-log p` cost of `end_effector` placed at `placement`.
     ///
     /// # Errors
     /// [`OccupancyError::UnknownEndEffector`].
-    pub fn cost(&self, end_effector: &str, placement: RigidTransform) -> Result<GmmCost, OccupancyError> {
+    pub fn cost(
+        &self,
+        end_effector: &str,
+        placement: RigidTransform,
+    ) -> Result<GmmCost, OccupancyError> {
         GmmCost::new(&self.mixture(end_effector)?.gmm, placement)
     }
 
@@ -180,7 +200,9 @@ impl OccupancyModel {
     /// # Errors
     /// [`OccupancyError::Json`] (not expected for valid models).
     pub fn to_json_string(&self) -> Result<String, OccupancyError> {
-        serde_json::to_string_pretty(self).map_err(|e| OccupancyError::Json { message: e.to_string() })
+        serde_json::to_string_pretty(self).map_err(|e| OccupancyError::Json {
+            message: e.to_string(),
+        })
     }
 
     /// Writes pretty-printed JSON to `w`.
@@ -189,7 +211,9 @@ impl OccupancyModel {
     /// [`OccupancyError::Io`] on a write failure.
     pub fn write_json(&self, w: &mut dyn Write) -> Result<(), OccupancyError> {
         let s = self.to_json_string()?;
-        w.write_all(s.as_bytes()).map_err(|e| OccupancyError::Io { message: e.to_string() })
+        w.write_all(s.as_bytes()).map_err(|e| OccupancyError::Io {
+            message: e.to_string(),
+        })
     }
 
     /// Parses and validates a model.
@@ -198,13 +222,21 @@ impl OccupancyModel {
     /// [`OccupancyError::Json`] on malformed JSON, [`OccupancyError::UnsupportedVersion`], or
     /// [`OccupancyError::InvalidModel`] naming the end-effector whose mixture is invalid.
     pub fn from_json_str(s: &str) -> Result<Self, OccupancyError> {
-        let raw: RawModel = serde_json::from_str(s).map_err(|e| OccupancyError::Json { message: e.to_string() })?;
+        let raw: RawModel = serde_json::from_str(s).map_err(|e| OccupancyError::Json {
+            message: e.to_string(),
+        })?;
         if raw.format_version != FORMAT_VERSION {
-            return Err(OccupancyError::UnsupportedVersion { found: raw.format_version, supported: FORMAT_VERSION });
+            return Err(OccupancyError::UnsupportedVersion {
+                found: raw.format_version,
+                supported: FORMAT_VERSION,
+            });
         }
         let mut end_effectors = BTreeMap::new();
         for (name, r) in raw.end_effectors {
-            let wrap = |e| OccupancyError::InvalidModel { end_effector: name.clone(), source: Box::new(e) };
+            let wrap = |e| OccupancyError::InvalidModel {
+                end_effector: name.clone(),
+                source: Box::new(e),
+            };
             let gmm = GaussianMixture::try_from(r.gmm).map_err(wrap)?;
             let m = LearnedMixture {
                 frame: r.frame,
@@ -236,7 +268,9 @@ impl OccupancyModel {
     /// [`OccupancyError::Io`] on a read failure, otherwise as [`OccupancyModel::from_json_str`].
     pub fn read_json(r: &mut dyn Read) -> Result<Self, OccupancyError> {
         let mut s = String::new();
-        r.read_to_string(&mut s).map_err(|e| OccupancyError::Io { message: e.to_string() })?;
+        r.read_to_string(&mut s).map_err(|e| OccupancyError::Io {
+            message: e.to_string(),
+        })?;
         Self::from_json_str(&s)
     }
 }
@@ -264,7 +298,10 @@ pub fn learn_end_effector<S: ComSampler>(
     sampling_progress: &(dyn Fn(Progress) + Sync),
     fit_progress: &(dyn Fn(FitProgress) + Sync),
 ) -> Result<LearnReport, OccupancyError> {
-    let sampling = SamplingSettings { seed: model.seed, ..model.sampling.clone() };
+    let sampling = SamplingSettings {
+        seed: model.seed,
+        ..model.sampling.clone()
+    };
     let cloud = sample_com_cloud(sampler, end_effector, &sampling, sampling_progress)?;
     let selection = SelectionSettings {
         seed: stream_seed(model.seed, TAG_SELECT, fnv1a(end_effector)),
@@ -272,6 +309,9 @@ pub fn learn_end_effector<S: ComSampler>(
     };
     let sel = select_components(cloud.flat(), 3, &selection, fit_progress)?;
     let fit_seconds = sel.fit_seconds.clone();
-    model.end_effectors.insert(end_effector.to_string(), LearnedMixture::new(frame, &cloud, sel));
+    model.end_effectors.insert(
+        end_effector.to_string(),
+        LearnedMixture::new(frame, &cloud, sel),
+    );
     Ok(LearnReport { cloud, fit_seconds })
 }

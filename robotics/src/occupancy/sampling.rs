@@ -64,7 +64,12 @@ pub struct SamplingSettings {
 
 impl Default for SamplingSettings {
     fn default() -> Self {
-        SamplingSettings { samples: 20_000, seed: 0, chunk_draws: 512, max_draws: 100_000_000 }
+        SamplingSettings {
+            samples: 20_000,
+            seed: 0,
+            chunk_draws: 512,
+            max_draws: 100_000_000,
+        }
     }
 }
 
@@ -98,7 +103,11 @@ impl SampleCloud {
 
     /// Accepted fraction of the draws.
     pub fn acceptance_rate(&self) -> f64 {
-        if self.drawn == 0 { 0.0 } else { self.points.len() as f64 / self.drawn as f64 }
+        if self.drawn == 0 {
+            0.0
+        } else {
+            self.points.len() as f64 / self.drawn as f64
+        }
     }
 }
 
@@ -122,7 +131,11 @@ pub fn sample_com_cloud<S: ComSampler>(
     let target = settings.samples;
     let cd = settings.chunk_draws;
     if target == 0 {
-        return Err(OccupancyError::InvalidSetting { field: "samples", value: "0".into(), reason: "must be >= 1" });
+        return Err(OccupancyError::InvalidSetting {
+            field: "samples",
+            value: "0".into(),
+            reason: "must be >= 1",
+        });
     }
     if cd == 0 || u32::try_from(cd).is_err() {
         return Err(OccupancyError::InvalidSetting {
@@ -151,9 +164,15 @@ pub fn sample_com_cloud<S: ComSampler>(
         // Wave size: enough chunks for the remaining samples at the rate seen so far (+25%), at
         // least one per thread. Only affects speed, never the result.
         let remaining = (target - points.len()) as f64;
-        let rate = if drawn == 0 { 0.5 } else { (points.len() as f64 / drawn as f64).max(1e-3) };
+        let rate = if drawn == 0 {
+            0.5
+        } else {
+            (points.len() as f64 / drawn as f64).max(1e-3)
+        };
         let want = ((remaining / rate * 1.25) / cd as f64).ceil() as u64;
-        let wave = want.clamp(threads, 64 * threads).min(max_chunks - next_chunk);
+        let wave = want
+            .clamp(threads, 64 * threads)
+            .min(max_chunks - next_chunk);
         let results: Vec<ChunkResult> = (next_chunk..next_chunk + wave)
             .into_par_iter()
             .map(|j| {
@@ -167,7 +186,11 @@ pub fn sample_com_cloud<S: ComSampler>(
                 }
                 let acc = accepted_total.fetch_add(pts.len(), Ordering::Relaxed) + pts.len();
                 let dr = drawn_total.fetch_add(cd as u64, Ordering::Relaxed) + cd as u64;
-                progress(Progress { accepted: acc.min(target), drawn: dr, target });
+                progress(Progress {
+                    accepted: acc.min(target),
+                    drawn: dr,
+                    target,
+                });
                 ChunkResult { points: pts }
             })
             .collect();
@@ -185,8 +208,87 @@ pub fn sample_com_cloud<S: ComSampler>(
         }
     }
     if let Some(&v) = points.iter().flatten().find(|v| !v.is_finite()) {
-        return Err(OccupancyError::NonFinite { what: "sampled CoM", value: v });
+        return Err(OccupancyError::NonFinite {
+            what: "sampled CoM",
+            value: v,
+        });
     }
-    progress(Progress { accepted: target, drawn, target });
-    Ok(SampleCloud { rejected: drawn - target as u64, drawn, points })
+    progress(Progress {
+        accepted: target,
+        drawn,
+        target,
+    });
+    Ok(SampleCloud {
+        rejected: drawn - target as u64,
+        drawn,
+        points,
+    })
+}
+
+/// A synthetic sampler for tests, benches and examples (not a robot model): a planar three-link
+/// chain (shank, thigh, trunk) standing on a foot, rolled sideways about the foot's x axis.
+///
+/// Joint angles are drawn uniformly in `limits` (ankle pitch, knee, hip, ankle roll). The CoM of the
+/// three point masses (at the link midpoints) is returned in the foot frame; a configuration is
+/// rejected when a joint above the ankle comes within `clearance` of the ground plane `z = 0`
+/// (a stand-in for a collision check). The cloud is banana-shaped in the sagittal plane, like the
+/// foot clouds of thesis Fig. 4.2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SyntheticLeg {
+    /// Link lengths (shank, thigh, trunk), m.
+    pub lengths: [f64; 3],
+    /// Link masses, kg.
+    pub masses: [f64; 3],
+    /// Joint ranges `[lo, hi]`: ankle pitch, knee, hip, ankle roll (rad).
+    pub limits: [[f64; 2]; 4],
+    /// Height of the ankle above the sole, m.
+    pub ankle_height: f64,
+    /// Minimum height of the knee and hip joints, m.
+    pub clearance: f64,
+}
+
+impl Default for SyntheticLeg {
+    fn default() -> Self {
+        SyntheticLeg {
+            lengths: [0.4, 0.4, 0.5],
+            masses: [3.0, 7.0, 30.0],
+            limits: [[-0.8, 0.8], [-2.2, 0.0], [-0.6, 1.6], [-0.35, 0.35]],
+            ankle_height: 0.1,
+            clearance: 0.3,
+        }
+    }
+}
+
+impl ComSampler for SyntheticLeg {
+    type Workspace = ();
+
+    fn workspace(&self) {}
+
+    fn sample(&self, _ws: &mut (), rng: &mut OccupancyRng) -> SampleOutcome {
+        use rand::RngExt;
+        let mut q = [0.0; 4];
+        for (qi, lim) in q.iter_mut().zip(&self.limits) {
+            *qi = lim[0] + (lim[1] - lim[0]) * rng.random::<f64>();
+        }
+        // Sagittal chain: absolute angles from the vertical.
+        let mut angle = 0.0;
+        let (mut x, mut z) = (0.0, self.ankle_height);
+        let (mut cx, mut cz, mut m) = (0.0, 0.0, 0.0);
+        for i in 0..3 {
+            angle += q[i];
+            let (s, c) = angle.sin_cos();
+            let (nx, nz) = (x + self.lengths[i] * s, z + self.lengths[i] * c);
+            cx += self.masses[i] * 0.5 * (x + nx);
+            cz += self.masses[i] * 0.5 * (z + nz);
+            m += self.masses[i];
+            (x, z) = (nx, nz);
+            if i < 2 && z < self.clearance {
+                return SampleOutcome::Rejected;
+            }
+        }
+        let (cx, cz) = (cx / m, cz / m);
+        // Roll about the foot's x axis.
+        let (s, c) = q[3].sin_cos();
+        SampleOutcome::Accepted([cx, -s * cz, c * cz])
+    }
 }

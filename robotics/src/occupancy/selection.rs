@@ -51,7 +51,9 @@ pub enum ComponentSearch {
 
 impl Default for ComponentSearch {
     fn default() -> Self {
-        ComponentSearch::Scan { ks: (1..=16).collect() }
+        ComponentSearch::Scan {
+            ks: (1..=16).collect(),
+        }
     }
 }
 
@@ -144,7 +146,11 @@ fn check(s: &SelectionSettings) -> Result<Vec<usize>, OccupancyError> {
             reason: "must be finite and >= 0",
         });
     }
-    let bad = |v: String| OccupancyError::InvalidSetting { field: "search", value: v, reason: "sizes must be >= 1" };
+    let bad = |v: String| OccupancyError::InvalidSetting {
+        field: "search",
+        value: v,
+        reason: "sizes must be >= 1",
+    };
     match &s.search {
         ComponentSearch::Scan { ks } => {
             if ks.is_empty() || ks.contains(&0) {
@@ -177,7 +183,9 @@ fn check(s: &SelectionSettings) -> Result<Vec<usize>, OccupancyError> {
 /// The rule of the module docs over the tried points; returns the index into `curve` (sorted by K).
 pub fn choose(curve: &[KlPoint], kl_tolerance: f64) -> Option<usize> {
     let best = curve.iter().map(|p| p.kl).fold(f64::INFINITY, f64::min);
-    curve.iter().position(|p| p.kl <= best + kl_tolerance.max(2.0 * p.std_error))
+    curve
+        .iter()
+        .position(|p| p.kl <= best + kl_tolerance.max(2.0 * p.std_error))
 }
 
 /// Fits mixtures of several sizes to row-major data (`n x dim`), scores each by KL(KDE || GMM) and
@@ -200,14 +208,21 @@ pub fn select_components(
 
     let mut tried: Vec<(KlPoint, GaussianMixture, f64)> = Vec::new();
     let expected = match &settings.search {
-        ComponentSearch::Bisection { min, max } => 2 + (usize::BITS - (max - min).leading_zeros()) as usize,
+        ComponentSearch::Bisection { min, max } => {
+            2 + (usize::BITS - (max - min).leading_zeros()) as usize
+        }
         _ => initial.len(),
     };
-    let fit = |k: usize, tried: &mut Vec<(KlPoint, GaussianMixture, f64)>| -> Result<f64, OccupancyError> {
+    let fit = |k: usize,
+               tried: &mut Vec<(KlPoint, GaussianMixture, f64)>|
+     -> Result<f64, OccupancyError> {
         if let Some(t) = tried.iter().find(|t| t.0.k == k) {
             return Ok(t.0.kl);
         }
-        let em = EmSettings { seed: stream_seed(settings.seed, TAG_EM, k as u64), ..settings.em.clone() };
+        let em = EmSettings {
+            seed: stream_seed(settings.seed, TAG_EM, k as u64),
+            ..settings.em.clone()
+        };
         let t0 = Instant::now();
         let f = fit_gmm(data, dim, k, &em)?;
         let secs = t0.elapsed().as_secs_f64();
@@ -221,7 +236,11 @@ pub fn select_components(
             converged: f.converged,
         };
         tried.push((point, f.gmm, secs));
-        progress(FitProgress { k, done: tried.len(), expected: expected.max(tried.len()) });
+        progress(FitProgress {
+            k,
+            done: tried.len(),
+            expected: expected.max(tried.len()),
+        });
         Ok(kl.value)
     };
     match &settings.search {
@@ -237,7 +256,10 @@ pub fn select_components(
             while lo < hi {
                 let mid = lo + (hi - lo) / 2;
                 let kl = fit(mid, &mut tried)?;
-                let se = tried.iter().find(|t| t.0.k == mid).map_or(0.0, |t| t.0.std_error);
+                let se = tried
+                    .iter()
+                    .find(|t| t.0.k == mid)
+                    .map_or(0.0, |t| t.0.std_error);
                 if kl <= kl_max + settings.kl_tolerance.max(2.0 * se.max(se_max)) {
                     hi = mid;
                 } else {
@@ -252,5 +274,11 @@ pub fn select_components(
     let idx = choose(&curve, settings.kl_tolerance).unwrap_or(0);
     let fit_seconds = tried.iter().map(|t| t.2).collect();
     let gmm = tried.swap_remove(idx).1;
-    Ok(Selection { chosen_k: curve[idx].k, gmm, curve, kde_bandwidth: kde.bandwidth(), fit_seconds })
+    Ok(Selection {
+        chosen_k: curve[idx].k,
+        gmm,
+        curve,
+        kde_bandwidth: kde.bandwidth(),
+        fit_seconds,
+    })
 }
