@@ -743,3 +743,48 @@ fn bad_inputs_give_typed_errors() {
         Err(OccupancyError::InvalidSetting { .. })
     ));
 }
+
+#[test]
+fn density_and_kl_figures_are_well_formed_svg() {
+    use robotics::plot::densities::{DensityPlotSettings, kl_curve_svg, marginal_densities_svg};
+    let truth = known_mixture();
+    let data = draw(&truth, 2000, 6);
+    let kde = Kde::new(&data, 3, BandwidthRule::Scott).expect("kde");
+    let fit = fit_gmm(&data, 3, 3, &EmSettings::default()).expect("fit");
+    let svg = marginal_densities_svg(
+        &kde,
+        &[("GMM", &fit.gmm), ("truth", &truth)],
+        &DensityPlotSettings::default(),
+    )
+    .expect("svg");
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    // Three panels, each with the KDE and two mixtures, plus three legend samples.
+    assert_eq!(svg.matches("<polyline").count(), 3 * 3 + 3);
+    assert!(svg.contains("K = 3") && svg.contains("X (m)") && svg.contains("Z (m)"));
+    // No NaN leaked into the coordinates.
+    assert!(!svg.contains("NaN") && !svg.contains("inf"));
+    let curve = [
+        robotics::occupancy::KlPoint {
+            k: 1,
+            kl: 0.8,
+            std_error: 0.01,
+            mean_log_likelihood: -2.0,
+            iterations: 3,
+            converged: true,
+        },
+        robotics::occupancy::KlPoint {
+            k: 2,
+            kl: 0.2,
+            std_error: 0.01,
+            mean_log_likelihood: -1.0,
+            iterations: 9,
+            converged: true,
+        },
+    ];
+    let svg = kl_curve_svg(&[("right foot", &curve, Some(2))], "KL against K").expect("svg");
+    assert!(svg.contains("right foot") && svg.matches("<circle").count() == 3);
+    assert!(kl_curve_svg(&[], "empty").is_err());
+    let g2 =
+        GaussianMixture::new(2, vec![1.0], vec![0.0; 2], vec![1.0, 0.0, 0.0, 1.0]).expect("2-D");
+    assert!(marginal_densities_svg(&kde, &[("2d", &g2)], &DensityPlotSettings::default()).is_err());
+}

@@ -262,12 +262,10 @@ impl GmmCost {
         let mut sl = [0.0; 6];
         const IJ: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
         for t in &self.terms {
-            let mut z = [0.0; 3];
-            let mut maha = 0.0;
-            for i in 0..3 {
-                z[i] = t.a[i][0] * c[0] + t.a[i][1] * c[1] + t.a[i][2] * c[2] - t.b[i];
-                maha += z[i] * z[i];
-            }
+            let z: [f64; 3] = std::array::from_fn(|i| {
+                t.a[i][0] * c[0] + t.a[i][1] * c[1] + t.a[i][2] * c[2] - t.b[i]
+            });
+            let maha = z[0] * z[0] + z[1] * z[1] + z[2] * z[2];
             let l = t.log_norm - 0.5 * maha;
             let e = if l > m {
                 let scale = (m - l).exp();

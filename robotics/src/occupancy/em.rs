@@ -1,7 +1,8 @@
 //! Expectation-maximization for Gaussian mixtures with full covariances (Dempster et al. 1977).
 //!
 //! - **Initialization**: k-means++ seeding (Arthur & Vassilvitskii 2007) from a seeded stream, then
-//!   Lloyd iterations until the assignments stop changing (at most [`EmSettings::kmeans_max_iter`]);
+//!   Lloyd iterations until the assignments stop changing or the centres move by less than
+//!   [`EmSettings::kmeans_tol`] (relative to the data variance; at most [`EmSettings::kmeans_max_iter`]);
 //!   the hard clusters give the initial weights, means and covariances (as scikit-learn's `kmeans`
 //!   initialization does).
 //! - **Covariance floor**: [`EmSettings::reg_covar`] is added to the diagonal of every covariance
@@ -11,7 +12,8 @@
 //!   [`EmSettings::tol`] (default `1e-3`) between iterations.
 //! - **Restarts**: [`EmSettings::restarts`] independent initializations; the fit with the highest final
 //!   mean log-likelihood is kept.
-//! - **Numerics**: the E-step is a log-sum-exp over components; the M-step statistics are accumulated
+//! - **Numerics**: the E-step is a log-sum-exp over components (responsibilities below
+//!   `e^-50 ≈ 2e-22` times the largest are set to zero, skipping their `exp`); the M-step statistics are accumulated
 //!   relative to the previous means (shifted sums), which avoids the cancellation of
 //!   `E[x x^T] - mu mu^T`. E and M are fused in one pass over the data.
 //! - **Parallelism and determinism**: the data are cut into fixed chunks of [`CHUNK`] samples, each
@@ -26,10 +28,13 @@ use serde::{Deserialize, Serialize};
 use super::OccupancyError;
 use super::OccupancyRng;
 use super::gmm::GaussianMixture;
-use super::linalg::{cholesky_in_place, lower_inverse, stream_seed};
+use super::linalg::{cholesky_in_place, exp_nonpos, lower_inverse, stream_seed};
 
 /// Number of samples per parallel chunk. Fixed (not derived from the thread count) for determinism.
 pub const CHUNK: usize = 1024;
+
+/// Responsibilities with `log r_k - max_j log r_j < -RESP_CUTOFF` are set to zero.
+const RESP_CUTOFF: f64 = 50.0;
 
 const TAG_INIT: u64 = 0x454d_5f49_4e49_5400; // "EM_INIT"
 
@@ -47,6 +52,9 @@ pub struct EmSettings {
     pub reg_covar: f64,
     /// Maximum number of Lloyd iterations of the k-means initialization.
     pub kmeans_max_iter: usize,
+    /// Lloyd iterations stop when the summed squared shift of the centres falls below
+    /// `kmeans_tol` times the mean per-axis variance of the data (scikit-learn's rule).
+    pub kmeans_tol: f64,
     /// Seed of the initializations (restart `r` uses the stream `(seed, r)`).
     pub seed: u64,
 }
@@ -59,6 +67,7 @@ impl Default for EmSettings {
             restarts: 3,
             reg_covar: 1e-6,
             kmeans_max_iter: 100,
+            kmeans_tol: 1e-4,
             seed: 0,
         }
     }
@@ -91,6 +100,16 @@ struct Params {
     prec_chol: Vec<f64>,
     log_norm: Vec<f64>,
     chol: Vec<f64>,
+    /// Packed copies for the 3-D kernel (filled when `d == 3`).
+    packed3: Vec<Comp3>,
+}
+
+/// One component in the 3-D kernel: mean, packed lower triangle of `P_k`, log-normalizer.
+#[derive(Debug, Clone, Copy, Default)]
+struct Comp3 {
+    mu: [f64; 3],
+    p: [f64; 6],
+    ln: f64,
 }
 
 impl Params {
@@ -104,6 +123,7 @@ impl Params {
             prec_chol: vec![0.0; k * d * d],
             log_norm: vec![0.0; k],
             chol: vec![0.0; d * d],
+            packed3: vec![Comp3::default(); if d == 3 { k } else { 0 }],
         }
     }
 
@@ -120,6 +140,17 @@ impl Params {
             lower_inverse(d, &self.chol, &mut self.prec_chol[c * dd..(c + 1) * dd]);
             let log_det: f64 = (0..d).map(|i| self.chol[i * d + i].ln()).sum();
             self.log_norm[c] = self.weights[c].ln() - d as f64 * half_log_2pi - log_det;
+        }
+        if d == 3 {
+            for (c, pc) in self.packed3.iter_mut().enumerate() {
+                let m = &self.means[c * 3..c * 3 + 3];
+                let q = &self.prec_chol[c * 9..c * 9 + 9];
+                *pc = Comp3 {
+                    mu: [m[0], m[1], m[2]],
+                    p: [q[0], q[3], q[4], q[6], q[7], q[8]],
+                    ln: self.log_norm[c],
+                };
+            }
         }
         Ok(())
     }
@@ -211,7 +242,8 @@ fn soft_pass<const DC: usize>(
         }
         let mut s = 0.0;
         for v in lp.iter_mut() {
-            *v = (*v - m).exp();
+            let e = *v - m;
+            *v = if e > -RESP_CUTOFF { exp_nonpos(e) } else { 0.0 };
             s += *v;
         }
         ll_acc += m + s.ln();
@@ -232,6 +264,73 @@ fn soft_pass<const DC: usize>(
                     s2c[i * d + j] += ri * df[j];
                 }
             }
+        }
+    }
+    ll[0] = ll_acc;
+}
+
+/// [`soft_pass`] specialized for `d = 3` with packed components (same arithmetic and layout).
+fn soft_pass3(p: &Params, data: &[f64], ws: &mut ChunkWs, accumulate: bool) {
+    let k = p.k;
+    ws.stats.fill(0.0);
+    let (ll, rest) = ws.stats.split_at_mut(1);
+    let (nk, rest) = rest.split_at_mut(k);
+    let (s1, s2) = rest.split_at_mut(k * 3);
+    let lp = &mut ws.lp[..k];
+    let diff = &mut ws.diff[..k * 3];
+    let comps = &p.packed3[..k];
+    let mut ll_acc = 0.0;
+    for x in data.chunks_exact(3) {
+        let (x0, x1, x2) = (x[0], x[1], x[2]);
+        let mut m = f64::NEG_INFINITY;
+        for ((c, l), df) in comps
+            .iter()
+            .zip(lp.iter_mut())
+            .zip(diff.chunks_exact_mut(3))
+        {
+            let (d0, d1, d2) = (x0 - c.mu[0], x1 - c.mu[1], x2 - c.mu[2]);
+            let z0 = c.p[0] * d0;
+            let z1 = c.p[1] * d0 + c.p[2] * d1;
+            let z2 = c.p[3] * d0 + c.p[4] * d1 + c.p[5] * d2;
+            *l = c.ln - 0.5 * (z0 * z0 + z1 * z1 + z2 * z2);
+            m = m.max(*l);
+            df[0] = d0;
+            df[1] = d1;
+            df[2] = d2;
+        }
+        let mut s = 0.0;
+        for v in lp.iter_mut() {
+            let e = *v - m;
+            *v = if e > -RESP_CUTOFF { exp_nonpos(e) } else { 0.0 };
+            s += *v;
+        }
+        ll_acc += m + s.ln();
+        if !accumulate {
+            continue;
+        }
+        let inv = 1.0 / s;
+        for ((((r, n), a), b), df) in lp
+            .iter()
+            .zip(nk.iter_mut())
+            .zip(s1.chunks_exact_mut(3))
+            .zip(s2.chunks_exact_mut(9))
+            .zip(diff.chunks_exact(3))
+        {
+            if *r == 0.0 {
+                continue;
+            }
+            let r = r * inv;
+            *n += r;
+            let (r0, r1, r2) = (r * df[0], r * df[1], r * df[2]);
+            a[0] += r0;
+            a[1] += r1;
+            a[2] += r2;
+            b[0] += r0 * df[0];
+            b[1] += r0 * df[1];
+            b[2] += r0 * df[2];
+            b[4] += r1 * df[1];
+            b[5] += r1 * df[2];
+            b[8] += r2 * df[2];
         }
     }
     ll[0] = ll_acc;
@@ -330,7 +429,7 @@ impl Workspace {
             .for_each(|(ws, x)| match d {
                 1 => soft_pass::<1>(d, p, x, ws, accumulate),
                 2 => soft_pass::<2>(d, p, x, ws, accumulate),
-                3 => soft_pass::<3>(d, p, x, ws, accumulate),
+                3 => soft_pass3(p, x, ws, accumulate),
                 _ => soft_pass::<0>(d, p, x, ws, accumulate),
             });
         reduce_in_order(&self.chunks, &mut self.total);
@@ -367,7 +466,7 @@ pub(crate) fn check_data(
             got: 0,
         });
     }
-    if data.len() % dim != 0 {
+    if !data.len().is_multiple_of(dim) {
         return Err(OccupancyError::DimensionMismatch {
             what: "data length (multiple of the dimension)",
             expected: data.len().div_ceil(dim) * dim,
@@ -461,6 +560,23 @@ fn kmeans_pp(data: &[f64], d: usize, p: &mut Params, dist2: &mut [f64], rng: &mu
     }
 }
 
+/// Mean over the axes of the per-axis variance of the data.
+fn mean_variance(data: &[f64], d: usize) -> f64 {
+    let n = (data.len() / d) as f64;
+    let mut tot = 0.0;
+    for i in 0..d {
+        let mean = data.iter().skip(i).step_by(d).sum::<f64>() / n;
+        tot += data
+            .iter()
+            .skip(i)
+            .step_by(d)
+            .map(|v| (v - mean) * (v - mean))
+            .sum::<f64>()
+            / n;
+    }
+    tot / d as f64
+}
+
 fn sq_dist(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
@@ -489,12 +605,13 @@ pub fn fit_gmm(
     let n = check_data(data, dim, k.max(2))?;
     let d = dim;
     let mut ws = Workspace::new(n, d, k);
+    let data_var = mean_variance(data, d);
     let mut p = Params::new(d, k);
     let mut best: Option<(f64, Params, usize, bool, usize)> = None;
     let mut restart_lls = Vec::with_capacity(settings.restarts);
     for r in 0..settings.restarts {
         let mut rng = OccupancyRng::seed_from_u64(stream_seed(settings.seed, TAG_INIT, r as u64));
-        initialize(data, &mut ws, &mut p, &mut rng, settings)?;
+        initialize(data, &mut ws, &mut p, &mut rng, settings, data_var)?;
         let mut prev = f64::NEG_INFINITY;
         let mut converged = false;
         let mut iterations = 0;
@@ -544,6 +661,7 @@ fn initialize(
     p: &mut Params,
     rng: &mut OccupancyRng,
     s: &EmSettings,
+    data_var: f64,
 ) -> Result<(), OccupancyError> {
     let (d, k) = (p.d, p.k);
     let n = data.len() / d;
@@ -555,7 +673,11 @@ fn initialize(
         // Lloyd update of the centres from the shifted sums.
         let nk = &ws.total[1..1 + k];
         let s1 = &ws.total[1 + k..1 + k + k * d];
-        let done = changed == 0.0 || iter >= s.kmeans_max_iter;
+        let shift: f64 = (0..k)
+            .filter(|&c| nk[c] > 0.0)
+            .map(|c| (0..d).map(|i| (s1[c * d + i] / nk[c]).powi(2)).sum::<f64>())
+            .sum();
+        let done = changed == 0.0 || iter >= s.kmeans_max_iter || shift <= s.kmeans_tol * data_var;
         if done {
             break;
         }

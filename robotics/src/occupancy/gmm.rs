@@ -248,7 +248,7 @@ impl GaussianMixture {
     /// [`OccupancyError::DimensionMismatch`] if `data.len()` is not a multiple of `d` or is empty.
     pub fn mean_log_likelihood(&self, data: &[f64]) -> Result<f64, OccupancyError> {
         let d = self.dim;
-        if data.is_empty() || data.len() % d != 0 {
+        if data.is_empty() || !data.len().is_multiple_of(d) {
             return Err(OccupancyError::DimensionMismatch {
                 what: "data length (multiple of the dimension)",
                 expected: d,

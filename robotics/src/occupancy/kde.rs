@@ -9,11 +9,11 @@
 //!
 //! For `d = 3`, `n = 20000` the two rules differ by 3% (factors 0.243 and 0.235).
 //!
-//! The log-density is a log-sum-exp over the `n` kernels in two passes: the nearest centre first,
-//! then the sum of `exp(-(|x - x_i|^2 - min)/(2 h^2))`, skipping terms whose exponent is below
-//! [`KDE_CUTOFF`] (each is below `e^-50` times the largest, so `n` of them change the sum by less than
-//! `n e^-50 ≈ 4e-18` relative for `n = 20000`: below rounding). Evaluation at many points runs in
-//! parallel over the points (each point independently, so the result is thread-count independent).
+//! The log-density is a log-sum-exp over all `n` kernels in two passes: the nearest centre first,
+//! then the sum of `exp(-(|x - x_i|^2 - min)/(2 h^2))`. The centres are stored by columns and
+//! processed in blocks with a branch-free exponential, so both passes vectorize (about 4x faster
+//! than a scalar loop calling the system `exp`). Evaluation at many points runs in parallel over the
+//! points (each point independently, so the result does not depend on the thread count).
 
 use rand::RngExt;
 use rand_distr::StandardNormal;
@@ -23,9 +23,10 @@ use serde::{Deserialize, Serialize};
 use super::OccupancyError;
 use super::OccupancyRng;
 use super::em::check_data;
+use super::linalg::exp_nonpos;
 
-/// Terms with `(|x - x_i|^2 - min_j |x - x_j|^2) / (2 h^2)` above this are skipped (see module docs).
-pub const KDE_CUTOFF: f64 = 50.0;
+/// Centres per block of the vectorized passes.
+const BLOCK: usize = 256;
 
 /// Bandwidth selection rule.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -44,6 +45,8 @@ pub enum BandwidthRule {
 pub struct Kde {
     dim: usize,
     centres: Vec<f64>,
+    /// The centres by columns (`d` columns of `n`), for the vectorized passes.
+    columns: Vec<Vec<f64>>,
     bandwidth: f64,
     /// `-ln n - d/2 ln(2 pi h^2)`.
     log_norm: f64,
@@ -81,9 +84,13 @@ impl Kde {
         }
         let h2 = bandwidth * bandwidth;
         let log_norm = -(n as f64).ln() - 0.5 * dim as f64 * (2.0 * std::f64::consts::PI * h2).ln();
+        let columns = (0..dim)
+            .map(|i| data.iter().skip(i).step_by(dim).copied().collect())
+            .collect();
         Ok(Kde {
             dim,
             centres: data.to_vec(),
+            columns,
             bandwidth,
             log_norm,
             inv_two_h2: 0.5 / h2,
@@ -120,40 +127,40 @@ impl Kde {
     /// # Panics
     /// If `x.len() != dim()`.
     pub fn log_density(&self, x: &[f64]) -> f64 {
-        let d = self.dim;
-        assert_eq!(x.len(), d, "point dimension");
-        match d {
-            1 => self.log_density_d::<1>(x),
-            2 => self.log_density_d::<2>(x),
-            3 => self.log_density_d::<3>(x),
-            _ => self.log_density_d::<0>(x),
+        assert_eq!(x.len(), self.dim, "point dimension");
+        let n = self.len();
+        let mut buf = [0.0; BLOCK];
+        // Pass 1: squared distance to the nearest centre.
+        let mut min = f64::INFINITY;
+        for start in (0..n).step_by(BLOCK) {
+            let b = &mut buf[..BLOCK.min(n - start)];
+            self.block_sq_dist(x, start, b);
+            min = min.min(lane_min(b));
         }
-    }
-
-    fn log_density_d<const DC: usize>(&self, x: &[f64]) -> f64 {
-        let d = if DC > 0 { DC } else { self.dim };
-        let sq = |c: &[f64]| {
-            let mut s = 0.0;
-            for i in 0..d {
-                let t = x[i] - c[i];
-                s += t * t;
-            }
-            s
-        };
-        let min = self
-            .centres
-            .chunks_exact(d)
-            .map(sq)
-            .fold(f64::INFINITY, f64::min);
-        let cut = KDE_CUTOFF / self.inv_two_h2;
+        // Pass 2: sum of the kernels relative to the nearest one (every term <= 1, the nearest = 1).
         let mut s = 0.0;
-        for c in self.centres.chunks_exact(d) {
-            let e = sq(c) - min;
-            if e < cut {
-                s += (-e * self.inv_two_h2).exp();
+        for start in (0..n).step_by(BLOCK) {
+            let b = &mut buf[..BLOCK.min(n - start)];
+            self.block_sq_dist(x, start, b);
+            for v in b.iter_mut() {
+                *v = exp_nonpos((min - *v) * self.inv_two_h2);
             }
+            s += lane_sum(b);
         }
         self.log_norm - min * self.inv_two_h2 + s.ln()
+    }
+
+    /// `out[j] = |x - c_{start+j}|^2` for a block of centres.
+    #[inline]
+    fn block_sq_dist(&self, x: &[f64], start: usize, out: &mut [f64]) {
+        out.fill(0.0);
+        for (xi, col) in x.iter().zip(&self.columns) {
+            let col = &col[start..start + out.len()];
+            for (o, c) in out.iter_mut().zip(col) {
+                let t = xi - c;
+                *o += t * t;
+            }
+        }
     }
 
     /// `log p` at many row-major points, in parallel, into `out` (one value per point).
@@ -196,16 +203,46 @@ impl Kde {
     pub fn marginal_density(&self, axis: usize, t: f64) -> f64 {
         assert!(axis < self.dim, "axis out of range");
         let norm = 1.0 / (self.len() as f64 * self.bandwidth * (2.0 * std::f64::consts::PI).sqrt());
-        let s: f64 = self
-            .centres
-            .chunks_exact(self.dim)
-            .map(|c| {
-                let e = (t - c[axis]) * (t - c[axis]) * self.inv_two_h2;
-                if e < KDE_CUTOFF { (-e).exp() } else { 0.0 }
-            })
+        let s: f64 = self.columns[axis]
+            .iter()
+            .map(|c| exp_nonpos(-(t - c) * (t - c) * self.inv_two_h2))
             .sum();
         norm * s
     }
+}
+
+/// Minimum with four independent lanes (a plain fold is a serial dependency chain).
+#[inline]
+fn lane_min(v: &[f64]) -> f64 {
+    let mut m = [f64::INFINITY; 4];
+    let mut it = v.chunks_exact(4);
+    for c in &mut it {
+        for i in 0..4 {
+            m[i] = if c[i] < m[i] { c[i] } else { m[i] };
+        }
+    }
+    let mut r = m[0].min(m[1]).min(m[2].min(m[3]));
+    for &x in it.remainder() {
+        r = r.min(x);
+    }
+    r
+}
+
+/// Sum with four independent lanes, combined in a fixed order (deterministic).
+#[inline]
+fn lane_sum(v: &[f64]) -> f64 {
+    let mut a = [0.0; 4];
+    let mut it = v.chunks_exact(4);
+    for c in &mut it {
+        for i in 0..4 {
+            a[i] += c[i];
+        }
+    }
+    let mut r = (a[0] + a[1]) + (a[2] + a[3]);
+    for &x in it.remainder() {
+        r += x;
+    }
+    r
 }
 
 /// `sqrt(tr(Cov) / d)`, with the covariance computed in two passes.

@@ -47,6 +47,42 @@ pub(crate) fn lower_inverse(d: usize, l: &[f64], out: &mut [f64]) {
     }
 }
 
+/// `exp(x)` for `x <= 0`, branch-free so that loops over it vectorize, and pure arithmetic so that it
+/// gives the same bits on every platform (unlike the system `exp`). Range reduction
+/// `x = k ln 2 + r`, `|r| <= ln 2 / 2` (Cody-Waite split of `ln 2`), degree-13 Taylor polynomial
+/// (truncation below `1e-17` relative), scaling by `2^k` through the exponent bits. Relative error
+/// below `1e-15` on `[-700, 0]`; inputs below `-700` return 0 (the true value is below `1e-304`).
+#[inline(always)]
+pub(crate) fn exp_nonpos(x: f64) -> f64 {
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    // fdlibm's split of ln 2: the high part has 32 trailing zero bits, so `k * LN2_HI` is exact.
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+    // Adding 1.5 * 2^52 rounds to an integer held in the low mantissa bits.
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let xc = if x < -700.0 { -700.0 } else { x };
+    let t = xc * LOG2E + MAGIC;
+    let kf = t - MAGIC;
+    let k = t.to_bits().wrapping_sub(MAGIC.to_bits());
+    let r = (xc - kf * LN2_HI) - kf * LN2_LO;
+    let mut p = 1.0 / 6_227_020_800.0;
+    p = p * r + 1.0 / 479_001_600.0;
+    p = p * r + 1.0 / 39_916_800.0;
+    p = p * r + 1.0 / 3_628_800.0;
+    p = p * r + 1.0 / 362_880.0;
+    p = p * r + 1.0 / 40_320.0;
+    p = p * r + 1.0 / 5_040.0;
+    p = p * r + 1.0 / 720.0;
+    p = p * r + 1.0 / 120.0;
+    p = p * r + 1.0 / 24.0;
+    p = p * r + 1.0 / 6.0;
+    p = p * r + 0.5;
+    p = p * r + 1.0;
+    p = p * r + 1.0;
+    let scale = f64::from_bits(k.wrapping_add(1023) << 52);
+    if x < -700.0 { 0.0 } else { p * scale }
+}
+
 /// SplitMix64 finalizer: a bijective mixer used to derive independent stream seeds.
 pub(crate) fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -73,6 +109,21 @@ pub(crate) fn fnv1a(name: &str) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exp_nonpos_matches_std() {
+        let mut worst: f64 = 0.0;
+        for i in 0..=200_000 {
+            let x = -700.0 * f64::from(i) / 200_000.0;
+            let (a, b) = (exp_nonpos(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        // Polynomial truncation < 1e-17 plus a few roundings: 1e-15 relative.
+        assert!(worst < 1e-15, "worst relative error {worst:e}");
+        assert_eq!(exp_nonpos(0.0), 1.0);
+        assert_eq!(exp_nonpos(-800.0), 0.0);
+        assert_eq!(exp_nonpos(f64::NEG_INFINITY), 0.0);
+    }
 
     #[test]
     fn cholesky_and_inverse_reconstruct() {

@@ -274,13 +274,13 @@ impl ComSampler for SyntheticLeg {
         let mut angle = 0.0;
         let (mut x, mut z) = (0.0, self.ankle_height);
         let (mut cx, mut cz, mut m) = (0.0, 0.0, 0.0);
-        for i in 0..3 {
-            angle += q[i];
+        for (i, ((qi, len), mass)) in q.iter().zip(&self.lengths).zip(&self.masses).enumerate() {
+            angle += qi;
             let (s, c) = angle.sin_cos();
-            let (nx, nz) = (x + self.lengths[i] * s, z + self.lengths[i] * c);
-            cx += self.masses[i] * 0.5 * (x + nx);
-            cz += self.masses[i] * 0.5 * (z + nz);
-            m += self.masses[i];
+            let (nx, nz) = (x + len * s, z + len * c);
+            cx += mass * 0.5 * (x + nx);
+            cz += mass * 0.5 * (z + nz);
+            m += mass;
             (x, z) = (nx, nz);
             if i < 2 && z < self.clearance {
                 return SampleOutcome::Rejected;
