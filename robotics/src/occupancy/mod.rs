@@ -22,6 +22,8 @@
 //!    f64 path and a PSD Hessian approximation for the SQP;
 //! 6. [`persist`]: the learned mixtures as JSON keyed by robot and end-effector.
 
+#[cfg(test)]
+mod alloc_tests;
 pub mod cost;
 pub mod em;
 pub mod gmm;

@@ -102,10 +102,11 @@ impl LearnedMixture {
         }
     }
 
-    /// Checks the entry: 3-D mixture, `k` equal to its number of components, counts consistent.
+    /// Checks the entry: 3-D mixture, `k` equal to its number of components, a positive bandwidth,
+    /// the chosen `k` on the KL curve, counts consistent.
     ///
     /// # Errors
-    /// [`OccupancyError::DimensionMismatch`] when a check fails.
+    /// [`OccupancyError::DimensionMismatch`] or [`OccupancyError::InvalidSetting`] when a check fails.
     pub fn validate(&self) -> Result<(), OccupancyError> {
         if self.gmm.dim() != 3 {
             return Err(OccupancyError::DimensionMismatch {
@@ -119,6 +120,20 @@ impl LearnedMixture {
                 what: "k (number of components)",
                 expected: self.k,
                 got: self.gmm.n_components(),
+            });
+        }
+        if !(self.kde_bandwidth.is_finite() && self.kde_bandwidth > 0.0) {
+            return Err(OccupancyError::InvalidSetting {
+                field: "kde_bandwidth",
+                value: self.kde_bandwidth.to_string(),
+                reason: "must be finite and > 0",
+            });
+        }
+        if !self.kl_curve.iter().any(|p| p.k == self.k) {
+            return Err(OccupancyError::InvalidSetting {
+                field: "kl_curve",
+                value: format!("{} points", self.kl_curve.len()),
+                reason: "must contain the chosen k",
             });
         }
         if self.drawn != self.samples as u64 + self.rejected {
