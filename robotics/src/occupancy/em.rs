@@ -192,6 +192,10 @@ struct ChunkWs {
     lp: Vec<f64>,
     /// Differences `x - mu_k` (K d).
     diff: Vec<f64>,
+    /// The chunk's samples by columns (3-D kernel only; empty otherwise).
+    soa: Vec<f64>,
+    /// Per-block log-probabilities / responsibilities, `K x BLOCK3` (3-D kernel only).
+    lbuf: Vec<f64>,
 }
 
 fn stats_len(d: usize, k: usize) -> usize {
@@ -269,71 +273,157 @@ fn soft_pass<const DC: usize>(
     ll[0] = ll_acc;
 }
 
-/// [`soft_pass`] specialized for `d = 3` with packed components (same arithmetic and layout).
-fn soft_pass3(p: &Params, data: &[f64], ws: &mut ChunkWs, accumulate: bool) {
+/// Samples per block of the 3-D kernel.
+const BLOCK3: usize = 32;
+
+/// [`soft_pass`] specialized for `d = 3`: the chunk is stored by columns and processed in blocks of
+/// [`BLOCK3`] samples, component by component, so the Mahalanobis distances, the maxima and the
+/// exponentials run as vectorizable loops over samples. Same statistics and layout as [`soft_pass`].
+fn soft_pass3(p: &Params, ws: &mut ChunkWs, accumulate: bool) {
     let k = p.k;
+    let m = ws.soa.len() / 3;
+    let (x0s, rest) = ws.soa.split_at(m);
+    let (x1s, x2s) = rest.split_at(m);
     ws.stats.fill(0.0);
     let (ll, rest) = ws.stats.split_at_mut(1);
     let (nk, rest) = rest.split_at_mut(k);
     let (s1, s2) = rest.split_at_mut(k * 3);
-    let lp = &mut ws.lp[..k];
-    let diff = &mut ws.diff[..k * 3];
+    let lbuf = &mut ws.lbuf[..k * BLOCK3];
     let comps = &p.packed3[..k];
     let mut ll_acc = 0.0;
-    for x in data.chunks_exact(3) {
-        let (x0, x1, x2) = (x[0], x[1], x[2]);
-        let mut m = f64::NEG_INFINITY;
-        for ((c, l), df) in comps
-            .iter()
-            .zip(lp.iter_mut())
-            .zip(diff.chunks_exact_mut(3))
-        {
-            let (d0, d1, d2) = (x0 - c.mu[0], x1 - c.mu[1], x2 - c.mu[2]);
-            let z0 = c.p[0] * d0;
-            let z1 = c.p[1] * d0 + c.p[2] * d1;
-            let z2 = c.p[3] * d0 + c.p[4] * d1 + c.p[5] * d2;
-            *l = c.ln - 0.5 * (z0 * z0 + z1 * z1 + z2 * z2);
-            m = m.max(*l);
-            df[0] = d0;
-            df[1] = d1;
-            df[2] = d2;
+    for start in (0..m).step_by(BLOCK3) {
+        let b = BLOCK3.min(m - start);
+        let (x0, x1, x2) = (
+            &x0s[start..start + b],
+            &x1s[start..start + b],
+            &x2s[start..start + b],
+        );
+        let mut mx = [f64::NEG_INFINITY; BLOCK3];
+        for (c, lc) in comps.iter().zip(lbuf.chunks_exact_mut(BLOCK3)) {
+            for j in 0..b {
+                let (d0, d1, d2) = (x0[j] - c.mu[0], x1[j] - c.mu[1], x2[j] - c.mu[2]);
+                let z0 = c.p[0] * d0;
+                let z1 = c.p[1] * d0 + c.p[2] * d1;
+                let z2 = c.p[3] * d0 + c.p[4] * d1 + c.p[5] * d2;
+                let l = c.ln - 0.5 * (z0 * z0 + z1 * z1 + z2 * z2);
+                lc[j] = l;
+                mx[j] = if l > mx[j] { l } else { mx[j] };
+            }
         }
-        let mut s = 0.0;
-        for v in lp.iter_mut() {
-            let e = *v - m;
-            *v = if e > -RESP_CUTOFF { exp_nonpos(e) } else { 0.0 };
-            s += *v;
+        let mut sum = [0.0; BLOCK3];
+        for lc in lbuf.chunks_exact_mut(BLOCK3) {
+            for j in 0..b {
+                let e = lc[j] - mx[j];
+                let r = if e > -RESP_CUTOFF { exp_nonpos(e) } else { 0.0 };
+                lc[j] = r;
+                sum[j] += r;
+            }
         }
-        ll_acc += m + s.ln();
+        for j in 0..b {
+            ll_acc += mx[j] + sum[j].ln();
+        }
         if !accumulate {
             continue;
         }
-        let inv = 1.0 / s;
-        for ((((r, n), a), b), df) in lp
+        let mut inv = [0.0; BLOCK3];
+        for j in 0..b {
+            inv[j] = 1.0 / sum[j];
+        }
+        for ((((c, lc), n), a), s) in comps
             .iter()
+            .zip(lbuf.chunks_exact(BLOCK3))
             .zip(nk.iter_mut())
             .zip(s1.chunks_exact_mut(3))
             .zip(s2.chunks_exact_mut(9))
-            .zip(diff.chunks_exact(3))
         {
-            if *r == 0.0 {
-                continue;
+            // Ten independent sums: enough instruction-level parallelism without lanes.
+            let mut acc = [0.0; 10];
+            for j in 0..b {
+                let r = lc[j] * inv[j];
+                let (d0, d1, d2) = (x0[j] - c.mu[0], x1[j] - c.mu[1], x2[j] - c.mu[2]);
+                let (r0, r1, r2) = (r * d0, r * d1, r * d2);
+                acc[0] += r;
+                acc[1] += r0;
+                acc[2] += r1;
+                acc[3] += r2;
+                acc[4] += r0 * d0;
+                acc[5] += r0 * d1;
+                acc[6] += r0 * d2;
+                acc[7] += r1 * d1;
+                acc[8] += r1 * d2;
+                acc[9] += r2 * d2;
             }
-            let r = r * inv;
-            *n += r;
-            let (r0, r1, r2) = (r * df[0], r * df[1], r * df[2]);
-            a[0] += r0;
-            a[1] += r1;
-            a[2] += r2;
-            b[0] += r0 * df[0];
-            b[1] += r0 * df[1];
-            b[2] += r0 * df[2];
-            b[4] += r1 * df[1];
-            b[5] += r1 * df[2];
-            b[8] += r2 * df[2];
+            *n += acc[0];
+            a[0] += acc[1];
+            a[1] += acc[2];
+            a[2] += acc[3];
+            s[0] += acc[4];
+            s[1] += acc[5];
+            s[2] += acc[6];
+            s[4] += acc[7];
+            s[5] += acc[8];
+            s[8] += acc[9];
         }
     }
     ll[0] = ll_acc;
+}
+
+/// [`hard_pass`] specialized for `d = 3` on the column layout: vectorizable nearest-centre search
+/// over blocks of samples, then a serial scatter of the statistics.
+fn hard_pass3(p: &Params, labels: &mut [u32], ws: &mut ChunkWs) {
+    let k = p.k;
+    let m = ws.soa.len() / 3;
+    let (x0s, rest) = ws.soa.split_at(m);
+    let (x1s, x2s) = rest.split_at(m);
+    ws.stats.fill(0.0);
+    let (changed, rest) = ws.stats.split_at_mut(1);
+    let (nk, rest) = rest.split_at_mut(k);
+    let (s1, s2) = rest.split_at_mut(k * 3);
+    let mu = &p.means[..k * 3];
+    for start in (0..m).step_by(BLOCK3) {
+        let b = BLOCK3.min(m - start);
+        let (x0, x1, x2) = (
+            &x0s[start..start + b],
+            &x1s[start..start + b],
+            &x2s[start..start + b],
+        );
+        let mut best = [0u32; BLOCK3];
+        let mut best_d2 = [f64::INFINITY; BLOCK3];
+        for (c, mc) in mu.chunks_exact(3).enumerate() {
+            for j in 0..b {
+                let (d0, d1, d2) = (x0[j] - mc[0], x1[j] - mc[1], x2[j] - mc[2]);
+                let v = d0 * d0 + d1 * d1 + d2 * d2;
+                let better = v < best_d2[j];
+                best_d2[j] = if better { v } else { best_d2[j] };
+                best[j] = if better { c as u32 } else { best[j] };
+            }
+        }
+        for j in 0..b {
+            let c = best[j] as usize;
+            let lab = &mut labels[start + j];
+            if *lab != best[j] {
+                changed[0] += 1.0;
+                *lab = best[j];
+            }
+            nk[c] += 1.0;
+            let (d0, d1, d2) = (
+                x0[j] - mu[c * 3],
+                x1[j] - mu[c * 3 + 1],
+                x2[j] - mu[c * 3 + 2],
+            );
+            let a = &mut s1[c * 3..c * 3 + 3];
+            a[0] += d0;
+            a[1] += d1;
+            a[2] += d2;
+            let q = &mut s2[c * 9..c * 9 + 9];
+            q[0] += d0 * d0;
+            q[1] += d0 * d1;
+            q[2] += d0 * d2;
+            q[4] += d1 * d1;
+            q[5] += d1 * d2;
+            q[8] += d2 * d2;
+        }
+    }
 }
 
 /// Hard (k-means) pass over one chunk: nearest centre, label changes, shifted sums.
@@ -384,6 +474,18 @@ fn hard_pass<const DC: usize>(
     }
 }
 
+/// Row-major `m x 3` to columns `[x0.., x1.., x2..]`.
+fn columns3(x: &[f64]) -> Vec<f64> {
+    let m = x.len() / 3;
+    let mut out = vec![0.0; 3 * m];
+    for (j, r) in x.chunks_exact(3).enumerate() {
+        out[j] = r[0];
+        out[m + j] = r[1];
+        out[2 * m + j] = r[2];
+    }
+    out
+}
+
 /// Runs `f` on every chunk in parallel, then sums the chunk statistics in chunk order into `total`.
 fn reduce_in_order(chunks: &[ChunkWs], total: &mut [f64]) {
     total.fill(0.0);
@@ -403,10 +505,20 @@ struct Workspace {
 }
 
 impl Workspace {
-    fn new(n: usize, d: usize, k: usize) -> Self {
+    fn new(data: &[f64], n: usize, d: usize, k: usize) -> Self {
         let nc = n.div_ceil(CHUNK);
         let chunks = (0..nc)
-            .map(|_| ChunkWs {
+            .map(|ci| ChunkWs {
+                soa: if d == 3 {
+                    columns3(&data[ci * CHUNK * 3..((ci + 1) * CHUNK).min(n) * 3])
+                } else {
+                    Vec::new()
+                },
+                lbuf: if d == 3 {
+                    vec![0.0; k * BLOCK3]
+                } else {
+                    Vec::new()
+                },
                 stats: vec![0.0; stats_len(d, k)],
                 lp: vec![0.0; k],
                 diff: vec![0.0; k * d],
@@ -429,7 +541,7 @@ impl Workspace {
             .for_each(|(ws, x)| match d {
                 1 => soft_pass::<1>(d, p, x, ws, accumulate),
                 2 => soft_pass::<2>(d, p, x, ws, accumulate),
-                3 => soft_pass3(p, x, ws, accumulate),
+                3 => soft_pass3(p, ws, accumulate),
                 _ => soft_pass::<0>(d, p, x, ws, accumulate),
             });
         reduce_in_order(&self.chunks, &mut self.total);
@@ -445,7 +557,7 @@ impl Workspace {
             .for_each(|((ws, x), lab)| match d {
                 1 => hard_pass::<1>(d, p, x, lab, ws),
                 2 => hard_pass::<2>(d, p, x, lab, ws),
-                3 => hard_pass::<3>(d, p, x, lab, ws),
+                3 => hard_pass3(p, lab, ws),
                 _ => hard_pass::<0>(d, p, x, lab, ws),
             });
         reduce_in_order(&self.chunks, &mut self.total);
@@ -604,7 +716,7 @@ pub fn fit_gmm(
     check_settings(settings)?;
     let n = check_data(data, dim, k.max(2))?;
     let d = dim;
-    let mut ws = Workspace::new(n, d, k);
+    let mut ws = Workspace::new(data, n, d, k);
     let data_var = mean_variance(data, d);
     let mut p = Params::new(d, k);
     let mut best: Option<(f64, Params, usize, bool, usize)> = None;
