@@ -41,7 +41,7 @@ pub use kde::{BandwidthRule, Kde};
 pub use kl::{
     Density, KlEstimate, SampleDensity, kl_gaussians, kl_monte_carlo, kl_monte_carlo_from_samples,
 };
-pub use persist::{LearnReport, LearnedMixture, OccupancyModel, learn_end_effector};
+pub use persist::{LearnReport, LearnedMixture, OccupancyModel, learn_end_effector, summary_table};
 pub use sampling::{
     ComSampler, Progress, SampleCloud, SampleOutcome, SamplingSettings, SyntheticLeg,
     sample_com_cloud,

@@ -330,3 +330,43 @@ pub fn learn_end_effector<S: ComSampler>(
     );
     Ok(LearnReport { cloud, fit_seconds })
 }
+
+/// A fixed-width text table of a model, one block per end-effector: draws, rejections, acceptance
+/// rate, chosen `K`, total fit time (when `fit_seconds` has the entry), then the KL curve
+/// (`K: KL ± se`, the chosen size starred). For the CLI to print.
+pub fn summary_table(model: &OccupancyModel, fit_seconds: &BTreeMap<String, Vec<f64>>) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "robot {} (seed {}, {} samples per end-effector)",
+        model.robot, model.seed, model.samples
+    );
+    let _ = writeln!(
+        s,
+        "{:<20} {:>10} {:>10} {:>8} {:>4} {:>10}",
+        "end-effector", "drawn", "rejected", "accept", "K", "fit (s)"
+    );
+    for (name, m) in &model.end_effectors {
+        let rate = if m.drawn == 0 {
+            0.0
+        } else {
+            m.samples as f64 / m.drawn as f64
+        };
+        let secs = fit_seconds
+            .get(name)
+            .map_or("-".to_string(), |v| format!("{:.2}", v.iter().sum::<f64>()));
+        let _ = writeln!(
+            s,
+            "{:<20} {:>10} {:>10} {:>8.3} {:>4} {:>10}",
+            name, m.drawn, m.rejected, rate, m.k, secs
+        );
+        let mut line = String::from("    KL:");
+        for p in &m.kl_curve {
+            let star = if p.k == m.k { "*" } else { "" };
+            let _ = write!(line, " {}{}: {:.4}±{:.4}", p.k, star, p.kl, p.std_error);
+        }
+        let _ = writeln!(s, "{line}");
+    }
+    s
+}
