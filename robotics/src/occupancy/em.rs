@@ -742,7 +742,10 @@ pub fn fit_gmm(
         }
         let ll = ws.soft(&p, data, false) / n as f64;
         restart_lls.push(ll);
-        let better = best.as_ref().is_none_or(|b| ll > b.0);
+        // A NaN likelihood (degenerate restart) never wins over a finite one.
+        let better = best
+            .as_ref()
+            .is_none_or(|b| ll > b.0 || (b.0.is_nan() && !ll.is_nan()));
         if better {
             let kept = std::mem::replace(&mut p, Params::new(d, k));
             best = Some((ll, kept, iterations, converged, r));

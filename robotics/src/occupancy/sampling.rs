@@ -12,6 +12,12 @@
 //! The cloud is thus a function of `(seed, end-effector, chunk_draws, samples)` only: bit-identical for
 //! any number of threads and any wave sizing. `drawn` counts draws up to and including the last
 //! accepted sample kept.
+//!
+//! For a robot, the sampler holds the immutable model and the end-effector's frame id; its
+//! workspace holds the kinematic data; `sample` draws each actuated joint uniformly in its limits
+//! with the given generator (only that generator, so the stream stays reproducible), runs forward
+//! kinematics, rejects self-collisions, and returns `R_ee^T (c - p_ee)`. [`SyntheticLeg`] is a
+//! complete small example.
 
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
