@@ -113,8 +113,9 @@ fn em_recovers_known_three_component_mixture() {
                 da.total_cmp(&db)
             })
             .expect("three components");
-        // Tolerances from the issue; sampling errors with n = 20000 are about 3x smaller
-        // (weight sd ~ 0.0035, mean sd ~ 0.004, covariance relative sd ~ 0.02).
+        // Against the nominal truth, with the issue's tolerances. These errors are the draw's own
+        // sampling noise (weight sd ~0.0035, mean sd ~0.004; covariance relative error ~0.02-0.03,
+        // the upper end for the 0.2-weight component, so 0.05 is the tightest of the three).
         // EM reproduces the draw's composition far below the sampling noise (observed ~1e-7).
         assert!(
             (g.weights()[kf] - frac[kt]).abs() < 1e-4,
@@ -132,11 +133,15 @@ fn em_recovers_known_three_component_mixture() {
             .zip(&ocov[kt])
             .map(|(x, y)| x - y)
             .collect();
-        eprintln!(
-            "component {kt}: vs oracle: dmu {:.2e}, cov rel {:.2e}",
-            frob(&dmo),
-            frob(&dco) / frob(&ocov[kt])
+        // EM against the oracle: limited only by the tolerance and the covariance floor (reg_covar
+        // 1e-6 against variances >= 0.03 is 3e-5 relative); observed 1e-7 and 1.5e-5.
+        assert!(
+            frob(&dmo) < 1e-5,
+            "component {kt}: mean vs oracle {}",
+            frob(&dmo)
         );
+        let rel_o = frob(&dco) / frob(&ocov[kt]);
+        assert!(rel_o < 1e-4, "component {kt}: covariance vs oracle {rel_o}");
         let dw = (g.weights()[kf] - truth.weights()[kt]).abs();
         assert!(dw < 0.01, "component {kt}: weight error {dw}");
         let dm: Vec<f64> = g.mean(kf).iter().zip(mt).map(|(x, y)| x - y).collect();
