@@ -8,8 +8,8 @@ use criterion::Criterion;
 use nalgebra::SVector;
 use num_dual::{Dual2SVec64, hessian};
 use robotics::occupancy::{
-    EmSettings, GmmCost, RigidTransform, SampleCloud, SamplingSettings, SyntheticLeg, fit_gmm,
-    sample_com_cloud,
+    BandwidthRule, EmSettings, GmmCost, Kde, RigidTransform, SampleCloud, SamplingSettings,
+    SyntheticLeg, fit_gmm, sample_com_cloud,
 };
 
 fn cloud() -> SampleCloud {
@@ -48,6 +48,10 @@ pub fn em_k7(c: &mut Criterion) {
     });
     g.bench_function("em_20000x3_k7_3restarts", |b| {
         b.iter(|| fit_gmm(black_box(data), 3, 7, &three).expect("fit"))
+    });
+    let kde = Kde::new(data, 3, BandwidthRule::Scott).expect("kde");
+    g.bench_function("kde_log_density_20000_centres", |b| {
+        b.iter(|| kde.log_density(black_box(&[0.1, 0.0, 0.8])))
     });
     g.finish();
 }

@@ -81,10 +81,8 @@ fn em_recovers_known_three_component_mixture() {
         }
     }
     let mut ocov = [[0.0; 9]; 3];
-    for k in 0..3 {
-        for i in 0..3 {
-            omean[k][i] /= frac[k] * 20_000.0;
-        }
+    for (m, f) in omean.iter_mut().zip(&frac) {
+        m.iter_mut().for_each(|v| *v /= f * 20_000.0);
     }
     for x in data.chunks_exact(3) {
         let lse = truth.log_density(x);
@@ -420,6 +418,22 @@ fn psd_hessian_is_responsibility_weighted_precision_and_majorizes() {
             "psd - hessian eigenvalues {gap}"
         );
     }
+    // Eq. 4.13: two contacts add up, and their PSD parts stay SPD.
+    let other = RigidTransform::new(
+        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        [0.0, 0.25, 0.0],
+    )
+    .expect("placement");
+    let cost2 = GmmCost::new(&g, other).expect("cost");
+    let c = [0.1, 0.05, 0.9];
+    let both = robotics::occupancy::eval_contacts(&[&cost, &cost2], &c);
+    let (e1, e2) = (cost.eval(&c), cost2.eval(&c));
+    assert_eq!(both.value, e1.value + e2.value);
+    assert_eq!(both.gradient[1], e1.gradient[1] + e2.gradient[1]);
+    assert_eq!(
+        both.psd_hessian[0][2],
+        e1.psd_hessian[0][2] + e2.psd_hessian[0][2]
+    );
     // For a single Gaussian the approximation is the exact Hessian.
     let one = GaussianMixture::new(3, vec![1.0], g.mean(2).to_vec(), g.covariance(2).to_vec())
         .expect("one");

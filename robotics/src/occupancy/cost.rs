@@ -127,6 +127,40 @@ pub struct GmmCostEval {
     pub psd_hessian: [[f64; 3]; 3],
 }
 
+impl GmmCostEval {
+    /// The zero term (neutral for [`GmmCostEval::accumulate`]).
+    pub fn zero() -> Self {
+        GmmCostEval {
+            value: 0.0,
+            gradient: [0.0; 3],
+            hessian: [[0.0; 3]; 3],
+            psd_hessian: [[0.0; 3]; 3],
+        }
+    }
+
+    /// Adds another term: eq. 4.13 sums `-log p_i(c)` over the end-effectors in contact.
+    pub fn accumulate(&mut self, other: &GmmCostEval) {
+        self.value += other.value;
+        for i in 0..3 {
+            self.gradient[i] += other.gradient[i];
+            for j in 0..3 {
+                self.hessian[i][j] += other.hessian[i][j];
+                self.psd_hessian[i][j] += other.psd_hessian[i][j];
+            }
+        }
+    }
+}
+
+/// `-sum_i log p_i(c)` over the end-effectors in contact (eq. 4.13), with derivatives: the sum of
+/// [`GmmCost::eval`] over `costs`. The PSD approximation of the sum is the sum of the PSD parts.
+pub fn eval_contacts(costs: &[&GmmCost], c: &[f64; 3]) -> GmmCostEval {
+    let mut total = GmmCostEval::zero();
+    for cost in costs {
+        total.accumulate(&cost.eval(c));
+    }
+    total
+}
+
 /// One component, precomputed in world coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Term {

@@ -34,7 +34,7 @@ pub mod persist;
 pub mod sampling;
 pub mod selection;
 
-pub use cost::{GmmCost, GmmCostEval, RigidTransform};
+pub use cost::{GmmCost, GmmCostEval, RigidTransform, eval_contacts};
 pub use em::{EmFit, EmSettings, fit_gmm};
 pub use gmm::{GaussianMixture, GaussianMixtureData};
 pub use kde::{BandwidthRule, Kde};
