@@ -3,7 +3,15 @@ use criterion::{criterion_group, criterion_main};
 
 mod cwc;
 mod kinematics;
+mod occupancy;
 mod ocp;
 
-criterion_group!(benches, ocp::benches, cwc::bench, kinematics::bench);
+criterion_group!(
+    benches,
+    ocp::benches,
+    cwc::bench,
+    kinematics::bench,
+    occupancy::em_k7,
+    occupancy::cost_k7
+);
 criterion_main!(benches);

@@ -3,4 +3,5 @@
 mod contact;
 mod cwc;
 mod model;
+mod occupancy;
 mod ocp;

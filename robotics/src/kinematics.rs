@@ -519,36 +519,11 @@ pub fn integrate(
 mod tests {
     //! The f64 hot paths must not allocate once `RobotData` exists: a counting allocator (per
     //! thread, so parallel tests do not interfere) checks it.
-    use std::alloc::{GlobalAlloc, Layout, System};
-    use std::cell::Cell;
-
     use super::*;
     use crate::collision::{CollisionData, CollisionModel, CollisionSettings};
     use crate::model::HumanoidPreset;
 
-    struct Counting;
-    thread_local! {
-        static ALLOCS: Cell<usize> = const { Cell::new(0) };
-    }
-    unsafe impl GlobalAlloc for Counting {
-        unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-            ALLOCS.with(|c| c.set(c.get() + 1));
-            // SAFETY: forwarded unchanged to the system allocator.
-            unsafe { System.alloc(l) }
-        }
-        unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-            // SAFETY: forwarded unchanged to the system allocator.
-            unsafe { System.dealloc(p, l) }
-        }
-    }
-    #[global_allocator]
-    static GLOBAL: Counting = Counting;
-
-    fn allocations(f: impl FnOnce()) -> usize {
-        let before = ALLOCS.with(|c| c.get());
-        f();
-        ALLOCS.with(|c| c.get()) - before
-    }
+    use crate::test_alloc::allocations;
 
     #[test]
     fn hot_paths_do_not_allocate() {

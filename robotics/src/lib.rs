@@ -6,5 +6,9 @@ pub mod contact;
 pub mod cwc;
 pub mod kinematics;
 pub mod model;
+pub mod occupancy;
 pub mod plot;
 pub mod sampling;
+
+#[cfg(test)]
+mod test_alloc;
