@@ -2,7 +2,8 @@
 //!
 //! Each checker builds its Clarabel problem once (the constraint matrix depends only on the contacts);
 //! a query only rewrites `b` (the wrench, normalised to unit length since cones are scale invariant) with
-//! `update_b` and re-solves. Presolve is disabled so the data update is allowed.
+//! `update_b` and re-solves. Presolve is disabled so the data update is allowed. Membership is decided by
+//! a depth program (always feasible and bounded) rather than a feasibility problem: see `DepthProgram`.
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -27,17 +28,6 @@ fn check_wrench(y: &[f64; 6]) -> Result<f64, CwcError> {
         return Err(CwcError::NonFinite { what: "wrench" });
     }
     Ok(y.iter().map(|v| v * v).sum::<f64>().sqrt())
-}
-
-fn feasible(status: SolverStatus, what: &'static str) -> Result<bool, CwcError> {
-    match status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(true),
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Ok(false),
-        s => Err(CwcError::ConicSolve {
-            what,
-            status: format!("{s:?}"),
-        }),
-    }
 }
 
 /// Triplets of the 6 wrench rows `sum_k (f_k, p_k x f_k)` for the force variables starting at `col0`.
@@ -95,12 +85,96 @@ fn cone_rows(
     }
 }
 
+/// The depth program shared by both checkers, built once:
+/// `min t  s.t.  W x = y / |y| + t e,  x in K,  t >= -1`, with `e` a unit wrench interior to the cone.
+/// It is always feasible and bounded, so the interior-point method ends at an optimum (pure feasibility
+/// problems stall near the boundary); `y` is inside iff `t* <= 0`, and `-t*` is a depth.
+struct DepthProgram {
+    solver: DefaultSolver<f64>,
+    b: Vec<f64>,
+    t_index: usize,
+    what: &'static str,
+}
+
+impl DepthProgram {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        nx: usize,
+        mut ii: Vec<usize>,
+        mut jj: Vec<usize>,
+        mut vv: Vec<f64>,
+        mut cones: Vec<SupportedConeT<f64>>,
+        rows: usize,
+        interior: &[f64; 6],
+        what: &'static str,
+    ) -> Result<Self, CwcError> {
+        let en = interior.iter().map(|v| v * v).sum::<f64>().sqrt();
+        for (i, &v) in interior.iter().enumerate() {
+            ii.push(i);
+            jj.push(nx);
+            vv.push(-v / en);
+        }
+        ii.push(rows);
+        jj.push(nx);
+        vv.push(-1.0);
+        cones.push(NonnegativeConeT(1));
+        let nv = nx + 1;
+        let a = CscMatrix::new_from_triplets(rows + 1, nv, ii, jj, vv);
+        let p = CscMatrix::zeros((nv, nv));
+        let mut q = vec![0.0; nv];
+        q[nx] = 1.0;
+        let mut b = vec![0.0; rows + 1];
+        b[rows] = 1.0;
+        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings()?).map_err(|e| {
+            CwcError::ConicSolve {
+                what,
+                status: format!("{e:?}"),
+            }
+        })?;
+        Ok(Self {
+            solver,
+            b,
+            t_index: nx,
+            what,
+        })
+    }
+
+    /// `t*` for the unit-normalised wrench (`-1` for `y = 0`).
+    fn depth(&mut self, y: &[f64; 6]) -> Result<f64, CwcError> {
+        let norm = check_wrench(y)?;
+        if norm == 0.0 {
+            return Ok(-1.0);
+        }
+        for (i, v) in y.iter().enumerate() {
+            self.b[i] = v / norm;
+        }
+        self.solver
+            .update_b(&self.b)
+            .map_err(|e| CwcError::ConicSolve {
+                what: self.what,
+                status: format!("{e:?}"),
+            })?;
+        self.solver.solve();
+        match self.solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                Ok(self.solver.solution.x[self.t_index])
+            }
+            s => Err(CwcError::ConicSolve {
+                what: self.what,
+                status: format!("{s:?}"),
+            }),
+        }
+    }
+}
+
+/// Tolerance on `t*` for membership: a unit wrench at depth below `1e-9` counts as inside (solver accuracy).
+pub const DEPTH_TOLERANCE: f64 = 1e-9;
+
 /// Membership in the exact CWC: does `y = sum_k (f_k, p_k x f_k)` have a solution with every `f_k` in its
 /// Lorentz friction cone?
 pub struct ExactCwc {
     rays: WrenchRays,
-    solver: DefaultSolver<f64>,
-    b: Vec<f64>,
+    program: DepthProgram,
 }
 
 impl ExactCwc {
@@ -110,51 +184,49 @@ impl ExactCwc {
     /// [`CwcError::ConicSolve`] if Clarabel rejects the data.
     pub fn new(rays: &WrenchRays) -> Result<Self, CwcError> {
         let k = rays.points.len();
-        let nv = 3 * k;
         let (mut ii, mut jj, mut vv) = (Vec::new(), Vec::new(), Vec::new());
         wrench_rows(rays, 0, &mut ii, &mut jj, &mut vv);
         let mut cones = vec![ZeroConeT(6)];
         cone_rows(rays, 6, 0, &mut ii, &mut jj, &mut vv, &mut cones);
-        let m = 6 + 3 * k;
-        let a = CscMatrix::new_from_triplets(m, nv, ii, jj, vv);
-        let p = CscMatrix::zeros((nv, nv));
-        let mut b = vec![0.0; m];
-        b[2] = 1.0;
-        let solver =
-            DefaultSolver::new(&p, &vec![0.0; nv], &a, &b, &cones, settings()?).map_err(|e| {
-                CwcError::ConicSolve {
-                    what: "exact CWC setup",
-                    status: format!("{e:?}"),
-                }
-            })?;
+        // Interior wrench: unit normal forces at every point (each strictly inside its cone).
+        let mut e = [0.0; 6];
+        for (p, f) in rays.points.iter().zip(&rays.frames) {
+            let w =
+                super::rays::wrench(&nalgebra::Vector3::from(*p), &nalgebra::Vector3::from(f[2]));
+            for i in 0..6 {
+                e[i] += w[i];
+            }
+        }
+        let program = DepthProgram::new(
+            3 * k,
+            ii,
+            jj,
+            vv,
+            cones,
+            6 + 3 * k,
+            &e,
+            "exact CWC membership",
+        )?;
         Ok(Self {
             rays: rays.clone(),
-            solver,
-            b,
+            program,
         })
     }
 
-    /// Whether `y` lies in the exact CWC (to Clarabel's feasibility tolerance, on the unit-normalised wrench).
+    /// The depth `t*` of the unit-normalised wrench (`<= 0` inside; see [`DEPTH_TOLERANCE`]).
     ///
     /// # Errors
-    /// [`CwcError::NonFinite`] for a NaN wrench, [`CwcError::ConicSolve`] if Clarabel neither solves nor
-    /// certifies infeasibility.
+    /// [`CwcError::NonFinite`] for a NaN wrench, [`CwcError::ConicSolve`] if Clarabel fails.
+    pub fn depth(&mut self, y: &[f64; 6]) -> Result<f64, CwcError> {
+        self.program.depth(y)
+    }
+
+    /// Whether `y` lies in the exact CWC.
+    ///
+    /// # Errors
+    /// As [`Self::depth`].
     pub fn contains(&mut self, y: &[f64; 6]) -> Result<bool, CwcError> {
-        let norm = check_wrench(y)?;
-        if norm == 0.0 {
-            return Ok(true);
-        }
-        for (i, v) in y.iter().enumerate() {
-            self.b[i] = v / norm;
-        }
-        self.solver
-            .update_b(&self.b)
-            .map_err(|e| CwcError::ConicSolve {
-                what: "exact CWC update",
-                status: format!("{e:?}"),
-            })?;
-        self.solver.solve();
-        feasible(self.solver.solution.status, "exact CWC membership")
+        Ok(self.program.depth(y)? <= DEPTH_TOLERANCE)
     }
 
     /// The largest `r` in `[0, r_max]` with `base + r dir` in the exact CWC (`base` must be inside).
@@ -169,8 +241,7 @@ impl ExactCwc {
 /// Membership in the linearized CWC: `y = Lambda w` with `w >= 0`.
 pub struct LinearCwc {
     rays: WrenchRays,
-    solver: DefaultSolver<f64>,
-    b: Vec<f64>,
+    program: DepthProgram,
 }
 
 impl LinearCwc {
@@ -181,55 +252,42 @@ impl LinearCwc {
     pub fn new(rays: &WrenchRays) -> Result<Self, CwcError> {
         let nr = rays.len();
         let (mut ii, mut jj, mut vv) = (Vec::new(), Vec::new(), Vec::new());
+        let mut e = [0.0; 6];
         for (j, r) in rays.rays.iter().enumerate() {
             for (i, &v) in r.iter().enumerate() {
                 ii.push(i);
                 jj.push(j);
                 vv.push(v);
+                e[i] += v;
             }
             ii.push(6 + j);
             jj.push(j);
             vv.push(-1.0);
         }
-        let a = CscMatrix::new_from_triplets(6 + nr, nr, ii, jj, vv);
-        let p = CscMatrix::zeros((nr, nr));
-        let mut b = vec![0.0; 6 + nr];
-        b[2] = 1.0;
-        let cones = [ZeroConeT(6), NonnegativeConeT(nr)];
-        let solver =
-            DefaultSolver::new(&p, &vec![0.0; nr], &a, &b, &cones, settings()?).map_err(|e| {
-                CwcError::ConicSolve {
-                    what: "linear CWC setup",
-                    status: format!("{e:?}"),
-                }
-            })?;
+        // Interior wrench: the sum of the rays (interior when they span R^6).
+        let cones = vec![ZeroConeT(6), NonnegativeConeT(nr)];
+        let program =
+            DepthProgram::new(nr, ii, jj, vv, cones, 6 + nr, &e, "linear CWC membership")?;
         Ok(Self {
             rays: rays.clone(),
-            solver,
-            b,
+            program,
         })
+    }
+
+    /// The depth `t*` of the unit-normalised wrench (`<= 0` inside).
+    ///
+    /// # Errors
+    /// As [`ExactCwc::depth`].
+    pub fn depth(&mut self, y: &[f64; 6]) -> Result<f64, CwcError> {
+        self.program.depth(y)
     }
 
     /// Whether `y` is a non-negative combination of the rays.
     ///
     /// # Errors
-    /// As [`ExactCwc::contains`].
+    /// As [`ExactCwc::depth`].
     pub fn contains(&mut self, y: &[f64; 6]) -> Result<bool, CwcError> {
-        let norm = check_wrench(y)?;
-        if norm == 0.0 {
-            return Ok(true);
-        }
-        for (i, v) in y.iter().enumerate() {
-            self.b[i] = v / norm;
-        }
-        self.solver
-            .update_b(&self.b)
-            .map_err(|e| CwcError::ConicSolve {
-                what: "linear CWC update",
-                status: format!("{e:?}"),
-            })?;
-        self.solver.solve();
-        feasible(self.solver.solution.status, "linear CWC membership")
+        Ok(self.program.depth(y)? <= DEPTH_TOLERANCE)
     }
 
     /// The largest `r` in `[0, r_max]` with `base + r dir` in the linearized CWC.
