@@ -23,6 +23,17 @@ pub fn bench(c: &mut Criterion) {
             black_box(ap.inner(0.3).expect("alpha").rows())
         })
     });
+    for name in stride::robotics::cwc::validation::BUILTIN_NAMES {
+        let cfg = stride::robotics::cwc::validation::builtin(name).expect("builtin");
+        let ph = cfg.sequence.phases[cfg.phase].clone();
+        c.bench_function(&format!("cwc/outer_inner_{name}"), |b| {
+            b.iter(|| {
+                let rays = WrenchRays::from_phase(black_box(&ph), 4).expect("rays");
+                let ap = LorentzApproximation::compute(&rays, &settings).expect("approx");
+                black_box(ap.inner(0.3).expect("alpha").rows())
+            })
+        });
+    }
     let rays = WrenchRays::from_phase(&phase, 4).expect("rays");
     let ap = LorentzApproximation::compute(&rays, &settings).expect("approx");
     let inner = ap.inner(0.3).expect("alpha");

@@ -189,6 +189,7 @@ impl LorentzApproximation {
         }
         let (n0, qp_used) = initial_direction(&lam, settings.qp_margin)?;
         let mut mvee = MveeSolver::new(settings.mvee);
+        mvee.warm_start = true;
         let mut iterations = 0;
         let mut n = n0;
         let mut initial = None;

@@ -77,6 +77,11 @@ impl Default for MveeSettings {
 pub struct MveeSolver {
     /// Iterations used by the last solve.
     pub iterations: usize,
+    /// Weights `u` of the last solve's dual (the contact weights of the optimal ellipsoid).
+    pub last_weights: Option<DVector<f64>>,
+    /// Start the next solve from [`Self::last_weights`] when the point count matches (the CWC procedure
+    /// solves a sequence of nearby problems on the same rays).
+    pub warm_start: bool,
     /// Settings.
     pub settings: MveeSettings,
 }
@@ -87,6 +92,8 @@ impl MveeSolver {
         Self {
             iterations: 0,
             settings,
+            last_weights: None,
+            warm_start: false,
         }
     }
 
@@ -99,7 +106,8 @@ impl MveeSolver {
     pub fn centered(&mut self, z: &DMatrix<f64>) -> Result<Ellipsoid, CwcError> {
         let d = z.nrows();
         Self::check(z)?;
-        let (m, _) = self.run(z.clone())?;
+        let (m, u) = self.run(z.clone())?;
+        self.last_weights = Some(u);
         let shape = m
             .try_inverse()
             .ok_or(CwcError::NotFullDimensional { rank_ratio: 0.0 })?
@@ -121,6 +129,7 @@ impl MveeSolver {
         let mut q = DMatrix::from_element(d + 1, np, 1.0);
         q.view_mut((0, 0), (d, np)).copy_from(z);
         let (_, u) = self.run(q)?;
+        self.last_weights = Some(u.clone());
         let zz = z;
         let center: DVector<f64> = zz * &u;
         let mut cov = DMatrix::zeros(d, d);
@@ -157,17 +166,32 @@ impl MveeSolver {
     /// Runs the algorithm on the columns of `q`; returns `M(u) = sum u q q^T` and `u`.
     fn run(&mut self, q: DMatrix<f64>) -> Result<(DMatrix<f64>, DVector<f64>), CwcError> {
         let (n, np) = q.shape();
-        let mut u = DVector::from_element(np, 1.0 / np as f64);
-        let m = &q * DMatrix::from_diagonal(&u) * q.transpose();
-        let eig = m.clone().symmetric_eigen();
-        let (lo, hi) = eig
-            .eigenvalues
-            .iter()
-            .fold((f64::INFINITY, 0.0_f64), |(a, b), &v| (a.min(v), b.max(v)));
+        let uniform = DVector::from_element(np, 1.0 / np as f64);
+        let spread = |u: &DVector<f64>| {
+            let m = scatter(&q, u);
+            let eig = m.clone().symmetric_eigen();
+            let (lo, hi) = eig
+                .eigenvalues
+                .iter()
+                .fold((f64::INFINITY, 0.0_f64), |(a, b), &v| (a.min(v), b.max(v)));
+            (m, lo, hi)
+        };
+        let (mut m, lo, hi) = spread(&uniform);
         if lo.is_nan() || lo <= 1e-12 * hi {
             return Err(CwcError::NotFullDimensional {
                 rank_ratio: lo / hi,
             });
+        }
+        let mut u = uniform;
+        if self.warm_start
+            && let Some(w) = self.last_weights.as_ref().filter(|w| w.len() == np)
+        {
+            // A warm start keeps its support; it must still give a well-conditioned M.
+            let (mw, lo, hi) = spread(w);
+            if lo > 1e-9 * hi {
+                u = w.clone();
+                m = mw;
+            }
         }
         let mut minv = m
             .try_inverse()
@@ -182,9 +206,10 @@ impl MveeSolver {
             }
         };
         refresh(&minv, &mut kappa);
-        let mut w = DVector::zeros(n);
-        let mut g = DVector::zeros(np);
+        let mut w = vec![0.0; n];
+        let mut g = vec![0.0; np];
         let mut it = 0;
+        let mut next_newton = 0;
         loop {
             let (mut jmax, mut kmax) = (0, f64::NEG_INFINITY);
             let (mut jmin, mut kmin) = (usize::MAX, f64::INFINITY);
@@ -226,23 +251,67 @@ impl MveeSolver {
             };
             let kj = kappa[j];
             let t = lambda / (1.0 - lambda);
-            w.gemv(1.0, &minv, &q.column(j), 0.0);
-            g.gemv_tr(1.0, &q, &w, 0.0);
             let denom = 1.0 + t * kj;
             let s = 1.0 / (1.0 - lambda);
-            minv.ger(-t / denom, &w, &w, 1.0);
-            minv *= s;
-            for i in 0..np {
-                kappa[i] = s * (kappa[i] - t * g[i] * g[i] / denom);
+            // Plain slice loops: nalgebra's dynamic gemv/ger overheads dominate at these tiny sizes.
+            {
+                let qs = q.as_slice();
+                let qj = &qs[j * n..(j + 1) * n];
+                let mi = minv.as_mut_slice();
+                for (r, wr) in w.iter_mut().enumerate() {
+                    let mut acc = 0.0;
+                    for c in 0..n {
+                        acc += mi[c * n + r] * qj[c];
+                    }
+                    *wr = acc;
+                }
+                for (i, gi) in g.iter_mut().enumerate() {
+                    let qi = &qs[i * n..(i + 1) * n];
+                    let mut acc = 0.0;
+                    for c in 0..n {
+                        acc += qi[c] * w[c];
+                    }
+                    *gi = acc;
+                }
+                let coef = t / denom;
+                for c in 0..n {
+                    for r in 0..n {
+                        mi[c * n + r] = s * (mi[c * n + r] - coef * w[r] * w[c]);
+                    }
+                }
+                for i in 0..np {
+                    kappa[i] = s * (kappa[i] - coef * g[i] * g[i]);
+                }
+                let keep = 1.0 - lambda;
+                for ui in u.iter_mut() {
+                    *ui *= keep;
+                }
             }
-            u *= 1.0 - lambda;
             u[j] += lambda;
             if u[j] < 1e-14 {
                 u[j] = 0.0;
             }
+            // Near the optimum, a Newton step on the current support converges quadratically where the
+            // coordinate steps crawl; it is kept only if it increases log det.
+            // A failed attempt (singular Hessian, wrong support) backs off 25 iterations.
+            if it >= next_newton && up_gap.max(away_gap) < 1e-2 {
+                match newton_polish(&q, &u) {
+                    Some(un) => {
+                        next_newton = it + 1;
+                        u = un;
+                        let m = scatter(&q, &u);
+                        minv = m
+                            .try_inverse()
+                            .ok_or(CwcError::NotFullDimensional { rank_ratio: 0.0 })?;
+                        refresh(&minv, &mut kappa);
+                        continue;
+                    }
+                    None => next_newton = it + 25,
+                }
+            }
             // Re-factorise now and then so rounding in the rank-one updates cannot accumulate.
             if it % 200 == 0 {
-                let m = &q * DMatrix::from_diagonal(&u) * q.transpose();
+                let m = scatter(&q, &u);
                 minv = m
                     .try_inverse()
                     .ok_or(CwcError::NotFullDimensional { rank_ratio: 0.0 })?;
@@ -250,9 +319,75 @@ impl MveeSolver {
             }
         }
         self.iterations = it;
-        let m = &q * DMatrix::from_diagonal(&u) * q.transpose();
+        let m = scatter(&q, &u);
         Ok((m, u))
     }
+}
+
+/// One Newton step on `max log det M(u)` restricted to the support `S` of `u` and `sum u = 1`:
+/// gradient `kappa_i = q_i^T M^-1 q_i`, Hessian `-(q_i^T M^-1 q_j)^2`. The step is cut to keep `u >= 0`
+/// (a weight that reaches 0 leaves the support) and returned only if it increases log det.
+fn newton_polish(q: &DMatrix<f64>, u: &DVector<f64>) -> Option<DVector<f64>> {
+    let support: Vec<usize> = (0..u.len()).filter(|&j| u[j] > 0.0).collect();
+    let m = support.len();
+    let n = q.nrows();
+    if m < 2 || m > n * (n + 1) / 2 {
+        // More support points than the dimension of symmetric matrices: the Hessian is singular.
+        return None;
+    }
+    let logdet = |u: &DVector<f64>| {
+        scatter(q, u)
+            .cholesky()
+            .map(|c| 2.0 * c.l().diagonal().map(f64::ln).sum())
+    };
+    let f0 = logdet(u)?;
+    let minv = scatter(q, u).try_inverse()?;
+    let qs = DMatrix::from_fn(n, m, |r, c| q[(r, support[c])]);
+    let g = qs.transpose() * &minv * &qs;
+    let h = g.map(|v| v * v);
+    let kappa = DVector::from_fn(m, |i, _| g[(i, i)]);
+    let chol = h.cholesky()?;
+    let hk = chol.solve(&kappa);
+    let h1 = chol.solve(&DVector::from_element(m, 1.0));
+    let nu = hk.sum() / h1.sum();
+    let delta = hk - h1 * nu;
+    let mut step: f64 = 1.0;
+    for (i, &j) in support.iter().enumerate() {
+        if delta[i] < 0.0 {
+            step = step.min(-u[j] / delta[i]);
+        }
+    }
+    for _ in 0..20 {
+        let mut un = u.clone();
+        for (i, &j) in support.iter().enumerate() {
+            un[j] = (u[j] + step * delta[i]).max(0.0);
+            if un[j] < 1e-14 {
+                un[j] = 0.0;
+            }
+        }
+        let total = un.sum();
+        un /= total;
+        if let Some(f) = logdet(&un)
+            && f > f0
+        {
+            return Some(un);
+        }
+        step *= 0.5;
+    }
+    None
+}
+
+/// `sum_j u_j q_j q_j^T` over the support of `u`.
+fn scatter(q: &DMatrix<f64>, u: &DVector<f64>) -> DMatrix<f64> {
+    let n = q.nrows();
+    let mut m = DMatrix::zeros(n, n);
+    for (j, &uj) in u.iter().enumerate() {
+        if uj > 0.0 {
+            let c = q.column(j);
+            m.ger(uj, &c, &c, 1.0);
+        }
+    }
+    m
 }
 
 /// The minimum-volume enclosing ellipsoid as a conic program solved by Clarabel (independent of
