@@ -39,6 +39,7 @@ fn mvee_matches_the_log_det_conic_program() {
             };
             let b = mvee_conic(&z, centered).unwrap();
             let rel = (a.log_volume_ratio() - b.log_volume_ratio()).exp() - 1.0;
+            eprintln!("MVEE d={d} N={n} centred={centered}: volume ratio - 1 = {rel:.2e}");
             assert!(
                 rel.abs() < 1e-4,
                 "d={d} n={n} centred={centered}: volume ratio - 1 = {rel:e}"
@@ -324,4 +325,99 @@ fn lipm_section_nesting_and_svg() {
     let svg = String::from_utf8(buf).unwrap();
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     assert_eq!(svg.matches("<polygon").count(), 5);
+}
+
+#[test]
+fn initial_direction_qp_is_optimal() {
+    // Step (i). With a small margin the mean ray is feasible and returned as is; with a margin the mean ray
+    // violates, Clarabel's QP solution must be feasible (to 1e-7, the solver tolerance) and no feasible point
+    // nearby may have a lower objective N/2 ||d - mean||^2 (the QP objective up to a constant).
+    let (_, rays, _) = setup("handrail");
+    let nr = rays.len() as f64;
+    let mean: [f64; 6] = std::array::from_fn(|i| rays.rays.iter().map(|r| r[i]).sum::<f64>() / nr);
+    let (d, used) = initial_direction(&rays, 1e-3).unwrap();
+    assert!(!used);
+    let mn = mean.iter().map(|v| v * v).sum::<f64>().sqrt();
+    assert!((0..6).all(|i| (d[i] - mean[i] / mn).abs() < 1e-12));
+    let min_dot = rays
+        .rays
+        .iter()
+        .map(|r| (0..6).map(|i| r[i] * mean[i]).sum::<f64>())
+        .fold(f64::INFINITY, f64::min);
+    let margin = 1.5 * min_dot + 0.05;
+    let (d, used) = initial_direction(&rays, margin).unwrap();
+    assert!(used, "the mean ray should violate margin {margin}");
+    // Undo the normalisation: the QP optimum x = s d with s fixed by the active constraints; search s.
+    let dot = |a: &[f64; 6], b: &[f64; 6]| (0..6).map(|i| a[i] * b[i]).sum::<f64>();
+    let min_d = rays
+        .rays
+        .iter()
+        .map(|r| dot(r, &d))
+        .fold(f64::INFINITY, f64::min);
+    assert!(min_d > 0.0);
+    let s = margin / min_d; // smallest scaling of d that is feasible
+    let x: [f64; 6] = std::array::from_fn(|i| s * d[i]);
+    let obj = |x: &[f64; 6]| (0..6).map(|i| (x[i] - mean[i]).powi(2)).sum::<f64>();
+    let feasible = |x: &[f64; 6]| rays.rays.iter().all(|r| dot(r, x) >= margin - 1e-12);
+    let mut rng = StdRng::seed_from_u64(5);
+    let mut tried = 0;
+    for _ in 0..2000 {
+        let y: [f64; 6] = std::array::from_fn(|i| x[i] + 0.02 * rng.random_range(-1.0..1.0));
+        if feasible(&y) {
+            tried += 1;
+            assert!(
+                obj(&y) >= obj(&x) - 1e-6,
+                "a feasible point beats the QP solution"
+            );
+        }
+    }
+    assert!(
+        tried > 100,
+        "only {tried} feasible neighbours: the check is vacuous"
+    );
+}
+
+#[test]
+fn inner_cone_boundary_lies_in_the_linearized_and_exact_cwc() {
+    // A sharper check of John's theorem than uniform sampling (which rarely hits the small alpha = 1/5 cone):
+    // wrenches exactly on the alpha = 1/5 cone's boundary, y = d + U w with ||C^T w|| = alpha, must be in the
+    // linearized CWC (hence in the exact one). Membership to the solvers' 1e-9 depth tolerance. For alpha =
+    // 1/sqrt(5) and 0.5 the count of boundary points outside is reported (not guaranteed: hulls are not
+    // symmetric).
+    for name in BUILTIN_NAMES {
+        let (_, rays, ap) = setup(name);
+        let mut linear = LinearCwc::new(&rays).unwrap();
+        let mut exact = ExactCwc::new(&rays).unwrap();
+        let chol = ap.shape.clone().cholesky().unwrap();
+        let mut rng = StdRng::seed_from_u64(21);
+        let mut outside = [0usize; 3];
+        let alphas = [0.2, 1.0 / 5f64.sqrt(), 0.5];
+        for _ in 0..100 {
+            let w = DVector::from_fn(5, |_, _| rng.random_range(-1.0..1.0));
+            let ctw = chol.l().transpose() * &w;
+            for (k, &alpha) in alphas.iter().enumerate() {
+                let ws = &w * (alpha / ctw.norm());
+                let y: [f64; 6] = std::array::from_fn(|j| {
+                    ap.outer.d[j] + (0..5).map(|r| ap.basis[r][j] * ws[r]).sum::<f64>()
+                });
+                // On the boundary of the alpha cone (1e-9: rounding).
+                assert!(ap.inner(alpha).unwrap().margin(&y).abs() < 1e-9);
+                let inside = linear.contains(&y).unwrap();
+                if k == 0 {
+                    assert!(
+                        inside,
+                        "{name}: alpha = 1/5 boundary point outside the linearized CWC"
+                    );
+                    assert!(
+                        exact.contains(&y).unwrap(),
+                        "{name}: alpha = 1/5 boundary point outside the exact CWC"
+                    );
+                }
+                outside[k] += usize::from(!inside);
+            }
+        }
+        eprintln!(
+            "{name}: boundary points outside the linearized CWC for alpha = 1/5, 1/sqrt5, 0.5: {outside:?} / 100"
+        );
+    }
 }

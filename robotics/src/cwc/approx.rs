@@ -187,7 +187,7 @@ impl LorentzApproximation {
         if rank_ratio.is_nan() || rank_ratio <= 1e-9 {
             return Err(CwcError::NotFullDimensional { rank_ratio });
         }
-        let (n0, qp_used) = initial_direction(&lam, settings.qp_margin)?;
+        let (n0, qp_used) = initial_direction_impl(&lam, settings.qp_margin)?;
         let mut mvee = MveeSolver::new(settings.mvee);
         mvee.warm_start = true;
         let mut iterations = 0;
@@ -265,8 +265,23 @@ impl LorentzApproximation {
     }
 }
 
+/// Step (i) on its own: the QP (4.18) `min 1/2 sum ||d - lambda_i||^2` s.t. `lambda_i^T d >= margin` on the
+/// unit rays. Returns the optimal `d` normalised to unit length and whether Clarabel was needed (the mean
+/// ray, the unconstrained minimiser, is returned directly when it is feasible).
+///
+/// # Errors
+/// [`CwcError::NotPointed`] if the QP is infeasible, [`CwcError::ConicSolve`] on solver failure.
+pub fn initial_direction(rays: &WrenchRays, margin: f64) -> Result<([f64; 6], bool), CwcError> {
+    let lam = DMatrix::from_fn(6, rays.len(), |i, j| rays.rays[j][i]);
+    let (d, used) = initial_direction_impl(&lam, margin)?;
+    Ok((d.into(), used))
+}
+
 /// Step (i): the QP (4.18) on unit rays. Returns the unit direction and whether Clarabel was needed.
-fn initial_direction(lam: &DMatrix<f64>, margin: f64) -> Result<(Vector6<f64>, bool), CwcError> {
+fn initial_direction_impl(
+    lam: &DMatrix<f64>,
+    margin: f64,
+) -> Result<(Vector6<f64>, bool), CwcError> {
     let nr = lam.ncols();
     let sum: Vector6<f64> = Vector6::from_fn(|i, _| lam.row(i).sum());
     let mean = sum / nr as f64;

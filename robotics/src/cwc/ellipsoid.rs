@@ -2,7 +2,9 @@
 //!
 //! [`MveeSolver`] solves the dual `max log det sum_i u_i q_i q_i^T` over the simplex with the
 //! Todd-Yildirim (Khachiyan with away steps) coordinate algorithm. Rank-one Sherman-Morrison updates keep
-//! each iteration at `O(n^2 + N n)` flops.
+//! each iteration at `O(n^2 + N n)` flops. Near the optimum, Newton steps on the current support (gradient
+//! `kappa_i = q_i^T M^-1 q_i`, Hessian `-(q_i^T M^-1 q_j)^2`, safeguarded by a log-det increase test)
+//! replace the slow linear tail of the coordinate method; the stopping test stays the coordinate one.
 //! - centred problem (ellipsoid centred at 0, step iv): the ellipsoid is `{x: x^T (n M)^{-1} x <= 1}`;
 //! - general problem (step ii): lift `q_i = (z_i, 1)`; then `c = sum u_i z_i` and
 //!   `A = ((sum u_i z_i z_i^T - c c^T) d)^{-1}`, the ellipsoid being `{z: (z - c)^T A (z - c) <= 1}`.

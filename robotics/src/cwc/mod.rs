@@ -17,7 +17,7 @@ pub mod membership;
 pub mod rays;
 pub mod validation;
 
-pub use approx::{ApproxSettings, LorentzApproximation, WrenchCone};
+pub use approx::{ApproxSettings, LorentzApproximation, WrenchCone, initial_direction};
 pub use ellipsoid::{Ellipsoid, MveeSettings, MveeSolver, mvee_conic};
 pub use membership::{ExactCwc, LinearCwc};
 pub use rays::WrenchRays;

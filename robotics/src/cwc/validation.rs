@@ -9,8 +9,8 @@ use serde::{Deserialize, Serialize};
 
 use super::{CwcError, ExactCwc, LinearCwc, LorentzApproximation, WrenchRays};
 use crate::contact::{
-    ContactPhase, ContactSequence, FootSize, HandrailParams, HandrailSide, StairGait, StairsParams,
-    SupportDurations,
+    ContactPhase, ContactSequence, ContactSurface, FootSize, HandrailParams, HandrailSide,
+    StairGait, StairsParams, SupportDurations,
 };
 
 /// Standard gravity (m/s^2).
@@ -113,8 +113,9 @@ pub struct SampleBox {
 }
 
 impl SampleBox {
-    /// The box around a robot of `mass` standing with its CoM `com_height` above the centroid of the phase's
-    /// contact points. Default half-widths: 0.5 m g on forces, 0.15 m g m on torques.
+    /// The box around a robot of `mass` standing with its CoM above the centroid of the phase's contact
+    /// points, `com_height` above the mean height of the patch (foot) points (of all points if there is no
+    /// patch). Default half-widths: 0.5 m g on forces, 0.15 m g m on torques.
     pub fn standing(phase: &ContactPhase, mass: f64, com_height: f64) -> Self {
         let cones = phase.friction_cones();
         let n = cones.len().max(1) as f64;
@@ -123,6 +124,15 @@ impl SampleBox {
             for (i, v) in c.iter_mut().enumerate() {
                 *v += k.point[i] / n;
             }
+        }
+        let feet: Vec<f64> = phase
+            .contacts
+            .iter()
+            .filter(|k| matches!(k.surface, ContactSurface::Rectangle { .. }))
+            .flat_map(|k| k.friction_cones().into_iter().map(|f| f.point.z))
+            .collect();
+        if !feet.is_empty() {
+            c[2] = feet.iter().sum::<f64>() / feet.len() as f64;
         }
         c[2] += com_height;
         Self {
