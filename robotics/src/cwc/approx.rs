@@ -22,6 +22,14 @@
 //! `alpha = 1/5` cone lies in the linearized CWC, which lies in the exact CWC (rays on the Lorentz surfaces).
 //! `1/sqrt(5)` would suffice for a hull symmetric about its centre.
 //!
+//! The exact and linearized CWC are sets independent of coordinates; the Lorentz approximation is not:
+//! the QP of step (i) and the Löwner-John ellipsoid's centring are Euclidean notions in wrench space, so the
+//! result depends on the torque reference point (the world origin, as in eq. 4.5) and on the relative units
+//! of force and torque (N and N m here). Both guarantees above hold in any coordinates.
+//!
+//! If the refinement cap is hit before centring, [`LorentzApproximation::center_offset`] says by how much
+//! the section is off-centre; John's 1/5 guarantee then holds only up to that offset.
+//!
 //! ## Scaling
 //! Cones are invariant under a positive scaling of `y`: with forces and torques both in body-weight units
 //! (`y~ = y / (m |g|)`, the OCP's scaling) the same rows apply to `y~` unchanged. With different factors,
