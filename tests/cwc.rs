@@ -98,10 +98,11 @@ fn validation_guarantees_on_three_configurations() {
             "{name}: section not centred ({:e})",
             ap.center_offset
         );
-        // Every ray is inside the outer cone (tolerance 1e-9 on unit rays: the MVEE's 1e-6 level slack).
+        // Every ray is inside the outer cone: the section is scaled to the largest level, so only rounding
+        // remains (1e-12 on unit rays).
         for r in &rays.rays {
             assert!(
-                ap.outer.margin(r) >= -1e-6,
+                ap.outer.margin(r) >= -1e-12,
                 "{name}: ray outside the outer cone"
             );
         }

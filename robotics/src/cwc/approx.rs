@@ -221,8 +221,19 @@ impl LorentzApproximation {
         // Step (iv): the centred ellipsoid in the final plane.
         let u = complement_basis(&n);
         let z = project(&lam, &n, &u)?;
-        let e = mvee.centered(&z)?;
+        let mut e = mvee.centered(&z)?;
         iterations += mvee.iterations;
+        // The MVEE stops at a tolerance, so a point may sit at level 1 + O(tol): scale the ellipsoid to the
+        // largest level so every ray is inside the outer cone exactly (up to rounding).
+        let max_level = (0..z.ncols())
+            .map(|j| {
+                let c = z.column(j);
+                c.dot(&(&e.shape * c))
+            })
+            .fold(0.0_f64, f64::max);
+        if max_level > 1.0 {
+            e.shape /= max_level;
+        }
         let chol = e
             .shape
             .clone()
