@@ -22,6 +22,14 @@
 //! `alpha = 1/5` cone lies in the linearized CWC, which lies in the exact CWC (rays on the Lorentz surfaces).
 //! `1/sqrt(5)` would suffice for a hull symmetric about its centre.
 //!
+//! The exact and linearized CWC are sets independent of coordinates; the Lorentz approximation is not:
+//! the QP of step (i) and the Löwner-John ellipsoid's centring are Euclidean notions in wrench space, so the
+//! result depends on the torque reference point (the world origin, as in eq. 4.5) and on the relative units
+//! of force and torque (N and N m here). Both guarantees above hold in any coordinates.
+//!
+//! If the refinement cap is hit before centring, [`LorentzApproximation::center_offset`] says by how much
+//! the section is off-centre; John's 1/5 guarantee then holds only up to that offset.
+//!
 //! ## Scaling
 //! Cones are invariant under a positive scaling of `y`: with forces and torques both in body-weight units
 //! (`y~ = y / (m |g|)`, the OCP's scaling) the same rows apply to `y~` unchanged. With different factors,
@@ -187,8 +195,9 @@ impl LorentzApproximation {
         if rank_ratio.is_nan() || rank_ratio <= 1e-9 {
             return Err(CwcError::NotFullDimensional { rank_ratio });
         }
-        let (n0, qp_used) = initial_direction(&lam, settings.qp_margin)?;
+        let (n0, qp_used) = initial_direction_impl(&lam, settings.qp_margin)?;
         let mut mvee = MveeSolver::new(settings.mvee);
+        mvee.warm_start = true;
         let mut iterations = 0;
         let mut n = n0;
         let mut initial = None;
@@ -212,8 +221,19 @@ impl LorentzApproximation {
         // Step (iv): the centred ellipsoid in the final plane.
         let u = complement_basis(&n);
         let z = project(&lam, &n, &u)?;
-        let e = mvee.centered(&z)?;
+        let mut e = mvee.centered(&z)?;
         iterations += mvee.iterations;
+        // The MVEE stops at a tolerance, so a point may sit at level 1 + O(tol): scale the ellipsoid to the
+        // largest level so every ray is inside the outer cone exactly (up to rounding).
+        let max_level = (0..z.ncols())
+            .map(|j| {
+                let c = z.column(j);
+                c.dot(&(&e.shape * c))
+            })
+            .fold(0.0_f64, f64::max);
+        if max_level > 1.0 {
+            e.shape /= max_level;
+        }
         let chol = e
             .shape
             .clone()
@@ -264,8 +284,23 @@ impl LorentzApproximation {
     }
 }
 
+/// Step (i) on its own: the QP (4.18) `min 1/2 sum ||d - lambda_i||^2` s.t. `lambda_i^T d >= margin` on the
+/// unit rays. Returns the optimal `d` normalised to unit length and whether Clarabel was needed (the mean
+/// ray, the unconstrained minimiser, is returned directly when it is feasible).
+///
+/// # Errors
+/// [`CwcError::NotPointed`] if the QP is infeasible, [`CwcError::ConicSolve`] on solver failure.
+pub fn initial_direction(rays: &WrenchRays, margin: f64) -> Result<([f64; 6], bool), CwcError> {
+    let lam = DMatrix::from_fn(6, rays.len(), |i, j| rays.rays[j][i]);
+    let (d, used) = initial_direction_impl(&lam, margin)?;
+    Ok((d.into(), used))
+}
+
 /// Step (i): the QP (4.18) on unit rays. Returns the unit direction and whether Clarabel was needed.
-fn initial_direction(lam: &DMatrix<f64>, margin: f64) -> Result<(Vector6<f64>, bool), CwcError> {
+fn initial_direction_impl(
+    lam: &DMatrix<f64>,
+    margin: f64,
+) -> Result<(Vector6<f64>, bool), CwcError> {
     let nr = lam.ncols();
     let sum: Vector6<f64> = Vector6::from_fn(|i, _| lam.row(i).sum());
     let mean = sum / nr as f64;
