@@ -62,6 +62,14 @@ fn sweep(name: &str, tr: &Transcription, seed: &mut u64) {
     .unwrap();
     let jac = tr.jacobian_pattern().to_dense(&ws.jacobian);
     let hess = dense_sym(tr, &ws);
+    // The first-order request gives the same gradient and Jacobian (bit for bit: same code path).
+    let mut w1 = Workspace::new(tr);
+    tr.evaluate(&z, &mut w1, EvalRequest::FirstOrder).unwrap();
+    assert_eq!(
+        (&w1.gradient, &w1.jacobian, w1.objective),
+        (&ws.gradient, &ws.jacobian, ws.objective),
+        "{name}: FirstOrder differs"
+    );
     // Central differences: truncation O(h^2) ~ 1e-12 and round-off ~ eps/h ~ 1e-10 at h = 1e-6, far
     // below the 1e-6 tolerance on first derivatives.
     let h1 = 1e-6;

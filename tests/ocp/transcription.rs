@@ -279,6 +279,7 @@ fn evaluation_does_not_allocate() {
         let lam = vec![0.5; tr.m()];
         for req in [
             EvalRequest::Values,
+            EvalRequest::FirstOrder,
             EvalRequest::Derivatives {
                 hessian: HessianMode::GaussNewton,
                 multipliers: None,

@@ -12,6 +12,8 @@ use num_dual::DualNum;
 pub enum EvalRequest<'a> {
     /// Objective and constraint values only (what a line search needs).
     Values,
+    /// Values, gradient and constraint Jacobian (no Hessian): for first-order or quasi-Newton solvers.
+    FirstOrder,
     /// Values, gradient, constraint Jacobian and Hessian of the Lagrangian `f - λᵀg` in the given mode.
     /// `multipliers` (one per constraint row) are needed by [`HessianMode::Mixed`] and
     /// [`HessianMode::Exact`]; `None` means zero multipliers.
@@ -176,6 +178,7 @@ impl Transcription {
         crate::error::check_vector("decision vector", z, self.layout.n)?;
         let (deriv, mode, lam) = match req {
             EvalRequest::Values => (false, HessianMode::GaussNewton, None),
+            EvalRequest::FirstOrder => (true, HessianMode::GaussNewton, None),
             EvalRequest::Derivatives {
                 hessian,
                 multipliers,
@@ -186,6 +189,7 @@ impl Transcription {
                 (true, hessian, multipliers)
             }
         };
+        let hessian = !matches!(req, EvalRequest::FirstOrder);
         ws.objective = 0.0;
         if deriv {
             ws.gradient.fill(0.0);
@@ -194,8 +198,8 @@ impl Transcription {
         for k in 0..self.problem.phases.len() {
             for i in 0..self.problem.phases[k].intervals {
                 if deriv {
-                    self.interval_first(k, i, z, ws, mode)?;
-                    if mode != HessianMode::GaussNewton {
+                    self.interval_first(k, i, z, ws, mode, hessian)?;
+                    if hessian && mode != HessianMode::GaussNewton {
                         self.interval_second(k, i, z, lam, ws, mode)?;
                     }
                 } else {
@@ -212,7 +216,9 @@ impl Transcription {
             for (t, &slot) in self.jac_map.iter().enumerate() {
                 ws.jacobian[slot] += ws.jtrip[t];
             }
-            self.assemble_hessian(ws, |_, _| 0.0);
+            if hessian {
+                self.assemble_hessian(ws, |_, _| 0.0);
+            }
         }
         Ok(())
     }
@@ -328,6 +334,7 @@ impl Transcription {
         z: &[f64],
         ws: &mut Workspace,
         mode: HessianMode,
+        hessian: bool,
     ) -> Result<()> {
         let ph = &self.problem.phases[k];
         let lay = &self.layout.phases[k];
@@ -370,8 +377,8 @@ impl Transcription {
             .running
             .iter()
             .any(|t| matches!(t.form, CostForm::General));
-        let ggn = mode == HessianMode::GaussNewton && has_general;
-        let gn_ls = mode != HessianMode::Exact;
+        let ggn = hessian && mode == HessianMode::GaussNewton && has_general;
+        let gn_ls = hessian && mode != HessianMode::Exact;
         gloc[..nloc].fill(0.0);
         let mut n_stages = 0;
         for c0 in (0..nloc).step_by(W1) {
@@ -488,12 +495,23 @@ impl Transcription {
                 gloc[a] += 2.0 * r * jr[a];
             }
             if gn_ls {
+                // Upper triangle only (mirrored below); rows of structurally zero sensitivities skipped.
                 for a in 0..nloc {
-                    if jr[a] != 0.0 {
-                        for b in 0..nloc {
-                            h[a * nloc + b] += 2.0 * jr[a] * jr[b];
-                        }
+                    let ja = 2.0 * jr[a];
+                    if ja == 0.0 {
+                        continue;
                     }
+                    let row = &mut h[a * nloc + a..(a + 1) * nloc];
+                    for (hv, jb) in row.iter_mut().zip(&jr[a..]) {
+                        *hv += ja * jb;
+                    }
+                }
+            }
+        }
+        if gn_ls && n_stages * nr > 0 {
+            for a in 0..nloc {
+                for b in 0..a {
+                    h[a * nloc + b] = h[b * nloc + a];
                 }
             }
         }
