@@ -46,6 +46,7 @@ pub struct Sqp {
     lam: Vec<f64>,
     z_trial: Vec<f64>,
     dz: Vec<f64>,
+    dz_soc: Vec<f64>,
     lam_qp: Vec<f64>,
     b_soc: Vec<f64>,
     reg_scratch: Vec<f64>,
@@ -92,6 +93,7 @@ impl Sqp {
             lam: vec![0.0; m],
             z_trial: vec![0.0; n],
             dz: vec![0.0; n],
+            dz_soc: vec![0.0; n],
             lam_qp: vec![0.0; m],
             b_soc: vec![0.0; m],
             tr,
@@ -397,19 +399,18 @@ impl Sqp {
             return None;
         }
         let n = self.tr.n();
-        let saved = std::mem::take(&mut self.dz);
-        let corrected: Vec<f64> = self.qp.primal()[..n].to_vec();
+        // The corrected step goes into `dz_soc` (preallocated); `dz` keeps the plain step for backtracking.
+        let mut corrected = std::mem::take(&mut self.dz_soc);
+        corrected.copy_from_slice(&self.qp.primal()[..n]);
         let ok = self
             .merit_at(1.0, &corrected, nu, timing)
             .is_some_and(|(phi, _, _)| phi <= phi0 + decrease);
-        self.dz = saved;
         if ok {
             self.dz.copy_from_slice(&corrected);
             self.lam_qp.copy_from_slice(&self.qp.dual()[..self.tr.m()]);
-            Some(out.iterations)
-        } else {
-            None
         }
+        self.dz_soc = corrected;
+        ok.then_some(out.iterations)
     }
 
     fn step(&mut self, timing: &mut SqpTiming, res: KktResiduals) -> Step {
