@@ -132,7 +132,8 @@ pub fn frame_placement(model: &RobotModel, data: &RobotData, frame: usize) -> Pl
     data.body_placements[f.body].compose(&f.placement)
 }
 
-fn fill_com(model: &RobotModel, data: &mut RobotData) {
+/// Fills `data.body_coms` and `data.com` from the body placements of the last forward kinematics.
+pub(crate) fn fill_com(model: &RobotModel, data: &mut RobotData) {
     let mut acc = [0.0; 3];
     for (i, b) in model.bodies.iter().enumerate() {
         let c = data.body_placements[i].act(&b.inertia.com);

@@ -31,6 +31,7 @@ pub mod kde;
 pub mod kl;
 mod linalg;
 pub mod persist;
+pub mod robot;
 pub mod sampling;
 pub mod selection;
 
@@ -41,7 +42,14 @@ pub use kde::{BandwidthRule, Kde};
 pub use kl::{
     Density, KlEstimate, SampleDensity, kl_gaussians, kl_monte_carlo, kl_monte_carlo_from_samples,
 };
-pub use persist::{LearnReport, LearnedMixture, OccupancyModel, learn_end_effector, summary_table};
+pub use persist::{
+    BUILTIN_OCCUPANCY_ROBOTS, LearnReport, LearnedMixture, OccupancyModel, learn_end_effector,
+    summary_table,
+};
+pub use robot::{
+    LearnProgress, LearnSettings, RobotComSampler, RobotComWorkspace, STANDARD_END_EFFECTORS,
+    learn_robot,
+};
 pub use sampling::{
     ComSampler, Progress, SampleCloud, SampleOutcome, SamplingSettings, SyntheticLeg,
     sample_com_cloud,
@@ -157,6 +165,14 @@ pub enum OccupancyError {
     UnknownEndEffector {
         /// The requested name.
         name: String,
+    },
+    /// No occupancy model is shipped for this robot.
+    #[error("no built-in occupancy model for robot {name} (known: {known:?})")]
+    UnknownRobot {
+        /// The requested robot.
+        name: String,
+        /// The robots with shipped models.
+        known: Vec<String>,
     },
     /// JSON (de)serialization failed.
     #[error("JSON: {message}")]

@@ -147,7 +147,34 @@ impl LearnedMixture {
     }
 }
 
+/// Robots whose occupancy models ship with the crate (`robotics/data/occupancy/*.json`).
+pub const BUILTIN_OCCUPANCY_ROBOTS: [&str; 2] = ["hrp2", "talos"];
+
 impl OccupancyModel {
+    /// The shipped model of a built-in robot (`hrp2` or `talos`, any case), parsed and validated.
+    ///
+    /// The files were made by `stride learn --robot NAME --seed 2026 --out
+    /// robotics/data/occupancy/NAME.json` (20000 samples per end-effector, four end-effectors; the
+    /// seed and every setting are recorded in the file). A test regenerates the reduced-count twins
+    /// `NAME_reduced.json` (`--samples 1000 --kl-samples 1000`) bit for bit with the same code path.
+    ///
+    /// # Errors
+    /// [`OccupancyError::UnknownRobot`] for another name; the errors of
+    /// [`OccupancyModel::from_json_str`] if a shipped file were corrupt.
+    pub fn builtin(robot: &str) -> Result<Self, OccupancyError> {
+        let text = match robot.to_ascii_lowercase().as_str() {
+            "hrp2" | "hrp-2" => include_str!("../../data/occupancy/hrp2.json"),
+            "talos" => include_str!("../../data/occupancy/talos.json"),
+            _ => {
+                return Err(OccupancyError::UnknownRobot {
+                    name: robot.to_string(),
+                    known: BUILTIN_OCCUPANCY_ROBOTS.map(String::from).to_vec(),
+                });
+            }
+        };
+        Self::from_json_str(text)
+    }
+
     /// An empty model for `robot`.
     pub fn new(
         robot: &str,
