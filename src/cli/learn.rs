@@ -234,7 +234,7 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("--svg-dir {}", dir.display()))?;
         for (name, m) in &occ.end_effectors {
             let kde = Kde::new(reports[name].cloud.flat(), 3, occ.selection.bandwidth)?;
-            let label = format!("GMM, K = {}", m.k);
+            let label = "GMM".to_string();
             let plot = DensityPlotSettings {
                 title: format!("{robot}: CoM in the {name} frame, KDE vs GMM"),
                 ..DensityPlotSettings::default()

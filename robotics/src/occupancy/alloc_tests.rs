@@ -70,3 +70,28 @@ fn em_iterations_do_not_allocate() {
     let (a, b) = (count(2), count(40));
     assert_eq!(a, b, "allocations grow with the iterations: {a} vs {b}");
 }
+
+#[test]
+fn robot_com_draws_do_not_allocate() {
+    // Built-in talos, left foot: after the workspace is made, 200 draws (accepted and rejected,
+    // with forward kinematics, collision tests and the CoM) allocate nothing.
+    use crate::collision::{CollisionModel, CollisionSettings};
+    use crate::model::{HumanoidPreset, RobotModel};
+    use crate::occupancy::{ComSampler, RobotComSampler, SampleOutcome};
+    let mut m = RobotModel::builtin(HumanoidPreset::Talos).expect("built-in");
+    m.add_standard_frame_aliases();
+    let c = CollisionModel::new(&m, &CollisionSettings::default()).expect("collision model");
+    let s = RobotComSampler::new(&m, &c, "left_foot").expect("frame");
+    let mut ws = s.workspace();
+    let mut rng = <super::OccupancyRng as rand::SeedableRng>::seed_from_u64(5);
+    let (mut acc, mut rej) = (0, 0);
+    let before = allocs();
+    for _ in 0..200 {
+        match s.sample(&mut ws, &mut rng) {
+            SampleOutcome::Accepted(_) => acc += 1,
+            SampleOutcome::Rejected => rej += 1,
+        }
+    }
+    assert_eq!(allocs() - before, 0, "allocations in the sampler draws");
+    assert!(acc > 0 && rej > 0, "accepted {acc}, rejected {rej}");
+}

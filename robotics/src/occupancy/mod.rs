@@ -20,7 +20,42 @@
 //!    against the number of components, and the choice of that number;
 //! 5. [`cost`]: the `-log p(c)` term for the OCP, generic over dual numbers, with a fast analytic
 //!    f64 path and a PSD Hessian approximation for the SQP;
-//! 6. [`persist`]: the learned mixtures as JSON keyed by robot and end-effector.
+//! 6. [`persist`]: the learned mixtures as JSON keyed by robot and end-effector;
+//! 7. [`robot`]: the [`ComSampler`] of a real robot model ([`RobotComSampler`]) and the whole
+//!    pipeline over a robot's end-effectors ([`learn_robot`], the code path of `stride learn`).
+//!
+//! # Shipped models and measured figures
+//!
+//! [`OccupancyModel::builtin`] loads `robotics/data/occupancy/{hrp2,talos}.json`, made by
+//! `stride learn --robot NAME --seed 2026 --out robotics/data/occupancy/NAME.json` in release
+//! (20000 accepted samples per end-effector, 20000 KL samples, scan K = 1..=16, 3 EM restarts;
+//! about 30 s per robot on the 2-core development machine). The reduced twins `NAME_reduced.json`
+//! (`--samples 1000 --kl-samples 1000`) are regenerated bit for bit by a unit test of [`robot`].
+//!
+//! Seed 2026, 20000 samples, the selection rule of [`selection`] (smallest K within
+//! `max(0.01 nats, 2 se)` of the best KL):
+//!
+//! | robot | end-effector | accepted | chosen K | KL(K=1) | KL(chosen) | best KL (K) |
+//! |---|---|---|---|---|---|---|
+//! | built-in hrp2 | left/right foot | 60.1 / 59.6 % | 5 / 5 | 0.372 / 0.370 | 0.067 / 0.065 | 0.064 (12) / 0.062 (10) |
+//! | built-in hrp2 | left/right hand | 59.9 / 59.6 % | 7 / 6 | 0.212 / 0.211 | 0.049 / 0.047 | 0.041 (14) / 0.038 (11) |
+//! | built-in talos | left/right foot | 63.6 / 63.3 % | 5 / 5 | 0.399 / 0.405 | 0.070 / 0.074 | 0.069 (8) / 0.071 (9) |
+//! | built-in talos | left/right hand | 63.6 / 63.2 % | 8 / 9 | 0.214 / 0.211 | 0.044 / 0.045 | 0.035 (15) / 0.040 (15) |
+//! | TALOS (`../shared`, URDF + SRDF) | left/right foot | 34.8 / 34.9 % | 4 / 5 | 0.445 / 0.454 | 0.087 / 0.079 | 0.077 (5) / 0.077 (7) |
+//! | TALOS (`../shared`, URDF + SRDF) | left/right hand | 35.2 / 34.9 % | 7 / 8 | 0.189 / 0.187 | 0.042 / 0.045 | 0.033 (11) / 0.036 (15) |
+//!
+//! The curves flatten at K = 4-5 for the feet and 6-9 for the hands (Fig. 4.3 style plots:
+//! `stride learn ... --svg-dir DIR`). The thesis found about 7 for HRP-2's feet and 14 for its
+//! grippers. Why ours differ:
+//! - the ground truth is the KDE with Scott's bandwidth (h ≈ 0.065 m here), smoother than the
+//!   cloud: past K ≈ 8 the feet's KL even rises slowly (the mixture resolves detail the KDE has
+//!   smoothed away), so the curve cannot keep decreasing the way a sharper ground truth would let it;
+//! - our rule stops at the first K within 0.01 nats (or 2 se) of the best; the hand curves keep
+//!   decreasing by about 0.01 nats from K = 8 to 15, so a stricter tolerance would land near the
+//!   thesis's 14;
+//! - the built-ins are parametric humanoids (boxes and cylinders, their own joint ranges), not
+//!   HRP-2's exact kinematics, limits and meshes; the real TALOS rejects more (convex hulls of the
+//!   meshes are conservative, see [`crate::collision`]) but its curves flatten at the same sizes.
 
 #[cfg(test)]
 mod alloc_tests;

@@ -382,4 +382,52 @@ mod tests {
             Err(OccupancyError::UnknownRobot { .. })
         ));
     }
+
+    /// TALOS from `../shared` (skipped when absent), URDF + SRDF: acceptance over 400 samples per
+    /// end-effector in [0.28, 0.42] (the collision docs measure 34 % collision-free with the default
+    /// pair list; 400 samples give a standard error of about 2.4 %, so the band is over 2.5 se wide on
+    /// each side), the foot cloud's CoM above the sole on average, and the hand clouds distinct from
+    /// the foot clouds (different frames).
+    #[test]
+    fn shared_talos_acceptance_and_clouds() {
+        use crate::model::{PackageResolver, RootJoint, Srdf};
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/robots");
+        let dir = root.join("example-robot-data/robots/talos_data");
+        let urdf = dir.join("robots/talos_reduced.urdf");
+        if !urdf.is_file() {
+            eprintln!("skipped: {} is absent", urdf.display());
+            return;
+        }
+        let mut m = RobotModel::from_urdf_file(
+            &urdf,
+            &PackageResolver::new([root.clone()]),
+            RootJoint::FreeFlyer,
+        )
+        .expect("TALOS loads");
+        m.apply_srdf(&Srdf::from_file(dir.join("srdf/talos.srdf")).expect("SRDF"))
+            .expect("SRDF applies");
+        m.add_standard_frame_aliases();
+        let c = CollisionModel::new(&m, &CollisionSettings::default()).expect("collision model");
+        let settings = SamplingSettings {
+            samples: 400,
+            seed: 3,
+            chunk_draws: 64,
+            ..SamplingSettings::default()
+        };
+        let mut mean_z = BTreeMap::new();
+        for ee in ["left_foot", "left_hand"] {
+            let s = RobotComSampler::new(&m, &c, ee).expect("frame");
+            let cloud = sample_com_cloud(&s, ee, &settings, &|_| {}).expect("cloud");
+            let rate = cloud.acceptance_rate();
+            let z = cloud.points.iter().map(|p| p[2]).sum::<f64>() / 400.0;
+            eprintln!("TALOS (shared) {ee}: acceptance {rate:.3}, mean z {z:.3} m");
+            assert!((0.28..=0.42).contains(&rate), "{ee}: acceptance {rate}");
+            mean_z.insert(ee, z);
+        }
+        assert!(mean_z["left_foot"] > 0.3, "{mean_z:?}");
+        assert!(
+            (mean_z["left_foot"] - mean_z["left_hand"]).abs() > 0.1,
+            "{mean_z:?}"
+        );
+    }
 }
