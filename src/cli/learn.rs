@@ -81,7 +81,10 @@ fn load(args: &LearnArgs) -> anyhow::Result<(String, RobotModel)> {
             }
             m
         }
-        (None, Some(name)) => RobotModel::builtin(name.parse::<HumanoidPreset>()?)?,
+        (None, Some(name)) => RobotModel::builtin(
+            name.parse::<HumanoidPreset>()
+                .with_context(|| format!("--robot {name}: not a built-in robot"))?,
+        )?,
         (None, None) => bail!("give --urdf FILE or --robot hrp2|talos"),
     };
     model.add_standard_frame_aliases();

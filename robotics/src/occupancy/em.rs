@@ -11,7 +11,11 @@
 //! - **Convergence**: stop when the mean log-likelihood per sample changes by less than
 //!   [`EmSettings::tol`] (default `1e-3`) between iterations.
 //! - **Restarts**: [`EmSettings::restarts`] independent initializations; the fit with the highest final
-//!   mean log-likelihood is kept.
+//!   mean log-likelihood is kept. The default is 3: restarts cost time linearly (bench
+//!   `occupancy/em_20000x3_k7_*`, 2-core machine under load: 29 ms for one initialization, 126 ms
+//!   for three), and one fit matches scikit-learn's default `n_init = 1` (0.30 s for the same fit).
+//!   Learning keeps 3 because single fits land in worse local optima often enough to make the KL
+//!   curve jagged; `stride learn --restarts 1` trades that for speed (it is recorded in the JSON).
 //! - **Numerics**: the E-step is a log-sum-exp over components (responsibilities below
 //!   `e^-50 ≈ 2e-22` times the largest are set to zero, skipping their `exp`); the M-step statistics are accumulated
 //!   relative to the previous means (shifted sums), which avoids the cancellation of
