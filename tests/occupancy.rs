@@ -879,3 +879,52 @@ fn density_and_kl_figures_are_well_formed_svg() {
         GaussianMixture::new(2, vec![1.0], vec![0.0; 2], vec![1.0, 0.0, 0.0, 1.0]).expect("2-D");
     assert!(marginal_densities_svg(&kde, &[("2d", &g2)], &DensityPlotSettings::default()).is_err());
 }
+
+/// `stride learn` end to end on the built-in hrp2, one foot, small counts: exit status 0, the
+/// table printed, a JSON that loads and validates with the requested end-effector, sample count and
+/// fixed K, and both SVGs written (non-empty SVG documents). Bad input exits non-zero with a message.
+#[test]
+fn learn_cli_end_to_end() {
+    let dir = std::env::temp_dir().join(format!("stride_learn_cli_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let out = dir.join("hrp2.json");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
+        .args(["learn", "--robot", "hrp2", "--end-effectors", "left_foot"])
+        .args(["--samples", "300", "--components", "3", "--seed", "4"])
+        .arg("--out")
+        .arg(&out)
+        .arg("--svg-dir")
+        .arg(&dir)
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{stdout} {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        stdout.contains("left_foot") && stdout.contains("KL:"),
+        "{stdout}"
+    );
+    let text = std::fs::read_to_string(&out).expect("json written");
+    let model = OccupancyModel::from_json_str(&text).expect("valid model");
+    assert_eq!(model.robot, "hrp2");
+    assert_eq!(model.seed, 4);
+    let m = model.mixture("left_foot").expect("entry");
+    assert_eq!((m.samples, m.k), (300, 3));
+    for f in ["hrp2_left_foot_marginals.svg", "hrp2_kl_curve.svg"] {
+        let svg = std::fs::read_to_string(dir.join(f)).expect("svg written");
+        assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"), "{f}");
+        assert!(svg.trim_end().ends_with("</svg>"), "{f}");
+    }
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
+        .args(["learn", "--robot", "hrp2", "--end-effectors", "nose"])
+        .arg("--out")
+        .arg(dir.join("bad.json"))
+        .output()
+        .expect("runs");
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("nose"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
