@@ -2,6 +2,7 @@
 #![allow(clippy::needless_range_loop)]
 mod contact;
 mod cwc;
+mod locomotion;
 mod model;
 mod occupancy;
 mod ocp;

@@ -1,10 +1,12 @@
 //! The robotics front-end of stride, built on [`ocp`].
 #![warn(missing_docs)]
 
+pub mod centroidal;
 pub mod collision;
 pub mod contact;
 pub mod cwc;
 pub mod kinematics;
+pub mod locomotion;
 pub mod model;
 pub mod occupancy;
 pub mod plot;

@@ -3,6 +3,7 @@ use clap::{Parser, Subcommand};
 
 pub mod cwc;
 pub mod inspect;
+pub mod solve;
 
 /// stride: multi-contact locomotion by optimal control.
 #[derive(Debug, Parser)]
@@ -20,6 +21,8 @@ pub enum Command {
     Cwc(cwc::CwcArgs),
     /// Print a robot's mass, CoM and frames as JSON.
     Inspect(inspect::InspectArgs),
+    /// Solve the multi-contact centroidal OCP (thesis eq. 4.20) on a scenario.
+    Solve(solve::SolveArgs),
 }
 
 /// Dispatches a parsed command line.
@@ -27,5 +30,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Cwc(a) => cwc::run(a),
         Command::Inspect(a) => inspect::run(a),
+        Command::Solve(a) => solve::run(a),
     }
 }

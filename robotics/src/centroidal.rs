@@ -1,0 +1,287 @@
+//! Centroidal dynamics (thesis §4.2.4, eqs. 4.4 and 4.5), generic over the scalar.
+//!
+//! State `x = (c, c_dot, l)` (9 entries): CoM position, CoM velocity and the angular momentum about the
+//! CoM **per unit mass**, `l = L_c / m` (m²/s). Gravity is `g = (0, 0, -9.81)`.
+//!
+//! Controls are in **body-weight units** (`m |g|`), so they are O(1) whatever the robot's mass:
+//! - wrench control `u_c = (f~, tau~)` with `f_c = m |g| f~`, `tau_c = m |g| tau~` (torque about the
+//!   world origin, as in [`crate::cwc`]); eq. 4.5 becomes
+//!   `c_ddot = |g| f~ + g`, `l_dot = |g| (tau~ - c x f~)`;
+//! - force control `u_f = (f~_1, ..., f~_K)`, one 3-vector per contact point `p_k` (world frame);
+//!   eq. 4.4 becomes `c_ddot = |g| sum f~_k + g`, `l_dot = |g| sum (p_k - c) x f~_k`.
+//!
+//! Both are affine in the control (eq. 4.8) and bilinear in `(c, u)`. Dividing eq. 4.4b by `m` removes
+//! the mass from the model: the same OCP serves every robot up to its contact geometry, and the cones
+//! are unchanged (they are invariant under positive scaling, see [`crate::cwc::approx`]).
+// Index loops over parallel small arrays read closer to the equations than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+use ocp::{Dynamics, Scalar};
+use serde::{Deserialize, Serialize};
+
+/// Standard gravity `|g|` (m/s²).
+pub const G0: f64 = 9.81;
+/// Number of centroidal states.
+pub const NX: usize = 9;
+
+/// `a x b` for any scalar.
+#[inline]
+pub fn cross<D: Scalar>(a: [D; 3], b: [D; 3]) -> [D; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// Which control input drives the centroidal dynamics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlKind {
+    /// `u_c = (f~, tau~)` with the phase's inner CWC (eq. 4.5).
+    #[default]
+    Wrench,
+    /// `u_f`: one force per contact point with its exact friction cone (eq. 4.4).
+    Forces,
+}
+
+impl std::str::FromStr for ControlKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "wrench" | "u_c" => Ok(Self::Wrench),
+            "forces" | "force" | "u_f" => Ok(Self::Forces),
+            other => Err(format!(
+                "unknown control `{other}` (expected wrench or forces)"
+            )),
+        }
+    }
+}
+
+/// CoM acceleration and angular-momentum rate (per unit mass) under wrench control, eq. 4.5.
+#[inline]
+pub fn wrench_rates<D: Scalar>(x: &[D], u: &[D]) -> ([D; 3], [D; 3]) {
+    let c = [x[0], x[1], x[2]];
+    let f = [u[0], u[1], u[2]];
+    let cf = cross(c, f);
+    let acc = [f[0] * G0, f[1] * G0, f[2] * G0 - G0];
+    let ldot = [
+        (u[3] - cf[0]) * G0,
+        (u[4] - cf[1]) * G0,
+        (u[5] - cf[2]) * G0,
+    ];
+    (acc, ldot)
+}
+
+/// CoM acceleration and angular-momentum rate (per unit mass) under point forces, eq. 4.4.
+#[inline]
+pub fn force_rates<D: Scalar>(points: &[[f64; 3]], x: &[D], u: &[D]) -> ([D; 3], [D; 3]) {
+    let z = D::from(0.0);
+    let mut fs = [z; 3];
+    let mut ls = [z; 3];
+    for (k, p) in points.iter().enumerate() {
+        let f = [u[3 * k], u[3 * k + 1], u[3 * k + 2]];
+        let r = [-x[0] + p[0], -x[1] + p[1], -x[2] + p[2]];
+        let t = cross(r, f);
+        for j in 0..3 {
+            fs[j] += f[j];
+            ls[j] += t[j];
+        }
+    }
+    (
+        [fs[0] * G0, fs[1] * G0, fs[2] * G0 - G0],
+        [ls[0] * G0, ls[1] * G0, ls[2] * G0],
+    )
+}
+
+/// Centroidal dynamics driven by the contact wrench `u_c` (eq. 4.5), 9 states, 6 controls.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct WrenchDynamics;
+
+impl Dynamics for WrenchDynamics {
+    fn nx(&self) -> usize {
+        NX
+    }
+    fn nu(&self) -> usize {
+        6
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        let (a, l) = wrench_rates(x, u);
+        dx[..3].copy_from_slice(&x[3..6]);
+        dx[3..6].copy_from_slice(&a);
+        dx[6..9].copy_from_slice(&l);
+    }
+}
+
+/// Centroidal dynamics driven by the point forces `u_f` (eq. 4.4), 9 states, `3 K` controls.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForceDynamics {
+    /// World positions of the contact points of the phase.
+    pub points: Vec<[f64; 3]>,
+}
+
+impl Dynamics for ForceDynamics {
+    fn nx(&self) -> usize {
+        NX
+    }
+    fn nu(&self) -> usize {
+        3 * self.points.len()
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        let (a, l) = force_rates(&self.points, x, u);
+        dx[..3].copy_from_slice(&x[3..6]);
+        dx[3..6].copy_from_slice(&a);
+        dx[6..9].copy_from_slice(&l);
+    }
+}
+
+/// Either dynamics, chosen at run time (so one code path serves both formulations).
+#[derive(Debug, Clone, PartialEq)]
+pub enum CentroidalDynamics {
+    /// Eq. 4.5.
+    Wrench,
+    /// Eq. 4.4 with these contact points.
+    Forces(Vec<[f64; 3]>),
+}
+
+impl CentroidalDynamics {
+    /// `(c_ddot, l_dot)` at `(x, u)`.
+    #[inline]
+    pub fn rates<D: Scalar>(&self, x: &[D], u: &[D]) -> ([D; 3], [D; 3]) {
+        match self {
+            Self::Wrench => wrench_rates(x, u),
+            Self::Forces(p) => force_rates(p, x, u),
+        }
+    }
+
+    /// The wrench `(f~, tau~)` (body-weight units, torque about the world origin) of a control.
+    pub fn wrench(&self, u: &[f64]) -> [f64; 6] {
+        match self {
+            Self::Wrench => [u[0], u[1], u[2], u[3], u[4], u[5]],
+            Self::Forces(points) => {
+                let mut w = [0.0; 6];
+                for (k, p) in points.iter().enumerate() {
+                    let f = [u[3 * k], u[3 * k + 1], u[3 * k + 2]];
+                    let t = cross(*p, f);
+                    for j in 0..3 {
+                        w[j] += f[j];
+                        w[3 + j] += t[j];
+                    }
+                }
+                w
+            }
+        }
+    }
+}
+
+impl Dynamics for CentroidalDynamics {
+    fn nx(&self) -> usize {
+        NX
+    }
+    fn nu(&self) -> usize {
+        match self {
+            Self::Wrench => 6,
+            Self::Forces(p) => 3 * p.len(),
+        }
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        let (a, l) = self.rates(x, u);
+        dx[..3].copy_from_slice(&x[3..6]);
+        dx[3..6].copy_from_slice(&a);
+        dx[6..9].copy_from_slice(&l);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use num_dual::Dual64;
+
+    fn fd_check<T: Dynamics>(dy: &T, x: &[f64], u: &[f64]) {
+        // Central differences with h = 1e-6 on O(1) bilinear data: truncation is zero for a bilinear map
+        // (second derivative in one variable vanishes), so the error is rounding, ~1e-10.
+        let n = x.len() + u.len();
+        for j in 0..n {
+            let mut xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
+            let mut ud: Vec<Dual64> = u.iter().map(|&v| Dual64::from(v)).collect();
+            if j < x.len() {
+                xd[j].eps = 1.0;
+            } else {
+                ud[j - x.len()].eps = 1.0;
+            }
+            let mut out = vec![Dual64::from(0.0); NX];
+            dy.eval(&xd, &ud, &[], &mut out);
+            let h = 1e-6;
+            let (mut xp, mut xm, mut up, mut um) = (x.to_vec(), x.to_vec(), u.to_vec(), u.to_vec());
+            if j < x.len() {
+                xp[j] += h;
+                xm[j] -= h;
+            } else {
+                up[j - x.len()] += h;
+                um[j - x.len()] -= h;
+            }
+            let (mut fp, mut fm) = (vec![0.0; NX], vec![0.0; NX]);
+            dy.eval(&xp, &up, &[], &mut fp);
+            dy.eval(&xm, &um, &[], &mut fm);
+            for i in 0..NX {
+                let fd = (fp[i] - fm[i]) / (2.0 * h);
+                assert!(
+                    (fd - out[i].eps).abs() < 1e-6,
+                    "d f{i}/d z{j}: dual {} fd {fd}",
+                    out[i].eps
+                );
+                assert!(
+                    (out[i].re - {
+                        let mut f = vec![0.0; NX];
+                        dy.eval(x, u, &[], &mut f);
+                        f[i]
+                    })
+                    .abs()
+                        < 1e-14
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let x = [0.1, -0.2, 0.8, 0.3, 0.05, -0.1, 0.02, -0.03, 0.01];
+        fd_check(&WrenchDynamics, &x, &[0.1, -0.05, 1.02, 0.2, 0.3, -0.01]);
+        let pts = vec![[0.1, 0.1, 0.0], [-0.1, 0.1, 0.0], [0.3, -0.1, 0.1]];
+        let u = [0.01, 0.02, 0.3, -0.02, 0.0, 0.35, 0.0, 0.01, 0.33];
+        fd_check(
+            &ForceDynamics {
+                points: pts.clone(),
+            },
+            &x,
+            &u,
+        );
+        fd_check(&CentroidalDynamics::Forces(pts), &x, &u);
+    }
+
+    #[test]
+    fn forces_and_wrench_agree() {
+        // The forward map u_f -> u_c (eq. 4.7) gives identical dynamics: exact up to rounding.
+        let pts = vec![[0.1, 0.1, 0.0], [-0.1, 0.1, 0.0], [0.3, -0.1, 0.1]];
+        let x = [0.1, -0.2, 0.8, 0.3, 0.05, -0.1, 0.02, -0.03, 0.01];
+        let u = [0.01, 0.02, 0.3, -0.02, 0.0, 0.35, 0.0, 0.01, 0.33];
+        let d = CentroidalDynamics::Forces(pts);
+        let w = d.wrench(&u);
+        let (mut a, mut b) = ([0.0; NX], [0.0; NX]);
+        d.eval(&x, &u, &[], &mut a);
+        WrenchDynamics.eval(&x, &w, &[], &mut b);
+        for i in 0..NX {
+            assert!((a[i] - b[i]).abs() < 1e-12, "{i}: {} vs {}", a[i], b[i]);
+        }
+    }
+
+    #[test]
+    fn static_equilibrium() {
+        // One unit vertical force through the CoM: c_ddot = 0 and l_dot = 0 exactly.
+        let x = [0.2, 0.1, 0.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let c = [x[0], x[1], x[2]];
+        let t = cross(c, [0.0, 0.0, 1.0]);
+        let mut dx = [1.0_f64; NX];
+        WrenchDynamics.eval(&x, &[0.0, 0.0, 1.0, t[0], t[1], t[2]], &[], &mut dx);
+        assert!(dx.iter().all(|v| v.abs() < 1e-15), "{dx:?}");
+    }
+}

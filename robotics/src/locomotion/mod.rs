@@ -1,0 +1,777 @@
+//! The multi-contact locomotion OCP of thesis eq. 4.20, assembled from the contact, CWC, occupancy and
+//! centroidal layers, and solved by [`ocp::Sqp`].
+//!
+//! ```text
+//! min  Σ_s ∫ w_a ||c_ddot||² + w_L ||l_dot||² - w_o Σ_{i in contact} log p_i(M_i⁻¹ c) dt      (4.20a)
+//! s.t. x' = f_s(x, u)   (eq. 4.5 for wrench control, eq. 4.4 for forces; see [`crate::centroidal`])  (4.20b)
+//!      u ∈ K_s: inner CWC of phase s as one SOC(6) (wrench), or each point's Lorentz cone SOC(3)      (4.20c)
+//!      M_f⁻¹ c ∈ box for every stance foot f (kinematic guard, see [`KinematicBox`])
+//!      x(0) = (c_0, 0, 0)                                                                      (4.20d)
+//!      x(T) = (c_f, 0, 0), c_ddot(T) = 0, l_dot(T) = 0                                          (4.20e)
+//! ```
+//!
+//! Units: forces and torques in body weight (`m |g|`), `l = L / m` (see [`crate::centroidal`]); lengths in
+//! metres, times in seconds. Each contact phase is one [`ocp::Phase`] with its own dynamics and control
+//! size; phases chain by state continuity. Cones are native second-order cones of the QP: a point force at
+//! the apex of its cone (a foot edge lifting) needs no smoothing.
+//!
+//! Every constraint is written at every node of a phase, the last included; with piecewise-constant
+//! controls the last node reuses the last interval's control, so the control cones there repeat those of
+//! the last interval (harmless for the interior-point QP) and the terminal rest conditions act on it.
+// Index loops over parallel small arrays read closer to the equations than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+pub mod report;
+pub mod scenario;
+
+use std::collections::BTreeMap;
+use std::io::Write;
+
+use ocp::{Affine, Cone, Function, Guess, HessianMode, Phase, PhaseGuess, Problem, Scalar};
+use ocp::{Sqp, SqpSettings, SqpSolution};
+use serde::{Deserialize, Serialize};
+
+use crate::centroidal::{CentroidalDynamics, ControlKind, G0, NX, cross};
+use crate::contact::{Contact, ContactError, LorentzCone3};
+use crate::cwc::{ApproxSettings, CwcError, LorentzApproximation, WrenchCone, WrenchRays};
+use crate::occupancy::{GaussianMixture, GmmCost, OccupancyError, OccupancyModel, RigidTransform};
+
+pub use report::{Checks, Summary};
+pub use scenario::{BUILTIN_SCENARIOS, KinematicBox, RobotSpec, Scenario};
+
+/// Errors of the locomotion layer (bad input; solver outcomes are statuses, not errors).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum LocomotionError {
+    /// Invalid contact data.
+    #[error(transparent)]
+    Contact(#[from] ContactError),
+    /// The CWC approximation of a phase failed.
+    #[error("phase {phase}: centroidal wrench cone: {source}")]
+    Cwc {
+        /// Phase index.
+        phase: usize,
+        /// The cause.
+        source: CwcError,
+    },
+    /// An occupancy mixture that cannot be used.
+    #[error("occupancy mixture of `{effector}`: {source}")]
+    Occupancy {
+        /// End effector.
+        effector: String,
+        /// The cause.
+        source: OccupancyError,
+    },
+    /// The OCP layer rejected the assembled problem or guess.
+    #[error("OCP: {0}")]
+    Ocp(String),
+    /// A setting out of range.
+    #[error("setting `{field}` = {value} is invalid: {reason}")]
+    InvalidSetting {
+        /// Field name.
+        field: String,
+        /// Its value.
+        value: String,
+        /// What is expected.
+        reason: String,
+    },
+    /// A scenario name that is not bundled.
+    #[error(
+        "unknown scenario `{name}` (bundled: walk, long-steps, stairs-10cm, stairs-handrail-15cm)"
+    )]
+    UnknownScenario {
+        /// The name given.
+        name: String,
+    },
+    /// A robot name that is not built in.
+    #[error("unknown robot `{name}` (built in: hrp2, talos)")]
+    UnknownRobot {
+        /// The name given.
+        name: String,
+    },
+    /// JSON that does not parse.
+    #[error("invalid scenario JSON: {0}")]
+    Json(String),
+}
+
+impl From<ocp::OcpError> for LocomotionError {
+    fn from(e: ocp::OcpError) -> Self {
+        Self::Ocp(e.to_string())
+    }
+}
+
+/// Settings of the OCP (thesis §4.5.1 defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LocomotionSettings {
+    /// Control formulation.
+    pub control: ControlKind,
+    /// Weight `w_a` of `||c_ddot||²` (10 in the thesis).
+    pub w_acceleration: f64,
+    /// Weight `w_L` of `||l_dot||²`, `l = L/m` (10 in the thesis).
+    pub w_angular: f64,
+    /// Weight of the occupancy term `-Σ log p_i(c)` (1 in the thesis).
+    pub w_occupancy: f64,
+    /// Use the occupancy term (needs mixtures).
+    pub occupancy: bool,
+    /// Inner CWC factor alpha (0.3 in the thesis).
+    pub alpha: f64,
+    /// Phase durations become decision variables within their bounds.
+    pub optimize_durations: bool,
+    /// Relative half-width of the duration bounds for phases that give none (`0.3`: `[0.7 T, 1.3 T]`).
+    pub default_duration_fraction: f64,
+    /// Add the kinematic box of each stance foot as a hard constraint.
+    pub kinematic_box: bool,
+    /// SQP settings (Gauss-Newton Hessian with exact general-cost Hessians).
+    pub sqp: SqpSettings,
+}
+
+impl Default for LocomotionSettings {
+    fn default() -> Self {
+        let sqp = SqpSettings {
+            hessian: HessianMode::GaussNewton,
+            max_iter: 100,
+            ..SqpSettings::default()
+        };
+        Self {
+            control: ControlKind::Wrench,
+            w_acceleration: 10.0,
+            w_angular: 10.0,
+            w_occupancy: 1.0,
+            occupancy: true,
+            alpha: 0.3,
+            optimize_durations: false,
+            default_duration_fraction: 0.3,
+            kinematic_box: true,
+            sqp,
+        }
+    }
+}
+
+/// One mixture per end-effector name (the CoM density in that end-effector's frame).
+pub type Mixtures = BTreeMap<String, GaussianMixture>;
+
+/// The mixtures of a learned [`OccupancyModel`], keyed by end effector.
+pub fn mixtures_from_model(model: &OccupancyModel) -> Mixtures {
+    model
+        .end_effectors
+        .iter()
+        .map(|(k, v)| (k.clone(), v.gmm.clone()))
+        .collect()
+}
+
+/// The friction cone of one contact point, as written into `problem.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointCone {
+    /// End effector owning the point.
+    pub effector: String,
+    /// World position (m).
+    pub point: [f64; 3],
+    /// Friction coefficient.
+    pub mu: f64,
+    /// Rows `A` with `A f~ ∈ SOC(3)` (world frame).
+    pub cone: LorentzCone3,
+}
+
+/// An occupancy term of a phase: mixture and the frame it is expressed in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OccupancyTerm {
+    /// End effector.
+    pub effector: String,
+    /// Placement of the end-effector frame (the contact's surface frame) in the world.
+    pub frame: RigidTransform,
+    /// The mixture (CoM density in that frame).
+    pub mixture: GaussianMixture,
+}
+
+/// A kinematic box of a phase: the CoM in `frame` must lie in the box.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BoxTerm {
+    /// Stance foot.
+    pub effector: String,
+    /// Its frame.
+    pub frame: RigidTransform,
+    /// The box.
+    pub bounds: KinematicBox,
+}
+
+/// One contact phase, fully resolved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResolvedPhase {
+    /// Index in the sequence.
+    pub index: usize,
+    /// Name (effectors in contact).
+    pub name: String,
+    /// Nominal duration (s).
+    pub duration: f64,
+    /// Bounds when the duration is free.
+    pub duration_bounds: Option<[f64; 2]>,
+    /// Shooting intervals.
+    pub intervals: usize,
+    /// RK4 steps per interval.
+    pub substeps: usize,
+    /// The active contacts (placements, surfaces, mu).
+    pub contacts: Vec<Contact>,
+    /// Every contact point with its friction cone.
+    pub points: Vec<PointCone>,
+    /// The inner CWC (wrench control): `(alpha d'y, L (I - d d') y) ∈ SOC(6)`, `y = (f~, tau~)`.
+    pub cwc: Option<WrenchCone>,
+    /// Occupancy terms.
+    pub occupancy: Vec<OccupancyTerm>,
+    /// Kinematic boxes.
+    pub boxes: Vec<BoxTerm>,
+}
+
+/// The fully resolved OCP: everything needed to rebuild and solve it elsewhere (`problem.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResolvedProblem {
+    /// The formulation in words (units, state, controls, cones, cost).
+    pub formulation: String,
+    /// Scenario name.
+    pub scenario: String,
+    /// Robot class.
+    pub robot: RobotSpec,
+    /// Gravity (m/s²).
+    pub gravity: [f64; 3],
+    /// Settings used.
+    pub settings: LocomotionSettings,
+    /// Initial state `(c, c_dot, l)`.
+    pub initial_state: [f64; NX],
+    /// Final CoM.
+    pub final_com: [f64; 3],
+    /// Phases.
+    pub phases: Vec<ResolvedPhase>,
+}
+
+const FORMULATION: &str = "Thesis eq. 4.20. State x = (c, c_dot, l), l = L/m (angular momentum about the CoM per \
+unit mass). Controls in body-weight units (m|g|, |g| = 9.81): wrench u = (f, tau) about the world origin with \
+c_ddot = |g| f + g, l_dot = |g| (tau - c x f); forces u = (f_1..f_K) at the phase's points p_k with \
+c_ddot = |g| sum f_k + g, l_dot = |g| sum (p_k - c) x f_k. Piecewise-constant controls, RK4 with `substeps` \
+steps per interval, running costs integrated by the same RK4. Running cost w_acceleration ||c_ddot||^2 + \
+w_angular ||l_dot||^2 - w_occupancy sum_i log p_i(R_i^T (c - t_i)). Cones at every node: wrench in the \
+phase's `cwc` SOC(6) (rows alpha d^T and L (I - d d^T)); forces: each point's `cone.rows` A with A f in SOC(3) \
+(Clarabel convention s_0 >= ||s_1..||). Kinematic boxes: lower <= R^T (c - t) <= upper at every node. \
+x(0) = initial_state; at the last node c = final_com, c_dot = 0, l = 0, c_ddot = 0, l_dot = 0.";
+
+/// Residual `(c_ddot, l_dot)` of the running least-squares cost.
+struct RatesResidual(CentroidalDynamics);
+impl Function for RatesResidual {
+    fn dim(&self) -> usize {
+        6
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], r: &mut [D]) {
+        let (a, l) = self.0.rates(x, u);
+        r[..3].copy_from_slice(&a);
+        r[3..].copy_from_slice(&l);
+    }
+}
+
+/// Terminal rest (eq. 4.20e): `(c - c_f, c_dot, l, c_ddot, l_dot) = 0`.
+struct TerminalRest {
+    dynamics: CentroidalDynamics,
+    target: [f64; 3],
+}
+impl Function for TerminalRest {
+    fn dim(&self) -> usize {
+        15
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], g: &mut [D]) {
+        for i in 0..3 {
+            g[i] = x[i] - self.target[i];
+        }
+        g[3..9].copy_from_slice(&x[3..9]);
+        let (a, l) = self.dynamics.rates(x, u);
+        g[9..12].copy_from_slice(&a);
+        g[12..15].copy_from_slice(&l);
+    }
+}
+
+/// The occupancy running cost `w Σ_i -log p_i(c)`.
+struct OccupancyCost {
+    costs: Vec<GmmCost>,
+    weight: f64,
+}
+impl Function for OccupancyCost {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], out: &mut [D]) {
+        let c = [x[0], x[1], x[2]];
+        let mut s = D::from(0.0);
+        for k in &self.costs {
+            s += k.value(&c);
+        }
+        out[0] = s * self.weight;
+    }
+}
+
+fn is_foot(effector: &str) -> bool {
+    effector.contains("foot")
+}
+
+fn feet_center(contacts: &[Contact]) -> [f64; 3] {
+    let feet: Vec<&Contact> = contacts.iter().filter(|c| is_foot(&c.effector)).collect();
+    let set: Vec<&Contact> = if feet.is_empty() {
+        contacts.iter().collect()
+    } else {
+        feet
+    };
+    let mut m = [0.0; 3];
+    for c in &set {
+        let p = c.position();
+        for j in 0..3 {
+            m[j] += p[j] / set.len() as f64;
+        }
+    }
+    m
+}
+
+fn transform_of(c: &Contact) -> Result<RigidTransform, LocomotionError> {
+    RigidTransform::new(c.placement.rotation, c.placement.translation).map_err(|source| {
+        LocomotionError::Occupancy {
+            effector: c.effector.clone(),
+            source,
+        }
+    })
+}
+
+impl ResolvedProblem {
+    /// Resolves a scenario: discretization, cones (the CWC approximation of each phase in wrench mode),
+    /// occupancy terms (when enabled and a mixture exists for an effector in contact), boxes, end states.
+    ///
+    /// # Errors
+    /// Invalid settings or scenario, CWC failures ([`LocomotionError::Cwc`]), or occupancy mixtures that are
+    /// not 3-D, or `settings.occupancy` with no mixture for any effector.
+    pub fn new(
+        scenario: &Scenario,
+        settings: &LocomotionSettings,
+        mixtures: Option<&Mixtures>,
+    ) -> Result<Self, LocomotionError> {
+        scenario.validate()?;
+        let bad = |field: &str, value: f64, reason: &str| LocomotionError::InvalidSetting {
+            field: field.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        };
+        for (f, v) in [
+            ("w_acceleration", settings.w_acceleration),
+            ("w_angular", settings.w_angular),
+            ("w_occupancy", settings.w_occupancy),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(f, v, "a weight must be finite and >= 0"));
+            }
+        }
+        if !(settings.alpha > 0.0 && settings.alpha <= 1.0) {
+            return Err(bad("alpha", settings.alpha, "must lie in (0, 1]"));
+        }
+        let frac = settings.default_duration_fraction;
+        if !(frac.is_finite() && (0.0..1.0).contains(&frac)) {
+            return Err(bad("default_duration_fraction", frac, "must lie in [0, 1)"));
+        }
+        let seq = &scenario.sequence;
+        let first = &seq.phases[0].contacts;
+        let last = &seq.phases[seq.phases.len() - 1].contacts;
+        let h = scenario.robot.com_height;
+        let lift = |p: [f64; 3]| [p[0], p[1], p[2] + h];
+        let c0 = scenario
+            .initial_com
+            .unwrap_or_else(|| lift(feet_center(first)));
+        let cf = scenario
+            .final_com
+            .unwrap_or_else(|| lift(feet_center(last)));
+        let mut x0 = [0.0; NX];
+        x0[..3].copy_from_slice(&c0);
+        let mut phases = Vec::with_capacity(seq.phases.len());
+        let mut used_mixture = false;
+        for (k, ph) in seq.phases.iter().enumerate() {
+            let intervals = ((ph.duration * scenario.intervals_per_second).round() as usize).max(1);
+            let points: Vec<PointCone> = ph
+                .contacts
+                .iter()
+                .flat_map(|c| {
+                    c.friction_cones().into_iter().map(move |fc| PointCone {
+                        effector: c.effector.clone(),
+                        point: fc.point.into(),
+                        mu: fc.mu,
+                        cone: fc.lorentz_world(),
+                    })
+                })
+                .collect();
+            let cwc = match settings.control {
+                ControlKind::Wrench => {
+                    let rays = WrenchRays::from_phase(ph, ApproxSettings::default().rays_per_cone)
+                        .map_err(|source| LocomotionError::Cwc { phase: k, source })?;
+                    let approx = LorentzApproximation::compute(&rays, &ApproxSettings::default())
+                        .map_err(|source| LocomotionError::Cwc { phase: k, source })?;
+                    Some(
+                        approx
+                            .inner(settings.alpha)
+                            .map_err(|source| LocomotionError::Cwc { phase: k, source })?,
+                    )
+                }
+                ControlKind::Forces => None,
+            };
+            let mut occupancy = Vec::new();
+            if settings.occupancy
+                && let Some(mix) = mixtures
+            {
+                for c in &ph.contacts {
+                    if let Some(g) = mix.get(&c.effector) {
+                        occupancy.push(OccupancyTerm {
+                            effector: c.effector.clone(),
+                            frame: transform_of(c)?,
+                            mixture: g.clone(),
+                        });
+                        used_mixture = true;
+                    }
+                }
+            }
+            let mut boxes = Vec::new();
+            if settings.kinematic_box {
+                for c in ph.contacts.iter().filter(|c| is_foot(&c.effector)) {
+                    boxes.push(BoxTerm {
+                        effector: c.effector.clone(),
+                        frame: transform_of(c)?,
+                        bounds: scenario.robot.kinematic_box,
+                    });
+                }
+            }
+            let duration_bounds = settings.optimize_durations.then(|| {
+                ph.duration_bounds
+                    .unwrap_or([ph.duration * (1.0 - frac), ph.duration * (1.0 + frac)])
+            });
+            let name = ph
+                .contacts
+                .iter()
+                .map(|c| c.effector.as_str())
+                .collect::<Vec<_>>()
+                .join("+");
+            phases.push(ResolvedPhase {
+                index: k,
+                name: format!("{k}:{name}"),
+                duration: ph.duration,
+                duration_bounds,
+                intervals,
+                substeps: scenario.substeps,
+                contacts: ph.contacts.clone(),
+                points,
+                cwc,
+                occupancy,
+                boxes,
+            });
+        }
+        if settings.occupancy && !used_mixture {
+            return Err(LocomotionError::InvalidSetting {
+                field: "occupancy".into(),
+                value: "true".into(),
+                reason: "no mixture matches any end effector in contact (pass mixtures or disable the term)"
+                    .into(),
+            });
+        }
+        Ok(Self {
+            formulation: FORMULATION.into(),
+            scenario: scenario.name.clone(),
+            robot: scenario.robot.clone(),
+            gravity: [0.0, 0.0, -G0],
+            settings: settings.clone(),
+            initial_state: x0,
+            final_com: cf,
+            phases,
+        })
+    }
+
+    /// The dynamics of phase `k`.
+    pub fn dynamics(&self, k: usize) -> CentroidalDynamics {
+        match self.settings.control {
+            ControlKind::Wrench => CentroidalDynamics::Wrench,
+            ControlKind::Forces => {
+                CentroidalDynamics::Forces(self.phases[k].points.iter().map(|p| p.point).collect())
+            }
+        }
+    }
+
+    /// Phases whose kinematic boxes cannot all hold at once, as sentences (empty when none is found).
+    ///
+    /// Exact for feet whose frames are world-aligned up to a yaw of 0 (the generators' feet): the boxes are
+    /// then axis-aligned in the world and intersect iff they intersect along every axis. Other frames are
+    /// skipped (the SQP still reports the infeasibility, only without this explanation).
+    pub fn kinematic_conflicts(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for ph in &self.phases {
+            if ph.boxes.len() < 2 {
+                continue;
+            }
+            let aligned = ph.boxes.iter().all(|b| {
+                let r = b.frame.rotation();
+                (0..3).all(|i| (0..3).all(|j| (r[i][j] - f64::from(u8::from(i == j))).abs() < 1e-9))
+            });
+            if !aligned {
+                continue;
+            }
+            for (axis, name) in ["x", "y", "z"].iter().enumerate() {
+                let lo = ph
+                    .boxes
+                    .iter()
+                    .map(|b| b.frame.translation()[axis] + b.bounds.lower[axis])
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let hi = ph
+                    .boxes
+                    .iter()
+                    .map(|b| b.frame.translation()[axis] + b.bounds.upper[axis])
+                    .fold(f64::INFINITY, f64::min);
+                if lo > hi {
+                    out.push(format!(
+                        "phase {} ({}): no CoM position lies in the kinematic boxes of all stance feet along {name} (they overlap on [{lo:.3}, {hi:.3}], an empty interval): the contacts are too far apart for this robot",
+                        ph.index, ph.name
+                    ));
+                }
+            }
+        }
+        out
+    }
+
+    /// Total nominal duration (s).
+    pub fn duration(&self) -> f64 {
+        self.phases.iter().map(|p| p.duration).sum()
+    }
+
+    /// Assembles the [`ocp::Problem`].
+    ///
+    /// # Errors
+    /// [`LocomotionError::Ocp`] if the OCP layer rejects a dimension or value, or an occupancy mixture that
+    /// is not 3-D.
+    pub fn build(&self) -> Result<Problem, LocomotionError> {
+        let w = &self.settings;
+        let mut b = Problem::builder().initial_state(&self.initial_state);
+        let n = self.phases.len();
+        for (k, ph) in self.phases.iter().enumerate() {
+            let dynamics = self.dynamics(k);
+            let nu = ocp::Dynamics::nu(&dynamics);
+            let cols = NX + nu;
+            let mut phase = Phase::new(ph.name.clone(), dynamics.clone(), ph.intervals)
+                .substeps(ph.substeps)
+                .running_least_squares(
+                    "effort",
+                    RatesResidual(dynamics.clone()),
+                    &[
+                        w.w_acceleration,
+                        w.w_acceleration,
+                        w.w_acceleration,
+                        w.w_angular,
+                        w.w_angular,
+                        w.w_angular,
+                    ],
+                );
+            phase = match ph.duration_bounds {
+                Some([lo, hi]) => phase.free_duration(lo, hi, ph.duration),
+                None => phase.duration(ph.duration),
+            };
+            match (&ph.cwc, self.settings.control) {
+                (Some(cone), ControlKind::Wrench) => {
+                    let rows = cone.rows();
+                    let mut a = vec![0.0; 6 * cols];
+                    for r in 0..6 {
+                        for j in 0..6 {
+                            a[r * cols + NX + j] = rows[r][j];
+                        }
+                    }
+                    phase = phase.path_constraint(
+                        "cwc",
+                        Affine::new(6, cols, a, vec![0.0; 6])?,
+                        Cone::SecondOrder(6),
+                    );
+                }
+                _ => {
+                    for (i, pc) in ph.points.iter().enumerate() {
+                        let mut a = vec![0.0; 3 * cols];
+                        for r in 0..3 {
+                            for j in 0..3 {
+                                a[r * cols + NX + 3 * i + j] = pc.cone.rows[r][j];
+                            }
+                        }
+                        phase = phase.path_constraint(
+                            format!("friction {} #{i}", pc.effector),
+                            Affine::new(3, cols, a, vec![0.0; 3])?,
+                            Cone::SecondOrder(3),
+                        );
+                    }
+                }
+            }
+            for bx in &ph.boxes {
+                // Rows: upper - R^T (c - t) >= 0 and R^T (c - t) - lower >= 0.
+                let r = bx.frame.rotation();
+                let t = bx.frame.translation();
+                let mut a = vec![0.0; 6 * cols];
+                let mut off = vec![0.0; 6];
+                for i in 0..3 {
+                    let rt_t: f64 = (0..3).map(|j| r[j][i] * t[j]).sum();
+                    for j in 0..3 {
+                        a[i * cols + j] = -r[j][i];
+                        a[(3 + i) * cols + j] = r[j][i];
+                    }
+                    off[i] = bx.bounds.upper[i] + rt_t;
+                    off[3 + i] = -rt_t - bx.bounds.lower[i];
+                }
+                phase = phase.path_constraint(
+                    format!("box {}", bx.effector),
+                    Affine::new(6, cols, a, off)?,
+                    Cone::Nonnegative(6),
+                );
+            }
+            if !ph.occupancy.is_empty() {
+                let costs = ph
+                    .occupancy
+                    .iter()
+                    .map(|o| {
+                        GmmCost::new(&o.mixture, o.frame).map_err(|source| {
+                            LocomotionError::Occupancy {
+                                effector: o.effector.clone(),
+                                source,
+                            }
+                        })
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                phase = phase.running_cost(
+                    "occupancy",
+                    OccupancyCost {
+                        costs,
+                        weight: w.w_occupancy,
+                    },
+                );
+            }
+            if k + 1 == n {
+                phase = phase.terminal_constraint(
+                    "terminal rest",
+                    TerminalRest {
+                        dynamics,
+                        target: self.final_com,
+                    },
+                    Cone::Zero(15),
+                );
+            }
+            b = b.phase(phase);
+        }
+        Ok(b.build()?)
+    }
+
+    /// The initial guess of §4.6.1: the CoM interpolated linearly in time between the initial and the final
+    /// CoM, and the system at rest on every interval (zero velocity and momentum, controls compensating
+    /// gravity at the node's CoM), so states are discontinuous at the nodes.
+    ///
+    /// In force mode the gravity-compensating forces are the least-norm solution of
+    /// `sum f_k = (0, 0, 1)`, `sum (p_k - c) x f_k = 0`.
+    pub fn initial_guess(&self) -> Guess {
+        let total = self.duration();
+        let c0 = [
+            self.initial_state[0],
+            self.initial_state[1],
+            self.initial_state[2],
+        ];
+        let cf = self.final_com;
+        let mut t0 = 0.0;
+        let mut phases = Vec::with_capacity(self.phases.len());
+        for (k, ph) in self.phases.iter().enumerate() {
+            let dt = ph.duration / ph.intervals as f64;
+            let com_at = |t: f64| {
+                let s = (t / total).clamp(0.0, 1.0);
+                [
+                    c0[0] + s * (cf[0] - c0[0]),
+                    c0[1] + s * (cf[1] - c0[1]),
+                    c0[2] + s * (cf[2] - c0[2]),
+                ]
+            };
+            let states: Vec<Vec<f64>> = (0..=ph.intervals)
+                .map(|i| {
+                    let mut x = vec![0.0; NX];
+                    x[..3].copy_from_slice(&com_at(t0 + i as f64 * dt));
+                    x
+                })
+                .collect();
+            let dynamics = self.dynamics(k);
+            let controls = (0..ph.intervals)
+                .map(|i| rest_control(&dynamics, &com_at(t0 + i as f64 * dt)))
+                .collect();
+            phases.push(PhaseGuess {
+                states,
+                controls,
+                duration: ph.duration,
+            });
+            t0 += ph.duration;
+        }
+        Guess {
+            phases,
+            parameters: Vec::new(),
+        }
+    }
+}
+
+/// A control holding the system at rest with the CoM at `c` (see [`ResolvedProblem::initial_guess`]).
+pub fn rest_control(dynamics: &CentroidalDynamics, c: &[f64; 3]) -> Vec<f64> {
+    match dynamics {
+        CentroidalDynamics::Wrench => {
+            let t = cross(*c, [0.0, 0.0, 1.0]);
+            vec![0.0, 0.0, 1.0, t[0], t[1], t[2]]
+        }
+        CentroidalDynamics::Forces(points) => {
+            let k = points.len();
+            let mut a = nalgebra::DMatrix::<f64>::zeros(6, 3 * k);
+            for (i, p) in points.iter().enumerate() {
+                let r = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+                for j in 0..3 {
+                    let mut e = [0.0; 3];
+                    e[j] = 1.0;
+                    a[(j, 3 * i + j)] = 1.0;
+                    let t = cross(r, e);
+                    for m in 0..3 {
+                        a[(3 + m, 3 * i + j)] = t[m];
+                    }
+                }
+            }
+            let rhs = nalgebra::DVector::from_vec(vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+            // Least-norm solution through the SVD (robust to a rank-deficient single point contact).
+            let f = a
+                .svd(true, true)
+                .solve(&rhs, 1e-12)
+                .unwrap_or_else(|_| nalgebra::DVector::zeros(3 * k));
+            f.iter().copied().collect()
+        }
+    }
+}
+
+/// The outcome of a locomotion solve: the SQP solution and the resolved problem it solved.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LocomotionSolution {
+    /// The SQP result (status, message, trajectory, timing, iteration table).
+    pub sqp: SqpSolution,
+    /// Motion duration at the solution (s).
+    pub duration: f64,
+}
+
+impl LocomotionSolution {
+    /// Whether the SQP converged.
+    pub fn converged(&self) -> bool {
+        self.sqp.status.is_converged()
+    }
+}
+
+/// Builds, initializes and solves the OCP; the iteration log goes to `log` when given.
+///
+/// # Errors
+/// [`LocomotionError::Ocp`] if the problem or guess is rejected (never for a solver outcome: a failed
+/// solve is a non-converged status with its message).
+pub fn solve(
+    problem: &ResolvedProblem,
+    log: Option<Box<dyn Write + Send>>,
+) -> Result<LocomotionSolution, LocomotionError> {
+    let ocp_problem = problem.build()?;
+    let mut sqp = Sqp::new(&ocp_problem, problem.settings.sqp.clone());
+    sqp.set_log(log);
+    let mut sol = sqp.solve(&problem.initial_guess())?;
+    if !sol.status.is_converged() {
+        let why = problem.kinematic_conflicts();
+        if !why.is_empty() {
+            sol.message = format!("{} | {}", sol.message, why.join("; "));
+        }
+    }
+    let duration = sol.trajectory.phases.iter().map(|p| p.duration).sum();
+    Ok(LocomotionSolution { sqp: sol, duration })
+}

@@ -1,0 +1,361 @@
+//! Checks and reports of a locomotion solution: re-integration, cones (inner and exact CWC), terminal
+//! rest, kinematic boxes, occupancy log-densities; the Table 4.1 summary and the trajectory CSV.
+// Index loops over parallel small arrays read closer to the equations than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+use std::io::Write;
+
+use serde::{Deserialize, Serialize};
+
+use super::{LocomotionSolution, Mixtures, ResolvedProblem, TerminalRest, is_foot};
+use crate::centroidal::{ControlKind, G0, NX};
+use crate::cwc::{CwcError, ExactCwc, WrenchRays};
+use crate::occupancy::{GmmCost, RigidTransform};
+use ocp::Function;
+
+/// Independent checks of a solution (each recomputed here from the returned trajectory).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Checks {
+    /// Max |x_{i+1} - RK4(x_i, u_i)| over every interval (same substeps), and the phase junctions.
+    pub reintegration: f64,
+    /// Largest cone violation at any node (inner CWC margin in wrench mode, Lorentz margin per point
+    /// in force mode), body-weight units; 0 when every node is inside.
+    pub cone_violation: f64,
+    /// Wrench mode: nodes whose wrench is outside the exact CWC (0 in force mode).
+    pub exact_cwc_outside: usize,
+    /// Nodes checked.
+    pub nodes: usize,
+    /// Max |terminal rest residual| (c - c_f, c_dot, l, c_ddot, l_dot).
+    pub terminal_rest: f64,
+    /// Largest kinematic-box violation (m).
+    pub box_violation: f64,
+}
+
+/// Visits every node `(phase, node, time, x, u)`; the last node of a phase reuses the last control.
+pub fn for_each_node(
+    sol: &LocomotionSolution,
+    mut f: impl FnMut(usize, usize, f64, &[f64], &[f64]),
+) {
+    let mut t0 = 0.0;
+    for (k, ph) in sol.sqp.trajectory.phases.iter().enumerate() {
+        let n = ph.controls.len();
+        let dt = ph.duration / n as f64;
+        for (i, x) in ph.states.iter().enumerate() {
+            f(k, i, t0 + i as f64 * dt, x, &ph.controls[i.min(n - 1)]);
+        }
+        t0 += ph.duration;
+    }
+}
+
+impl Checks {
+    /// Recomputes every check.
+    ///
+    /// # Errors
+    /// [`CwcError`] if the exact-CWC membership program fails.
+    pub fn compute(problem: &ResolvedProblem, sol: &LocomotionSolution) -> Result<Self, CwcError> {
+        let traj = &sol.sqp.trajectory;
+        let mut reint = 0.0_f64;
+        for (k, ph) in traj.phases.iter().enumerate() {
+            let d = problem.dynamics(k);
+            let n = ph.controls.len();
+            let dt = ph.duration / n as f64;
+            for i in 0..n {
+                let x = ocp::integrators::simulate(
+                    &d,
+                    &ph.states[i],
+                    &ph.controls[i],
+                    &[],
+                    dt,
+                    problem.phases[k].substeps,
+                );
+                for j in 0..NX {
+                    reint = reint.max((x[j] - ph.states[i + 1][j]).abs());
+                }
+            }
+            if k > 0 {
+                let prev = &traj.phases[k - 1].states;
+                for j in 0..NX {
+                    reint = reint.max((prev[prev.len() - 1][j] - ph.states[0][j]).abs());
+                }
+            }
+        }
+        let mut exact: Vec<Option<ExactCwc>> = Vec::new();
+        if problem.settings.control == ControlKind::Wrench {
+            for ph in &problem.phases {
+                let rays = WrenchRays::from_cones(
+                    &ph.contacts
+                        .iter()
+                        .flat_map(|c| c.friction_cones())
+                        .collect::<Vec<_>>(),
+                    4,
+                )?;
+                exact.push(Some(ExactCwc::new(&rays)?));
+            }
+        }
+        let mut cone_violation = 0.0_f64;
+        let mut outside = 0;
+        let mut nodes = 0;
+        let mut box_violation = 0.0_f64;
+        let mut err = None;
+        for_each_node(sol, |k, _i, _t, x, u| {
+            nodes += 1;
+            let ph = &problem.phases[k];
+            match (&ph.cwc, problem.settings.control) {
+                (Some(cone), ControlKind::Wrench) => {
+                    let y = [u[0], u[1], u[2], u[3], u[4], u[5]];
+                    cone_violation = cone_violation.max(-cone.margin(&y));
+                    if let Some(Some(ex)) = exact.get_mut(k) {
+                        match ex.contains(&y) {
+                            Ok(true) => {}
+                            Ok(false) => outside += 1,
+                            Err(e) => err = Some(e),
+                        }
+                    }
+                }
+                _ => {
+                    for (p, pc) in ph.points.iter().enumerate() {
+                        let f = [u[3 * p], u[3 * p + 1], u[3 * p + 2]];
+                        let v: [f64; 3] = std::array::from_fn(|r| {
+                            (0..3).map(|j| pc.cone.rows[r][j] * f[j]).sum()
+                        });
+                        let tail = (v[1] * v[1] + v[2] * v[2]).sqrt();
+                        cone_violation = cone_violation.max(tail - v[0]);
+                    }
+                }
+            }
+            for bx in &ph.boxes {
+                let l = bx.frame.to_local(&[x[0], x[1], x[2]]);
+                for j in 0..3 {
+                    box_violation = box_violation
+                        .max(l[j] - bx.bounds.upper[j])
+                        .max(bx.bounds.lower[j] - l[j]);
+                }
+            }
+        });
+        if let Some(e) = err {
+            return Err(e);
+        }
+        let last = traj.phases.len() - 1;
+        let lp = &traj.phases[last];
+        let rest = TerminalRest {
+            dynamics: problem.dynamics(last),
+            target: problem.final_com,
+        };
+        let mut g = [0.0; 15];
+        rest.eval(
+            &lp.states[lp.states.len() - 1],
+            &lp.controls[lp.controls.len() - 1],
+            &[],
+            &mut g,
+        );
+        let terminal_rest = g.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        Ok(Self {
+            reintegration: reint,
+            cone_violation: cone_violation.max(0.0),
+            exact_cwc_outside: outside,
+            nodes,
+            terminal_rest,
+            box_violation: box_violation.max(0.0),
+        })
+    }
+}
+
+/// Occupancy statistics of a CoM trajectory against mixtures (whether or not the OCP used them).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OccupancyStats {
+    /// Mean over nodes and stance feet of `log p_i(c)`.
+    pub mean_log_density: f64,
+    /// Smallest `log p_i(c)` over nodes and stance feet.
+    pub min_log_density: f64,
+    /// Number of (node, foot) pairs evaluated.
+    pub samples: usize,
+}
+
+/// Evaluates `log p_i(c)` at every node for every stance effector that has a mixture.
+///
+/// Returns `None` when no effector in contact has a mixture.
+pub fn occupancy_stats(
+    problem: &ResolvedProblem,
+    sol: &LocomotionSolution,
+    mixtures: &Mixtures,
+) -> Option<OccupancyStats> {
+    let mut costs: Vec<Vec<GmmCost>> = Vec::new();
+    for ph in &problem.phases {
+        let mut v = Vec::new();
+        for c in ph.contacts.iter().filter(|c| is_foot(&c.effector)) {
+            if let (Some(g), Ok(t)) = (
+                mixtures.get(&c.effector),
+                RigidTransform::new(c.placement.rotation, c.placement.translation),
+            ) && let Ok(cost) = GmmCost::new(g, t)
+            {
+                v.push(cost);
+            }
+        }
+        costs.push(v);
+    }
+    let (mut sum, mut min, mut n) = (0.0, f64::INFINITY, 0usize);
+    for_each_node(sol, |k, _, _, x, _| {
+        for c in &costs[k] {
+            let l = -c.value_f64(&[x[0], x[1], x[2]]);
+            sum += l;
+            min = min.min(l);
+            n += 1;
+        }
+    });
+    (n > 0).then(|| OccupancyStats {
+        mean_log_density: sum / n as f64,
+        min_log_density: min,
+        samples: n,
+    })
+}
+
+/// The columns of thesis Table 4.1 for one solve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Scenario.
+    pub scenario: String,
+    /// Control formulation.
+    pub control: ControlKind,
+    /// Motion duration (s).
+    pub motion_duration: f64,
+    /// Wall-clock solve time (s).
+    pub computation_time: f64,
+    /// SQP iterations.
+    pub iterations: usize,
+    /// Seconds per iteration.
+    pub time_per_iteration: f64,
+    /// Milliseconds per iteration per second of motion.
+    pub ms_per_iteration_per_second: f64,
+    /// Share of the time in QP solves.
+    pub qp_share: f64,
+    /// Share in sensitivities (derivative evaluations).
+    pub sensitivity_share: f64,
+    /// Final status.
+    pub status: String,
+    /// Objective.
+    pub objective: f64,
+}
+
+impl Summary {
+    /// From a solution.
+    pub fn new(problem: &ResolvedProblem, sol: &LocomotionSolution) -> Self {
+        let t = &sol.sqp.timing;
+        let it = sol.sqp.iterations.max(1);
+        let per = t.total / it as f64;
+        Self {
+            scenario: problem.scenario.clone(),
+            control: problem.settings.control,
+            motion_duration: sol.duration,
+            computation_time: t.total,
+            iterations: sol.sqp.iterations,
+            time_per_iteration: per,
+            ms_per_iteration_per_second: per * 1e3 / sol.duration.max(1e-9),
+            qp_share: t.qp / t.total.max(1e-12),
+            sensitivity_share: t.derivatives / t.total.max(1e-12),
+            status: format!("{:?}", sol.sqp.status),
+            objective: sol.sqp.objective,
+        }
+    }
+
+    /// Writes the summary as a two-column table in the form of thesis Table 4.1.
+    ///
+    /// # Errors
+    /// I/O errors of the writer.
+    pub fn write_table(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        let ctl = match self.control {
+            ControlKind::Wrench => "u_c (wrench)",
+            ControlKind::Forces => "u_f (forces)",
+        };
+        writeln!(w, "{:<28} {}", "scenario", self.scenario)?;
+        writeln!(w, "{:<28} {}", "control type", ctl)?;
+        writeln!(w, "{:<28} {}", "status", self.status)?;
+        writeln!(w, "{:<28} {:.2} s", "motion duration", self.motion_duration)?;
+        writeln!(
+            w,
+            "{:<28} {:.3} s",
+            "computation time", self.computation_time
+        )?;
+        writeln!(w, "{:<28} {}", "iterations", self.iterations)?;
+        writeln!(
+            w,
+            "{:<28} {:.2} ms ({:.3} ms per s of motion)",
+            "time / iteration",
+            self.time_per_iteration * 1e3,
+            self.ms_per_iteration_per_second
+        )?;
+        writeln!(w, "{:<28} {:.0} %", "QP", 100.0 * self.qp_share)?;
+        writeln!(
+            w,
+            "{:<28} {:.0} %",
+            "sensitivity computation",
+            100.0 * self.sensitivity_share
+        )?;
+        writeln!(w, "{:<28} {:.6e}", "objective", self.objective)
+    }
+}
+
+/// Writes `trajectory.csv`: one row per node with time, phase, c, c_dot, L (SI, `m l`), the contact wrench
+/// `f_c` (N) and `tau_c` (N m, about the world origin), and in force mode the total force of each end
+/// effector (N, zero when not in contact).
+///
+/// # Errors
+/// I/O errors of the writer.
+pub fn write_csv(
+    problem: &ResolvedProblem,
+    sol: &LocomotionSolution,
+    w: &mut dyn Write,
+) -> std::io::Result<()> {
+    let m = problem.robot.mass;
+    let weight = m * G0;
+    let mut effectors: Vec<String> = Vec::new();
+    for ph in &problem.phases {
+        for c in &ph.contacts {
+            if !effectors.contains(&c.effector) {
+                effectors.push(c.effector.clone());
+            }
+        }
+    }
+    let forces = problem.settings.control == ControlKind::Forces;
+    write!(
+        w,
+        "time,phase,node,c_x,c_y,c_z,cdot_x,cdot_y,cdot_z,L_x,L_y,L_z,f_x,f_y,f_z,tau_x,tau_y,tau_z"
+    )?;
+    if forces {
+        for e in &effectors {
+            write!(w, ",{e}_fx,{e}_fy,{e}_fz")?;
+        }
+    }
+    writeln!(w)?;
+    let mut res = Ok(());
+    for_each_node(sol, |k, i, t, x, u| {
+        if res.is_err() {
+            return;
+        }
+        let d = problem.dynamics(k);
+        let y = d.wrench(u);
+        let mut line = format!("{t:.6},{k},{i}");
+        for v in &x[..6] {
+            line.push_str(&format!(",{v:.9}"));
+        }
+        for v in &x[6..9] {
+            line.push_str(&format!(",{:.9}", v * m));
+        }
+        for v in &y {
+            line.push_str(&format!(",{:.6}", v * weight));
+        }
+        if forces {
+            for e in &effectors {
+                let mut f = [0.0; 3];
+                for (p, pc) in problem.phases[k].points.iter().enumerate() {
+                    if &pc.effector == e {
+                        for j in 0..3 {
+                            f[j] += u[3 * p + j] * weight;
+                        }
+                    }
+                }
+                line.push_str(&format!(",{:.6},{:.6},{:.6}", f[0], f[1], f[2]));
+            }
+        }
+        res = writeln!(w, "{line}");
+    });
+    res
+}

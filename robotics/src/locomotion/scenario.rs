@@ -1,0 +1,288 @@
+//! Scenarios: a robot class, a contact sequence and the discretization (thesis §4.6), bundled or read
+//! from a JSON file a user writes.
+use serde::{Deserialize, Serialize};
+
+use super::LocomotionError;
+use crate::contact::{
+    ContactSequence, Foot, FootSize, HandrailParams, StairsParams, SupportDurations, WalkParams,
+};
+
+/// A kinematic box: the CoM expressed in a stance foot's frame must lie in `[lower, upper]` (m).
+///
+/// This is the set-membership form of the feasibility constraint (4.9d) (§4.3.1.1), kept as a hard guard
+/// next to the occupancy cost: the cost shapes the motion, the box makes kinematically impossible requests
+/// (e.g. a 1.5 m stride) infeasible instead of returning a plausible-looking wrong trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct KinematicBox {
+    /// Lower corner in the foot frame (m).
+    pub lower: [f64; 3],
+    /// Upper corner in the foot frame (m).
+    pub upper: [f64; 3],
+}
+
+/// The robot class as the centroidal OCP sees it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotSpec {
+    /// Name (`hrp2`, `talos`, or any).
+    pub name: String,
+    /// Total mass (kg).
+    pub mass: f64,
+    /// Standing CoM height above the soles (m): the height of the initial and final CoM.
+    pub com_height: f64,
+    /// Sole size used by the generators.
+    pub foot: FootSize,
+    /// Kinematic box of the CoM in each stance foot's frame.
+    pub kinematic_box: KinematicBox,
+}
+
+impl RobotSpec {
+    /// HRP-2 class: the built-in `hrp2` model (58 kg; half-sitting CoM 0.743 m above the soles, as printed by
+    /// `stride inspect --robot hrp2`), HRP-2 soles. Box: ±0.30 m along x, ±0.25 m along y, 0.50-0.85 m up
+    /// (leg length ~0.7 m: the CoM cannot sit lower than a deep crouch nor higher than stretched legs).
+    pub fn hrp2() -> Self {
+        Self {
+            name: "hrp2".into(),
+            mass: 58.0,
+            com_height: 0.743,
+            foot: FootSize::HRP2,
+            kinematic_box: KinematicBox {
+                lower: [-0.30, -0.25, 0.50],
+                upper: [0.30, 0.25, 0.85],
+            },
+        }
+    }
+
+    /// TALOS class: the built-in `talos` model (93 kg; half-sitting CoM 0.841 m above the soles), TALOS soles.
+    /// Box: ±0.35 m along x, ±0.28 m along y, 0.58-0.96 m up.
+    pub fn talos() -> Self {
+        Self {
+            name: "talos".into(),
+            mass: 93.0,
+            com_height: 0.841,
+            foot: FootSize::TALOS,
+            kinematic_box: KinematicBox {
+                lower: [-0.35, -0.28, 0.58],
+                upper: [0.35, 0.28, 0.96],
+            },
+        }
+    }
+
+    /// A built-in robot by name.
+    ///
+    /// # Errors
+    /// [`LocomotionError::UnknownRobot`].
+    pub fn builtin(name: &str) -> Result<Self, LocomotionError> {
+        match name.to_ascii_lowercase().as_str() {
+            "hrp2" | "hrp-2" => Ok(Self::hrp2()),
+            "talos" => Ok(Self::talos()),
+            _ => Err(LocomotionError::UnknownRobot { name: name.into() }),
+        }
+    }
+}
+
+/// A complete locomotion scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// Robot class.
+    pub robot: RobotSpec,
+    /// The contact sequence (phases with durations and optional duration bounds).
+    pub sequence: ContactSequence,
+    /// Shooting intervals per second of motion (the thesis uses 10).
+    #[serde(default = "default_ips")]
+    pub intervals_per_second: f64,
+    /// RK4 steps per shooting interval (4 in the experiments).
+    #[serde(default = "default_substeps")]
+    pub substeps: usize,
+    /// Initial CoM (default: above the initial feet at the standing height).
+    #[serde(default)]
+    pub initial_com: Option<[f64; 3]>,
+    /// Final CoM (default: above the final feet at the standing height).
+    #[serde(default)]
+    pub final_com: Option<[f64; 3]>,
+}
+
+fn default_ips() -> f64 {
+    10.0
+}
+fn default_substeps() -> usize {
+    4
+}
+
+/// Names of the bundled scenarios.
+pub const BUILTIN_SCENARIOS: [&str; 4] =
+    ["walk", "long-steps", "stairs-10cm", "stairs-handrail-15cm"];
+
+impl Scenario {
+    fn with(name: &str, robot: RobotSpec, sequence: ContactSequence) -> Self {
+        Self {
+            name: name.into(),
+            robot,
+            sequence,
+            intervals_per_second: default_ips(),
+            substeps: default_substeps(),
+            initial_com: None,
+            final_com: None,
+        }
+    }
+
+    /// `walk`: the robot walks six 0.25 m steps on flat ground (generator stride 0.5 m of per-foot travel),
+    /// single support 1.2 s, double support 0.4 s, 1 s at both ends.
+    ///
+    /// # Errors
+    /// Propagates generator errors.
+    pub fn walk(robot: RobotSpec) -> Result<Self, LocomotionError> {
+        let seq = WalkParams {
+            stride: 0.5,
+            steps: 6,
+            foot_spacing: 0.19,
+            first_foot: Foot::Right,
+            close_last_step: true,
+            foot: robot.foot,
+            mu: 0.7,
+            durations: SupportDurations::default(),
+        }
+        .build()?;
+        Ok(Self::with("walk", robot, seq))
+    }
+
+    /// `long-steps` (thesis Exp. 1): stride 0.9 m (right to 0.45, left to 0.90, right to 1.35, left closes at
+    /// 1.35), double support 1.0 s, four single supports of 1.2 s separated by 0.4 s double supports, final
+    /// double support 1.0 s: 8.0 s in all.
+    ///
+    /// # Errors
+    /// Propagates generator errors (e.g. a non-finite stride).
+    pub fn long_steps(robot: RobotSpec, stride: f64) -> Result<Self, LocomotionError> {
+        let seq = WalkParams {
+            stride,
+            steps: 4,
+            foot_spacing: 0.19,
+            first_foot: Foot::Right,
+            close_last_step: true,
+            foot: robot.foot,
+            mu: 0.7,
+            durations: SupportDurations {
+                single: 1.2,
+                double: 0.4,
+                triple: 0.4,
+                initial: Some(1.0),
+                final_: Some(1.0),
+                bounds_fraction: None,
+            },
+        }
+        .build()?;
+        Ok(Self::with("long-steps", robot, seq))
+    }
+
+    /// `stairs-10cm` (thesis Exp. 2): six 10 cm steps 30 cm long, alternating feet, single support 1.4 s,
+    /// double support 0.2 s, friction `mu`.
+    ///
+    /// # Errors
+    /// Propagates generator errors.
+    pub fn stairs_10cm(robot: RobotSpec, mu: f64) -> Result<Self, LocomotionError> {
+        let seq = StairsParams {
+            foot: robot.foot,
+            mu,
+            ..StairsParams::default()
+        }
+        .build()?;
+        Ok(Self::with("stairs-10cm", robot, seq))
+    }
+
+    /// `stairs-handrail-15cm` (thesis Exp. 3): four 15 cm steps 30 cm long, the right hand on a handrail,
+    /// double supports 1.8 s and triple supports 0.4 s.
+    ///
+    /// # Errors
+    /// Propagates generator errors.
+    pub fn stairs_handrail_15cm(robot: RobotSpec, mu: f64) -> Result<Self, LocomotionError> {
+        let mut p = HandrailParams::default();
+        p.stairs.foot = robot.foot;
+        p.stairs.mu = mu;
+        let seq = p.build()?;
+        Ok(Self::with("stairs-handrail-15cm", robot, seq))
+    }
+
+    /// A bundled scenario by name, on the given robot (`None`: the scenario's own robot class).
+    ///
+    /// # Errors
+    /// [`LocomotionError::UnknownScenario`], or generator errors.
+    pub fn builtin(name: &str, robot: Option<RobotSpec>) -> Result<Self, LocomotionError> {
+        match name {
+            "walk" => Self::walk(robot.unwrap_or_else(RobotSpec::talos)),
+            "long-steps" => Self::long_steps(robot.unwrap_or_else(RobotSpec::hrp2), 0.9),
+            "stairs-10cm" => Self::stairs_10cm(robot.unwrap_or_else(RobotSpec::hrp2), 0.7),
+            "stairs-handrail-15cm" => {
+                Self::stairs_handrail_15cm(robot.unwrap_or_else(RobotSpec::talos), 0.7)
+            }
+            _ => Err(LocomotionError::UnknownScenario { name: name.into() }),
+        }
+    }
+
+    /// Reads a scenario from JSON and validates it.
+    ///
+    /// # Errors
+    /// [`LocomotionError::Json`] or the validation errors of [`Scenario::validate`].
+    pub fn from_json(text: &str) -> Result<Self, LocomotionError> {
+        let s: Self =
+            serde_json::from_str(text).map_err(|e| LocomotionError::Json(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks the sequence, the discretization and the robot figures.
+    ///
+    /// # Errors
+    /// [`LocomotionError::InvalidSetting`] naming the field, or contact errors.
+    pub fn validate(&self) -> Result<(), LocomotionError> {
+        self.sequence.validate()?;
+        let bad = |field: &str, value: f64, reason: &str| {
+            Err(LocomotionError::InvalidSetting {
+                field: field.into(),
+                value: value.to_string(),
+                reason: reason.into(),
+            })
+        };
+        if !(self.intervals_per_second.is_finite() && self.intervals_per_second > 0.0) {
+            return bad(
+                "intervals_per_second",
+                self.intervals_per_second,
+                "must be finite and > 0",
+            );
+        }
+        if self.substeps == 0 {
+            return bad("substeps", 0.0, "at least one RK4 step per interval");
+        }
+        if !(self.robot.mass.is_finite() && self.robot.mass > 0.0) {
+            return bad("robot.mass", self.robot.mass, "must be finite and > 0");
+        }
+        if !(self.robot.com_height.is_finite() && self.robot.com_height > 0.0) {
+            return bad(
+                "robot.com_height",
+                self.robot.com_height,
+                "must be finite and > 0",
+            );
+        }
+        let b = &self.robot.kinematic_box;
+        for i in 0..3 {
+            if !(b.lower[i].is_finite() && b.upper[i].is_finite() && b.lower[i] < b.upper[i]) {
+                return bad(
+                    &format!("robot.kinematic_box[{i}]"),
+                    b.lower[i],
+                    "needs finite lower < upper",
+                );
+            }
+        }
+        for (what, c) in [
+            ("initial_com", self.initial_com),
+            ("final_com", self.final_com),
+        ] {
+            if let Some(c) = c
+                && let Some(v) = c.iter().find(|v| !v.is_finite())
+            {
+                return bad(what, *v, "must be finite");
+            }
+        }
+        Ok(())
+    }
+}
