@@ -3,6 +3,7 @@ use criterion::{criterion_group, criterion_main};
 
 mod cwc;
 mod kinematics;
+mod locomotion;
 mod occupancy;
 mod ocp;
 
@@ -11,6 +12,7 @@ criterion_group!(
     ocp::benches,
     cwc::bench,
     kinematics::bench,
+    locomotion::bench,
     occupancy::em_k7,
     occupancy::cost_k7
 );

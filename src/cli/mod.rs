@@ -9,9 +9,9 @@ pub mod solve;
 #[derive(Debug, Parser)]
 #[command(name = "stride", version, about)]
 pub struct Cli {
-    /// What to do.
+    /// What to do (default: `solve`, i.e. stairs-handrail-15cm on the TALOS-class robot).
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 /// The subcommands.
@@ -27,7 +27,17 @@ pub enum Command {
 
 /// Dispatches a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {
+    let command = cli.command.unwrap_or_else(|| {
+        use clap::Parser as _;
+        // `stride` alone runs the main job with every default.
+        #[derive(Parser)]
+        struct Default_ {
+            #[command(flatten)]
+            args: solve::SolveArgs,
+        }
+        Command::Solve(Default_::parse_from(["stride"]).args)
+    });
+    match command {
         Command::Cwc(a) => cwc::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Solve(a) => solve::run(a),
