@@ -84,6 +84,12 @@ fn long_steps_converges_in_both_formulations() {
         .fold(0.0_f64, f64::max);
     eprintln!("long-steps: max CoM difference wrench vs forces {d:.4} m");
     assert!(d < 0.1, "CoM difference {d}");
+    // Fig. 4.8 overlay: 9 panels per series.
+    let mut svg = Vec::new();
+    figures::write_state_svg(&[("u_c", &sw), ("u_f", &sf)], pw.robot.mass, &mut svg).unwrap();
+    let svg = String::from_utf8(svg).unwrap();
+    assert_eq!(svg.matches("<polyline").count(), 18);
+    assert!(svg.trim_end().ends_with("</svg>"));
     // The CoM ends where asked: above the closed feet at x = 1.35.
     let last = a[a.len() - 1];
     assert!((last[0] - 1.35).abs() < 1e-6);
@@ -243,4 +249,50 @@ fn scenario_json_round_trip_and_validation() {
         ResolvedProblem::new(&sc, &on, Some(&BTreeMap::new())),
         Err(LocomotionError::InvalidSetting { .. })
     ));
+}
+
+#[test]
+fn cli_solve_writes_its_outputs() {
+    let dir = std::env::temp_dir().join(format!("stride-solve-{}", std::process::id()));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
+        .args(["solve", "long-steps", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for row in [
+        "motion duration",
+        "computation time",
+        "iterations",
+        "time / iteration",
+        "QP",
+        "sensitivity",
+    ] {
+        assert!(stdout.contains(row), "missing `{row}` in\n{stdout}");
+    }
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    // 9 phases: 80 intervals + one end node per phase.
+    assert_eq!(csv.lines().count(), 1 + 89);
+    let problem: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("problem.json")).unwrap()).unwrap();
+    assert_eq!(problem["phases"].as_array().unwrap().len(), 9);
+    assert!(problem["phases"][0]["cwc"]["d"].is_array());
+    let sol: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("solution.json")).unwrap()).unwrap();
+    assert_eq!(sol["sqp"]["status"], "Converged");
+    assert!(dir.join("state.svg").exists());
+    // Bad input: a typed error and a non-zero exit, no panic.
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
+        .args(["solve", "long-steps", "--control", "torques", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown control"));
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,6 +1,7 @@
 //! Subcommands of the `stride` program. Each lives in its own file with a clap `Args` struct and a `run`.
 use clap::{Parser, Subcommand};
 
+pub mod bench;
 pub mod cwc;
 pub mod inspect;
 pub mod solve;
@@ -17,6 +18,8 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Solve every bundled scenario in both formulations: thesis Table 4.1 columns.
+    Bench(bench::BenchArgs),
     /// Centroidal wrench cone of a contact phase: approximations, containment table, LIPM section SVG.
     Cwc(cwc::CwcArgs),
     /// Print a robot's mass, CoM and frames as JSON.
@@ -38,6 +41,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Solve(Default_::parse_from(["stride"]).args)
     });
     match command {
+        Command::Bench(a) => bench::run(a),
         Command::Cwc(a) => cwc::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Solve(a) => solve::run(a),

@@ -161,9 +161,16 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let mut csv = Vec::new();
     report::write_csv(&problem, &sol, &mut csv)?;
     write("trajectory.csv", String::from_utf8(csv)?)?;
+    let mut svg = Vec::new();
+    robotics::locomotion::figures::write_state_svg(
+        &[(args.control.as_str(), &sol)],
+        scenario.robot.mass,
+        &mut svg,
+    )?;
+    write("state.svg", String::from_utf8(svg)?)?;
     writeln!(
         out,
-        "wrote solution.json, problem.json, checks.json, trajectory.csv to {}",
+        "wrote solution.json, problem.json, checks.json, trajectory.csv, state.svg to {}",
         args.out.display()
     )?;
     if !sol.converged() {

@@ -1,0 +1,107 @@
+//! `stride bench`: every bundled scenario in both control formulations, the columns of thesis Table 4.1
+//! beside the thesis's own figures, and the Fig. 4.8 overlay (wrench vs forces on `long-steps`).
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use robotics::centroidal::ControlKind;
+use robotics::locomotion::report::{Checks, Summary};
+use robotics::locomotion::{
+    BUILTIN_SCENARIOS, LocomotionSettings, ResolvedProblem, Scenario, solve,
+};
+
+/// Arguments of `stride bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Where to write the Fig. 4.8 overlay (`long-steps-state.svg`).
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+}
+
+/// The thesis's Table 4.1 figures (MUSCOD-II, i7 2.2 GHz): scenario, control, motion s, time s, iterations.
+const THESIS: [(&str, ControlKind, &str); 4] = [
+    ("long-steps", ControlKind::Wrench, "8 s: 1.23 s / 22 it"),
+    ("long-steps", ControlKind::Forces, "8 s: 3.89 s / 40 it"),
+    ("stairs-10cm", ControlKind::Wrench, "24 s: 8 s / 42 it"),
+    (
+        "stairs-handrail-15cm",
+        ControlKind::Wrench,
+        "36 s: 10 s / 15 it",
+    ),
+];
+
+/// Runs the subcommand.
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
+        "{:<22} {:<7} {:>8} {:>9} {:>5} {:>9} {:>12} {:>5} {:>6} {:>9}  thesis",
+        "scenario",
+        "control",
+        "motion",
+        "time",
+        "it",
+        "ms/it",
+        "ms/it/s mot",
+        "QP",
+        "sens",
+        "status"
+    )?;
+    let mut long_steps = Vec::new();
+    for name in BUILTIN_SCENARIOS {
+        let sc = Scenario::builtin(name, None)?;
+        for control in [ControlKind::Wrench, ControlKind::Forces] {
+            let settings = LocomotionSettings {
+                control,
+                occupancy: false,
+                ..LocomotionSettings::default()
+            };
+            let p = ResolvedProblem::new(&sc, &settings, None)?;
+            let s = solve(&p, None)?;
+            let m = Summary::new(&p, &s);
+            let c = Checks::compute(&p, &s)?;
+            let tag = match control {
+                ControlKind::Wrench => "wrench",
+                ControlKind::Forces => "forces",
+            };
+            let thesis = THESIS
+                .iter()
+                .find(|(n, k, _)| *n == name && *k == control)
+                .map_or("-", |t| t.2);
+            writeln!(
+                out,
+                "{:<22} {:<7} {:>7.1}s {:>8.3}s {:>5} {:>9.2} {:>12.3} {:>4.0}% {:>5.0}% {:>9}  {}   (reint {:.1e}, cone {:.1e}, rest {:.1e})",
+                name,
+                tag,
+                m.motion_duration,
+                m.computation_time,
+                m.iterations,
+                m.time_per_iteration * 1e3,
+                m.ms_per_iteration_per_second,
+                100.0 * m.qp_share,
+                100.0 * m.sensitivity_share,
+                m.status,
+                thesis,
+                c.reintegration,
+                c.cone_violation,
+                c.terminal_rest
+            )?;
+            if name == "long-steps" {
+                long_steps.push((tag, s));
+            }
+        }
+    }
+    if long_steps.len() == 2 {
+        let mass = Scenario::builtin("long-steps", None)?.robot.mass;
+        let series: Vec<(&str, &_)> = long_steps.iter().map(|(t, s)| (*t, s)).collect();
+        let mut svg = Vec::new();
+        robotics::locomotion::figures::write_state_svg(&series, mass, &mut svg)?;
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("creating `{}`", args.out.display()))?;
+        let p = args.out.join("long-steps-state.svg");
+        std::fs::write(&p, svg).with_context(|| format!("writing `{}`", p.display()))?;
+        writeln!(out, "wrote {}", p.display())?;
+    }
+    Ok(())
+}
