@@ -200,6 +200,17 @@ fn occupancy_term_raises_the_log_density() {
         b.mean_log_density,
         a.mean_log_density
     );
+    // The general cost (exact Hessian through hyper-duals) also works with the force formulation.
+    let on_f = LocomotionSettings {
+        control: ControlKind::Forces,
+        ..on
+    };
+    let pf = ResolvedProblem::new(&sc, &on_f, Some(&mix)).unwrap();
+    let sf = solve(&pf, None).unwrap();
+    assert_solution("long-steps forces + occupancy", &pf, &sf);
+    let c = occupancy_stats(&pf, &sf, &mix).unwrap();
+    eprintln!("forces: mean log-density with the term {c:?}");
+    assert!(c.mean_log_density > a.mean_log_density);
 }
 
 #[test]
