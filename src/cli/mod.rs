@@ -1,35 +1,53 @@
 //! Subcommands of the `stride` program. Each lives in its own file with a clap `Args` struct and a `run`.
 use clap::{Parser, Subcommand};
 
+pub mod bench;
 pub mod cwc;
 pub mod inspect;
 pub mod learn;
+pub mod solve;
 
 /// stride: multi-contact locomotion by optimal control.
 #[derive(Debug, Parser)]
 #[command(name = "stride", version, about)]
 pub struct Cli {
-    /// What to do.
+    /// What to do (default: `solve`, i.e. stairs-handrail-15cm on the TALOS-class robot).
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Solve every bundled scenario in both formulations: thesis Table 4.1 columns.
+    Bench(bench::BenchArgs),
     /// Centroidal wrench cone of a contact phase: approximations, containment table, LIPM section SVG.
     Cwc(cwc::CwcArgs),
     /// Print a robot's mass, CoM and frames as JSON.
     Inspect(inspect::InspectArgs),
     /// Learn CoM occupancy mixtures per end-effector (sampling, EM, KL selection), write JSON and SVGs.
     Learn(learn::LearnArgs),
+    /// Solve the multi-contact centroidal OCP (thesis eq. 4.20) on a scenario.
+    Solve(solve::SolveArgs),
 }
 
 /// Dispatches a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {
+    let command = cli.command.unwrap_or_else(|| {
+        use clap::Parser as _;
+        // `stride` alone runs the main job with every default.
+        #[derive(Parser)]
+        struct Default_ {
+            #[command(flatten)]
+            args: solve::SolveArgs,
+        }
+        Command::Solve(Default_::parse_from(["stride"]).args)
+    });
+    match command {
+        Command::Bench(a) => bench::run(a),
         Command::Cwc(a) => cwc::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Learn(a) => learn::run(a),
+        Command::Solve(a) => solve::run(a),
     }
 }
