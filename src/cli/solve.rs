@@ -26,7 +26,8 @@ pub struct SolveArgs {
     /// Control formulation: wrench (u_c, inner CWC) or forces (u_f, exact friction cones).
     #[arg(long, default_value = "wrench")]
     pub control: String,
-    /// Occupancy model JSON (learned mixtures per end effector, `stride occupancy` output).
+    /// Occupancy model JSON (learned mixtures per end effector, `stride learn` output); the built-in
+    /// robots use their shipped mixtures when this is not given.
     #[arg(long)]
     pub occupancy: Option<PathBuf>,
     /// Drop the occupancy term -Σ log p_i(c).
@@ -93,13 +94,19 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("parsing occupancy model `{}`", path.display()))?;
             Some(mixtures_from_model(&model))
         }
+        // Built-in robots ship their learned mixtures (robotics/data/occupancy, `stride learn`).
+        (None, false) => match OccupancyModel::builtin(&scenario.robot.name) {
+            Ok(model) => Some(mixtures_from_model(&model)),
+            Err(_) => None,
+        },
         _ => None,
     };
     let mut out = std::io::stdout().lock();
     if mixtures.is_none() && !args.no_occupancy {
         writeln!(
             out,
-            "note: no --occupancy model given: solving without the occupancy term (as --no-occupancy)"
+            "note: no occupancy model for robot `{}` (give --occupancy FILE): solving without the occupancy term",
+            scenario.robot.name
         )?;
     }
     let settings = LocomotionSettings {
