@@ -36,30 +36,6 @@ impl Dynamics for Pendulum {
     }
 }
 
-/// Centroidal-like dynamics (thesis eq. 4.5): state (c, c', L), control (f, tau), m = 1:
-/// c'' = f + g, L' = tau - c x f.
-pub struct Centroidal;
-impl Dynamics for Centroidal {
-    fn nx(&self) -> usize {
-        9
-    }
-    fn nu(&self) -> usize {
-        6
-    }
-    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
-        let (c, f) = (&x[0..3], &u[0..3]);
-        dx[0] = x[3];
-        dx[1] = x[4];
-        dx[2] = x[5];
-        dx[3] = f[0];
-        dx[4] = f[1];
-        dx[5] = f[2] - 9.81;
-        dx[6] = u[3] - (c[1] * f[2] - c[2] * f[1]);
-        dx[7] = u[4] - (c[2] * f[0] - c[0] * f[2]);
-        dx[8] = u[5] - (c[0] * f[1] - c[1] * f[0]);
-    }
-}
-
 /// Quadratic residual of all controls.
 pub struct ControlResidual(pub usize, pub usize);
 impl Function for ControlResidual {
@@ -232,7 +208,7 @@ pub fn factory() -> Vec<(&'static str, Problem)> {
             "centroidal cross-product dynamics with a 6-D SOC on the control",
             Problem::builder()
                 .phase(
-                    Phase::new("stance", Centroidal, 3)
+                    Phase::new("stance", ocp::benchmarks::CentroidalLike, 3)
                         .substeps(2)
                         .free_duration(0.5, 2.0, 0.9)
                         .running_least_squares("effort", ControlResidual(6, 6), &[1.0; 6])

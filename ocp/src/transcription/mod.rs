@@ -132,6 +132,55 @@ impl Transcription {
             })
         };
         let fixed_x0 = problem.initial_state.is_some();
+        // Box bounds as rows: equal bounds become one zero-cone row; infinite sides give no row.
+        let bound = |blocks: &mut Vec<Block>, g: usize, var: usize, lo: f64, hi: f64| {
+            if lo == hi {
+                push(
+                    blocks,
+                    BlockKind::Bound {
+                        var,
+                        sign: 1.0,
+                        value: lo,
+                    },
+                    1,
+                    Cone::Zero(1),
+                    g,
+                    Vec::new(),
+                    vec![(0, var, 1.0)],
+                );
+                return;
+            }
+            if lo.is_finite() {
+                push(
+                    blocks,
+                    BlockKind::Bound {
+                        var,
+                        sign: 1.0,
+                        value: lo,
+                    },
+                    1,
+                    Cone::Nonnegative(1),
+                    g,
+                    Vec::new(),
+                    vec![(0, var, 1.0)],
+                );
+            }
+            if hi.is_finite() {
+                push(
+                    blocks,
+                    BlockKind::Bound {
+                        var,
+                        sign: -1.0,
+                        value: hi,
+                    },
+                    1,
+                    Cone::Nonnegative(1),
+                    g,
+                    Vec::new(),
+                    vec![(0, var, -1.0)],
+                );
+            }
+        };
         for (k, ph) in problem.phases.iter().enumerate() {
             let lay = &layout.phases[k];
             let g = group_of(format!("dynamics continuity (phase {k} '{}')", ph.name));
@@ -202,54 +251,6 @@ impl Transcription {
             }
             // Box bounds, skipping nodes already pinned by an equality (fixed x0, identity transition):
             // duplicated active rows would make the QP degenerate.
-            let bound = |blocks: &mut Vec<Block>, g: usize, var: usize, lo: f64, hi: f64| {
-                if lo == hi {
-                    push(
-                        blocks,
-                        BlockKind::Bound {
-                            var,
-                            sign: 1.0,
-                            value: lo,
-                        },
-                        1,
-                        Cone::Zero(1),
-                        g,
-                        Vec::new(),
-                        vec![(0, var, 1.0)],
-                    );
-                    return;
-                }
-                if lo.is_finite() {
-                    push(
-                        blocks,
-                        BlockKind::Bound {
-                            var,
-                            sign: 1.0,
-                            value: lo,
-                        },
-                        1,
-                        Cone::Nonnegative(1),
-                        g,
-                        Vec::new(),
-                        vec![(0, var, 1.0)],
-                    );
-                }
-                if hi.is_finite() {
-                    push(
-                        blocks,
-                        BlockKind::Bound {
-                            var,
-                            sign: -1.0,
-                            value: hi,
-                        },
-                        1,
-                        Cone::Nonnegative(1),
-                        g,
-                        Vec::new(),
-                        vec![(0, var, -1.0)],
-                    );
-                }
-            };
             if let Some((lo, hi)) = &ph.state_bounds {
                 let g = group_of(format!("state bounds (phase {k} '{}')", ph.name));
                 let pinned = (k == 0 && fixed_x0) || (k > 0 && ph.transition.is_none());
@@ -276,54 +277,8 @@ impl Transcription {
         }
         for j in 0..layout.np {
             let g = group_of("parameter bounds".to_string());
-            let var = layout.parameters + j;
             let (lo, hi) = (problem.params.lower[j], problem.params.upper[j]);
-            if lo == hi {
-                push(
-                    &mut blocks,
-                    BlockKind::Bound {
-                        var,
-                        sign: 1.0,
-                        value: lo,
-                    },
-                    1,
-                    Cone::Zero(1),
-                    g,
-                    Vec::new(),
-                    vec![(0, var, 1.0)],
-                );
-                continue;
-            }
-            if lo.is_finite() {
-                push(
-                    &mut blocks,
-                    BlockKind::Bound {
-                        var,
-                        sign: 1.0,
-                        value: lo,
-                    },
-                    1,
-                    Cone::Nonnegative(1),
-                    g,
-                    Vec::new(),
-                    vec![(0, var, 1.0)],
-                );
-            }
-            if hi.is_finite() {
-                push(
-                    &mut blocks,
-                    BlockKind::Bound {
-                        var,
-                        sign: -1.0,
-                        value: hi,
-                    },
-                    1,
-                    Cone::Nonnegative(1),
-                    g,
-                    Vec::new(),
-                    vec![(0, var, -1.0)],
-                );
-            }
+            bound(&mut blocks, g, layout.parameters + j, lo, hi);
         }
         if let Some(x0) = &problem.initial_state {
             let g = group_of("initial state".to_string());
