@@ -12,6 +12,12 @@ fn transcription(c: &mut Criterion) {
     let z = tr.pack(&Guess::new(&problem)).expect("guess");
     c.bench_function("transcription/first_order_80x4", |b| {
         b.iter(|| {
+            tr.evaluate(&z, &mut ws, EvalRequest::FirstOrder)
+                .expect("evaluation")
+        })
+    });
+    c.bench_function("transcription/gauss_newton_80x4", |b| {
+        b.iter(|| {
             tr.evaluate(
                 &z,
                 &mut ws,

@@ -39,9 +39,14 @@ fn main() {
         hessian: HessianMode::GaussNewton,
         multipliers: None,
     };
+    let t_first = time_it(200, || {
+        tr.evaluate(&z, &mut ws, EvalRequest::FirstOrder)
+            .expect("evaluation")
+    });
     let t_eval = time_it(200, || tr.evaluate(&z, &mut ws, req).expect("evaluation"));
     println!(
-        "transcription: first-order sensitivities, 80 intervals x 4 RK4 substeps: {:.3} ms (median)",
+        "transcription, 80 intervals x 4 RK4 substeps: first-order sensitivities {:.3} ms, with the Gauss-Newton Hessian {:.3} ms (medians)",
+        t_first * 1e3,
         t_eval * 1e3
     );
 
