@@ -36,11 +36,15 @@ impl Function for AccelerationRates {
     fn dim(&self) -> usize {
         6
     }
-    fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
-        let mut dx = [D::from(0.0); 9];
-        CentroidalLike.eval(x, u, p, &mut dx);
-        out[..3].copy_from_slice(&dx[3..6]);
-        out[3..].copy_from_slice(&dx[6..9]);
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], out: &mut [D]) {
+        // c̈ = f + g and L̇ = τ - c × f, written directly (no full dynamics evaluation).
+        let (c, f) = (&x[0..3], &u[0..3]);
+        out[0] = f[0];
+        out[1] = f[1];
+        out[2] = f[2] - 9.81;
+        out[3] = u[3] - (c[1] * f[2] - c[2] * f[1]);
+        out[4] = u[4] - (c[2] * f[0] - c[0] * f[2]);
+        out[5] = u[5] - (c[0] * f[1] - c[1] * f[0]);
     }
 }
 
