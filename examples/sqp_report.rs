@@ -54,8 +54,8 @@ fn main() {
         "\nSQP iteration (linearize + Clarabel QP + step) against the horizon, one 6-D SOC per node:"
     );
     println!(
-        "{:>6} {:>10} {:>10} {:>10} {:>8} {:>6}",
-        "N", "iter[ms]", "qp[ms]", "deriv[ms]", "qp_it", "iters"
+        "{:>6} {:>12} {:>8} {:>14} {:>14}",
+        "N", "rti[ms]", "qp_it", "solve iters", "solve[ms]"
     );
     let mut per_iter = Vec::new();
     for n in [50, 80, 100, 200, 400, 800] {
@@ -63,22 +63,18 @@ fn main() {
         let mut sqp = Sqp::new(&problem, gn.clone());
         let sol = sqp.solve(&Guess::new(&problem)).expect("guess");
         let reps = if n >= 400 { 10 } else { 30 };
-        let mut qp = Vec::new();
         let mut its = 0;
+        // One real-time iteration at the converged point: a full linearization, QP and step.
         let t = time_it(reps, || {
             let (_, info) = sqp.rti_step();
             its = info.qp_iterations;
-            qp.push(info.time);
         });
-        let d = median(qp);
         println!(
-            "{n:>6} {:>10.3} {:>10} {:>10} {its:>8} {:>6}",
+            "{n:>6} {:>12.3} {its:>8} {:>14} {:>14.1}",
             t * 1e3,
-            "-",
-            "-",
-            sol.iterations
+            sol.iterations,
+            sol.timing.total * 1e3
         );
-        let _ = d;
         per_iter.push((n, t, sol.timing));
     }
     let t100 = per_iter
