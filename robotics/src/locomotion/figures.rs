@@ -7,7 +7,7 @@ use super::report::for_each_node;
 
 const COLORS: [&str; 4] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"];
 
-/// Writes the 3x3 grid (rows: c [m], c_dot [m/s], L [kg m²/s]; columns x, y, z). `mass` converts the
+/// Writes the 3x3 grid (rows: c (m), c_dot (m/s), L (kg m²/s); columns x, y, z). `mass` converts the
 /// per-unit-mass momentum of the state to SI. Each series is `(label, solution)`.
 ///
 /// # Errors
