@@ -16,3 +16,5 @@ pub fn problems() -> Vec<(&'static str, ocp::Problem)> {
 pub fn cartpole_problem(intervals: usize) -> ocp::Problem {
     cartpole::problem(intervals)
 }
+
+pub use double_integrator::DoubleIntegrator;

@@ -7,6 +7,28 @@ use ocp::{
 
 use super::models::{DoubleIntegrator, One};
 
+/// A solver with default settings; environment switches help diagnose a failing run by hand
+/// (`SQP_LOG`, `SQP_MIRROR`, `SQP_NOSOC`, `SQP_NOADAPT`) without changing what the tests assert.
+fn diagnostic_solver(problem: &Problem) -> Sqp {
+    let mut settings = SqpSettings::default();
+    if std::env::var("SQP_MIRROR").is_ok() {
+        settings.regularization = ocp::Regularization::Mirror {
+            min_eigenvalue: 1e-8,
+        };
+    }
+    if std::env::var("SQP_NOSOC").is_ok() {
+        settings.second_order_correction = false;
+    }
+    if std::env::var("SQP_NOADAPT").is_ok() {
+        settings.qp.adaptive_tolerance = false;
+    }
+    let mut sqp = Sqp::new(problem, settings);
+    if std::env::var("SQP_LOG").is_ok() {
+        sqp.set_log(Some(Box::new(std::io::stderr())));
+    }
+    sqp
+}
+
 /// x' = A x + B u with a lightly damped oscillator plus an integrator (3 states, 2 controls).
 struct Linear;
 const A: [[f64; 3]; 3] = [[0.0, 1.0, 0.0], [-2.0, -0.3, 0.5], [0.0, 0.0, -0.1]];
@@ -320,22 +342,7 @@ fn brachistochrone_matches_the_cycloid() {
     for u in &mut guess.phases[0].controls {
         u[0] = 1.0;
     }
-    let mut settings = SqpSettings::default();
-    if std::env::var("SQP_MIRROR").is_ok() {
-        settings.regularization = ocp::Regularization::Mirror {
-            min_eigenvalue: 1e-8,
-        };
-    }
-    if std::env::var("SQP_NOSOC").is_ok() {
-        settings.second_order_correction = false;
-    }
-    if std::env::var("SQP_NOADAPT").is_ok() {
-        settings.qp.adaptive_tolerance = false;
-    }
-    let mut sqp = Sqp::new(&problem, settings);
-    if std::env::var("SQP_LOG").is_ok() {
-        sqp.set_log(Some(Box::new(std::io::stderr())));
-    }
+    let mut sqp = diagnostic_solver(&problem);
     let sol = sqp.solve(&guess).unwrap();
     assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
     let t = sol.trajectory.phases[0].duration;
@@ -429,22 +436,7 @@ fn nan_in_user_dynamics_is_a_numerical_error_naming_phase_and_interval() {
         x[0] = 1.0;
     }
     guess.phases[0].states[3][0] = -1.0;
-    let mut settings = SqpSettings::default();
-    if std::env::var("SQP_MIRROR").is_ok() {
-        settings.regularization = ocp::Regularization::Mirror {
-            min_eigenvalue: 1e-8,
-        };
-    }
-    if std::env::var("SQP_NOSOC").is_ok() {
-        settings.second_order_correction = false;
-    }
-    if std::env::var("SQP_NOADAPT").is_ok() {
-        settings.qp.adaptive_tolerance = false;
-    }
-    let mut sqp = Sqp::new(&problem, settings);
-    if std::env::var("SQP_LOG").is_ok() {
-        sqp.set_log(Some(Box::new(std::io::stderr())));
-    }
+    let mut sqp = diagnostic_solver(&problem);
     let sol = sqp.solve(&guess).unwrap();
     assert_eq!(sol.status, SqpStatus::NumericalError);
     assert!(
