@@ -1,16 +1,22 @@
 //! `stride solve`: the multi-contact centroidal OCP of thesis eq. 4.20 on a bundled scenario or a JSON
 //! scenario file. Prints the SQP iteration log and a thesis Table 4.1-style summary, and writes
-//! `solution.json`, `trajectory.csv`, `problem.json` and `checks.json` to `--out`.
+//! `solution.json`, `trajectory.csv`, `problem.json`, `checks.json` and the figures to `--out`:
+//! `state.svg` (Fig. 4.8), `occupancy.svg` (Fig. 4.9) and `cone_margins.svg`.
+//!
+//! Fig. 4.9 and the occupancy must-show compare the run with and without the occupancy term, so when
+//! mixtures are available `stride solve` also solves the other variant (occupancy term flipped,
+//! quietly, after the main solve: the timing table is the main solve's alone); `--no-compare` skips it.
 use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::Args;
 use robotics::centroidal::ControlKind;
-use robotics::locomotion::report::{self, Checks, Summary};
+use robotics::locomotion::figures::{self, OccupancyFigure};
+use robotics::locomotion::report::{self, Checks, RegionSettings, Summary, occupancy_report};
 use robotics::locomotion::{
-    BUILTIN_SCENARIOS, LocomotionSettings, Mixtures, ResolvedProblem, RobotSpec, Scenario,
-    mixtures_from_model, solve,
+    BUILTIN_SCENARIOS, LocomotionSettings, LocomotionSolution, Mixtures, ResolvedProblem,
+    RobotSpec, Scenario, mixtures_from_model, solve,
 };
 use robotics::occupancy::OccupancyModel;
 
@@ -20,9 +26,21 @@ pub struct SolveArgs {
     /// A bundled scenario (walk, long-steps, stairs-10cm, stairs-handrail-15cm) or a scenario JSON file.
     #[arg(default_value = "stairs-handrail-15cm")]
     pub scenario: String,
-    /// Robot class: hrp2 or talos (default: the scenario's own; stairs-handrail-15cm uses talos).
+    /// Robot class: hrp2 or talos (default: the scenario's own; stairs-handrail-15cm uses talos). With
+    /// `--urdf`, the class whose sole size and (height-scaled) kinematic box the URDF robot takes.
     #[arg(long)]
     pub robot: Option<String>,
+    /// Build the robot from a URDF: mass and CoM height above the soles at the reference posture
+    /// (SRDF `half_sitting`, else the neutral configuration) come from the model.
+    #[arg(long)]
+    pub urdf: Option<PathBuf>,
+    /// SRDF of the `--urdf` robot (reference postures).
+    #[arg(long, requires = "urdf")]
+    pub srdf: Option<PathBuf>,
+    /// Package root for `package://` URIs of the URDF (repeatable; the URDF's ancestor folders are
+    /// tried after these).
+    #[arg(long = "package-root", requires = "urdf")]
+    pub package_roots: Vec<PathBuf>,
     /// Control formulation: wrench (u_c, inner CWC) or forces (u_f, exact friction cones).
     #[arg(long, default_value = "wrench")]
     pub control: String,
@@ -33,6 +51,10 @@ pub struct SolveArgs {
     /// Drop the occupancy term -Σ log p_i(c).
     #[arg(long)]
     pub no_occupancy: bool,
+    /// Do not solve the comparison variant (occupancy term flipped) used by Fig. 4.9 and the occupancy
+    /// report; Fig. 4.9 then shows the main run alone.
+    #[arg(long)]
+    pub no_compare: bool,
     /// Phase durations become decision variables within their bounds (default ±30 %).
     #[arg(long)]
     pub optimize_durations: bool,
@@ -57,8 +79,11 @@ pub struct SolveArgs {
 }
 
 /// Loads the scenario of the arguments.
-pub fn load_scenario(name: &str, robot: Option<&str>, mu: Option<f64>) -> anyhow::Result<Scenario> {
-    let robot = robot.map(RobotSpec::builtin).transpose()?;
+pub fn load_scenario(
+    name: &str,
+    robot: Option<RobotSpec>,
+    mu: Option<f64>,
+) -> anyhow::Result<Scenario> {
     if BUILTIN_SCENARIOS.contains(&name) {
         let robot_or = |r: Option<RobotSpec>, d: fn() -> RobotSpec| r.unwrap_or_else(d);
         let mu = mu.unwrap_or(0.7);
@@ -79,27 +104,62 @@ pub fn load_scenario(name: &str, robot: Option<&str>, mu: Option<f64>) -> anyhow
     Ok(s)
 }
 
+/// The robot of the arguments: the URDF's (class `--robot`, default talos) or a built-in class.
+pub fn robot_of(
+    robot: Option<&str>,
+    urdf: Option<&PathBuf>,
+    srdf: Option<&PathBuf>,
+    package_roots: &[PathBuf],
+) -> anyhow::Result<Option<RobotSpec>> {
+    let class = robot.map(RobotSpec::builtin).transpose()?;
+    Ok(match urdf {
+        Some(path) => Some(RobotSpec::from_urdf_file(
+            path,
+            srdf.map(PathBuf::as_path),
+            package_roots,
+            &class.unwrap_or_else(RobotSpec::talos),
+        )?),
+        None => class,
+    })
+}
+
+/// Whether the occupancy term was on, in words.
+fn label_of(problem: &ResolvedProblem) -> &'static str {
+    if problem.settings.occupancy {
+        "with the occupancy term"
+    } else {
+        "without the occupancy term"
+    }
+}
+
 /// Runs the subcommand.
 pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let control: ControlKind = args.control.parse().map_err(anyhow::Error::msg)?;
-    let mut scenario = load_scenario(&args.scenario, args.robot.as_deref(), args.mu)?;
+    let robot = robot_of(
+        args.robot.as_deref(),
+        args.urdf.as_ref(),
+        args.srdf.as_ref(),
+        &args.package_roots,
+    )?;
+    let mut scenario = load_scenario(&args.scenario, robot, args.mu)?;
     if let Some(n) = args.intervals_per_second {
         scenario.intervals_per_second = n;
     }
-    let mixtures: Option<Mixtures> = match (&args.occupancy, args.no_occupancy) {
-        (Some(path), false) => {
+    // The mixtures are loaded even with --no-occupancy: the report and Fig. 4.9 evaluate against them.
+    let mixtures: Option<Mixtures> = match &args.occupancy {
+        Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading occupancy model `{}`", path.display()))?;
             let model = OccupancyModel::from_json_str(&text)
                 .with_context(|| format!("parsing occupancy model `{}`", path.display()))?;
             Some(mixtures_from_model(&model))
         }
-        // Built-in robots ship their learned mixtures (robotics/data/occupancy, `stride learn`).
-        (None, false) => match OccupancyModel::builtin(&scenario.robot.name) {
-            Ok(model) => Some(mixtures_from_model(&model)),
-            Err(_) => None,
-        },
-        _ => None,
+        // Built-in robots ship their learned mixtures (robotics/data/occupancy, `stride learn`); a URDF
+        // robot is not the built-in of the same name, so it needs --occupancy.
+        None if args.urdf.is_none() => OccupancyModel::builtin(&scenario.robot.name)
+            .ok()
+            .map(|m| mixtures_from_model(&m)),
+        None => None,
     };
     let mut out = std::io::stdout().lock();
     if mixtures.is_none() && !args.no_occupancy {
@@ -111,7 +171,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     }
     let settings = LocomotionSettings {
         control,
-        occupancy: mixtures.is_some(),
+        occupancy: mixtures.is_some() && !args.no_occupancy,
         optimize_durations: args.optimize_durations,
         kinematic_box: !args.no_kinematic_box,
         alpha: args.alpha,
@@ -121,10 +181,15 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let n_int: usize = problem.phases.iter().map(|p| p.intervals).sum();
     writeln!(
         out,
-        "stride solve: {} on {} ({:.0} kg), {} control, {} phases, {} intervals, {:.1} s of motion",
+        "stride solve: {} on {} ({:.1} kg, CoM {:.3} m above the soles{}), {} control, {} phases, {} intervals, {:.1} s of motion",
         scenario.name,
         scenario.robot.name,
         scenario.robot.mass,
+        scenario.robot.com_height,
+        match &args.urdf {
+            Some(p) => format!(", from {}", p.display()),
+            None => String::new(),
+        },
         args.control,
         problem.phases.len(),
         n_int,
@@ -153,33 +218,82 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         checks.terminal_rest,
         checks.box_violation
     )?;
+    // The comparison variant (occupancy term flipped) for Fig. 4.9 and the occupancy report.
+    let mut runs: Vec<(ResolvedProblem, LocomotionSolution)> = Vec::new();
+    if let Some(mix) = mixtures.as_ref().filter(|_| !args.no_compare) {
+        let flipped = LocomotionSettings {
+            occupancy: !settings.occupancy,
+            ..settings.clone()
+        };
+        let p2 = ResolvedProblem::new(&scenario, &flipped, Some(mix))?;
+        let s2 = solve(&p2, None)?;
+        writeln!(
+            out,
+            "comparison run {}: {:?} in {} iterations ({:.3} s), objective {:.6e}",
+            label_of(&p2),
+            s2.sqp.status,
+            s2.sqp.iterations,
+            s2.sqp.timing.total,
+            s2.sqp.objective
+        )?;
+        runs.push((p2, s2));
+    }
+    runs.insert(0, (problem, sol));
+    // With the occupancy term first (black in Fig. 4.9), without second (green).
+    runs.sort_by_key(|(p, _)| !p.settings.occupancy);
+    let mut reports = Vec::new();
+    if let Some(mix) = &mixtures {
+        for (p, s) in &runs {
+            let r = occupancy_report(p, s, mix, &RegionSettings::default())?;
+            r.write_text(label_of(p), &mut out)?;
+            reports.push(serde_json::json!({ "run": label_of(p), "report": r }));
+        }
+    }
+    let (problem, sol) = runs
+        .iter()
+        .find(|(p, _)| p.settings.occupancy == settings.occupancy)
+        .context("the main run is missing")?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating `{}`", args.out.display()))?;
     let write = |name: &str, text: String| -> anyhow::Result<()> {
         let p = args.out.join(name);
         std::fs::write(&p, text).with_context(|| format!("writing `{}`", p.display()))
     };
-    write("solution.json", serde_json::to_string_pretty(&sol)?)?;
-    write("problem.json", serde_json::to_string_pretty(&problem)?)?;
+    write("solution.json", serde_json::to_string_pretty(sol)?)?;
+    write("problem.json", serde_json::to_string_pretty(problem)?)?;
     write(
         "checks.json",
-        serde_json::to_string_pretty(&serde_json::json!({ "summary": summary, "checks": checks }))?,
+        serde_json::to_string_pretty(&serde_json::json!({
+            "summary": summary,
+            "checks": checks,
+            "occupancy": reports,
+        }))?,
     )?;
     let mut csv = Vec::new();
-    report::write_csv(&problem, &sol, &mut csv)?;
+    report::write_csv(problem, sol, &mut csv)?;
     write("trajectory.csv", String::from_utf8(csv)?)?;
     let mut svg = Vec::new();
-    robotics::locomotion::figures::write_state_svg(
-        &[(args.control.as_str(), &sol)],
-        scenario.robot.mass,
-        &mut svg,
-    )?;
+    figures::write_state_svg(&[(args.control.as_str(), sol)], scenario.robot.mass, &mut svg)?;
     write("state.svg", String::from_utf8(svg)?)?;
-    writeln!(
-        out,
-        "wrote solution.json, problem.json, checks.json, trajectory.csv, state.svg to {}",
-        args.out.display()
-    )?;
+    let mut svg = Vec::new();
+    figures::write_cone_margins_svg(problem, sol, &mut svg)?;
+    write("cone_margins.svg", String::from_utf8(svg)?)?;
+    let mut written = vec!["solution.json", "problem.json", "checks.json", "trajectory.csv"];
+    written.extend(["state.svg", "cone_margins.svg"]);
+    let fig = OccupancyFigure::default();
+    if let Some(mix) = mixtures.as_ref().and_then(|m| m.get(&fig.effector)) {
+        let series: Vec<(String, &ResolvedProblem, &LocomotionSolution)> = runs
+            .iter()
+            .map(|(p, s)| (format!("{} ({:?})", label_of(p), s.sqp.status), p, s))
+            .collect();
+        let series: Vec<(&str, &ResolvedProblem, &LocomotionSolution)> =
+            series.iter().map(|(l, p, s)| (l.as_str(), *p, *s)).collect();
+        let mut svg = Vec::new();
+        figures::write_occupancy_svg(&series, mix, &fig, &mut svg)?;
+        write("occupancy.svg", String::from_utf8(svg)?)?;
+        written.push("occupancy.svg");
+    }
+    writeln!(out, "wrote {} to {}", written.join(", "), args.out.display())?;
     if !sol.converged() {
         bail!(
             "the OCP did not converge ({:?}): {}",

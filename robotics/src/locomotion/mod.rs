@@ -92,6 +92,17 @@ pub enum LocomotionError {
     /// JSON that does not parse.
     #[error("invalid scenario JSON: {0}")]
     Json(String),
+    /// A robot model (URDF, SRDF) that cannot be loaded or used.
+    #[error("robot model `{path}`: {message}")]
+    Model {
+        /// The file (or the model's name).
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// Writing a figure or report failed.
+    #[error("I/O: {0}")]
+    Io(String),
 }
 
 impl From<ocp::OcpError> for LocomotionError {

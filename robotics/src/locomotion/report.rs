@@ -6,7 +6,9 @@ use std::io::Write;
 
 use serde::{Deserialize, Serialize};
 
-use super::{LocomotionSolution, Mixtures, ResolvedProblem, TerminalRest, is_foot};
+use super::{
+    LocomotionError, LocomotionSolution, Mixtures, ResolvedProblem, TerminalRest, is_foot,
+};
 use crate::centroidal::{ControlKind, G0, NX};
 use crate::cwc::{CwcError, ExactCwc, WrenchRays};
 use crate::occupancy::{GmmCost, RigidTransform};
@@ -205,6 +207,175 @@ pub fn occupancy_stats(
         mean_log_density: sum / n as f64,
         min_log_density: min,
         samples: n,
+    })
+}
+
+/// Settings of the highest-density-region check ([`occupancy_report`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RegionSettings {
+    /// Probability mass of the region (0.95: the region holding 95 % of the mixture's mass).
+    pub mass: f64,
+    /// Monte-Carlo draws per mixture for its density level.
+    pub samples: usize,
+    /// Seed of the draws (the level, hence the verdict, is reproducible).
+    pub seed: u64,
+}
+
+impl Default for RegionSettings {
+    fn default() -> Self {
+        Self {
+            mass: 0.95,
+            samples: 100_000,
+            seed: 2026,
+        }
+    }
+}
+
+/// The region check for one end effector, over the nodes where it is in contact.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EffectorRegion {
+    /// End effector.
+    pub effector: String,
+    /// The log-density level enclosing `mass` of its mixture (see
+    /// [`crate::occupancy::GaussianMixture::mass_level`]).
+    pub level: f64,
+    /// Nodes where it is in contact.
+    pub nodes: usize,
+    /// Of those, nodes with `log p_i(c) >= level`.
+    pub inside: usize,
+    /// Mean of `log p_i(c)` over those nodes.
+    pub mean_log_density: f64,
+    /// Smallest `log p_i(c) - level` (negative: outside at some node).
+    pub min_margin: f64,
+    /// Time (s) of the node with the smallest margin.
+    pub min_margin_time: f64,
+}
+
+/// Occupancy of a CoM trajectory: the mean log-density in the stance-foot frames, and whether the CoM
+/// stays in each contact's highest-density region at every node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OccupancyReport {
+    /// Mass of the regions.
+    pub mass: f64,
+    /// `log p_i(c)` statistics over nodes and stance feet (the must-show mean).
+    pub feet: Option<OccupancyStats>,
+    /// One entry per end effector in contact somewhere that has a mixture (feet and hands).
+    pub effectors: Vec<EffectorRegion>,
+    /// Every (node, end effector in contact) pair lies in its region.
+    pub inside_everywhere: bool,
+}
+
+impl OccupancyReport {
+    /// Writes a few lines: the mean log-density and the region verdict per end effector.
+    ///
+    /// # Errors
+    /// I/O errors of the writer.
+    pub fn write_text(&self, label: &str, w: &mut dyn Write) -> std::io::Result<()> {
+        match &self.feet {
+            Some(f) => writeln!(
+                w,
+                "occupancy [{label}]: mean log-density in the stance-foot frames {:.4} (min {:.4}, {} node-foot pairs)",
+                f.mean_log_density, f.min_log_density, f.samples
+            )?,
+            None => writeln!(w, "occupancy [{label}]: no stance foot has a mixture")?,
+        }
+        for e in &self.effectors {
+            writeln!(
+                w,
+                "  {:<11} {:.0} % region (log p >= {:.3}): inside at {}/{} nodes, min margin {:+.3} at t = {:.2} s, mean log p {:.3}",
+                e.effector,
+                100.0 * self.mass,
+                e.level,
+                e.inside,
+                e.nodes,
+                e.min_margin,
+                e.min_margin_time,
+                e.mean_log_density
+            )?;
+        }
+        writeln!(
+            w,
+            "  inside the {:.0} % regions at every node: {}",
+            100.0 * self.mass,
+            if self.inside_everywhere { "yes" } else { "no" }
+        )
+    }
+}
+
+/// Evaluates the CoM of `sol` against `mixtures` (whether or not the OCP used them): at every node,
+/// for every end effector `i` in contact with a mixture, `log p_i(c)` with `c` in `i`'s contact frame,
+/// compared with the level of the region holding `settings.mass` of `p_i`.
+///
+/// # Errors
+/// [`LocomotionError::Occupancy`] for a mixture that is not 3-D, a contact placement that is not a
+/// rigid transform, or invalid region settings.
+pub fn occupancy_report(
+    problem: &ResolvedProblem,
+    sol: &LocomotionSolution,
+    mixtures: &Mixtures,
+    settings: &RegionSettings,
+) -> Result<OccupancyReport, LocomotionError> {
+    let occ = |effector: &str| {
+        let effector = effector.to_string();
+        move |source| LocomotionError::Occupancy { effector, source }
+    };
+    // Per phase: (index into `effectors`, cost) for each contact with a mixture.
+    let mut effectors: Vec<EffectorRegion> = Vec::new();
+    let mut costs: Vec<Vec<(usize, GmmCost)>> = Vec::new();
+    for ph in &problem.phases {
+        let mut v = Vec::new();
+        for c in &ph.contacts {
+            let Some(g) = mixtures.get(&c.effector) else {
+                continue;
+            };
+            let idx = match effectors.iter().position(|e| e.effector == c.effector) {
+                Some(i) => i,
+                None => {
+                    let level = g
+                        .mass_level(settings.mass, settings.samples, settings.seed)
+                        .map_err(occ(&c.effector))?;
+                    effectors.push(EffectorRegion {
+                        effector: c.effector.clone(),
+                        level,
+                        nodes: 0,
+                        inside: 0,
+                        mean_log_density: 0.0,
+                        min_margin: f64::INFINITY,
+                        min_margin_time: 0.0,
+                    });
+                    effectors.len() - 1
+                }
+            };
+            let t = RigidTransform::new(c.placement.rotation, c.placement.translation)
+                .map_err(occ(&c.effector))?;
+            v.push((idx, GmmCost::new(g, t).map_err(occ(&c.effector))?));
+        }
+        costs.push(v);
+    }
+    for_each_node(sol, |k, _, t, x, _| {
+        for (idx, cost) in &costs[k] {
+            let l = -cost.value_f64(&[x[0], x[1], x[2]]);
+            let e = &mut effectors[*idx];
+            e.nodes += 1;
+            e.mean_log_density += l;
+            if l >= e.level {
+                e.inside += 1;
+            }
+            if l - e.level < e.min_margin {
+                e.min_margin = l - e.level;
+                e.min_margin_time = t;
+            }
+        }
+    });
+    for e in &mut effectors {
+        e.mean_log_density /= e.nodes.max(1) as f64;
+    }
+    let inside_everywhere = effectors.iter().all(|e| e.inside == e.nodes);
+    Ok(OccupancyReport {
+        mass: settings.mass,
+        feet: occupancy_stats(problem, sol, mixtures),
+        effectors,
+        inside_everywhere,
     })
 }
 

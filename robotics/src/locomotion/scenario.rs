@@ -1,8 +1,12 @@
 //! Scenarios: a robot class, a contact sequence and the discretization (thesis §4.6), bundled or read
 //! from a JSON file a user writes.
+use std::path::{Path, PathBuf};
+
 use serde::{Deserialize, Serialize};
 
 use super::LocomotionError;
+use crate::kinematics::{center_of_mass, frame_placement};
+use crate::model::{ModelError, PackageResolver, RobotData, RobotModel, RootJoint, Srdf};
 use crate::contact::{
     ContactSequence, Foot, FootSize, HandrailParams, StairsParams, SupportDurations, WalkParams,
 };
@@ -77,6 +81,98 @@ impl RobotSpec {
             "talos" => Ok(Self::talos()),
             _ => Err(LocomotionError::UnknownRobot { name: name.into() }),
         }
+    }
+}
+
+impl RobotSpec {
+    /// The robot class of a kinematic model: its total mass, and its CoM height above the soles at the
+    /// reference posture (`half_sitting` when the model has it, from the SRDF or the built-in, else the
+    /// neutral configuration): the mean over both feet of the CoM's height in the sole frame
+    /// (`left_foot`/`right_foot`, or the sole links the standard aliases know: `left_sole_link`,
+    /// `l_sole`, `LLEG_LINK5`, ...). The sole size comes from `class`, and its kinematic box scaled by
+    /// the ratio of CoM heights (a taller robot reaches proportionally farther).
+    ///
+    /// # Errors
+    /// [`LocomotionError::Model`] if a foot frame is missing or the kinematics fail;
+    /// [`LocomotionError::InvalidSetting`] if the CoM is not above the soles.
+    pub fn from_model(model: &RobotModel, class: &RobotSpec) -> Result<Self, LocomotionError> {
+        let model_err = |message: String| LocomotionError::Model {
+            path: model.name.clone(),
+            message,
+        };
+        let mut model = model.clone();
+        model.add_standard_frame_aliases();
+        let q = match model.reference_configuration("half_sitting") {
+            Ok(q) => q.to_vec(),
+            Err(_) => model.neutral(),
+        };
+        let mut data = RobotData::new(&model);
+        let com = center_of_mass(&model, &mut data, &q).map_err(|e| model_err(e.to_string()))?;
+        let mut height = 0.0;
+        for foot in ["left_foot", "right_foot"] {
+            let id = model.frame_id(foot).map_err(|e| {
+                model_err(format!(
+                    "{e}: the robot needs a `{foot}` frame or a sole link the standard aliases know"
+                ))
+            })?;
+            height += 0.5 * frame_placement(&model, &data, id).act_inv(&com)[2];
+        }
+        if !(height.is_finite() && height > 0.0) {
+            return Err(LocomotionError::InvalidSetting {
+                field: "robot.com_height".into(),
+                value: height.to_string(),
+                reason: "the CoM of the reference posture must be above the soles".into(),
+            });
+        }
+        let r = height / class.com_height;
+        let b = class.kinematic_box;
+        Ok(Self {
+            name: model.name.clone(),
+            mass: model.total_mass(),
+            com_height: height,
+            foot: class.foot,
+            kinematic_box: KinematicBox {
+                lower: b.lower.map(|v| v * r),
+                upper: b.upper.map(|v| v * r),
+            },
+        })
+    }
+
+    /// [`RobotSpec::from_model`] of a URDF file (free-floating base) with an optional SRDF for the
+    /// reference posture. `package://` URIs of collision meshes resolve against `package_roots`, then
+    /// against every ancestor folder of the URDF.
+    ///
+    /// # Errors
+    /// [`LocomotionError::Model`] naming the file that is missing, unreadable or malformed, and the
+    /// errors of [`RobotSpec::from_model`].
+    pub fn from_urdf_file(
+        urdf: &Path,
+        srdf: Option<&Path>,
+        package_roots: &[PathBuf],
+        class: &RobotSpec,
+    ) -> Result<Self, LocomotionError> {
+        let err = |path: &Path, e: ModelError| LocomotionError::Model {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        };
+        let mut roots = package_roots.to_vec();
+        if let Ok(abs) = std::path::absolute(urdf) {
+            roots.extend(abs.ancestors().skip(1).map(Path::to_path_buf));
+        }
+        let resolver = PackageResolver::new(roots);
+        let mut model = RobotModel::from_urdf_file(urdf, &resolver, RootJoint::FreeFlyer)
+            .map_err(|e| err(urdf, e))?;
+        if let Some(srdf) = srdf {
+            let parsed = Srdf::from_file(srdf).map_err(|e| err(srdf, e))?;
+            model.apply_srdf(&parsed).map_err(|e| err(srdf, e))?;
+        }
+        Self::from_model(&model, class).map_err(|e| match e {
+            LocomotionError::Model { message, .. } => LocomotionError::Model {
+                path: urdf.display().to_string(),
+                message,
+            },
+            other => other,
+        })
     }
 }
 

@@ -319,6 +319,116 @@ impl GaussianMixture {
     }
 }
 
+impl GaussianMixture {
+    /// Marginal of the mixture over the coordinates `axes` (in that order): same weights, means
+    /// `mu_k[axes]` and covariances `Sigma_k[axes, axes]` (exact for Gaussians). Used to draw 2-D
+    /// level sets of a 3-D mixture (the density projected on a plane, not a slice through it).
+    ///
+    /// # Errors
+    /// [`OccupancyError::DimensionMismatch`] if `axes` is empty, repeats an axis or names one
+    /// `>= dim()`.
+    pub fn marginal_axes(&self, axes: &[usize]) -> Result<GaussianMixture, OccupancyError> {
+        let d = self.dim;
+        let m = axes.len();
+        let repeated = axes.iter().enumerate().any(|(i, a)| axes[..i].contains(a));
+        if m == 0 || repeated || axes.iter().any(|&a| a >= d) {
+            return Err(OccupancyError::DimensionMismatch {
+                what: "marginal axes (distinct, each < dim)",
+                expected: d,
+                got: axes.iter().copied().max().unwrap_or(0),
+            });
+        }
+        let k = self.n_components();
+        let mut means = Vec::with_capacity(k * m);
+        let mut covs = Vec::with_capacity(k * m * m);
+        for c in 0..k {
+            means.extend(axes.iter().map(|&a| self.means[c * d + a]));
+            for &a in axes {
+                covs.extend(axes.iter().map(|&b| self.covariances[c * d * d + a * d + b]));
+            }
+        }
+        GaussianMixture::new(m, self.weights.clone(), means, covs)
+    }
+
+    /// The log-density level `l` whose super-level set `{x : log q(x) >= l}` holds the fraction
+    /// `mass` of the mixture's probability (the highest-density region of that mass).
+    ///
+    /// Estimated by Monte-Carlo: `samples` draws from the mixture (generator seeded with `seed`,
+    /// so the level is reproducible), `l` the `1 - mass` empirical quantile of `log q` over them.
+    /// The quantile's standard error is `sqrt(mass (1 - mass) / samples)` in probability: 7e-4 for
+    /// 95 % and 100000 draws.
+    ///
+    /// # Errors
+    /// [`OccupancyError::InvalidSetting`] unless `0 < mass < 1` and `samples >= 100`.
+    pub fn mass_level(&self, mass: f64, samples: usize, seed: u64) -> Result<f64, OccupancyError> {
+        if !(mass > 0.0 && mass < 1.0) {
+            return Err(OccupancyError::InvalidSetting {
+                field: "mass",
+                value: mass.to_string(),
+                reason: "must lie in (0, 1)",
+            });
+        }
+        if samples < 100 {
+            return Err(OccupancyError::InvalidSetting {
+                field: "samples",
+                value: samples.to_string(),
+                reason: "need at least 100 draws",
+            });
+        }
+        let mut rng = <OccupancyRng as rand::SeedableRng>::seed_from_u64(seed);
+        let mut x = vec![0.0; self.dim];
+        let mut logs: Vec<f64> = (0..samples)
+            .map(|_| {
+                self.sample_into(&mut rng, &mut x);
+                self.log_density(&x)
+            })
+            .collect();
+        let i = (((1.0 - mass) * samples as f64).floor() as usize).min(samples - 1);
+        let (_, v, _) = logs.select_nth_unstable_by(i, f64::total_cmp);
+        Ok(*v)
+    }
+}
+
+#[cfg(test)]
+mod mass_level_tests {
+    use super::GaussianMixture;
+
+    /// 1-D standard normal: the 95 % highest-density region is |x| <= 1.95996, so the level is
+    /// log N(1.95996). The Monte-Carlo quantile of |x| has a standard error of about 6e-3 with 1e5
+    /// draws (sqrt(.05 .95 / 1e5) / (2 phi(1.96))), i.e. 1.2e-2 in log-density: 0.04 is 3 se.
+    #[test]
+    fn standard_normal_level() {
+        let g = GaussianMixture::new(1, vec![1.0], vec![0.0], vec![1.0]).unwrap();
+        let l = g.mass_level(0.95, 100_000, 7).unwrap();
+        let z: f64 = 1.959_963_985;
+        let exact = -0.5 * (2.0 * std::f64::consts::PI).ln() - 0.5 * z * z;
+        assert!((l - exact).abs() < 0.04, "{l} vs {exact}");
+        // Same seed, same level.
+        assert_eq!(l, g.mass_level(0.95, 100_000, 7).unwrap());
+    }
+
+    /// 3-D anisotropic Gaussian: the region is the Mahalanobis ball of radius^2 = chi2_3(0.95) =
+    /// 7.814728, so the level is -3/2 log 2pi - 1/2 log det S - 7.814728 / 2. The chi2 quantile's
+    /// standard error with 1e5 draws is about 0.02 (density of chi2_3 at 7.81 is 0.0154), i.e. 0.01
+    /// in log-density: 0.03 is 3 se.
+    #[test]
+    fn gaussian_3d_level_and_marginal() {
+        let s = [0.04, 0.01, 0.0, 0.01, 0.09, 0.0, 0.0, 0.0, 0.01];
+        let g = GaussianMixture::new(3, vec![1.0], vec![0.1, -0.2, 0.7], s.to_vec()).unwrap();
+        let det = 0.04 * 0.09 * 0.01 - 0.01 * 0.01 * 0.01;
+        let exact = -1.5 * (2.0 * std::f64::consts::PI).ln() - 0.5 * f64::ln(det) - 7.814_728 / 2.0;
+        let l = g.mass_level(0.95, 100_000, 3).unwrap();
+        assert!((l - exact).abs() < 0.03, "{l} vs {exact}");
+        let m = g.marginal_axes(&[2, 0]).unwrap();
+        assert_eq!(m.dim(), 2);
+        assert_eq!(m.mean(0), &[0.7, 0.1]);
+        assert_eq!(m.covariance(0), &[0.01, 0.0, 0.0, 0.04]);
+        assert!(g.marginal_axes(&[0, 0]).is_err());
+        assert!(g.marginal_axes(&[3]).is_err());
+        assert!(g.mass_level(1.0, 1000, 1).is_err());
+    }
+}
+
 impl TryFrom<GaussianMixtureData> for GaussianMixture {
     type Error = OccupancyError;
 

@@ -1,6 +1,7 @@
 //! SVG figures, written as text to a caller-provided writer (the library never touches files).
 
 pub mod cones;
+pub mod contour;
 pub mod densities;
 
 pub use cones::{SectionCurve, SectionSettings, lipm_section, write_section_svg};
