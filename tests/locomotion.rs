@@ -3,10 +3,16 @@
 //! durations, scenario files.
 use std::collections::BTreeMap;
 
+use std::path::PathBuf;
 use stride::robotics::centroidal::ControlKind;
-use stride::robotics::locomotion::report::{Checks, occupancy_stats};
+
+use stride::robotics::locomotion::figures::OccupancyFigure;
+use stride::robotics::locomotion::report::{
+    Checks, RegionSettings, occupancy_report, occupancy_stats,
+};
 use stride::robotics::locomotion::*;
-use stride::robotics::occupancy::GaussianMixture;
+use stride::robotics::model::{HumanoidPreset, RobotModel};
+use stride::robotics::occupancy::{GaussianMixture, OccupancyModel};
 
 fn settings(control: ControlKind) -> LocomotionSettings {
     LocomotionSettings {
@@ -297,6 +303,33 @@ fn cli_solve_writes_its_outputs() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("solution.json")).unwrap()).unwrap();
     assert_eq!(sol["sqp"]["status"], "Converged");
     assert!(dir.join("state.svg").exists());
+    // Fig. 4.9 needs both runs: the comparison solve ran and both occupancy reports were printed.
+    assert!(dir.join("cone_margins.svg").exists());
+    assert!(dir.join("occupancy.svg").exists());
+    assert!(stdout.contains("comparison run without the occupancy term"));
+    assert_eq!(
+        stdout
+            .matches("inside the 95 % regions at every node")
+            .count(),
+        2
+    );
+    let checks: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("checks.json")).unwrap()).unwrap();
+    assert_eq!(checks["occupancy"].as_array().unwrap().len(), 2);
+    // A missing URDF: a non-zero exit whose message names the file.
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
+        .args([
+            "solve",
+            "walk",
+            "--urdf",
+            "/nonexistent/robot-xyz.urdf",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("robot-xyz.urdf"));
     // Bad input: a typed error and a non-zero exit, no panic.
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
         .args(["solve", "long-steps", "--control", "torques", "--out"])
@@ -305,5 +338,207 @@ fn cli_solve_writes_its_outputs() {
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown control"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn occupancy_must_show_on_long_steps() {
+    // The shipped HRP-2-class mixtures (what `stride solve long-steps` uses), wrench control.
+    let mix = mixtures_from_model(&OccupancyModel::builtin("hrp2").unwrap());
+    let sc = Scenario::builtin("long-steps", None).unwrap();
+    let off = settings(ControlKind::Wrench);
+    let on = LocomotionSettings {
+        occupancy: true,
+        ..off.clone()
+    };
+    let (p0, s0) = run(&sc, &off);
+    let p1 = ResolvedProblem::new(&sc, &on, Some(&mix)).unwrap();
+    let s1 = solve(&p1, None).unwrap();
+    assert_solution("long-steps without occupancy", &p0, &s0);
+    assert_solution("long-steps with occupancy", &p1, &s1);
+    let region = RegionSettings::default();
+    let a = occupancy_report(&p0, &s0, &mix, &region).unwrap();
+    let b = occupancy_report(&p1, &s1, &mix, &region).unwrap();
+    let mut text = Vec::new();
+    a.write_text("without", &mut text).unwrap();
+    b.write_text("with", &mut text).unwrap();
+    eprintln!("{}", String::from_utf8(text).unwrap());
+    let (fa, fb) = (a.feet.unwrap(), b.feet.unwrap());
+    // Same node grid and contacts: the same (node, foot) pairs are evaluated in both runs.
+    assert_eq!(fa.samples, fb.samples);
+    assert!(fa.samples > 100);
+    assert!(
+        fb.mean_log_density > fa.mean_log_density,
+        "mean log-density with {} <= without {}",
+        fb.mean_log_density,
+        fa.mean_log_density
+    );
+    // Both feet have mixtures and stance nodes; every one of the with-occupancy run's (node, foot)
+    // pairs is in the foot's 95 % highest-density region (level by 1e5 seeded draws, see
+    // `GaussianMixture::mass_level`; its Monte-Carlo error, ~1e-2 in log p, is far below the measured
+    // smallest margin, so the verdict does not hinge on the sampling).
+    assert_eq!(b.effectors.len(), 2);
+    for e in &b.effectors {
+        assert!(e.nodes > 0 && e.inside == e.nodes, "{e:?}");
+        assert!(e.min_margin > 0.1, "{e:?}");
+    }
+    assert!(b.inside_everywhere);
+    // The term pushes the CoM deeper into the regions: the worst margin is larger with it.
+    let worst = |r: &report::OccupancyReport| {
+        r.effectors
+            .iter()
+            .map(|e| e.min_margin)
+            .fold(f64::INFINITY, f64::min)
+    };
+    assert!(worst(&b) > worst(&a), "{} <= {}", worst(&b), worst(&a));
+    // Fig. 4.9: two panels, three level sets each, one polyline per right-foot stance run and series.
+    let fig = OccupancyFigure::default();
+    let runs_with = figures::com_in_effector_frame(&p1, &s1, "right_foot");
+    let runs_without = figures::com_in_effector_frame(&p0, &s0, "right_foot");
+    // long-steps: the right foot stands at x = 0, 0.45 and 1.35: three placements, three runs.
+    assert_eq!(runs_with.len(), 3);
+    assert_eq!(runs_without.len(), 3);
+    let mut svg = Vec::new();
+    figures::write_occupancy_svg(
+        &[("with", &p1, &s1), ("without", &p0, &s0)],
+        &mix["right_foot"],
+        &fig,
+        &mut svg,
+    )
+    .unwrap();
+    let svg = String::from_utf8(svg).unwrap();
+    assert_eq!(svg.matches("<path").count(), 6);
+    assert_eq!(svg.matches("<polyline").count(), 2 * 2 * 3);
+    assert!(svg.trim_end().ends_with("</svg>"));
+    // The right-foot frame of the first stance is at the origin with identity rotation: the local CoM
+    // is the world CoM there.
+    let first = com_path(&s1)[0];
+    assert!((runs_with[0][0][0] - first[0]).abs() < 1e-12);
+}
+
+#[test]
+fn cone_margin_figures_in_both_formulations() {
+    let sc = Scenario::builtin("walk", None).unwrap();
+    for (control, panels) in [(ControlKind::Wrench, 4), (ControlKind::Forces, 2)] {
+        let (p, s) = run(&sc, &settings(control));
+        assert!(s.converged());
+        let mut svg = Vec::new();
+        figures::write_cone_margins_svg(&p, &s, &mut svg).unwrap();
+        let svg = String::from_utf8(svg).unwrap();
+        // One framed panel per quantity, each with its dashed zero line.
+        assert_eq!(
+            svg.matches("stroke-dasharray").count(),
+            panels,
+            "{control:?}"
+        );
+        assert!(svg.contains("margin"));
+        assert!(svg.trim_end().ends_with("</svg>"));
+    }
+}
+
+#[test]
+fn robot_spec_from_the_builtin_models_matches_the_constants() {
+    // The RobotSpec constants were read off the built-in models (`stride inspect`) and rounded to the
+    // gram and the millimetre: recomputing them from the models must agree to that rounding.
+    for (preset, spec) in [
+        (HumanoidPreset::Hrp2, RobotSpec::hrp2()),
+        (HumanoidPreset::Talos, RobotSpec::talos()),
+    ] {
+        let m = RobotModel::builtin(preset).unwrap();
+        let r = RobotSpec::from_model(&m, &spec).unwrap();
+        eprintln!(
+            "{preset:?}: mass {:.6} kg, CoM height {:.6} m",
+            r.mass, r.com_height
+        );
+        assert!(
+            (r.mass - spec.mass).abs() < 1e-3,
+            "{preset:?} mass {}",
+            r.mass
+        );
+        assert!(
+            (r.com_height - spec.com_height).abs() < 5e-4,
+            "{preset:?} CoM height {}",
+            r.com_height
+        );
+        assert_eq!(r.foot, spec.foot);
+    }
+}
+
+fn shared_talos() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/robots/example-robot-data/robots/talos_data");
+    p.join("robots/talos_reduced.urdf").is_file().then_some(p)
+}
+
+#[test]
+fn robot_spec_from_the_talos_urdf() {
+    let Some(dir) = shared_talos() else {
+        eprintln!("skipped: ../shared/robots (TALOS URDF) is absent");
+        return;
+    };
+    let class = RobotSpec::talos();
+    let r = RobotSpec::from_urdf_file(
+        &dir.join("robots/talos_reduced.urdf"),
+        Some(&dir.join("srdf/talos.srdf")),
+        &[],
+        &class,
+    )
+    .unwrap();
+    eprintln!(
+        "TALOS URDF: mass {:.6} kg, CoM height {:.6} m (RobotSpec::talos: {} kg, {} m; relative differences {:.2} %, {:.2} %)",
+        r.mass,
+        r.com_height,
+        class.mass,
+        class.com_height,
+        100.0 * (r.mass - class.mass).abs() / class.mass,
+        100.0 * (r.com_height - class.com_height).abs() / class.com_height
+    );
+    // Independent reference (../shared/robots/README.md, another rigid-body library): 90.272192 kg, the
+    // CoM 0.8765394 m above `left_sole_link` at half_sitting. Mass to 1e-5 kg (the README's digits);
+    // the height is the mean over both soles, which differ from the left one by the tilt and
+    // offset of the legs: 1 mm.
+    assert!((r.mass - 90.272192).abs() < 1e-5, "mass {}", r.mass);
+    assert!(
+        (r.com_height - 0.8765394).abs() < 1e-3,
+        "height {}",
+        r.com_height
+    );
+    // The built-in TALOS-class constants (93 kg, 0.841 m) describe the parametric model, not this URDF:
+    // within 5 % of it, the measured differences being 3.0 % in mass and 4.2 % in height.
+    assert!((r.mass - class.mass).abs() < 0.05 * class.mass);
+    assert!((r.com_height - class.com_height).abs() < 0.05 * class.com_height);
+    // The kinematic box scales with the height, so the standing CoM stays inside it.
+    assert!(r.com_height < r.kinematic_box.upper[2] && r.com_height > r.kinematic_box.lower[2]);
+}
+
+#[test]
+fn robot_spec_errors_name_the_file() {
+    let missing = PathBuf::from("/nonexistent/robot-xyz.urdf");
+    let e = RobotSpec::from_urdf_file(&missing, None, &[], &RobotSpec::talos()).unwrap_err();
+    assert!(matches!(e, LocomotionError::Model { .. }), "{e:?}");
+    assert!(e.to_string().contains("robot-xyz.urdf"), "{e}");
+    let dir = std::env::temp_dir().join(format!("stride-urdf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("broken.urdf");
+    std::fs::write(&bad, "<robot name=\"x\"><link name=\"a\">").unwrap();
+    let e = RobotSpec::from_urdf_file(&bad, None, &[], &RobotSpec::talos()).unwrap_err();
+    assert!(e.to_string().contains("broken.urdf"), "{e}");
+    // A well-formed URDF with no feet: the error says which frame is missing.
+    let nofeet = dir.join("nofeet.urdf");
+    std::fs::write(
+        &nofeet,
+        r#"<robot name="stick"><link name="base"><inertial><mass value="2"/><origin xyz="0 0 0.5"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link></robot>"#,
+    )
+    .unwrap();
+    let e = RobotSpec::from_urdf_file(&nofeet, None, &[], &RobotSpec::talos()).unwrap_err();
+    assert!(
+        e.to_string().contains("nofeet.urdf") && e.to_string().contains("left_foot"),
+        "{e}"
+    );
+    let badsrdf = dir.join("broken.srdf");
+    std::fs::write(&badsrdf, "<robot").unwrap();
+    let e =
+        RobotSpec::from_urdf_file(&nofeet, Some(&badsrdf), &[], &RobotSpec::talos()).unwrap_err();
+    assert!(e.to_string().contains("broken.srdf"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -273,12 +273,21 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     report::write_csv(problem, sol, &mut csv)?;
     write("trajectory.csv", String::from_utf8(csv)?)?;
     let mut svg = Vec::new();
-    figures::write_state_svg(&[(args.control.as_str(), sol)], scenario.robot.mass, &mut svg)?;
+    figures::write_state_svg(
+        &[(args.control.as_str(), sol)],
+        scenario.robot.mass,
+        &mut svg,
+    )?;
     write("state.svg", String::from_utf8(svg)?)?;
     let mut svg = Vec::new();
     figures::write_cone_margins_svg(problem, sol, &mut svg)?;
     write("cone_margins.svg", String::from_utf8(svg)?)?;
-    let mut written = vec!["solution.json", "problem.json", "checks.json", "trajectory.csv"];
+    let mut written = vec![
+        "solution.json",
+        "problem.json",
+        "checks.json",
+        "trajectory.csv",
+    ];
     written.extend(["state.svg", "cone_margins.svg"]);
     let fig = OccupancyFigure::default();
     if let Some(mix) = mixtures.as_ref().and_then(|m| m.get(&fig.effector)) {
@@ -286,14 +295,21 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             .iter()
             .map(|(p, s)| (format!("{} ({:?})", label_of(p), s.sqp.status), p, s))
             .collect();
-        let series: Vec<(&str, &ResolvedProblem, &LocomotionSolution)> =
-            series.iter().map(|(l, p, s)| (l.as_str(), *p, *s)).collect();
+        let series: Vec<(&str, &ResolvedProblem, &LocomotionSolution)> = series
+            .iter()
+            .map(|(l, p, s)| (l.as_str(), *p, *s))
+            .collect();
         let mut svg = Vec::new();
         figures::write_occupancy_svg(&series, mix, &fig, &mut svg)?;
         write("occupancy.svg", String::from_utf8(svg)?)?;
         written.push("occupancy.svg");
     }
-    writeln!(out, "wrote {} to {}", written.join(", "), args.out.display())?;
+    writeln!(
+        out,
+        "wrote {} to {}",
+        written.join(", "),
+        args.out.display()
+    )?;
     if !sol.converged() {
         bail!(
             "the OCP did not converge ({:?}): {}",

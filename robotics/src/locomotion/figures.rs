@@ -458,7 +458,9 @@ fn push_point(
     t: f64,
     v: f64,
 ) {
-    let e = map.entry(key.to_string()).or_insert((usize::MAX, Vec::new()));
+    let e = map
+        .entry(key.to_string())
+        .or_insert((usize::MAX, Vec::new()));
     if e.0 == usize::MAX || !(e.0 == phase || e.0 + 1 == phase) {
         e.1.push(Vec::new());
     }
@@ -493,7 +495,11 @@ pub fn write_cone_margins_svg(
         ControlKind::Wrench => {
             let mut exact = Vec::with_capacity(problem.phases.len());
             for (k, ph) in problem.phases.iter().enumerate() {
-                let cones: Vec<_> = ph.contacts.iter().flat_map(|c| c.friction_cones()).collect();
+                let cones: Vec<_> = ph
+                    .contacts
+                    .iter()
+                    .flat_map(|c| c.friction_cones())
+                    .collect();
                 let cwc = WrenchRays::from_cones(&cones, 4)
                     .and_then(|r| ExactCwc::new(&r))
                     .map_err(|source| LocomotionError::Cwc { phase: k, source })?;
@@ -505,7 +511,13 @@ pub fn write_cone_margins_svg(
                 let tc = cross([x[0], x[1], x[2]], f);
                 for (j, a) in ["x", "y", "z"].iter().enumerate() {
                     push_point(&mut series, &format!("f{a}"), k, t, f[j] * weight);
-                    push_point(&mut series, &format!("t{a}"), k, t, (y[3 + j] - tc[j]) * weight);
+                    push_point(
+                        &mut series,
+                        &format!("t{a}"),
+                        k,
+                        t,
+                        (y[3 + j] - tc[j]) * weight,
+                    );
                 }
                 if let Some(cone) = &problem.phases[k].cwc {
                     push_point(&mut series, "inner", k, t, cone.margin(&y) * weight);

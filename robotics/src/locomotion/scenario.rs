@@ -5,11 +5,11 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::LocomotionError;
-use crate::kinematics::{center_of_mass, frame_placement};
-use crate::model::{ModelError, PackageResolver, RobotData, RobotModel, RootJoint, Srdf};
 use crate::contact::{
     ContactSequence, Foot, FootSize, HandrailParams, StairsParams, SupportDurations, WalkParams,
 };
+use crate::kinematics::{center_of_mass, frame_placement};
+use crate::model::{ModelError, PackageResolver, RobotData, RobotModel, RootJoint, Srdf};
 
 /// A kinematic box: the CoM expressed in a stance foot's frame must lie in `[lower, upper]` (m).
 ///

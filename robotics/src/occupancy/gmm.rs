@@ -344,7 +344,10 @@ impl GaussianMixture {
         for c in 0..k {
             means.extend(axes.iter().map(|&a| self.means[c * d + a]));
             for &a in axes {
-                covs.extend(axes.iter().map(|&b| self.covariances[c * d * d + a * d + b]));
+                covs.extend(
+                    axes.iter()
+                        .map(|&b| self.covariances[c * d * d + a * d + b]),
+                );
             }
         }
         GaussianMixture::new(m, self.weights.clone(), means, covs)

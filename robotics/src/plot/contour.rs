@@ -55,8 +55,12 @@ pub fn contour_segments(values: &[f64], nx: usize, ny: usize, level: f64) -> Vec
                     // the curve separates corners 1 and 3 from the centre; else corners 0 and 2.
                     let centre = f.iter().sum::<f64>() / 4.0;
                     let joined_02 = (centre >= level) == above[0];
-                    let (e0, e1, e2, e3) = (e[0].unwrap_or_default(), e[1].unwrap_or_default(),
-                        e[2].unwrap_or_default(), e[3].unwrap_or_default());
+                    let (e0, e1, e2, e3) = (
+                        e[0].unwrap_or_default(),
+                        e[1].unwrap_or_default(),
+                        e[2].unwrap_or_default(),
+                        e[3].unwrap_or_default(),
+                    );
                     if joined_02 {
                         // Cut off corner 1 (edges 0, 1) and corner 3 (edges 2, 3).
                         out.push([e0, e1]);
