@@ -376,8 +376,12 @@ pub fn write_occupancy_svg(
         .map_err(|e| LocomotionError::Io(e.to_string()))
 }
 
-/// One curve of a time-series panel: label, colour and its runs of `(t, value)` points.
-type Curve = (String, &'static str, Vec<Vec<(f64, f64)>>);
+/// Runs of `(t, value)` points (a curve is broken where its series is absent).
+type Runs = Vec<Vec<(f64, f64)>>;
+/// One curve of a time-series panel: label, colour and its runs.
+type Curve = (String, &'static str, Runs);
+/// Series by key: the phase of its last point and its runs.
+type SeriesMap = BTreeMap<String, (usize, Runs)>;
 
 /// One panel of time series with a dashed zero line; `y0` is its top.
 fn time_panel(s: &mut String, y0: f64, title: &str, t_max: f64, curves: &[Curve]) {
@@ -451,13 +455,7 @@ fn time_panel(s: &mut String, y0: f64, title: &str, t_max: f64, curves: &[Curve]
 
 /// Appends `(t, v)` to the run of `key`, starting a new run when the previous point is not from the
 /// same or the preceding phase (the series is absent in between).
-fn push_point(
-    map: &mut BTreeMap<String, (usize, Vec<Vec<(f64, f64)>>)>,
-    key: &str,
-    phase: usize,
-    t: f64,
-    v: f64,
-) {
+fn push_point(map: &mut SeriesMap, key: &str, phase: usize, t: f64, v: f64) {
     let e = map
         .entry(key.to_string())
         .or_insert((usize::MAX, Vec::new()));
@@ -488,7 +486,7 @@ pub fn write_cone_margins_svg(
 ) -> Result<(), LocomotionError> {
     let weight = problem.robot.mass * G0;
     let t_max = sol.duration.max(1e-9);
-    let mut series: BTreeMap<String, (usize, Vec<Vec<(f64, f64)>>)> = BTreeMap::new();
+    let mut series: SeriesMap = BTreeMap::new();
     let mut err = None;
     let panels: Vec<(&str, Vec<Curve>)>;
     match problem.settings.control {
