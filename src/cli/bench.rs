@@ -17,6 +17,16 @@ pub struct BenchArgs {
     /// Where to write the Fig. 4.8 overlay (`long-steps-state.svg`).
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
+    /// Run every scenario on a robot built from this URDF (mass and CoM height from the model; sole size
+    /// and height-scaled kinematic box of the TALOS class) instead of each scenario's built-in class.
+    #[arg(long)]
+    pub urdf: Option<PathBuf>,
+    /// SRDF of the `--urdf` robot (reference postures).
+    #[arg(long, requires = "urdf")]
+    pub srdf: Option<PathBuf>,
+    /// Package root for `package://` URIs of the URDF (repeatable).
+    #[arg(long = "package-root", requires = "urdf")]
+    pub package_roots: Vec<PathBuf>,
 }
 
 /// The thesis's Table 4.1 figures (MUSCOD-II, i7 2.2 GHz): scenario, control, motion s, time s, iterations.
@@ -48,9 +58,22 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         "sens",
         "status"
     )?;
+    let robot = super::solve::robot_of(
+        None,
+        args.urdf.as_ref(),
+        args.srdf.as_ref(),
+        &args.package_roots,
+    )?;
+    if let Some(r) = &robot {
+        writeln!(
+            out,
+            "robot from the URDF: {} ({:.3} kg, CoM {:.4} m above the soles)",
+            r.name, r.mass, r.com_height
+        )?;
+    }
     let mut long_steps = Vec::new();
     for name in BUILTIN_SCENARIOS {
-        let sc = Scenario::builtin(name, None)?;
+        let sc = Scenario::builtin(name, robot.clone())?;
         for control in [ControlKind::Wrench, ControlKind::Forces] {
             let settings = LocomotionSettings {
                 control,
