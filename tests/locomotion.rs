@@ -417,6 +417,38 @@ fn occupancy_must_show_on_long_steps() {
 }
 
 #[test]
+fn occupancy_must_show_on_stairs_10cm() {
+    // Thesis Exp. 2 (where the thesis shows Fig. 4.9's effect): the same must-show with the shipped
+    // HRP-2-class mixtures, wrench control.
+    let mix = mixtures_from_model(&OccupancyModel::builtin("hrp2").unwrap());
+    let sc = Scenario::builtin("stairs-10cm", None).unwrap();
+    let off = settings(ControlKind::Wrench);
+    let on = LocomotionSettings {
+        occupancy: true,
+        ..off.clone()
+    };
+    let (p0, s0) = run(&sc, &off);
+    let p1 = ResolvedProblem::new(&sc, &on, Some(&mix)).unwrap();
+    let s1 = solve(&p1, None).unwrap();
+    assert!(s0.converged() && s1.converged());
+    let region = RegionSettings::default();
+    let a = occupancy_report(&p0, &s0, &mix, &region).unwrap();
+    let b = occupancy_report(&p1, &s1, &mix, &region).unwrap();
+    let mut text = Vec::new();
+    a.write_text("without", &mut text).unwrap();
+    b.write_text("with", &mut text).unwrap();
+    eprintln!("{}", String::from_utf8(text).unwrap());
+    let (fa, fb) = (a.feet.unwrap(), b.feet.unwrap());
+    assert!(fb.mean_log_density > fa.mean_log_density);
+    assert!(b.inside_everywhere, "{b:?}");
+    assert!(
+        b.effectors
+            .iter()
+            .all(|e| e.nodes > 0 && e.min_margin > 0.1)
+    );
+}
+
+#[test]
 fn cone_margin_figures_in_both_formulations() {
     let sc = Scenario::builtin("walk", None).unwrap();
     for (control, panels) in [(ControlKind::Wrench, 4), (ControlKind::Forces, 2)] {
