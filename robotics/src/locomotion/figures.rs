@@ -12,6 +12,7 @@ use crate::centroidal::{ControlKind, G0, cross};
 use crate::cwc::{ExactCwc, WrenchRays};
 use crate::occupancy::GaussianMixture;
 use crate::plot::contour::contour_segments;
+use crate::plot::densities::{fmt_tick, ticks};
 use crate::plot::escape;
 
 const COLORS: [&str; 4] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"];
@@ -311,21 +312,25 @@ pub fn write_occupancy_svg(
             x0 - 40.0,
             y0 + ph / 2.0
         );
-        for (u, anchor, dy) in [(lo[0], "start", 14.0), (hi[0], "end", 14.0)] {
+        for u in ticks(lo[0], hi[0], 6) {
             let (px, py) = to_px(u, lo[1]);
             let _ = writeln!(
                 s,
-                r#"<text x="{px:.1}" y="{:.1}" text-anchor="{anchor}">{u:.2}</text>"#,
-                py + dy
+                r##"<line x1="{px:.1}" y1="{py:.1}" x2="{px:.1}" y2="{:.1}" stroke="#000"/><text x="{px:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
+                py + 4.0,
+                py + 15.0,
+                fmt_tick(u)
             );
         }
-        for v in [lo[1], hi[1]] {
+        for v in ticks(lo[1], hi[1], 6) {
             let (px, py) = to_px(lo[0], v);
             let _ = writeln!(
                 s,
-                r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{v:.2}</text>"#,
+                r##"<line x1="{:.1}" y1="{py:.1}" x2="{px:.1}" y2="{py:.1}" stroke="#000"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
                 px - 4.0,
-                py + 4.0
+                px - 6.0,
+                py + 4.0,
+                fmt_tick(v)
             );
         }
         for (si, sr) in runs.iter().enumerate() {

@@ -53,7 +53,7 @@ fn escape(s: &str) -> String {
 }
 
 /// "Nice" tick values covering `[lo, hi]` (1, 2, 5 times a power of ten).
-fn ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+pub(crate) fn ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     let span = (hi - lo).max(1e-12);
     let raw = span / n.max(1) as f64;
     let mag = 10f64.powf(raw.log10().floor());
@@ -125,7 +125,7 @@ fn axes(
     );
 }
 
-fn fmt_tick(t: f64) -> String {
+pub(crate) fn fmt_tick(t: f64) -> String {
     let s = format!("{t:.3}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" { "0".into() } else { s.into() }
