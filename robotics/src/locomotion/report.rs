@@ -1,5 +1,16 @@
 //! Checks and reports of a locomotion solution: re-integration, cones (inner and exact CWC), terminal
 //! rest, kinematic boxes, occupancy log-densities; the Table 4.1 summary and the trajectory CSV.
+//!
+//! The occupancy report ([`occupancy_report`]) states the must-show in numbers: the mean of
+//! `log p_i(c)` over nodes and stance feet, and whether at every node the CoM lies in each contact's
+//! 95 %-mass region `{c : log p_i(c) >= l_i}`, the level `l_i` being the 5 % quantile of `log p_i(X)`
+//! over seeded draws `X ~ p_i` (the highest-density region of that mass). On the shipped mixtures and
+//! wrench control (release, `stride solve NAME --quiet`), mean log-density with / without the term and
+//! the with-term verdict: `long-steps` 1.503 / 0.255, inside (without: outside at 3 node-foot pairs);
+//! `stairs-10cm` 1.543 / 0.686, inside; `walk` 1.062 / -0.187, inside; `stairs-handrail-15cm` (TALOS
+//! class) 1.204 / 0.623, inside. On `stairs-handrail-15cm --robot hrp2` the feet gain (1.581 / 1.085)
+//! but the right hand leaves its region at 9 of 157 nodes (margin -0.28 at t = 18.2 s, the hand on the
+//! rail 0.29 m above the CoM): the cost maximises the product of the densities, not each factor.
 // Index loops over parallel small arrays read closer to the equations than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 use std::io::Write;
