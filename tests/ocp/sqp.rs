@@ -8,11 +8,20 @@ use ocp::{
 use super::models::{DoubleIntegrator, One};
 
 /// A solver with default settings; environment switches help diagnose a failing run by hand
-/// (`SQP_LOG`, `SQP_MIRROR`, `SQP_NOSOC`, `SQP_NOADAPT`) without changing what the tests assert.
+/// (`SQP_LOG`, `SQP_MIRROR`, `SQP_PROJECT`, `SQP_NOSOC`, `SQP_NOADAPT`) without changing what the
+/// tests assert.
 fn diagnostic_solver(problem: &Problem) -> Sqp {
-    let mut settings = SqpSettings::default();
+    diagnostic_solver_with(problem, SqpSettings::default())
+}
+
+fn diagnostic_solver_with(problem: &Problem, mut settings: SqpSettings) -> Sqp {
     if std::env::var("SQP_MIRROR").is_ok() {
         settings.regularization = ocp::Regularization::Mirror {
+            min_eigenvalue: 1e-8,
+        };
+    }
+    if std::env::var("SQP_PROJECT").is_ok() {
+        settings.regularization = ocp::Regularization::EigenProjection {
             min_eigenvalue: 1e-8,
         };
     }
@@ -354,14 +363,15 @@ fn brachistochrone_matches_the_cycloid() {
 }
 
 #[test]
-#[ignore = "open in issue 3: the SQP converges only linearly here (residuals 3e-6 / 6e-2 after 200 iterations) because per-block eigenvalue projection distorts the exact Lagrangian Hessian"]
 fn cart_pole_swings_up_from_a_trivial_guess() {
+    // Least effort from hanging at rest to upright at rest, |F| <= 15 N, |x| <= 1 m, everything
+    // starting at zero (the controls too, so the first linearization sees no swing at all).
     let problem = super::examples::cartpole_problem(40);
     let settings = SqpSettings {
-        max_iter: 200,
+        max_iter: 150,
         ..SqpSettings::default()
     };
-    let mut sqp = Sqp::new(&problem, settings);
+    let mut sqp = diagnostic_solver_with(&problem, settings);
     let sol = sqp.solve(&Guess::new(&problem)).unwrap();
     assert_eq!(
         sol.status,
@@ -370,8 +380,90 @@ fn cart_pole_swings_up_from_a_trivial_guess() {
         sol.message,
         sol.iterations
     );
+    // The terminal constraint is an equality of the transcription: met to the feasibility tolerance.
     let xf = sol.trajectory.phases[0].states.last().unwrap();
-    assert!((xf[1] - std::f64::consts::PI).abs() < 1e-8);
+    assert!((xf[1] - std::f64::consts::PI).abs() < 1e-8, "{xf:?}");
+    assert!(xf[0].abs() < 1e-8 && xf[2].abs() < 1e-8 && xf[3].abs() < 1e-8);
+    // The force bound holds (linear bounds are met by every QP step, up to Clarabel's tolerance).
+    for u in &sol.trajectory.phases[0].controls {
+        assert!(u[0].abs() <= 15.0 + 1e-7, "force {}", u[0]);
+    }
+    // Newton's local rate is back (per-block projection converged only linearly here): the last two
+    // iterations cut the stationarity residual by at least three orders of magnitude.
+    let info = &sol.info;
+    let k = info.len() - 1;
+    assert!(
+        info[k].residuals.stationarity <= 1e-3 * info[k - 2].residuals.stationarity.max(1e-300),
+        "stationarity {:.2e} -> {:.2e}",
+        info[k - 2].residuals.stationarity,
+        info[k].residuals.stationarity
+    );
+}
+
+#[test]
+fn convexification_keeps_the_qp_solution_and_its_multipliers() {
+    // An LQ problem whose QP is convex as it stands: the convexified QP (curvature moved between
+    // stages by the Riccati recursion) must give the same step and, once converted back, the same
+    // multipliers as the per-block projection (which changes nothing on PSD blocks). Started away
+    // from the dynamics (nonzero gaps) so that the gradient correction is exercised too.
+    let mut w = vec![1.0, 0.5, 2.0];
+    w.extend_from_slice(&[0.3, 0.7]);
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("lq", Linear, 8)
+                .substeps(2)
+                .duration(1.6)
+                .running_least_squares("xu", StateControl, &w)
+                .terminal_least_squares("xf", StateOnly, &[5.0, 1.0, 3.0])
+                .control_bounds(&[-0.4, -0.4], &[0.4, 0.4]),
+        )
+        .initial_state(&[1.0, -0.5, 0.8])
+        .build()
+        .unwrap();
+    let mut guess = Guess::new(&problem);
+    for (i, x) in guess.phases[0].states.iter_mut().enumerate() {
+        *x = vec![0.3 * i as f64, -0.1, 0.05 * i as f64];
+    }
+    let run = |regularization| {
+        let mut settings = SqpSettings {
+            hessian: HessianMode::GaussNewton,
+            regularization,
+            max_iter: 1,
+            ..SqpSettings::default()
+        };
+        settings.qp.adaptive_tolerance = false;
+        let mut sqp = Sqp::new(&problem, settings);
+        sqp.solve(&guess).unwrap()
+    };
+    let plain = run(ocp::Regularization::EigenProjection {
+        min_eigenvalue: 1e-8,
+    });
+    let convex = run(ocp::Regularization::Convexify {
+        min_eigenvalue: 1e-8,
+    });
+    // Both are one exact Newton step on an LQ problem: converged after it, with the bound active.
+    for (name, s) in [("projection", &plain), ("convexification", &convex)] {
+        assert_eq!(s.status, SqpStatus::Converged, "{name}: {}", s.message);
+        assert_eq!(s.iterations, 1);
+    }
+    // Clarabel solves each QP to ~1e-10 (no refinement): agreement to 1e-7 absolute on O(1) values.
+    let zdiff = plain
+        .z
+        .iter()
+        .zip(&convex.z)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let ldiff = plain
+        .multipliers
+        .iter()
+        .zip(&convex.multipliers)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let lmax = plain.multipliers.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+    assert!(zdiff < 1e-7, "steps differ by {zdiff:.2e}");
+    assert!(
+        ldiff < 1e-7 * (1.0 + lmax),
+        "multipliers differ by {ldiff:.2e} (max {lmax:.2e})"
+    );
+    assert!(lmax > 1e-3, "the dynamics multipliers are not trivial");
 }
 
 struct Below(f64);

@@ -293,15 +293,26 @@ impl ConicQp {
         }
     }
 
-    /// Re-solves the last loaded QP with a new constant vector `b` (second-order corrections). Only
-    /// `b` changes: Clarabel keeps its factorization structure.
-    pub fn resolve_with_b(&mut self, b: &[f64]) -> QpOutcome {
+    /// Replaces the linear term `q` of the loaded QP (its first `q.len()` entries).
+    pub fn set_linear_term(&mut self, q: &[f64]) {
+        self.q[..q.len()].copy_from_slice(q);
+    }
+
+    /// Re-solves the last loaded QP with a new constant vector `b` (second-order corrections) and
+    /// optionally a new linear term `q`. Clarabel keeps its factorization structure.
+    pub fn resolve_with_b(&mut self, q: Option<&[f64]>, b: &[f64]) -> QpOutcome {
         self.b[..b.len()].copy_from_slice(b);
+        if let Some(q) = q {
+            self.q[..q.len()].copy_from_slice(q);
+        }
         let t0 = Instant::now();
         let Some(s) = self.solver.as_mut() else {
             return self.solve();
         };
-        if s.update_b(&self.b).is_err() {
+        if s.update_b(&self.b)
+            .and_then(|_| s.update_q(&self.q))
+            .is_err()
+        {
             return self.solve();
         }
         s.solve();

@@ -13,6 +13,7 @@
 //! [`SqpStatus::LocallyInfeasible`] and the message names the most violated constraint group. A QP
 //! reported unbounded is retried with a growing Levenberg shift. Termination is on the scaled KKT
 //! residuals ([`KktResiduals`]), `max_iter` and `time_limit`.
+mod convexify;
 mod log;
 mod regularization;
 mod settings;
@@ -53,6 +54,10 @@ pub struct Sqp {
     row_cones: Vec<(usize, Cone)>,
     row_groups: Vec<usize>,
     penalty: f64,
+    /// Structure of the convexification, when the problem admits it.
+    convexify: Option<convexify::Convexify>,
+    /// Whether the Hessian of the current QP is convexified (its `q` and multipliers then differ).
+    convexified: bool,
     log: Option<Box<dyn Write + Send>>,
 }
 
@@ -86,7 +91,10 @@ impl Sqp {
         let (n, m) = (tr.n(), tr.m());
         let row_cones = tr.row_cones();
         let row_groups = tr.row_groups();
+        let convexify = convexify::Convexify::new(&tr);
         Self {
+            convexify,
+            convexified: false,
             z: tr
                 .pack(&Guess::new(problem))
                 .unwrap_or_else(|_| vec![0.0; n]),
@@ -199,7 +207,7 @@ impl Sqp {
             );
         }
         let reg = self.regularize();
-        self.qp.load(&self.ws, self.settings.levenberg, 0.0);
+        self.load_qp(self.settings.levenberg);
         let out = self.qp.solve();
         let ok = matches!(
             out.status,
@@ -207,10 +215,12 @@ impl Sqp {
         );
         if ok {
             let n = self.tr.n();
+            self.dz.copy_from_slice(&self.qp.primal()[..n]);
+            self.take_qp_multipliers();
             for j in 0..n {
-                self.z[j] += self.qp.primal()[j];
+                self.z[j] += self.dz[j];
             }
-            self.lam.copy_from_slice(&self.qp.dual()[..self.tr.m()]);
+            self.lam.copy_from_slice(&self.lam_qp);
         }
         let status = if ok {
             SqpStatus::Converged
@@ -270,11 +280,43 @@ impl Sqp {
         r
     }
 
+    /// Builds the QP Hessian in `ws.hessian` (PSD); returns the regularization to log.
     fn regularize(&mut self) -> f64 {
         let reg = self.settings.regularization;
+        self.convexified = false;
+        if let (Regularization::Convexify { .. }, Some(cv)) = (reg, self.convexify.as_mut()) {
+            self.tr.assemble_hessian(&mut self.ws, |_, _| 0.0);
+            if cv.apply(&mut self.ws).is_some() {
+                self.convexified = true;
+                return 0.0;
+            }
+        }
         let scratch = &mut self.reg_scratch;
         self.tr
             .assemble_hessian(&mut self.ws, |b, n| reg.apply(b, n, scratch))
+    }
+
+    /// Loads the plain QP from `ws` (with the convexified linear term when it applies).
+    fn load_qp(&mut self, levenberg: f64) {
+        self.qp.load(&self.ws, levenberg, 0.0);
+        if self.convexified
+            && let Some(cv) = &self.convexify
+        {
+            self.qp.set_linear_term(&cv.q);
+        }
+    }
+
+    /// Copies the plain QP's multipliers into `lam_qp`, converted back to the original QP's when the
+    /// Hessian was convexified (the step in `dz` is the same for both).
+    fn take_qp_multipliers(&mut self) {
+        let m = self.tr.m();
+        self.lam_qp.copy_from_slice(&self.qp.dual()[..m]);
+        if self.convexified
+            && let Some(cv) = &self.convexify
+        {
+            let lay = &self.tr.layout().phases[0];
+            cv.recover_multipliers(&self.dz, &mut self.lam_qp, |k| lay.state(k + 1));
+        }
     }
 
     /// Scaled KKT residuals of the current multipliers at the point evaluated in `ws`.
@@ -390,7 +432,15 @@ impl Sqp {
                 }
             }
         }
-        let out = self.qp.resolve_with_b(&self.b_soc);
+        let q = if self.convexified
+            && let Some(cv) = self.convexify.as_mut()
+        {
+            cv.gradient_for(&self.ws, &self.b_soc);
+            Some(&cv.q[..])
+        } else {
+            None
+        };
+        let out = self.qp.resolve_with_b(q, &self.b_soc);
         timing.qp += out.time;
         if !matches!(
             out.status,
@@ -407,7 +457,7 @@ impl Sqp {
             .is_some_and(|(phi, _, _)| phi <= phi0 + decrease);
         if ok {
             self.dz.copy_from_slice(&corrected);
-            self.lam_qp.copy_from_slice(&self.qp.dual()[..self.tr.m()]);
+            self.take_qp_multipliers();
         }
         self.dz_soc = corrected;
         ok.then_some(out.iterations)
@@ -425,7 +475,7 @@ impl Sqp {
         let mut lev = self.settings.levenberg;
         let mut out = None;
         for _ in 0..4 {
-            self.qp.load(&self.ws, lev, 0.0);
+            self.load_qp(lev);
             let o = self.qp.solve();
             timing.qp += o.time;
             if matches!(
@@ -458,7 +508,7 @@ impl Sqp {
         let (viol_lin, elastic, mut qp_its): (f64, bool, u32);
         if solved {
             self.dz.copy_from_slice(&self.qp.primal()[..n]);
-            self.lam_qp.copy_from_slice(&self.qp.dual()[..m]);
+            self.take_qp_multipliers();
             viol_lin = 0.0;
             elastic = false;
             qp_its = out.iterations;

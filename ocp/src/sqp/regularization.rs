@@ -22,13 +22,24 @@ pub enum Regularization {
         /// Floor for the mirrored eigenvalues.
         min_eigenvalue: f64,
     },
+    /// Sparsity-preserving convexification (Verschueren et al. 2017, acados' `CONVEXIFY`): a Riccati
+    /// recursion moves curvature between consecutive stages so that every stage block is PSD while the
+    /// QP is unchanged on the linearized dynamics. Keeps Newton's superlinear convergence where the
+    /// reduced Hessian is positive definite (the log's regularization column then shows nothing).
+    /// For single-phase problems with a fixed initial state, piecewise-constant controls and no free
+    /// duration or parameters; other problems, and iterates where the reduced Hessian is not
+    /// positive definite, fall back to [`Regularization::EigenProjection`] with this floor.
+    Convexify {
+        /// Floor of the fallback eigenvalue projection.
+        min_eigenvalue: f64,
+    },
     /// Leave the blocks as they are (only valid when they are known to be PSD, e.g. pure Gauss-Newton).
     None,
 }
 
 impl Default for Regularization {
     fn default() -> Self {
-        Regularization::EigenProjection {
+        Regularization::Convexify {
             min_eigenvalue: 1e-8,
         }
     }
@@ -65,7 +76,8 @@ impl Regularization {
     /// Regularizes one block in place; returns the largest eigenvalue shift applied (0 if none).
     pub fn apply(&self, block: &mut [f64], n: usize, scratch: &mut Vec<f64>) -> f64 {
         let (min_eigenvalue, mirror) = match *self {
-            Regularization::EigenProjection { min_eigenvalue } => (min_eigenvalue, false),
+            Regularization::EigenProjection { min_eigenvalue }
+            | Regularization::Convexify { min_eigenvalue } => (min_eigenvalue, false),
             Regularization::Mirror { min_eigenvalue } => (min_eigenvalue, true),
             Regularization::None => return 0.0,
         };

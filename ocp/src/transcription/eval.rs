@@ -65,7 +65,7 @@ pub struct Workspace {
     pub jacobian: Vec<f64>,
     /// Hessian values (upper triangle) in CSC order.
     pub hessian: Vec<f64>,
-    jtrip: Vec<f64>,
+    pub(crate) jtrip: Vec<f64>,
     pub(crate) hblk: Vec<f64>,
     vars: Vec<usize>,
     b64: Bufs<f64>,
