@@ -193,6 +193,8 @@ impl Transcription {
         ws.objective = 0.0;
         if deriv {
             ws.gradient.fill(0.0);
+        }
+        if deriv && hessian {
             ws.hblk.fill(0.0);
         }
         for k in 0..self.problem.phases.len() {
@@ -223,7 +225,8 @@ impl Transcription {
         Ok(())
     }
 
-    /// Sums the dense Hessian blocks of the last evaluation into `ws.hessian`, after passing each block
+    /// Sums the dense Hessian blocks of the last evaluation (one that asked for a Hessian:
+    /// [`EvalRequest::Derivatives`]) into `ws.hessian`, after passing each block
     /// (full symmetric, row-major, `n x n`) through `transform`, which may modify it (for example to make
     /// it positive semidefinite) and returns a measure of what it added. Returns the largest measure.
     pub fn assemble_hessian(
