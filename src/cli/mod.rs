@@ -5,6 +5,7 @@ pub mod bench;
 pub mod cwc;
 pub mod inspect;
 pub mod learn;
+pub mod mpc;
 pub mod solve;
 
 /// stride: multi-contact locomotion by optimal control.
@@ -27,6 +28,8 @@ pub enum Command {
     Inspect(inspect::InspectArgs),
     /// Learn CoM occupancy mixtures per end-effector (sampling, EM, KL selection), write JSON and SVGs.
     Learn(learn::LearnArgs),
+    /// Receding-horizon control (real-time iterations) of the centroidal model with a push.
+    Mpc(mpc::MpcArgs),
     /// Solve the multi-contact centroidal OCP (thesis eq. 4.20) on a scenario.
     Solve(solve::SolveArgs),
 }
@@ -48,6 +51,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Cwc(a) => cwc::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Learn(a) => learn::run(a),
+        Command::Mpc(a) => mpc::run(a),
         Command::Solve(a) => solve::run(a),
     }
 }

@@ -21,6 +21,7 @@
 // Index loops over parallel small arrays read closer to the equations than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 pub mod figures;
+pub mod mpc;
 pub mod report;
 pub mod scenario;
 
@@ -92,6 +93,14 @@ pub enum LocomotionError {
     /// JSON that does not parse.
     #[error("invalid scenario JSON: {0}")]
     Json(String),
+    /// The plan (the full OCP the MPC tracks) did not converge.
+    #[error("the plan did not converge ({status}): {message}")]
+    PlanNotConverged {
+        /// SQP status.
+        status: String,
+        /// SQP message.
+        message: String,
+    },
 }
 
 impl From<ocp::OcpError> for LocomotionError {

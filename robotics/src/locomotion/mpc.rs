@@ -1,0 +1,1098 @@
+//! Receding-horizon control of the centroidal model with real-time iterations (RTI): `stride mpc`.
+//!
+//! 1. **Plan.** The full OCP of thesis eq. 4.20 is solved once ([`super::solve`]); its state trajectory
+//!    `x*(t)` is the reference.
+//! 2. **Window OCP.** One phase of `N = round(horizon / dt)` shooting intervals of the scenario's
+//!    `dt = 1 / intervals_per_second` (the control period), wrench control (eq. 4.5), RK4 with the
+//!    scenario's substeps. The state carries a **clock** `τ` (`τ' = 1`, fixed at the window start by the
+//!    initial state), so every node knows its absolute time without any change of the problem:
+//!    - running least squares `w_a ||c_ddot||² + w_L ||l_dot||² + w_c ||c - c*(τ)||² + w_v ||c_dot - c_dot*(τ)||²
+//!      + w_l ||l - l*(τ)||²`, the reference interpolated linearly in `τ` (differentiably);
+//!    - terminal least squares `f_T (w_c, w_v, w_l)` on the same tracking residual at the window end;
+//!    - at every node the inner CWC SOC(6) of the contact phase active on that node's control interval,
+//!      looked up from `τ` (piecewise constant in `τ`, so its `τ`-derivative is zero; the Jacobian block is
+//!      dense in `u` whatever the phase, so the sparsity pattern never depends on the data);
+//!    - optionally the kinematic box: the CoM in the intersection of the stance feet's boxes (world-aligned
+//!      feet), 6 rows in every phase.
+//!
+//!    Past the end of the scenario the last contact set and the final rest state are held.
+//!    **No occupancy term** in the window (the plan may carry it; tracking the plan inherits its shape).
+//! 3. **Loop.** At `t_k = k dt`: [`ocp::Sqp::shift`], the measured state (and `τ = t_k`) as initial
+//!    state, one [`ocp::Sqp::rti_step`], apply the first control. The plant is the centroidal model
+//!    (eq. 4.5) integrated by RK4 ([`MpcSettings::plant_substeps`] per period) plus an external push at the
+//!    CoM (force / mass added to `c_ddot`, no moment about the CoM).
+//!
+//! Why a clock state rather than one phase per interval with a shared data slot: with one-interval
+//! phases [`ocp::Sqp::shift`] shifts inside each phase (i.e. not at all) and node states are duplicated at
+//! every junction; with the clock the one-phase window keeps `shift` and the transcription's layout, and
+//! the node data follow the window by construction. The only shared value is the window's end time (an
+//! atomic), which tells the last node (whose control is the last interval's) to use the last interval's
+//! contact set.
+//!
+//! Balance is judged by [`BalanceVerdict`]: every QP solved, every applied wrench in the **exact** CWC of
+//! the active contacts, the CoM inside the stance feet's kinematic boxes at every control step, and the
+//! final state at rest at the scenario's final CoM within tolerances.
+// Index loops over parallel small arrays read closer to the equations than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+use std::io::Write;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use ocp::{Cone, Dynamics, Function, Guess, HessianMode, Phase, PhaseGuess, Problem, Scalar};
+use ocp::{Sqp, SqpSettings, SqpStatus};
+use serde::{Deserialize, Serialize};
+
+use super::{LocomotionError, LocomotionSettings, LocomotionSolution, Mixtures, ResolvedProblem};
+use super::{Scenario, rest_control, solve};
+use crate::centroidal::{CentroidalDynamics, ControlKind, NX, wrench_rates};
+use crate::cwc::{ExactCwc, WrenchRays, membership::DEPTH_TOLERANCE};
+
+/// State size of the window OCP: the centroidal state and the clock `τ`.
+const NXC: usize = NX + 1;
+/// Wrench control size.
+const NU: usize = 6;
+
+/// An external force applied at the CoM over a time window.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Push {
+    /// Force in the world frame (N).
+    pub force: [f64; 3],
+    /// Start time (s).
+    pub start: f64,
+    /// Duration (s).
+    pub duration: f64,
+}
+
+impl Push {
+    /// The push: 100 N along +y (lateral) for 0.1 s at t = 2 s.
+    pub fn lateral(newtons: f64, start: f64, duration: f64) -> Self {
+        Self {
+            force: [0.0, newtons, 0.0],
+            start,
+            duration,
+        }
+    }
+
+    fn active(&self, t: f64) -> bool {
+        t >= self.start && t < self.start + self.duration
+    }
+}
+
+/// Tolerances of the balance verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BalanceTolerances {
+    /// Largest distance of the final CoM from the scenario's final CoM (m).
+    pub final_com: f64,
+    /// Largest final CoM speed (m/s).
+    pub final_velocity: f64,
+    /// Largest final angular momentum per unit mass `|l|` (m²/s).
+    pub final_momentum: f64,
+    /// Largest kinematic-box violation of the CoM at any control step (m).
+    pub kinematic_box: f64,
+}
+
+impl Default for BalanceTolerances {
+    fn default() -> Self {
+        Self {
+            final_com: 0.02,
+            final_velocity: 0.02,
+            final_momentum: 0.02,
+            kinematic_box: 1e-3,
+        }
+    }
+}
+
+/// Settings of the receding-horizon loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MpcSettings {
+    /// Window length (s); rounded to whole control periods.
+    pub horizon: f64,
+    /// Control steps to run (`None`: the scenario's duration plus [`Self::settle`]).
+    pub steps: Option<usize>,
+    /// Time run past the end of the scenario when `steps` is `None` (s).
+    pub settle: f64,
+    /// The external push (`None`: no disturbance).
+    pub push: Option<Push>,
+    /// Tracking weight on the CoM position, `w_c`.
+    pub w_position: f64,
+    /// Tracking weight on the CoM velocity, `w_v`.
+    pub w_velocity: f64,
+    /// Tracking weight on the angular momentum per unit mass, `w_l`.
+    pub w_momentum: f64,
+    /// Factor of the terminal tracking weights over the running ones.
+    pub terminal_factor: f64,
+    /// Kinematic boxes of the stance feet as hard constraints in the window.
+    pub kinematic_box: bool,
+    /// RK4 steps of the plant per control period.
+    pub plant_substeps: usize,
+    /// Settings of the plan (the full OCP; must use wrench control). Its effort weights are also the
+    /// window's.
+    pub plan: LocomotionSettings,
+    /// Settings of the window SQP (its initial full solve, and the QP tolerances of the RTI steps).
+    pub sqp: SqpSettings,
+    /// Balance tolerances.
+    pub balance: BalanceTolerances,
+}
+
+impl Default for MpcSettings {
+    fn default() -> Self {
+        let mut sqp = SqpSettings {
+            hessian: HessianMode::GaussNewton,
+            max_iter: 50,
+            ..SqpSettings::default()
+        };
+        // An RTI step's QP needs no more digits than the model mismatch it corrects.
+        sqp.qp.tol_gap_abs = 1e-7;
+        sqp.qp.tol_gap_rel = 1e-7;
+        sqp.qp.tol_feas = 1e-7;
+        sqp.qp.adaptive_tolerance = false;
+        Self {
+            horizon: 2.5,
+            steps: None,
+            settle: 1.0,
+            push: Some(Push::lateral(100.0, 2.0, 0.1)),
+            w_position: 100.0,
+            w_velocity: 10.0,
+            w_momentum: 10.0,
+            terminal_factor: 10.0,
+            kinematic_box: true,
+            plant_substeps: 20,
+            plan: LocomotionSettings {
+                occupancy: false,
+                ..LocomotionSettings::default()
+            },
+            sqp,
+            balance: BalanceTolerances::default(),
+        }
+    }
+}
+
+/// The scenario data the window's node functions look up by absolute time (immutable but for the
+/// window's end time).
+#[derive(Debug)]
+struct Timeline {
+    dt: f64,
+    /// Start times of the contact phases.
+    starts: Vec<f64>,
+    /// Inner CWC rows of each contact phase.
+    cones: Vec<[[f64; 6]; 6]>,
+    /// World-aligned CoM box of each contact phase (`lower`, `upper`).
+    boxes: Vec<([f64; 3], [f64; 3])>,
+    /// Plan node times (strictly increasing) and states.
+    plan_t: Vec<f64>,
+    plan_x: Vec<[f64; NX]>,
+    /// Plan controls: start time of each interval and its control.
+    plan_ut: Vec<f64>,
+    plan_u: Vec<[f64; NU]>,
+    /// Rest control at the final CoM (held after the end).
+    rest_u: [f64; NU],
+    /// `f64` bits of the current window's end time.
+    window_end: AtomicU64,
+}
+
+impl Timeline {
+    fn phase_at(&self, t: f64) -> usize {
+        self.starts
+            .partition_point(|&s| s <= t)
+            .saturating_sub(1)
+            .min(self.cones.len() - 1)
+    }
+
+    /// The time whose contact set governs the control of the node at `tau`: the middle of the node's
+    /// control interval (the last node reuses the last interval's control).
+    fn data_time(&self, tau: f64) -> f64 {
+        let end = f64::from_bits(self.window_end.load(Ordering::Relaxed));
+        if tau >= end - 0.25 * self.dt {
+            tau - 0.5 * self.dt
+        } else {
+            tau + 0.5 * self.dt
+        }
+    }
+
+    /// The plan state at `tau`, linear between nodes (differentiable in `tau`), held outside the plan.
+    fn reference<D: Scalar>(&self, tau: D, out: &mut [D]) {
+        let t = tau.re();
+        let n = self.plan_t.len();
+        if t <= self.plan_t[0] || t >= self.plan_t[n - 1] || n < 2 {
+            let x = if t <= self.plan_t[0] {
+                &self.plan_x[0]
+            } else {
+                &self.plan_x[n - 1]
+            };
+            for i in 0..NX {
+                out[i] = D::from(x[i]);
+            }
+            return;
+        }
+        let j = self.plan_t.partition_point(|&s| s <= t) - 1;
+        let (a, b) = (&self.plan_x[j], &self.plan_x[j + 1]);
+        let h = self.plan_t[j + 1] - self.plan_t[j];
+        let s = tau - self.plan_t[j];
+        for i in 0..NX {
+            out[i] = s * ((b[i] - a[i]) / h) + a[i];
+        }
+    }
+
+    fn reference_f64(&self, t: f64) -> [f64; NX] {
+        let mut x = [0.0; NX];
+        self.reference(t, &mut x);
+        x
+    }
+
+    fn plan_control(&self, t: f64) -> [f64; NU] {
+        if t >= *self.plan_t.last().unwrap_or(&0.0) {
+            return self.rest_u;
+        }
+        let j = self.plan_ut.partition_point(|&s| s <= t).saturating_sub(1);
+        self.plan_u[j]
+    }
+
+    fn box_violation(&self, t: f64, c: &[f64]) -> f64 {
+        let (lo, hi) = &self.boxes[self.phase_at(t + 0.5 * self.dt)];
+        (0..3)
+            .map(|i| (lo[i] - c[i]).max(c[i] - hi[i]).max(0.0))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Window dynamics: eq. 4.5 and the clock `τ' = 1`.
+struct WindowDynamics;
+impl Dynamics for WindowDynamics {
+    fn nx(&self) -> usize {
+        NXC
+    }
+    fn nu(&self) -> usize {
+        NU
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        let (a, l) = wrench_rates(x, u);
+        dx[..3].copy_from_slice(&x[3..6]);
+        dx[3..6].copy_from_slice(&a);
+        dx[6..9].copy_from_slice(&l);
+        dx[9] = D::from(1.0);
+    }
+}
+
+/// Running residual: `(c_ddot, l_dot, x - x*(τ))`.
+struct WindowResidual(Arc<Timeline>);
+impl Function for WindowResidual {
+    fn dim(&self) -> usize {
+        6 + NX
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], r: &mut [D]) {
+        let (a, l) = wrench_rates(x, u);
+        r[..3].copy_from_slice(&a);
+        r[3..6].copy_from_slice(&l);
+        self.0.reference(x[NX], &mut r[6..]);
+        for i in 0..NX {
+            r[6 + i] = x[i] - r[6 + i];
+        }
+    }
+}
+
+/// Terminal residual `x - x*(τ)`.
+struct WindowTerminal(Arc<Timeline>);
+impl Function for WindowTerminal {
+    fn dim(&self) -> usize {
+        NX
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], r: &mut [D]) {
+        self.0.reference(x[NX], r);
+        for i in 0..NX {
+            r[i] = x[i] - r[i];
+        }
+    }
+}
+
+/// Inner CWC of the contact phase of the node's control interval: `rows u ∈ SOC(6)`.
+struct WindowCone(Arc<Timeline>);
+impl Function for WindowCone {
+    fn dim(&self) -> usize {
+        6
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], g: &mut [D]) {
+        let tl = &self.0;
+        let rows = &tl.cones[tl.phase_at(tl.data_time(x[NX].re()))];
+        for r in 0..6 {
+            let mut acc = D::from(0.0);
+            for j in 0..6 {
+                acc += u[j] * rows[r][j];
+            }
+            g[r] = acc;
+        }
+    }
+}
+
+/// Kinematic box: `upper - c >= 0`, `c - lower >= 0`.
+struct WindowBox(Arc<Timeline>);
+impl Function for WindowBox {
+    fn dim(&self) -> usize {
+        6
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
+        let tl = &self.0;
+        let (lo, hi) = &tl.boxes[tl.phase_at(tl.data_time(x[NX].re()))];
+        for i in 0..3 {
+            g[i] = -x[i] + hi[i];
+            g[3 + i] = x[i] - lo[i];
+        }
+    }
+}
+
+/// The plant: eq. 4.5 plus an external acceleration of the CoM (a force at the CoM over the mass).
+struct Plant {
+    accel: [f64; 3],
+}
+impl Dynamics for Plant {
+    fn nx(&self) -> usize {
+        NX
+    }
+    fn nu(&self) -> usize {
+        NU
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        let (a, l) = wrench_rates(x, u);
+        dx[..3].copy_from_slice(&x[3..6]);
+        for i in 0..3 {
+            dx[3 + i] = a[i] + self.accel[i];
+        }
+        dx[6..9].copy_from_slice(&l);
+    }
+}
+
+/// Integrates the plant over `[t, t + dt]` under the wrench `u` and the push (split exactly at the push's
+/// start and end).
+pub fn plant_step(
+    x: &[f64; NX],
+    u: &[f64; NU],
+    t: f64,
+    dt: f64,
+    push: Option<&Push>,
+    mass: f64,
+    substeps: usize,
+) -> [f64; NX] {
+    let mut cuts = vec![t, t + dt];
+    if let Some(p) = push {
+        for s in [p.start, p.start + p.duration] {
+            if s > t && s < t + dt {
+                cuts.push(s);
+            }
+        }
+    }
+    cuts.sort_by(f64::total_cmp);
+    let mut state = x.to_vec();
+    for w in cuts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let mid = 0.5 * (a + b);
+        let accel = match push {
+            Some(p) if p.active(mid) => [p.force[0] / mass, p.force[1] / mass, p.force[2] / mass],
+            _ => [0.0; 3],
+        };
+        let steps = ((substeps as f64 * (b - a) / dt).ceil() as usize).max(1);
+        state = ocp::integrators::simulate(&Plant { accel }, &state, u, &[], b - a, steps);
+    }
+    let mut out = [0.0; NX];
+    out.copy_from_slice(&state);
+    out
+}
+
+/// One control step's outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepOutput {
+    /// The control applied (wrench, body-weight units, torque about the world origin).
+    pub control: [f64; NU],
+    /// Wall-clock time of the step: shift, initial state, RTI (linearize + QP + step), control read-out (s).
+    pub time: f64,
+    /// Whether the QP of the RTI step was solved (otherwise the shifted previous control is applied).
+    pub qp_solved: bool,
+    /// Interior-point iterations of the QP.
+    pub qp_iterations: u32,
+}
+
+/// The outcome of a full solve (plan or first window).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolveInfo {
+    /// Status.
+    pub status: SqpStatus,
+    /// SQP iterations.
+    pub iterations: usize,
+    /// Wall-clock time (s).
+    pub time: f64,
+}
+
+/// One criterion of the balance verdict.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Criterion {
+    /// What is measured.
+    pub name: String,
+    /// Measured value.
+    pub value: f64,
+    /// Limit (the criterion holds when `value <= limit`).
+    pub limit: f64,
+    /// Whether it holds.
+    pub ok: bool,
+}
+
+/// Whether balance was kept, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BalanceVerdict {
+    /// All criteria hold.
+    pub kept: bool,
+    /// The criteria: QP failures (count, limit 0), steps whose applied wrench is outside the exact CWC
+    /// (count, limit 0), the largest kinematic-box violation of the CoM (m), the final CoM error (m), speed
+    /// (m/s) and angular momentum per unit mass (m²/s), and whether the plant state stayed finite.
+    pub criteria: Vec<Criterion>,
+}
+
+/// One closed-loop sample (at the start of a control step).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MpcSample {
+    /// Time (s).
+    pub t: f64,
+    /// Measured state `(c, c_dot, l)`.
+    pub x: [f64; NX],
+    /// Applied wrench.
+    pub u: [f64; NU],
+    /// External push force during the step (N; at the step's start).
+    pub push: [f64; 3],
+    /// Plan CoM at `t`.
+    pub plan_com: [f64; 3],
+    /// Step time (s).
+    pub step_time: f64,
+    /// QP iterations.
+    pub qp_iterations: u32,
+    /// QP solved.
+    pub qp_solved: bool,
+    /// Exact-CWC depth of the applied wrench (`<= 1e-9` inside).
+    pub cwc_depth: f64,
+}
+
+/// The report of a closed-loop run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MpcReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Robot mass (kg).
+    pub mass: f64,
+    /// Window length (s).
+    pub horizon: f64,
+    /// Control period (s).
+    pub control_period: f64,
+    /// Shooting intervals of the window.
+    pub window_intervals: usize,
+    /// The push.
+    pub push: Option<Push>,
+    /// The plan solve.
+    pub plan: SolveInfo,
+    /// The first window's full solve (not part of the step times).
+    pub initial_window: SolveInfo,
+    /// Time of every control step (s).
+    pub step_times: Vec<f64>,
+    /// Median step time (s).
+    pub median_step_time: f64,
+    /// Worst step time (s).
+    pub worst_step_time: f64,
+    /// Largest CoM distance from the plan over the scenario's duration (m).
+    pub max_plan_deviation: f64,
+    /// Final state.
+    pub final_state: [f64; NX],
+    /// The balance verdict.
+    pub balance: BalanceVerdict,
+    /// The closed-loop trajectory.
+    pub trajectory: Vec<MpcSample>,
+}
+
+impl MpcReport {
+    /// Writes the closed-loop trajectory as CSV (one row per control step).
+    ///
+    /// # Errors
+    /// I/O errors of `w`.
+    pub fn write_csv(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        writeln!(
+            w,
+            "t,cx,cy,cz,vx,vy,vz,lx,ly,lz,fx,fy,fz,tx,ty,tz,push_x,push_y,push_z,plan_cx,plan_cy,plan_cz,step_ms,qp_iterations,qp_solved,cwc_depth"
+        )?;
+        for s in &self.trajectory {
+            write!(w, "{:.6}", s.t)?;
+            for v in s.x.iter().chain(&s.u).chain(&s.push).chain(&s.plan_com) {
+                write!(w, ",{v:.9e}")?;
+            }
+            writeln!(
+                w,
+                ",{:.6},{},{},{:.3e}",
+                s.step_time * 1e3,
+                s.qp_iterations,
+                u8::from(s.qp_solved),
+                s.cwc_depth
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// The receding-horizon controller: the plan, the window OCP and its SQP, and the step counter.
+pub struct Mpc {
+    settings: MpcSettings,
+    problem: ResolvedProblem,
+    plan: LocomotionSolution,
+    plan_info: SolveInfo,
+    initial: SolveInfo,
+    tl: Arc<Timeline>,
+    sqp: Sqp,
+    first_guess: Guess,
+    n: usize,
+    dt: f64,
+    x0: [f64; NXC],
+    k: usize,
+}
+
+impl std::fmt::Debug for Mpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Mpc")
+            .field("scenario", &self.problem.scenario)
+            .field("window_intervals", &self.n)
+            .field("dt", &self.dt)
+            .field("k", &self.k)
+            .finish_non_exhaustive()
+    }
+}
+
+fn invalid(field: &str, value: impl ToString, reason: &str) -> LocomotionError {
+    LocomotionError::InvalidSetting {
+        field: field.into(),
+        value: value.to_string(),
+        reason: reason.into(),
+    }
+}
+
+impl Mpc {
+    /// Solves the plan, builds the window OCP and solves the first window to convergence.
+    ///
+    /// # Errors
+    /// [`LocomotionError::InvalidSetting`] for bad settings (non-positive horizon, force control, a kinematic
+    /// box with a yawed foot), [`LocomotionError::PlanNotConverged`], or errors of
+    /// [`ResolvedProblem::new`] and of the OCP layer.
+    pub fn new(
+        scenario: &Scenario,
+        settings: &MpcSettings,
+        mixtures: Option<&Mixtures>,
+    ) -> Result<Self, LocomotionError> {
+        if settings.plan.control != ControlKind::Wrench {
+            return Err(invalid(
+                "plan.control",
+                "forces",
+                "the MPC uses wrench control (the number of force controls changes with the contact set)",
+            ));
+        }
+        if settings.plan.optimize_durations {
+            return Err(invalid(
+                "plan.optimize_durations",
+                true,
+                "the MPC follows the scenario's fixed timeline",
+            ));
+        }
+        for (f, v) in [
+            ("w_position", settings.w_position),
+            ("w_velocity", settings.w_velocity),
+            ("w_momentum", settings.w_momentum),
+            ("terminal_factor", settings.terminal_factor),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(f, v, "must be finite and >= 0"));
+            }
+        }
+        if !(settings.settle.is_finite() && settings.settle >= 0.0) {
+            return Err(invalid("settle", settings.settle, "must be finite and >= 0"));
+        }
+        if settings.plant_substeps == 0 {
+            return Err(invalid("plant_substeps", 0, "at least one RK4 step"));
+        }
+        if let Some(p) = &settings.push {
+            if p.force.iter().any(|v| !v.is_finite()) {
+                return Err(invalid("push.force", format!("{:?}", p.force), "must be finite"));
+            }
+            if !(p.start.is_finite() && p.duration.is_finite() && p.duration >= 0.0) {
+                return Err(invalid(
+                    "push",
+                    format!("start {} duration {}", p.start, p.duration),
+                    "start finite, duration finite and >= 0",
+                ));
+            }
+        }
+        let problem = ResolvedProblem::new(scenario, &settings.plan, mixtures)?;
+        let dt = 1.0 / scenario.intervals_per_second;
+        if !(settings.horizon.is_finite() && settings.horizon >= dt) {
+            return Err(invalid(
+                "horizon",
+                settings.horizon,
+                "must be finite and at least one control period (1 / intervals_per_second)",
+            ));
+        }
+        let n = (settings.horizon / dt).round() as usize;
+        // The timeline: contact phases, their cones and boxes.
+        let mut starts = Vec::new();
+        let mut cones = Vec::new();
+        let mut boxes = Vec::new();
+        let mut t = 0.0;
+        for ph in &problem.phases {
+            starts.push(t);
+            t += ph.duration;
+            let cone = ph
+                .cwc
+                .as_ref()
+                .ok_or_else(|| invalid("plan.control", "forces", "no CWC in the resolved phase"))?;
+            cones.push(cone.rows());
+            let (mut lo, mut hi) = ([-1e3; 3], [1e3; 3]);
+            if settings.kinematic_box {
+                for b in &ph.boxes {
+                    let r = b.frame.rotation();
+                    let aligned = (0..3).all(|i| {
+                        (0..3).all(|j| (r[i][j] - f64::from(u8::from(i == j))).abs() < 1e-9)
+                    });
+                    if !aligned {
+                        return Err(invalid(
+                            "kinematic_box",
+                            true,
+                            "the MPC's box needs world-aligned feet (yaw 0); disable it for this scenario",
+                        ));
+                    }
+                    let tr = b.frame.translation();
+                    for i in 0..3 {
+                        lo[i] = f64::max(lo[i], tr[i] + b.bounds.lower[i]);
+                        hi[i] = f64::min(hi[i], tr[i] + b.bounds.upper[i]);
+                    }
+                }
+            }
+            boxes.push((lo, hi));
+        }
+        // The plan.
+        let t0 = Instant::now();
+        let plan = solve(&problem, None)?;
+        let plan_info = SolveInfo {
+            status: plan.sqp.status.clone(),
+            iterations: plan.sqp.iterations,
+            time: t0.elapsed().as_secs_f64(),
+        };
+        if !plan.converged() {
+            return Err(LocomotionError::PlanNotConverged {
+                status: format!("{:?}", plan.sqp.status),
+                message: plan.sqp.message.clone(),
+            });
+        }
+        let (mut plan_t, mut plan_x, mut plan_ut, mut plan_u) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut tp = 0.0;
+        for (k, ph) in plan.sqp.trajectory.phases.iter().enumerate() {
+            let m = ph.controls.len();
+            let h = ph.duration / m as f64;
+            for (i, x) in ph.states.iter().enumerate() {
+                // Junction nodes are duplicated (state continuity): keep one.
+                if k > 0 && i == 0 {
+                    continue;
+                }
+                let mut s = [0.0; NX];
+                s.copy_from_slice(&x[..NX]);
+                plan_t.push(tp + i as f64 * h);
+                plan_x.push(s);
+            }
+            for (i, u) in ph.controls.iter().enumerate() {
+                let mut s = [0.0; NU];
+                s.copy_from_slice(&u[..NU]);
+                plan_ut.push(tp + i as f64 * h);
+                plan_u.push(s);
+            }
+            tp += ph.duration;
+        }
+        let rest = rest_control(&CentroidalDynamics::Wrench, &problem.final_com);
+        let mut rest_u = [0.0; NU];
+        rest_u.copy_from_slice(&rest);
+        let tl = Arc::new(Timeline {
+            dt,
+            starts,
+            cones,
+            boxes,
+            plan_t,
+            plan_x,
+            plan_ut,
+            plan_u,
+            rest_u,
+            window_end: AtomicU64::new((n as f64 * dt).to_bits()),
+        });
+        let w = &settings.plan;
+        let (wc, wv, wl) = (settings.w_position, settings.w_velocity, settings.w_momentum);
+        let running = [
+            w.w_acceleration,
+            w.w_acceleration,
+            w.w_acceleration,
+            w.w_angular,
+            w.w_angular,
+            w.w_angular,
+            wc,
+            wc,
+            wc,
+            wv,
+            wv,
+            wv,
+            wl,
+            wl,
+            wl,
+        ];
+        let f = settings.terminal_factor;
+        let terminal = [
+            f * wc,
+            f * wc,
+            f * wc,
+            f * wv,
+            f * wv,
+            f * wv,
+            f * wl,
+            f * wl,
+            f * wl,
+        ];
+        let mut phase = Phase::new("mpc window", WindowDynamics, n)
+            .substeps(scenario.substeps)
+            .duration(n as f64 * dt)
+            .running_least_squares("effort and tracking", WindowResidual(tl.clone()), &running)
+            .path_constraint("cwc", WindowCone(tl.clone()), Cone::SecondOrder(6))
+            .terminal_least_squares("terminal tracking", WindowTerminal(tl.clone()), &terminal);
+        if settings.kinematic_box {
+            phase = phase.path_constraint("box", WindowBox(tl.clone()), Cone::Nonnegative(6));
+        }
+        let mut x0 = [0.0; NXC];
+        x0[..NX].copy_from_slice(&problem.initial_state);
+        let window: Problem = Problem::builder()
+            .initial_state(&x0)
+            .phase(phase)
+            .build()?;
+        let first_guess = window_guess(&tl, n, dt, 0.0);
+        let sqp = Sqp::new(&window, settings.sqp.clone());
+        let mut mpc = Self {
+            settings: settings.clone(),
+            problem,
+            plan,
+            plan_info,
+            initial: SolveInfo {
+                status: SqpStatus::Converged,
+                iterations: 0,
+                time: 0.0,
+            },
+            tl,
+            sqp,
+            first_guess,
+            n,
+            dt,
+            x0,
+            k: 0,
+        };
+        mpc.reset()?;
+        Ok(mpc)
+    }
+
+    /// Back to `t = 0` at the plan's initial state: the first window is solved to convergence again.
+    ///
+    /// # Errors
+    /// [`LocomotionError::Ocp`] if the OCP layer rejects the state or guess.
+    pub fn reset(&mut self) -> Result<(), LocomotionError> {
+        self.k = 0;
+        self.x0 = [0.0; NXC];
+        self.x0[..NX].copy_from_slice(&self.problem.initial_state);
+        self.tl
+            .window_end
+            .store((self.n as f64 * self.dt).to_bits(), Ordering::Relaxed);
+        self.sqp.set_initial_state(&self.x0)?;
+        let t0 = Instant::now();
+        let sol = self.sqp.solve(&self.first_guess)?;
+        self.initial = SolveInfo {
+            status: sol.status,
+            iterations: sol.iterations,
+            time: t0.elapsed().as_secs_f64(),
+        };
+        Ok(())
+    }
+
+    /// The control period (s): one shooting interval of the scenario.
+    pub fn control_period(&self) -> f64 {
+        self.dt
+    }
+
+    /// Shooting intervals of the window.
+    pub fn window_intervals(&self) -> usize {
+        self.n
+    }
+
+    /// The time of the next control step (s).
+    pub fn time(&self) -> f64 {
+        self.k as f64 * self.dt
+    }
+
+    /// The resolved problem of the plan.
+    pub fn problem(&self) -> &ResolvedProblem {
+        &self.problem
+    }
+
+    /// The plan (the full OCP's solution).
+    pub fn plan(&self) -> &LocomotionSolution {
+        &self.plan
+    }
+
+    /// The plan state at `t` (linear between nodes; the final rest state after the end).
+    pub fn plan_state(&self, t: f64) -> [f64; NX] {
+        self.tl.reference_f64(t)
+    }
+
+    /// The initial state of the scenario.
+    pub fn initial_state(&self) -> [f64; NX] {
+        self.problem.initial_state
+    }
+
+    /// The first window's full solve.
+    pub fn initial_window(&self) -> &SolveInfo {
+        &self.initial
+    }
+
+    /// One control step at [`Self::time`] from the measured state `x`: shift the window (after the first
+    /// step), set the initial state, one real-time iteration, read the first control.
+    ///
+    /// # Errors
+    /// [`LocomotionError::InvalidSetting`] for a non-finite state.
+    pub fn step(&mut self, x: &[f64; NX]) -> Result<StepOutput, LocomotionError> {
+        if let Some(v) = x.iter().find(|v| !v.is_finite()) {
+            return Err(invalid("measured state", v, "must be finite"));
+        }
+        let t = self.time();
+        let t0 = Instant::now();
+        if self.k > 0 {
+            self.sqp.shift();
+        }
+        self.tl
+            .window_end
+            .store((t + self.n as f64 * self.dt).to_bits(), Ordering::Relaxed);
+        self.x0[..NX].copy_from_slice(x);
+        self.x0[NX] = t;
+        self.sqp.set_initial_state(&self.x0)?;
+        let (status, info) = self.sqp.rti_step();
+        let cur = self.sqp.current();
+        let mut control = [0.0; NU];
+        control.copy_from_slice(&cur.phases[0].controls[0][..NU]);
+        let time = t0.elapsed().as_secs_f64();
+        self.k += 1;
+        Ok(StepOutput {
+            control,
+            time,
+            qp_solved: status.is_converged(),
+            qp_iterations: info.qp_iterations,
+        })
+    }
+
+    /// Runs the closed loop from the plan's initial state (after [`Self::reset`]) with the plant and the
+    /// push of the settings, and judges balance.
+    ///
+    /// # Errors
+    /// [`LocomotionError::Cwc`] if the exact-CWC membership program fails, or the errors of
+    /// [`Self::reset`].
+    pub fn run(&mut self) -> Result<MpcReport, LocomotionError> {
+        self.reset()?;
+        let s = self.settings.clone();
+        let duration = self.problem.duration();
+        let steps = s
+            .steps
+            .unwrap_or(((duration + s.settle) / self.dt).round() as usize);
+        let mass = self.problem.robot.mass;
+        let mut exact = Vec::with_capacity(self.problem.phases.len());
+        for (k, ph) in self.problem.phases.iter().enumerate() {
+            let cones: Vec<_> = ph.contacts.iter().flat_map(|c| c.friction_cones()).collect();
+            let e = WrenchRays::from_cones(&cones, 4)
+                .and_then(|r| ExactCwc::new(&r))
+                .map_err(|source| LocomotionError::Cwc { phase: k, source })?;
+            exact.push(e);
+        }
+        let mut x = self.problem.initial_state;
+        let mut traj = Vec::with_capacity(steps);
+        let (mut qp_failures, mut outside, mut box_viol, mut dev) = (0usize, 0usize, 0.0f64, 0.0f64);
+        let mut finite = true;
+        for _ in 0..steps {
+            let t = self.time();
+            let out = self.step(&x)?;
+            let ph = self.tl.phase_at(t + 0.5 * self.dt);
+            let depth = exact[ph]
+                .depth(&out.control)
+                .map_err(|source| LocomotionError::Cwc { phase: ph, source })?;
+            if depth > DEPTH_TOLERANCE {
+                outside += 1;
+            }
+            if !out.qp_solved {
+                qp_failures += 1;
+            }
+            box_viol = box_viol.max(self.tl.box_violation(t, &x));
+            let plan = self.tl.reference_f64(t);
+            if t <= duration {
+                let d = (0..3).map(|i| (x[i] - plan[i]).powi(2)).sum::<f64>().sqrt();
+                dev = dev.max(d);
+            }
+            let push = match &s.push {
+                Some(p) if p.active(t) => p.force,
+                _ => [0.0; 3],
+            };
+            traj.push(MpcSample {
+                t,
+                x,
+                u: out.control,
+                push,
+                plan_com: [plan[0], plan[1], plan[2]],
+                step_time: out.time,
+                qp_iterations: out.qp_iterations,
+                qp_solved: out.qp_solved,
+                cwc_depth: depth,
+            });
+            x = plant_step(
+                &x,
+                &out.control,
+                t,
+                self.dt,
+                s.push.as_ref(),
+                mass,
+                s.plant_substeps,
+            );
+            if x.iter().any(|v| !v.is_finite()) {
+                finite = false;
+                break;
+            }
+        }
+        let cf = self.problem.final_com;
+        let norm3 = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        let (ec, ev, el) = if finite {
+            (
+                norm3([x[0] - cf[0], x[1] - cf[1], x[2] - cf[2]]),
+                norm3([x[3], x[4], x[5]]),
+                norm3([x[6], x[7], x[8]]),
+            )
+        } else {
+            (f64::INFINITY, f64::INFINITY, f64::INFINITY)
+        };
+        let b = &s.balance;
+        let crit = |name: &str, value: f64, limit: f64| Criterion {
+            name: name.into(),
+            value,
+            limit,
+            ok: value <= limit,
+        };
+        let mut criteria = vec![
+            crit("QP failures (count)", qp_failures as f64, 0.0),
+            crit(
+                "applied wrenches outside the exact CWC (count)",
+                outside as f64,
+                0.0,
+            ),
+            crit(
+                "kinematic-box violation of the CoM (m)",
+                box_viol,
+                b.kinematic_box,
+            ),
+            crit("final CoM distance to the final CoM (m)", ec, b.final_com),
+            crit("final CoM speed (m/s)", ev, b.final_velocity),
+            crit("final |l| = |L|/m (m^2/s)", el, b.final_momentum),
+            crit(
+                "plant state non-finite (0/1)",
+                f64::from(u8::from(!finite)),
+                0.0,
+            ),
+        ];
+        if !s.kinematic_box {
+            criteria.remove(2);
+        }
+        let kept = criteria.iter().all(|c| c.ok);
+        let step_times: Vec<f64> = traj.iter().map(|s| s.step_time).collect();
+        let mut sorted = step_times.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+        let worst = sorted.last().copied().unwrap_or(0.0);
+        Ok(MpcReport {
+            scenario: self.problem.scenario.clone(),
+            mass,
+            horizon: self.n as f64 * self.dt,
+            control_period: self.dt,
+            window_intervals: self.n,
+            push: s.push,
+            plan: self.plan_info.clone(),
+            initial_window: self.initial.clone(),
+            step_times,
+            median_step_time: median,
+            worst_step_time: worst,
+            max_plan_deviation: dev,
+            final_state: x,
+            balance: BalanceVerdict { kept, criteria },
+            trajectory: traj,
+        })
+    }
+}
+
+/// The plan over the window starting at `t0` as a guess: node states with the clock, plan controls.
+fn window_guess(tl: &Timeline, n: usize, dt: f64, t0: f64) -> Guess {
+    let states = (0..=n)
+        .map(|i| {
+            let t = t0 + i as f64 * dt;
+            let mut x = tl.reference_f64(t).to_vec();
+            x.push(t);
+            x
+        })
+        .collect();
+    let controls = (0..n)
+        .map(|i| tl.plan_control(t0 + (i as f64 + 0.5) * dt).to_vec())
+        .collect();
+    Guess {
+        phases: vec![PhaseGuess {
+            states,
+            controls,
+            duration: n as f64 * dt,
+        }],
+        parameters: Vec::new(),
+    }
+}
+
+/// Convenience: builds the controller and runs the closed loop once.
+///
+/// # Errors
+/// As [`Mpc::new`] and [`Mpc::run`].
+pub fn run_mpc(
+    scenario: &Scenario,
+    settings: &MpcSettings,
+    mixtures: Option<&Mixtures>,
+) -> Result<MpcReport, LocomotionError> {
+    Mpc::new(scenario, settings, mixtures)?.run()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plant_without_push_matches_the_model() {
+        // A rest wrench keeps the plant at rest exactly (c_ddot = 0, l_dot = 0 up to rounding).
+        let mut x = [0.0; NX];
+        x[2] = 0.84;
+        let u = rest_control(&CentroidalDynamics::Wrench, &[0.0, 0.0, 0.84]);
+        let mut uu = [0.0; NU];
+        uu.copy_from_slice(&u);
+        let y = plant_step(&x, &uu, 0.0, 0.1, None, 93.0, 10);
+        assert!(y.iter().zip(&x).all(|(a, b)| (a - b).abs() < 1e-14));
+    }
+
+    #[test]
+    fn push_gives_its_impulse() {
+        // At rest under a rest wrench, a push F for T (inside one period, cut exactly) changes the CoM
+        // velocity by F T / m exactly (constant acceleration: RK4 is exact on polynomials of degree <= 4).
+        let mut x = [0.0; NX];
+        x[2] = 0.84;
+        let u = rest_control(&CentroidalDynamics::Wrench, &[0.0, 0.0, 0.84]);
+        let mut uu = [0.0; NU];
+        uu.copy_from_slice(&u);
+        let p = Push::lateral(100.0, 2.03, 0.05);
+        let y = plant_step(&x, &uu, 2.0, 0.1, Some(&p), 93.0, 3);
+        assert!((y[4] - 100.0 * 0.05 / 93.0).abs() < 1e-12, "{}", y[4]);
+        // Position: 1/2 a T^2 during the push, then a T (0.1 - 0.08) after it.
+        let a = 100.0 / 93.0;
+        let py = 0.5 * a * 0.05 * 0.05 + a * 0.05 * 0.02;
+        assert!((y[1] - py).abs() < 1e-12, "{} vs {py}", y[1]);
+    }
+}
