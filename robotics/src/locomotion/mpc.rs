@@ -124,12 +124,15 @@ pub struct MpcSettings {
     pub terminal_factor: f64,
     /// Kinematic boxes of the stance feet as hard constraints in the window.
     pub kinematic_box: bool,
+    /// RK4 steps per shooting interval of the window (`None`: the scenario's).
+    pub window_substeps: Option<usize>,
     /// RK4 steps of the plant per control period.
     pub plant_substeps: usize,
     /// Settings of the plan (the full OCP; must use wrench control). Its effort weights are also the
     /// window's.
     pub plan: LocomotionSettings,
-    /// Settings of the window SQP (its initial full solve, and the QP tolerances of the RTI steps).
+    /// Settings of the window SQP. Its QP tolerances are those of the RTI steps; the first window's full
+    /// solve uses the same settings with the default (tight) QP tolerances.
     pub sqp: SqpSettings,
     /// Balance tolerances.
     pub balance: BalanceTolerances,
@@ -142,21 +145,28 @@ impl Default for MpcSettings {
             max_iter: 50,
             ..SqpSettings::default()
         };
-        // An RTI step's QP needs no more digits than the model mismatch it corrects.
-        sqp.qp.tol_gap_abs = 1e-7;
-        sqp.qp.tol_gap_rel = 1e-7;
-        sqp.qp.tol_feas = 1e-7;
+        // An RTI step's QP needs no more digits than the model mismatch it corrects, and the interior-point
+        // iterate is strictly inside the cones whatever the tolerance; the data are O(1) (body-weight
+        // units), so equilibration and iterative refinement cost more than they give. Measured on `walk`
+        // (see the README): 1e-5 takes ~6.5 interior-point iterations per step against ~11 at 1e-7, with
+        // the same closed loop to 0.1 mm.
+        sqp.qp.tol_gap_abs = 1e-5;
+        sqp.qp.tol_gap_rel = 1e-5;
+        sqp.qp.tol_feas = 1e-5;
         sqp.qp.adaptive_tolerance = false;
+        sqp.qp.iterative_refinement = false;
+        sqp.qp.equilibrate = false;
         Self {
             horizon: 2.5,
             steps: None,
             settle: 1.0,
             push: Some(Push::lateral(100.0, 2.0, 0.1)),
-            w_position: 100.0,
-            w_velocity: 10.0,
-            w_momentum: 10.0,
+            w_position: 1000.0,
+            w_velocity: 100.0,
+            w_momentum: 100.0,
             terminal_factor: 10.0,
             kinematic_box: true,
+            window_substeps: Some(2),
             plant_substeps: 20,
             plan: LocomotionSettings {
                 occupancy: false,
@@ -187,6 +197,8 @@ struct Timeline {
     plan_u: Vec<[f64; NU]>,
     /// Rest control at the final CoM (held after the end).
     rest_u: [f64; NU],
+    /// `f64` bits of the current window's start time.
+    window_start: AtomicU64,
     /// `f64` bits of the current window's end time.
     window_end: AtomicU64,
 }
@@ -199,11 +211,25 @@ impl Timeline {
             .min(self.cones.len() - 1)
     }
 
+    /// Whether `tau` is the window's last node.
+    fn is_last(&self, tau: f64) -> bool {
+        tau >= f64::from_bits(self.window_end.load(Ordering::Relaxed)) - 0.25 * self.dt
+    }
+
+    /// Whether `tau` is the window's first node.
+    fn is_first(&self, tau: f64) -> bool {
+        (tau - f64::from_bits(self.window_start.load(Ordering::Relaxed))).abs() < 0.25 * self.dt
+    }
+
+    fn set_window(&self, start: f64, end: f64) {
+        self.window_start.store(start.to_bits(), Ordering::Relaxed);
+        self.window_end.store(end.to_bits(), Ordering::Relaxed);
+    }
+
     /// The time whose contact set governs the control of the node at `tau`: the middle of the node's
     /// control interval (the last node reuses the last interval's control).
     fn data_time(&self, tau: f64) -> f64 {
-        let end = f64::from_bits(self.window_end.load(Ordering::Relaxed));
-        if tau >= end - 0.25 * self.dt {
+        if self.is_last(tau) {
             tau - 0.5 * self.dt
         } else {
             tau + 0.5 * self.dt
@@ -306,6 +332,10 @@ impl Function for WindowTerminal {
 }
 
 /// Inner CWC of the contact phase of the node's control interval: `rows u ∈ SOC(6)`.
+///
+/// The last node's control is the last interval's, already constrained at the node before: there the
+/// rows are the constant `(1, 0, ..., 0)`, strictly inside the cone (a duplicated cone would only make
+/// the QP degenerate).
 struct WindowCone(Arc<Timeline>);
 impl Function for WindowCone {
     fn dim(&self) -> usize {
@@ -313,6 +343,14 @@ impl Function for WindowCone {
     }
     fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], g: &mut [D]) {
         let tl = &self.0;
+        let tau = x[NX].re();
+        if tl.is_last(tau) {
+            g[0] = D::from(1.0);
+            for r in 1..6 {
+                g[r] = D::from(0.0);
+            }
+            return;
+        }
         let rows = &tl.cones[tl.phase_at(tl.data_time(x[NX].re()))];
         for r in 0..6 {
             let mut acc = D::from(0.0);
@@ -325,6 +363,10 @@ impl Function for WindowCone {
 }
 
 /// Kinematic box: `upper - c >= 0`, `c - lower >= 0`.
+///
+/// At the first node the CoM is the measured one, which no decision can move: there the rows are the
+/// constant 1 (a measured CoM outside the box would make every QP infeasible; the balance verdict reports
+/// it instead).
 struct WindowBox(Arc<Timeline>);
 impl Function for WindowBox {
     fn dim(&self) -> usize {
@@ -332,6 +374,12 @@ impl Function for WindowBox {
     }
     fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
         let tl = &self.0;
+        if tl.is_first(x[NX].re()) {
+            for v in g.iter_mut() {
+                *v = D::from(1.0);
+            }
+            return;
+        }
         let (lo, hi) = &tl.boxes[tl.phase_at(tl.data_time(x[NX].re()))];
         for i in 0..3 {
             g[i] = -x[i] + hi[i];
@@ -539,7 +587,10 @@ pub struct Mpc {
     plan_info: SolveInfo,
     initial: SolveInfo,
     tl: Arc<Timeline>,
+    /// The RTI solver (QP tolerances of [`MpcSettings::sqp`]).
     sqp: Sqp,
+    /// A solver with the default (tight) QP tolerances for the first window's full solve.
+    init: Sqp,
     first_guess: Guess,
     n: usize,
     dt: f64,
@@ -604,6 +655,9 @@ impl Mpc {
         }
         if !(settings.settle.is_finite() && settings.settle >= 0.0) {
             return Err(invalid("settle", settings.settle, "must be finite and >= 0"));
+        }
+        if settings.window_substeps == Some(0) {
+            return Err(invalid("window_substeps", 0, "at least one RK4 step"));
         }
         if settings.plant_substeps == 0 {
             return Err(invalid("plant_substeps", 0, "at least one RK4 step"));
@@ -717,6 +771,7 @@ impl Mpc {
             plan_ut,
             plan_u,
             rest_u,
+            window_start: AtomicU64::new(0f64.to_bits()),
             window_end: AtomicU64::new((n as f64 * dt).to_bits()),
         });
         let w = &settings.plan;
@@ -751,7 +806,7 @@ impl Mpc {
             f * wl,
         ];
         let mut phase = Phase::new("mpc window", WindowDynamics, n)
-            .substeps(scenario.substeps)
+            .substeps(settings.window_substeps.unwrap_or(scenario.substeps))
             .duration(n as f64 * dt)
             .running_least_squares("effort and tracking", WindowResidual(tl.clone()), &running)
             .path_constraint("cwc", WindowCone(tl.clone()), Cone::SecondOrder(6))
@@ -767,6 +822,13 @@ impl Mpc {
             .build()?;
         let first_guess = window_guess(&tl, n, dt, 0.0);
         let sqp = Sqp::new(&window, settings.sqp.clone());
+        let init = Sqp::new(
+            &window,
+            SqpSettings {
+                qp: ocp::QpSettings::default(),
+                ..settings.sqp.clone()
+            },
+        );
         let mut mpc = Self {
             settings: settings.clone(),
             problem,
@@ -779,6 +841,7 @@ impl Mpc {
             },
             tl,
             sqp,
+            init,
             first_guess,
             n,
             dt,
@@ -797,12 +860,12 @@ impl Mpc {
         self.k = 0;
         self.x0 = [0.0; NXC];
         self.x0[..NX].copy_from_slice(&self.problem.initial_state);
-        self.tl
-            .window_end
-            .store((self.n as f64 * self.dt).to_bits(), Ordering::Relaxed);
+        self.tl.set_window(0.0, self.n as f64 * self.dt);
         self.sqp.set_initial_state(&self.x0)?;
+        self.init.set_initial_state(&self.x0)?;
         let t0 = Instant::now();
-        let sol = self.sqp.solve(&self.first_guess)?;
+        let sol = self.init.solve(&self.first_guess)?;
+        self.sqp.set_guess(&sol.trajectory)?;
         self.initial = SolveInfo {
             status: sol.status,
             iterations: sol.iterations,
@@ -865,9 +928,7 @@ impl Mpc {
         if self.k > 0 {
             self.sqp.shift();
         }
-        self.tl
-            .window_end
-            .store((t + self.n as f64 * self.dt).to_bits(), Ordering::Relaxed);
+        self.tl.set_window(t, t + self.n as f64 * self.dt);
         self.x0[..NX].copy_from_slice(x);
         self.x0[NX] = t;
         self.sqp.set_initial_state(&self.x0)?;
