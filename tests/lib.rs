@@ -4,5 +4,6 @@ mod contact;
 mod cwc;
 mod locomotion;
 mod model;
+mod mpc;
 mod occupancy;
 mod ocp;

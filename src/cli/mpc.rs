@@ -133,7 +133,7 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
     for c in &report.balance.criteria {
         writeln!(
             out,
-            "  {:<48} {:>12.4e}  (limit {:.1e})  {}",
+            "  {:<52} {:>12.4e}  (limit {:.1e})  {}",
             c.name,
             c.value,
             c.limit,

@@ -90,15 +90,18 @@ pub struct BalanceTolerances {
     pub final_momentum: f64,
     /// Largest kinematic-box violation of the CoM at any control step (m).
     pub kinematic_box: f64,
+    /// The robot has fallen when its CoM is farther than this from the plan (m): the loop stops there.
+    pub fall_distance: f64,
 }
 
 impl Default for BalanceTolerances {
     fn default() -> Self {
         Self {
-            final_com: 0.02,
-            final_velocity: 0.02,
-            final_momentum: 0.02,
+            final_com: 0.01,
+            final_velocity: 0.01,
+            final_momentum: 0.01,
             kinematic_box: 1e-3,
+            fall_distance: 1.0,
         }
     }
 }
@@ -489,7 +492,8 @@ pub struct BalanceVerdict {
     pub kept: bool,
     /// The criteria: QP failures (count, limit 0), steps whose applied wrench is outside the exact CWC
     /// (count, limit 0), the largest kinematic-box violation of the CoM (m), the final CoM error (m), speed
-    /// (m/s) and angular momentum per unit mass (m²/s), and whether the plant state stayed finite.
+    /// (m/s) and angular momentum per unit mass (m²/s), whether the plant state stayed finite, and
+    /// whether the robot fell (CoM beyond [`BalanceTolerances::fall_distance`] from the plan).
     pub criteria: Vec<Criterion>,
 }
 
@@ -547,6 +551,8 @@ pub struct MpcReport {
     pub final_state: [f64; NX],
     /// The balance verdict.
     pub balance: BalanceVerdict,
+    /// When the robot fell (the loop stopped early), the time (s).
+    pub fell_at: Option<f64>,
     /// The closed-loop trajectory.
     pub trajectory: Vec<MpcSample>,
 }
@@ -874,6 +880,16 @@ impl Mpc {
         Ok(())
     }
 
+    /// The settings.
+    pub fn settings(&self) -> &MpcSettings {
+        &self.settings
+    }
+
+    /// Changes the push of the next [`Self::run`] (the plan and the window are unchanged).
+    pub fn set_push(&mut self, push: Option<Push>) {
+        self.settings.push = push;
+    }
+
     /// The control period (s): one shooting interval of the scenario.
     pub fn control_period(&self) -> f64 {
         self.dt
@@ -972,6 +988,7 @@ impl Mpc {
         let mut traj = Vec::with_capacity(steps);
         let (mut qp_failures, mut outside, mut box_viol, mut dev) = (0usize, 0usize, 0.0f64, 0.0f64);
         let mut finite = true;
+        let mut fell = None;
         for _ in 0..steps {
             let t = self.time();
             let out = self.step(&x)?;
@@ -1019,6 +1036,12 @@ impl Mpc {
                 finite = false;
                 break;
             }
+            let plan = self.tl.reference_f64(self.time());
+            let d = (0..3).map(|i| (x[i] - plan[i]).powi(2)).sum::<f64>().sqrt();
+            if d > s.balance.fall_distance {
+                fell = Some(self.time());
+                break;
+            }
         }
         let cf = self.problem.final_com;
         let norm3 = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
@@ -1058,6 +1081,11 @@ impl Mpc {
                 f64::from(u8::from(!finite)),
                 0.0,
             ),
+            crit(
+                "fell: CoM beyond fall_distance from the plan (0/1)",
+                f64::from(u8::from(fell.is_some())),
+                0.0,
+            ),
         ];
         if !s.kinematic_box {
             criteria.remove(2);
@@ -1083,6 +1111,7 @@ impl Mpc {
             max_plan_deviation: dev,
             final_state: x,
             balance: BalanceVerdict { kept, criteria },
+            fell_at: fell,
             trajectory: traj,
         })
     }

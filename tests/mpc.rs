@@ -1,0 +1,157 @@
+//! Receding-horizon control with real-time iterations (`stride mpc`): balance under the push, plan
+//! tracking without a push, a push far too large reported as balance lost, typed errors for bad settings.
+//!
+//! A two-step walk (4.8 s) and a 1 s window keep each closed loop short in the dev profile; `stride mpc
+//! --scenario walk --horizon 2.5` runs the full-size case.
+use stride::robotics::centroidal::ControlKind;
+use stride::robotics::contact::{Foot, SupportDurations, WalkParams};
+use stride::robotics::locomotion::mpc::{Mpc, MpcReport, MpcSettings, Push};
+use stride::robotics::locomotion::{LocomotionError, RobotSpec, Scenario};
+
+/// TALOS-class robot, two 0.25 m steps: DS 1.0 s, SS 1.2 s, DS 0.4 s, SS 1.2 s, DS 1.0 s.
+fn short_walk() -> Scenario {
+    let robot = RobotSpec::talos();
+    let sequence = WalkParams {
+        stride: 0.5,
+        steps: 2,
+        foot_spacing: 0.19,
+        first_foot: Foot::Right,
+        close_last_step: true,
+        foot: robot.foot,
+        mu: 0.7,
+        durations: SupportDurations::default(),
+    }
+    .build()
+    .unwrap();
+    Scenario {
+        name: "short-walk".into(),
+        robot,
+        sequence,
+        intervals_per_second: 10.0,
+        substeps: 4,
+        initial_com: None,
+        final_com: None,
+    }
+}
+
+fn settings(push: Option<Push>) -> MpcSettings {
+    MpcSettings {
+        horizon: 1.0,
+        push,
+        ..MpcSettings::default()
+    }
+}
+
+fn print(tag: &str, r: &MpcReport) {
+    eprintln!(
+        "{tag}: {} steps, median {:.2} ms, worst {:.2} ms, plan deviation {:.4} m, kept {}",
+        r.step_times.len(),
+        r.median_step_time * 1e3,
+        r.worst_step_time * 1e3,
+        r.max_plan_deviation,
+        r.balance.kept
+    );
+    for c in &r.balance.criteria {
+        eprintln!("  {} = {:.3e} (limit {:.1e})", c.name, c.value, c.limit);
+    }
+}
+
+#[test]
+fn push_and_no_push() {
+    let sc = short_walk();
+    // The push (100 N along +y for 0.1 s), at t = 2 s: during the first single support.
+    let push = Push::lateral(100.0, 2.0, 0.1);
+    let mut mpc = Mpc::new(&sc, &settings(Some(push)), None).unwrap();
+    assert_eq!(mpc.window_intervals(), 10);
+    let pushed = mpc.run().unwrap();
+    print("push 100 N", &pushed);
+    // Every criterion holds (QP solved at every step, every applied wrench in the exact CWC, CoM in the
+    // stance boxes to 1 mm, final rest within 1 cm, 1 cm/s, 0.01 m²/s, no fall).
+    assert!(pushed.balance.kept, "{:?}", pushed.balance);
+    assert!(pushed.balance.criteria.iter().all(|c| c.ok));
+    // Duration plus 1 s of rest, one step per 0.1 s control period.
+    assert_eq!(pushed.step_times.len(), 58);
+    assert!(pushed.fell_at.is_none());
+    // The push reached the plant: the samples in [2, 2.1) carry it.
+    let during: Vec<_> = pushed
+        .trajectory
+        .iter()
+        .filter(|s| s.push[1] != 0.0)
+        .collect();
+    assert_eq!(during.len(), 1);
+    assert!((during[0].t - 2.0).abs() < 1e-9 && during[0].push[1] == 100.0);
+
+    mpc.set_push(None);
+    let free = mpc.run().unwrap();
+    print("no push", &free);
+    assert!(free.balance.kept, "{:?}", free.balance);
+    // Without a disturbance the closed loop follows the open-loop optimal plan. It is not exactly the
+    // plan: the window's cost trades the effort terms against the tracking terms (w_c = 1000, w_v = w_l =
+    // 100), and the window is 1 s instead of the whole motion. 5 mm bounds that trade-off (measured
+    // ~3 mm on `walk` with the 2.5 s window); the push must move the CoM measurably farther.
+    assert!(
+        free.max_plan_deviation < 5e-3,
+        "deviation {}",
+        free.max_plan_deviation
+    );
+    assert!(
+        pushed.max_plan_deviation > free.max_plan_deviation + 2e-3,
+        "push effect {} vs {}",
+        pushed.max_plan_deviation,
+        free.max_plan_deviation
+    );
+    // The controller sees the push only at the next step: over [2, 2.1) both runs apply the same wrench
+    // (same history up to t = 2), so at t = 2.1 the lateral velocities differ by exactly the impulse over
+    // the mass, F T / m = 100 * 0.1 / 93 m/s (a constant acceleration: RK4 is exact; 1e-9 for rounding).
+    let vy = |r: &MpcReport| {
+        r.trajectory
+            .iter()
+            .find(|s| (s.t - 2.1).abs() < 1e-9)
+            .unwrap()
+            .x[4]
+    };
+    let dv = vy(&pushed) - vy(&free);
+    assert!((dv - 100.0 * 0.1 / 93.0).abs() < 1e-9, "dv {dv}");
+
+    // A push far too large: 5000 N for 0.1 s (5.4 m/s) is reported as balance lost, with the loop stopping
+    // once the CoM is 1 m from the plan.
+    mpc.set_push(Some(Push::lateral(5000.0, 2.0, 0.1)));
+    let lost = mpc.run().unwrap();
+    print("push 5000 N", &lost);
+    assert!(!lost.balance.kept);
+    assert!(lost.fell_at.is_some());
+    assert!(lost.balance.criteria.iter().any(|c| !c.ok));
+}
+
+#[test]
+fn bad_settings_are_typed_errors() {
+    let sc = short_walk();
+    let bad = |s: MpcSettings, field: &str| match Mpc::new(&sc, &s, None) {
+        Err(LocomotionError::InvalidSetting { field: f, .. }) => assert_eq!(f, field),
+        other => panic!("expected InvalidSetting({field}), got {other:?}"),
+    };
+    bad(
+        MpcSettings {
+            horizon: 0.0,
+            ..MpcSettings::default()
+        },
+        "horizon",
+    );
+    let mut s = MpcSettings::default();
+    s.plan.control = ControlKind::Forces;
+    bad(s, "plan.control");
+    bad(
+        MpcSettings {
+            push: Some(Push::lateral(f64::NAN, 2.0, 0.1)),
+            ..MpcSettings::default()
+        },
+        "push.force",
+    );
+    bad(
+        MpcSettings {
+            w_position: -1.0,
+            ..MpcSettings::default()
+        },
+        "w_position",
+    );
+}
