@@ -13,6 +13,7 @@ criterion_group!(
     cwc::bench,
     kinematics::bench,
     locomotion::bench,
+    locomotion::mpc_step,
     occupancy::em_k7,
     occupancy::cost_k7
 );

@@ -2,6 +2,7 @@
 use criterion::Criterion;
 use std::hint::black_box;
 use stride::robotics::centroidal::ControlKind;
+use stride::robotics::locomotion::mpc::{Mpc, MpcSettings, plant_step};
 use stride::robotics::locomotion::{LocomotionSettings, ResolvedProblem, Scenario, solve};
 
 /// Registers the locomotion benches: every bundled scenario in both formulations, no occupancy term
@@ -30,5 +31,46 @@ pub fn bench(c: &mut Criterion) {
             });
         }
     }
+    g.finish();
+}
+
+/// One control step of `stride mpc --scenario walk --horizon 2.5` (shift, measured state, one RTI:
+/// linearization + one Clarabel QP, control read-out), measured along the closed loop with the issue's
+/// push: each sample steps the controller from the plant state, the plant integration and the restart at
+/// the end of the run are outside the timing.
+pub fn mpc_step(c: &mut Criterion) {
+    let sc = Scenario::builtin("walk", None).expect("bundled scenario");
+    let settings = MpcSettings::default();
+    let mut mpc = Mpc::new(&sc, &settings, None).expect("mpc");
+    let steps =
+        ((mpc.problem().duration() + settings.settle) / mpc.control_period()).round() as usize;
+    let mass = sc.robot.mass;
+    let mut x = mpc.initial_state();
+    let mut g = c.benchmark_group("mpc");
+    g.bench_function("walk/horizon-2.5/rti-step", |b| {
+        b.iter_custom(|iters| {
+            let mut total = std::time::Duration::ZERO;
+            for _ in 0..iters {
+                if mpc.time() >= steps as f64 * mpc.control_period() - 1e-9 {
+                    mpc.reset().expect("reset");
+                    x = mpc.initial_state();
+                }
+                let t = mpc.time();
+                let t0 = std::time::Instant::now();
+                let out = mpc.step(black_box(&x)).expect("step");
+                total += t0.elapsed();
+                x = plant_step(
+                    &x,
+                    &out.control,
+                    t,
+                    mpc.control_period(),
+                    settings.push.as_ref(),
+                    mass,
+                    settings.plant_substeps,
+                );
+            }
+            total
+        })
+    });
     g.finish();
 }

@@ -63,7 +63,10 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
     }
     let mixtures = if args.plan_occupancy {
         let model = OccupancyModel::builtin(&scenario.robot.name).with_context(|| {
-            format!("no shipped occupancy model for robot `{}`", scenario.robot.name)
+            format!(
+                "no shipped occupancy model for robot `{}`",
+                scenario.robot.name
+            )
         })?;
         Some(mixtures_from_model(&model))
     } else {
@@ -111,11 +114,7 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
         report.initial_window.iterations,
         report.initial_window.time * 1e3
     )?;
-    let qp_its: Vec<u32> = report
-        .trajectory
-        .iter()
-        .map(|s| s.qp_iterations)
-        .collect();
+    let qp_its: Vec<u32> = report.trajectory.iter().map(|s| s.qp_iterations).collect();
     let mean_its = qp_its.iter().map(|&v| f64::from(v)).sum::<f64>() / qp_its.len().max(1) as f64;
     writeln!(
         out,

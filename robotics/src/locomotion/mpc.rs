@@ -660,7 +660,11 @@ impl Mpc {
             }
         }
         if !(settings.settle.is_finite() && settings.settle >= 0.0) {
-            return Err(invalid("settle", settings.settle, "must be finite and >= 0"));
+            return Err(invalid(
+                "settle",
+                settings.settle,
+                "must be finite and >= 0",
+            ));
         }
         if settings.window_substeps == Some(0) {
             return Err(invalid("window_substeps", 0, "at least one RK4 step"));
@@ -670,7 +674,11 @@ impl Mpc {
         }
         if let Some(p) = &settings.push {
             if p.force.iter().any(|v| !v.is_finite()) {
-                return Err(invalid("push.force", format!("{:?}", p.force), "must be finite"));
+                return Err(invalid(
+                    "push.force",
+                    format!("{:?}", p.force),
+                    "must be finite",
+                ));
             }
             if !(p.start.is_finite() && p.duration.is_finite() && p.duration >= 0.0) {
                 return Err(invalid(
@@ -781,7 +789,11 @@ impl Mpc {
             window_end: AtomicU64::new((n as f64 * dt).to_bits()),
         });
         let w = &settings.plan;
-        let (wc, wv, wl) = (settings.w_position, settings.w_velocity, settings.w_momentum);
+        let (wc, wv, wl) = (
+            settings.w_position,
+            settings.w_velocity,
+            settings.w_momentum,
+        );
         let running = [
             w.w_acceleration,
             w.w_acceleration,
@@ -822,10 +834,7 @@ impl Mpc {
         }
         let mut x0 = [0.0; NXC];
         x0[..NX].copy_from_slice(&problem.initial_state);
-        let window: Problem = Problem::builder()
-            .initial_state(&x0)
-            .phase(phase)
-            .build()?;
+        let window: Problem = Problem::builder().initial_state(&x0).phase(phase).build()?;
         let first_guess = window_guess(&tl, n, dt, 0.0);
         let sqp = Sqp::new(&window, settings.sqp.clone());
         let init = Sqp::new(
@@ -933,6 +942,10 @@ impl Mpc {
     /// One control step at [`Self::time`] from the measured state `x`: shift the window (after the first
     /// step), set the initial state, one real-time iteration, read the first control.
     ///
+    /// The window's node functions allocate nothing; reading the control goes through
+    /// [`ocp::Sqp::current`], which unpacks the whole window (allocations per step, not measured separately:
+    /// the `ocp` API has no accessor for a single control).
+    ///
     /// # Errors
     /// [`LocomotionError::InvalidSetting`] for a non-finite state.
     pub fn step(&mut self, x: &[f64; NX]) -> Result<StepOutput, LocomotionError> {
@@ -978,7 +991,11 @@ impl Mpc {
         let mass = self.problem.robot.mass;
         let mut exact = Vec::with_capacity(self.problem.phases.len());
         for (k, ph) in self.problem.phases.iter().enumerate() {
-            let cones: Vec<_> = ph.contacts.iter().flat_map(|c| c.friction_cones()).collect();
+            let cones: Vec<_> = ph
+                .contacts
+                .iter()
+                .flat_map(|c| c.friction_cones())
+                .collect();
             let e = WrenchRays::from_cones(&cones, 4)
                 .and_then(|r| ExactCwc::new(&r))
                 .map_err(|source| LocomotionError::Cwc { phase: k, source })?;
@@ -986,7 +1003,8 @@ impl Mpc {
         }
         let mut x = self.problem.initial_state;
         let mut traj = Vec::with_capacity(steps);
-        let (mut qp_failures, mut outside, mut box_viol, mut dev) = (0usize, 0usize, 0.0f64, 0.0f64);
+        let (mut qp_failures, mut outside, mut box_viol, mut dev) =
+            (0usize, 0usize, 0.0f64, 0.0f64);
         let mut finite = true;
         let mut fell = None;
         for _ in 0..steps {
