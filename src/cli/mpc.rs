@@ -44,9 +44,10 @@ pub struct MpcArgs {
     /// Shooting intervals per second (sets the control period).
     #[arg(long)]
     pub intervals_per_second: Option<f64>,
-    /// Drop the kinematic boxes of the CoM over the stance feet from the window.
+    /// Enforce the kinematic boxes of the CoM over the stance feet in the window too (the plan always has
+    /// them and the balance verdict checks them; in the window they cost ~1.5-2x per step).
     #[arg(long)]
-    pub no_kinematic_box: bool,
+    pub kinematic_box: bool,
     /// Plan with the occupancy term of the robot's shipped mixtures (the window never has it).
     #[arg(long)]
     pub plan_occupancy: bool,
@@ -77,7 +78,7 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
         steps: args.steps,
         push: (args.push_force != 0.0)
             .then(|| Push::lateral(args.push_force, args.push_time, args.push_duration)),
-        kinematic_box: !args.no_kinematic_box,
+        kinematic_box: args.kinematic_box,
         ..MpcSettings::default()
     };
     settings.plan.occupancy = mixtures.is_some();

@@ -12,8 +12,8 @@
 //!    - at every node the inner CWC SOC(6) of the contact phase active on that node's control interval,
 //!      looked up from `τ` (piecewise constant in `τ`, so its `τ`-derivative is zero; the Jacobian block is
 //!      dense in `u` whatever the phase, so the sparsity pattern never depends on the data);
-//!    - optionally the kinematic box: the CoM in the intersection of the stance feet's boxes (world-aligned
-//!      feet), 6 rows in every phase.
+//!    - optionally ([`MpcSettings::kinematic_box`], off by default) the kinematic box: the CoM in the
+//!      intersection of the stance feet's boxes (world-aligned feet), 6 rows at every node.
 //!
 //!    Past the end of the scenario the last contact set and the final rest state are held.
 //!    **No occupancy term** in the window (the plan may carry it; tracking the plan inherits its shape).
@@ -88,7 +88,9 @@ pub struct BalanceTolerances {
     pub final_velocity: f64,
     /// Largest final angular momentum per unit mass `|l|` (m²/s).
     pub final_momentum: f64,
-    /// Largest kinematic-box violation of the CoM at any control step (m).
+    /// Largest kinematic-box violation of the CoM at any control step (m). The plan touches its boxes
+    /// (active constraints) and the window does not enforce them by default, so the closed loop may pass
+    /// them by its tracking error: measured 0.34 mm on `walk` with and without the push; 1 mm by default.
     pub kinematic_box: f64,
     /// The robot has fallen when its CoM is farther than this from the plan (m): the loop stops there.
     pub fall_distance: f64,
@@ -125,7 +127,9 @@ pub struct MpcSettings {
     pub w_momentum: f64,
     /// Factor of the terminal tracking weights over the running ones.
     pub terminal_factor: f64,
-    /// Kinematic boxes of the stance feet as hard constraints in the window.
+    /// Kinematic boxes of the stance feet as hard constraints in the window (off by default: the plan
+    /// has them and the balance verdict checks them on the closed loop; in the window they add 6 rows per
+    /// node, measured ~1.5-2x the step time on `walk`).
     pub kinematic_box: bool,
     /// RK4 steps per shooting interval of the window (`None`: the scenario's).
     pub window_substeps: Option<usize>,
@@ -168,7 +172,7 @@ impl Default for MpcSettings {
             w_velocity: 100.0,
             w_momentum: 100.0,
             terminal_factor: 10.0,
-            kinematic_box: true,
+            kinematic_box: false,
             window_substeps: Some(2),
             plant_substeps: 20,
             plan: LocomotionSettings {
@@ -595,6 +599,8 @@ pub struct Mpc {
     tl: Arc<Timeline>,
     /// The RTI solver (QP tolerances of [`MpcSettings::sqp`]).
     sqp: Sqp,
+    /// Whether the verdict checks the kinematic boxes (the plan has them, on world-aligned feet).
+    check_boxes: bool,
     /// A solver with the default (tight) QP tolerances for the first window's full solve.
     init: Sqp,
     first_guess: Guess,
@@ -702,6 +708,7 @@ impl Mpc {
         let mut starts = Vec::new();
         let mut cones = Vec::new();
         let mut boxes = Vec::new();
+        let (mut boxes_aligned, mut has_boxes) = (true, false);
         let mut t = 0.0;
         for ph in &problem.phases {
             starts.push(t);
@@ -712,28 +719,30 @@ impl Mpc {
                 .ok_or_else(|| invalid("plan.control", "forces", "no CWC in the resolved phase"))?;
             cones.push(cone.rows());
             let (mut lo, mut hi) = ([-1e3; 3], [1e3; 3]);
-            if settings.kinematic_box {
-                for b in &ph.boxes {
-                    let r = b.frame.rotation();
-                    let aligned = (0..3).all(|i| {
-                        (0..3).all(|j| (r[i][j] - f64::from(u8::from(i == j))).abs() < 1e-9)
-                    });
-                    if !aligned {
-                        return Err(invalid(
-                            "kinematic_box",
-                            true,
-                            "the MPC's box needs world-aligned feet (yaw 0); disable it for this scenario",
-                        ));
-                    }
-                    let tr = b.frame.translation();
-                    for i in 0..3 {
-                        lo[i] = f64::max(lo[i], tr[i] + b.bounds.lower[i]);
-                        hi[i] = f64::min(hi[i], tr[i] + b.bounds.upper[i]);
-                    }
+            for b in &ph.boxes {
+                let r = b.frame.rotation();
+                let aligned = (0..3)
+                    .all(|i| (0..3).all(|j| (r[i][j] - f64::from(u8::from(i == j))).abs() < 1e-9));
+                if !aligned {
+                    boxes_aligned = false;
                 }
+                let tr = b.frame.translation();
+                for i in 0..3 {
+                    lo[i] = f64::max(lo[i], tr[i] + b.bounds.lower[i]);
+                    hi[i] = f64::min(hi[i], tr[i] + b.bounds.upper[i]);
+                }
+                has_boxes = true;
             }
             boxes.push((lo, hi));
         }
+        if settings.kinematic_box && !(boxes_aligned && has_boxes) {
+            return Err(invalid(
+                "kinematic_box",
+                true,
+                "the window's box needs the plan's kinematic boxes (plan.kinematic_box) on world-aligned feet (yaw 0)",
+            ));
+        }
+        let check_boxes = boxes_aligned && has_boxes;
         // The plan.
         let t0 = Instant::now();
         let plan = solve(&problem, None)?;
@@ -856,6 +865,7 @@ impl Mpc {
             },
             tl,
             sqp,
+            check_boxes,
             init,
             first_guess,
             n,
@@ -1105,7 +1115,7 @@ impl Mpc {
                 0.0,
             ),
         ];
-        if !s.kinematic_box {
+        if !self.check_boxes {
             criteria.remove(2);
         }
         let kept = criteria.iter().all(|c| c.ok);
