@@ -158,23 +158,37 @@ fn bad_settings_are_typed_errors() {
 
 #[test]
 fn window_box_keeps_the_com_in_the_boxes() {
-    // With the kinematic boxes enforced in the window, the measured CoM is the predicted node-1 CoM up to
-    // the model mismatch (window RK4 with 2 steps per 0.1 s against the plant's 20, and the QP's 1e-5
-    // tolerance): the box violation drops from the tracking error (~0.3 mm without the window box) to
-    // below 1e-5 m.
-    let sc = short_walk();
+    // On `walk` the plan touches its kinematic boxes, so the closed loop without the window box passes
+    // them by part of its tracking error. With the boxes enforced in the window, the measured CoM is the
+    // predicted node-1 CoM up to the model mismatch (window RK4 with 2 steps per 0.1 s against the plant's
+    // 20, the QP's 1e-5 tolerance): the violation must drop below 1e-5 m.
+    let sc = Scenario::builtin("walk", None).unwrap();
+    let box_violation = |r: &MpcReport| {
+        r.balance
+            .criteria
+            .iter()
+            .find(|c| c.name.starts_with("kinematic-box"))
+            .unwrap()
+            .value
+    };
+    let mut mpc = Mpc::new(&sc, &settings(None), None).unwrap();
+    let free = mpc.run().unwrap();
+    print("walk, no window box", &free);
     let s = MpcSettings {
         kinematic_box: true,
         ..settings(None)
     };
-    let r = Mpc::new(&sc, &s, None).unwrap().run().unwrap();
-    print("window box", &r);
-    assert!(r.balance.kept);
-    let bx = r
-        .balance
-        .criteria
-        .iter()
-        .find(|c| c.name.starts_with("kinematic-box"))
-        .unwrap();
-    assert!(bx.value < 1e-5, "box violation {}", bx.value);
+    let boxed = Mpc::new(&sc, &s, None).unwrap().run().unwrap();
+    print("walk, window box", &boxed);
+    assert!(boxed.balance.kept);
+    assert!(
+        box_violation(&free) > 1e-5,
+        "the test needs an active box: {}",
+        box_violation(&free)
+    );
+    assert!(
+        box_violation(&boxed) < 1e-5,
+        "box violation {}",
+        box_violation(&boxed)
+    );
 }
