@@ -3,8 +3,8 @@
 //! 1. **Plan.** The full OCP of thesis eq. 4.20 is solved once ([`super::solve`]); its state trajectory
 //!    `x*(t)` is the reference.
 //! 2. **Window OCP.** One phase of `N = round(horizon / dt)` shooting intervals of the scenario's
-//!    `dt = 1 / intervals_per_second` (the control period), wrench control (eq. 4.5), RK4 with the
-//!    scenario's substeps. The state carries a **clock** `τ` (`τ' = 1`, fixed at the window start by the
+//!    `dt = 1 / intervals_per_second` (the control period), wrench control (eq. 4.5), RK4 with
+//!    [`MpcSettings::window_substeps`] steps per interval (2 by default). The state carries a **clock** `τ` (`τ' = 1`, fixed at the window start by the
 //!    initial state), so every node knows its absolute time without any change of the problem:
 //!    - running least squares `w_a ||c_ddot||² + w_L ||l_dot||² + w_c ||c - c*(τ)||² + w_v ||c_dot - c_dot*(τ)||²
 //!      + w_l ||l - l*(τ)||²`, the reference interpolated linearly in `τ` (differentiably);
@@ -25,13 +25,19 @@
 //! Why a clock state rather than one phase per interval with a shared data slot: with one-interval
 //! phases [`ocp::Sqp::shift`] shifts inside each phase (i.e. not at all) and node states are duplicated at
 //! every junction; with the clock the one-phase window keeps `shift` and the transcription's layout, and
-//! the node data follow the window by construction. The only shared value is the window's end time (an
-//! atomic), which tells the last node (whose control is the last interval's) to use the last interval's
-//! contact set.
+//! the node data follow the window by construction. The only shared values are the window's start and
+//! end times (atomics, set before each step): the last node's control is the last interval's, so its cone
+//! (already imposed at the node before) becomes a constant point inside the cone, and the first node's
+//! CoM is measured, so its box rows become constants (a measured CoM outside the box must not make every
+//! QP infeasible; the verdict reports it).
+//!
+//! The window is not exactly optimal at the plan (effort and tracking are traded), so without a push
+//! the closed loop follows the plan to a few millimetres, not exactly (see the tests).
 //!
 //! Balance is judged by [`BalanceVerdict`]: every QP solved, every applied wrench in the **exact** CWC of
-//! the active contacts, the CoM inside the stance feet's kinematic boxes at every control step, and the
-//! final state at rest at the scenario's final CoM within tolerances.
+//! the active contacts, the CoM inside the stance feet's kinematic boxes at every control step, the final
+//! state at rest at the scenario's final CoM within tolerances, no fall (CoM farther than
+//! [`BalanceTolerances::fall_distance`] from the plan, which also ends the run).
 // Index loops over parallel small arrays read closer to the equations than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 use std::io::Write;
@@ -281,10 +287,18 @@ impl Timeline {
         self.plan_u[j]
     }
 
+    /// Box violation of the CoM `c` at time `t` (a control instant): against the boxes of the intervals
+    /// before and after `t`, so that at a contact switch both stance sets count (as in the plan, whose
+    /// junction nodes carry the boxes of both phases).
     fn box_violation(&self, t: f64, c: &[f64]) -> f64 {
-        let (lo, hi) = &self.boxes[self.phase_at(t + 0.5 * self.dt)];
-        (0..3)
-            .map(|i| (lo[i] - c[i]).max(c[i] - hi[i]).max(0.0))
+        [t - 0.5 * self.dt, t + 0.5 * self.dt]
+            .iter()
+            .map(|&s| {
+                let (lo, hi) = &self.boxes[self.phase_at(s)];
+                (0..3)
+                    .map(|i| (lo[i] - c[i]).max(c[i] - hi[i]).max(0.0))
+                    .fold(0.0, f64::max)
+            })
             .fold(0.0, f64::max)
     }
 }
