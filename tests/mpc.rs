@@ -86,11 +86,12 @@ fn push_and_no_push() {
     print("no push", &free);
     assert!(free.balance.kept, "{:?}", free.balance);
     // Without a disturbance the closed loop follows the open-loop optimal plan. It is not exactly the
-    // plan: the window's cost trades the effort terms against the tracking terms (w_c = 1000, w_v = w_l =
-    // 100), and the window is 1 s instead of the whole motion. 5 mm bounds that trade-off (measured
-    // ~3 mm on `walk` with the 2.5 s window); the push must move the CoM measurably farther.
+    // plan: the window's cost trades the effort terms against the tracking terms (w_c = 1e4, w_v = w_l =
+    // 1e3), and the window is 1 s instead of the whole motion. 2 mm bounds that trade-off (measured
+    // 0.6-0.7 mm on walk, long-steps and stairs-10cm with the 2.5 s window); the push must move the CoM
+    // measurably farther.
     assert!(
-        free.max_plan_deviation < 5e-3,
+        free.max_plan_deviation < 2e-3,
         "deviation {}",
         free.max_plan_deviation
     );
@@ -158,11 +159,11 @@ fn bad_settings_are_typed_errors() {
 
 #[test]
 fn window_box_keeps_the_com_in_the_boxes() {
-    // On `walk` the plan touches its kinematic boxes, so the closed loop without the window box passes
-    // them by part of its tracking error. With the boxes enforced in the window, the measured CoM is the
+    // On `long-steps` the plan touches its kinematic boxes, so the closed loop without the window box
+    // passes them by part of its tracking error (0.64 mm measured). With the boxes enforced in the window, the measured CoM is the
     // predicted node-1 CoM up to the model mismatch (window RK4 with 2 steps per 0.1 s against the plant's
     // 20, the QP's 1e-5 tolerance): the violation must drop below 1e-5 m.
-    let sc = Scenario::builtin("walk", None).unwrap();
+    let sc = Scenario::builtin("long-steps", None).unwrap();
     let box_violation = |r: &MpcReport| {
         r.balance
             .criteria
@@ -173,13 +174,13 @@ fn window_box_keeps_the_com_in_the_boxes() {
     };
     let mut mpc = Mpc::new(&sc, &settings(None), None).unwrap();
     let free = mpc.run().unwrap();
-    print("walk, no window box", &free);
+    print("long-steps, no window box", &free);
     let s = MpcSettings {
         kinematic_box: true,
         ..settings(None)
     };
     let boxed = Mpc::new(&sc, &s, None).unwrap().run().unwrap();
-    print("walk, window box", &boxed);
+    print("long-steps, window box", &boxed);
     assert!(boxed.balance.kept);
     assert!(
         box_violation(&free) > 1e-5,

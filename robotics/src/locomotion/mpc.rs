@@ -32,7 +32,7 @@
 //! QP infeasible; the verdict reports it).
 //!
 //! The window is not exactly optimal at the plan (effort and tracking are traded), so without a push
-//! the closed loop follows the plan to a few millimetres, not exactly (see the tests).
+//! the closed loop follows the plan to about a millimetre, not exactly (see the tests).
 //!
 //! Balance is judged by [`BalanceVerdict`]: every QP solved, every applied wrench in the **exact** CWC of
 //! the active contacts, the CoM inside the stance feet's kinematic boxes at every control step, the final
@@ -96,7 +96,8 @@ pub struct BalanceTolerances {
     pub final_momentum: f64,
     /// Largest kinematic-box violation of the CoM at any control step (m). The plan touches its boxes
     /// (active constraints) and the window does not enforce them by default, so the closed loop may pass
-    /// them by its tracking error: measured 0.34 mm on `walk` with and without the push; 1 mm by default.
+    /// them by part of its tracking error: measured 0.04 mm on `walk`, 0.64 mm on `long-steps` and
+    /// 0.5 mm on `stairs-10cm` with the default weights; 1 mm by default.
     pub kinematic_box: f64,
     /// The robot has fallen when its CoM is farther than this from the plan (m): the loop stops there.
     pub fall_distance: f64,
@@ -174,9 +175,9 @@ impl Default for MpcSettings {
             steps: None,
             settle: 1.0,
             push: Some(Push::lateral(100.0, 2.0, 0.1)),
-            w_position: 1000.0,
-            w_velocity: 100.0,
-            w_momentum: 100.0,
+            w_position: 1e4,
+            w_velocity: 1e3,
+            w_momentum: 1e3,
             terminal_factor: 10.0,
             kinematic_box: false,
             window_substeps: Some(2),
@@ -395,16 +396,22 @@ impl Function for WindowBox {
     }
     fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
         let tl = &self.0;
-        if tl.is_first(x[NX].re()) {
+        let tau = x[NX].re();
+        if tl.is_first(tau) {
             for v in g.iter_mut() {
                 *v = D::from(1.0);
             }
             return;
         }
-        let (lo, hi) = &tl.boxes[tl.phase_at(tl.data_time(x[NX].re()))];
+        // The boxes of the intervals on both sides of the node (both stance sets at a contact switch, as
+        // in the plan and the verdict); their intersection is again a box.
+        let (a, b) = (
+            &tl.boxes[tl.phase_at(tau - 0.5 * tl.dt)],
+            &tl.boxes[tl.phase_at(tau + 0.5 * tl.dt)],
+        );
         for i in 0..3 {
-            g[i] = -x[i] + hi[i];
-            g[3 + i] = x[i] - lo[i];
+            g[i] = -x[i] + a.1[i].min(b.1[i]);
+            g[3 + i] = x[i] - a.0[i].max(b.0[i]);
         }
     }
 }
