@@ -161,7 +161,7 @@ fn bad_settings_are_typed_errors() {
 fn window_box_keeps_the_com_in_the_boxes() {
     // On `long-steps` the plan touches its kinematic boxes, so the closed loop without the window box
     // passes them by part of its tracking error (0.64 mm measured). With the boxes enforced in the window, the measured CoM is the
-    // predicted node-1 CoM up to the model mismatch (window RK4 with 2 steps per 0.1 s against the plant's
+    // predicted node-1 CoM up to the model mismatch (window RK4 with 1 step per 0.1 s against the plant's
     // 20, the QP's 1e-5 tolerance): the violation must drop below 1e-5 m.
     let sc = Scenario::builtin("long-steps", None).unwrap();
     let box_violation = |r: &MpcReport| {

@@ -4,7 +4,8 @@
 //!    `x*(t)` is the reference.
 //! 2. **Window OCP.** One phase of `N = round(horizon / dt)` shooting intervals of the scenario's
 //!    `dt = 1 / intervals_per_second` (the control period), wrench control (eq. 4.5), RK4 with
-//!    [`MpcSettings::window_substeps`] steps per interval (2 by default). The state carries a **clock** `τ` (`τ' = 1`, fixed at the window start by the
+//!    [`MpcSettings::window_substeps`] steps per interval (1 by default: the plant mismatch it adds is far
+//!    below what the feedback corrects, and it measured 10-20 % off the step time). The state carries a **clock** `τ` (`τ' = 1`, fixed at the window start by the
 //!    initial state), so every node knows its absolute time without any change of the problem:
 //!    - running least squares `w_a ||c_ddot||² + w_L ||l_dot||² + w_c ||c - c*(τ)||² + w_v ||c_dot - c_dot*(τ)||²
 //!      + w_l ||l - l*(τ)||²`, the reference interpolated linearly in `τ` (differentiably);
@@ -180,7 +181,7 @@ impl Default for MpcSettings {
             w_momentum: 1e3,
             terminal_factor: 10.0,
             kinematic_box: false,
-            window_substeps: Some(2),
+            window_substeps: Some(1),
             plant_substeps: 20,
             plan: LocomotionSettings {
                 occupancy: false,
