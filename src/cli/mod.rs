@@ -5,6 +5,7 @@ pub mod bench;
 pub mod cwc;
 pub mod inspect;
 pub mod learn;
+pub mod mpc;
 pub mod solve;
 
 /// stride: multi-contact locomotion by optimal control.
@@ -27,6 +28,15 @@ pub enum Command {
     Inspect(inspect::InspectArgs),
     /// Learn CoM occupancy mixtures per end-effector (sampling, EM, KL selection), write JSON and SVGs.
     Learn(learn::LearnArgs),
+    /// Receding-horizon control (real-time iterations) of the centroidal model with a push.
+    ///
+    /// The plan (the full OCP, solved once) is the reference; each 1/intervals-per-second control step
+    /// shifts the window, sets the measured state, does one SQP iteration (linearization + one Clarabel QP)
+    /// and applies the first wrench to the plant (the centroidal model plus the push at the CoM). The
+    /// window's cost is effort plus plan tracking, with no occupancy term (the plan has it with
+    /// --plan-occupancy). Prints the median and worst time per control step and the balance verdict with
+    /// its criteria.
+    Mpc(mpc::MpcArgs),
     /// Solve the multi-contact centroidal OCP (thesis eq. 4.20) on a scenario.
     Solve(solve::SolveArgs),
 }
@@ -48,6 +58,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Cwc(a) => cwc::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Learn(a) => learn::run(a),
+        Command::Mpc(a) => mpc::run(a),
         Command::Solve(a) => solve::run(a),
     }
 }
