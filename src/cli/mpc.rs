@@ -10,7 +10,7 @@ use robotics::locomotion::mixtures_from_model;
 use robotics::locomotion::mpc::{Mpc, MpcSettings, Push};
 use robotics::occupancy::OccupancyModel;
 
-use super::solve::load_scenario;
+use super::solve::{load_scenario, robot_of};
 
 /// Arguments of `stride mpc`.
 ///
@@ -58,7 +58,8 @@ pub struct MpcArgs {
 
 /// Runs the subcommand.
 pub fn run(args: MpcArgs) -> anyhow::Result<()> {
-    let mut scenario = load_scenario(&args.scenario, args.robot.as_deref(), None)?;
+    let robot = robot_of(args.robot.as_deref(), None, None, &[])?;
+    let mut scenario = load_scenario(&args.scenario, robot, None)?;
     if let Some(n) = args.intervals_per_second {
         scenario.intervals_per_second = n;
     }
