@@ -30,6 +30,10 @@ pub trait Eval<D>: Send + Sync {
 pub trait FunctionObject: Eval<f64> + Eval<D1> + Eval<D2> {
     /// Output dimension.
     fn dim(&self) -> usize;
+    /// The inputs (indices into `[x, u, p]`) the function depends on; `None` for all.
+    fn inputs(&self) -> Option<&[usize]> {
+        None
+    }
 }
 
 /// A dual with the derivative in direction `k` of the chunk set to 1 (or no derivative if `k` is None).

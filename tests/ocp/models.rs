@@ -68,6 +68,21 @@ impl Function for NegLogMixture {
     }
 }
 
+/// [`NegLogMixture`] declaring the inputs it depends on, `(x0, x1, u0)` of a 2-state, 1-control phase
+/// (its Hessian blocks are then formed over those inputs only).
+pub struct DeclaredNegLog;
+impl Function for DeclaredNegLog {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
+        NegLogMixture.eval(x, u, p, out)
+    }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        Some(vec![0, 1, 2])
+    }
+}
+
 /// The constant 1: as a running cost, its integral is the phase duration (minimum time).
 pub struct One;
 impl Function for One {
@@ -203,6 +218,21 @@ pub fn factory() -> Vec<(&'static str, Problem)> {
                         .path_constraint("wrench cone", centroidal_soc(), Cone::SecondOrder(6)),
                 )
                 .initial_state(&[0.0, 0.0, 0.9, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+                .build()
+                .unwrap(),
+        ),
+        (
+            "general costs and a constraint declaring their inputs (free duration, parameter)",
+            Problem::builder()
+                .phase(
+                    Phase::new("swing", Pendulum, 3)
+                        .substeps(2)
+                        .free_duration(0.5, 4.0, 1.3)
+                        .running_cost("neglog declared", DeclaredNegLog)
+                        .terminal_cost("final declared", DeclaredNegLog)
+                        .path_constraint("disk", Disk, Cone::Nonnegative(1)),
+                )
+                .parameters(&[0.5], &[2.0], &[1.2])
                 .build()
                 .unwrap(),
         ),

@@ -3,7 +3,8 @@ use std::cell::Cell;
 
 use ocp::integrators::simulate;
 use ocp::{
-    Cone, EvalRequest, Guess, HessianMode, OcpError, Phase, Problem, Transcription, Workspace,
+    Cone, EvalRequest, Function, Guess, HessianMode, OcpError, Phase, Problem, Scalar,
+    Transcription, Workspace,
 };
 
 use super::models::{ControlResidual, DoubleIntegrator, Pendulum, factory};
@@ -128,6 +129,28 @@ fn err_of(r: ocp::Result<Problem>) -> OcpError {
 
 #[test]
 fn bad_input_is_a_typed_error_naming_the_item() {
+    // A declared input outside [x, u, p] (the double integrator has 2 states and 1 control).
+    struct Reaches(usize);
+    impl Function for Reaches {
+        fn dim(&self) -> usize {
+            1
+        }
+        fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], out: &mut [D]) {
+            out[0] = x[0] * x[0];
+        }
+        fn inputs(&self) -> Option<Vec<usize>> {
+            Some(vec![0, self.0])
+        }
+    }
+    let e = err_of(
+        Problem::builder()
+            .phase(Phase::new("a", DoubleIntegrator, 3).running_cost("far", Reaches(3)))
+            .build(),
+    );
+    assert!(
+        matches!(&e, OcpError::InvalidValue { what, value, .. } if what.contains("'far'") && value == "3"),
+        "{e}"
+    );
     let e = err_of(
         Problem::builder()
             .phase(Phase::new("walk", DoubleIntegrator, 0))

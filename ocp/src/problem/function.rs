@@ -45,6 +45,15 @@ pub trait Function: Send + Sync + 'static {
     fn dim(&self) -> usize;
     /// Writes `g(x, u, p)` into `out` (length `dim`).
     fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]);
+    /// The inputs the function depends on, as increasing indices into the concatenation `[x, u, p]`;
+    /// `None` (the default) means all of them. A contract, not a hint: the transcription then forms
+    /// this function's Hessian blocks over these inputs only (one second-order pass per 8 of them
+    /// instead of per 8 of all inputs), so an expensive term of a few states, such as a density of
+    /// the centre of mass, costs a fraction of the full evaluation. Validated when the problem is
+    /// built; the derivative tests check it against finite differences.
+    fn inputs(&self) -> Option<Vec<usize>> {
+        None
+    }
 }
 
 /// Object-safe adapter for [`Dynamics`].
@@ -61,8 +70,8 @@ impl<T: Dynamics> FunctionObject for DynamicsAdapter<T> {
     }
 }
 
-/// Object-safe adapter for [`Function`].
-struct FunctionAdapter<T>(T);
+/// Object-safe adapter for [`Function`] (its declared inputs read once).
+struct FunctionAdapter<T>(T, Option<Vec<usize>>);
 impl<T: Function, D: Scalar> Eval<D> for FunctionAdapter<T> {
     #[inline]
     fn eval(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
@@ -73,6 +82,9 @@ impl<T: Function> FunctionObject for FunctionAdapter<T> {
     fn dim(&self) -> usize {
         self.0.dim()
     }
+    fn inputs(&self) -> Option<&[usize]> {
+        self.1.as_deref()
+    }
 }
 
 pub(crate) fn dynamics_object<T: Dynamics>(f: T) -> Arc<dyn FunctionObject> {
@@ -80,7 +92,8 @@ pub(crate) fn dynamics_object<T: Dynamics>(f: T) -> Arc<dyn FunctionObject> {
 }
 
 pub(crate) fn function_object<T: Function>(f: T) -> Arc<dyn FunctionObject> {
-    Arc::new(FunctionAdapter(f))
+    let inputs = f.inputs();
+    Arc::new(FunctionAdapter(f, inputs))
 }
 
 /// A general-purpose [`Function`] assembled from a plain generic function pointer-like closure is not

@@ -407,6 +407,30 @@ impl Phase {
                 });
             }
         }
+        let nn = self.nx + self.nu + np;
+        let declared = self
+            .running
+            .iter()
+            .chain(&self.terminal)
+            .map(|t| (&t.name, &t.f))
+            .chain(self.constraints.iter().map(|c| (&c.name, &c.f)));
+        for (name, f) in declared {
+            if let Some(ins) = f.inputs() {
+                let bad = ins
+                    .iter()
+                    .enumerate()
+                    .find(|&(i, &j)| j >= nn || (i > 0 && ins[i - 1] >= j));
+                if let Some((i, j)) = bad {
+                    return Err(OcpError::InvalidValue {
+                        what: who(&format!("declared input {i} of '{name}'")),
+                        value: j.to_string(),
+                        reason: format!(
+                            "inputs must be increasing indices into [x, u, p] (length {nn})"
+                        ),
+                    });
+                }
+            }
+        }
         for c in &self.constraints {
             if c.cone.dim() != c.f.dim() || c.cone.dim() == 0 {
                 return Err(OcpError::DimensionMismatch {

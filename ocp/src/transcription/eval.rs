@@ -987,31 +987,55 @@ fn node_hessian(
     let (nx, nu, np) = (x.len(), u.len(), p.len());
     let nn = nx + nu + np;
     let d = f.dim();
-    let nc = nn.div_ceil(W2);
+    // Second-order passes run over the declared inputs only (all by default): `act(i)` is the input
+    // index of active position `i`.
+    let declared = f.inputs();
+    let na = declared.map_or(nn, <[usize]>::len);
+    let act = |i: usize| declared.map_or(i, |v| v[i]);
+    let nc = na.div_ceil(W2);
+    for j in 0..nx {
+        b.x[j] = seed2(x[j], None, None);
+    }
+    for j in 0..nu {
+        b.u0[j] = seed2(u[j], None, None);
+    }
+    for j in 0..np {
+        b.p[j] = seed2(p[j], None, None);
+    }
+    let input = |b: &mut Bufs<D2>, j: usize, v: D2| {
+        if j < nx {
+            b.x[j] = v;
+        } else if j < nx + nu {
+            b.u0[j - nx] = v;
+        } else {
+            b.p[j - nx - nu] = v;
+        }
+    };
+    let value = |j: usize| {
+        if j < nx {
+            x[j]
+        } else if j < nx + nu {
+            u[j - nx]
+        } else {
+            p[j - nx - nu]
+        }
+    };
     for ca in 0..nc {
         for cb in ca..nc {
             let (a0, b0) = (ca * W2, cb * W2);
-            let sd = |j: usize| (in_chunk(j, a0, W2), in_chunk(j, b0, W2));
-            for j in 0..nx {
-                let (a, c) = sd(j);
-                b.x[j] = seed2(x[j], a, c);
-            }
-            for j in 0..nu {
-                let (a, c) = sd(nx + j);
-                b.u0[j] = seed2(u[j], a, c);
-            }
-            for j in 0..np {
-                let (a, c) = sd(nx + nu + j);
-                b.p[j] = seed2(p[j], a, c);
+            for i in 0..na {
+                let (sa, sb) = (in_chunk(i, a0, W2), in_chunk(i, b0, W2));
+                input(b, act(i), seed2(value(act(i)), sa, sb));
             }
             Eval::<D2>::eval(f, &b.x[..nx], &b.u0[..nu], &b.p[..np], &mut b.out[..d]);
             let s = combine(&b.out[..d]);
-            for a in 0..W2.min(nn - a0) {
-                for c in 0..W2.min(nn - b0) {
+            for a in 0..W2.min(na - a0) {
+                for c in 0..W2.min(na - b0) {
                     let v = eps12(&s, a, c);
-                    h[(a0 + a) * nn + b0 + c] += v;
+                    let (ia, ic) = (act(a0 + a), act(b0 + c));
+                    h[ia * nn + ic] += v;
                     if ca != cb {
-                        h[(b0 + c) * nn + a0 + a] += v;
+                        h[ic * nn + ia] += v;
                     }
                 }
             }

@@ -322,6 +322,10 @@ impl Function for OccupancyCost {
         }
         out[0] = s * self.weight;
     }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        // The CoM position only: its Hessian blocks are 3 x 3, one second-order pass per stage.
+        Some(vec![0, 1, 2])
+    }
 }
 
 fn is_foot(effector: &str) -> bool {
