@@ -574,3 +574,24 @@ fn robot_spec_errors_name_the_file() {
     assert!(e.to_string().contains("broken.srdf"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn forces_with_occupancy_survives_a_clarabel_breakdown() {
+    // Regression: `stride solve walk --control forces` (TALOS-class, shipped mixtures, occupancy on)
+    // ended in `QpFailure { NumericalError }` at SQP iteration 4, almost at the optimum: the KKT
+    // factorization of the QP broke down with friction cones at their apex. The fallback
+    // (`QpSettings::retry_on_failure`: the same QP once more with iterative refinement and static
+    // regularization 1e-7) must carry the solve to convergence, and the solution must pass the
+    // same must-show checks (tolerances in `assert_solution`).
+    let sc = Scenario::builtin("walk", None).unwrap();
+    let mix = mixtures_from_model(&OccupancyModel::builtin(&sc.robot.name).unwrap());
+    let on = LocomotionSettings {
+        control: ControlKind::Forces,
+        ..LocomotionSettings::default()
+    };
+    assert!(on.occupancy && on.sqp.qp.retry_on_failure);
+    let p = ResolvedProblem::new(&sc, &on, Some(&mix)).unwrap();
+    let s = solve(&p, None).unwrap();
+    eprintln!("walk forces + occupancy: {}", s.sqp.message);
+    assert_solution("walk forces + occupancy", &p, &s);
+}

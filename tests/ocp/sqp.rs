@@ -469,3 +469,62 @@ fn warm_start_from_a_converged_solution_takes_at_most_one_iteration() {
     assert!(again.status.is_converged());
     assert!(again.iterations <= 1, "{} iterations", again.iterations);
 }
+
+#[test]
+fn qp_fallback_solves_the_same_qp_and_restores_the_settings() {
+    // `ConicQp::retry_safe` (the fallback after a Clarabel breakdown) must solve the *same* QP: on the
+    // first QP of the second-order-cone minimum-time problem its step agrees with the plain solve to
+    // 1e-5 relative (the only changes are iterative refinement and a 1e-7 static regularization of the
+    // KKT diagonal, which perturb the step by that order at most; QP tolerance 1e-8). The next plain
+    // solve runs with the configured settings again: same data, same settings, so Clarabel repeats
+    // the first solve bit for bit.
+    let d = [1.0 / 3.0, 2.0 / 3.0, -2.0 / 3.0];
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("go", Point3, 20)
+                .free_duration(0.5, 10.0, 3.0)
+                .running_cost("time", One)
+                .path_constraint("|u| <= 1", UnitBall, Cone::SecondOrder(4))
+                .terminal_constraint("rest at target", Rest3D(d), Cone::Zero(6)),
+        )
+        .initial_state(&[0.0; 6])
+        .build()
+        .unwrap();
+    let settings = SqpSettings::default();
+    let tr = ocp::Transcription::new(&problem);
+    let mut ws = ocp::Workspace::new(&tr);
+    let z = tr.pack(&Guess::new(&problem)).unwrap();
+    tr.evaluate(
+        &z,
+        &mut ws,
+        ocp::EvalRequest::Derivatives {
+            hessian: HessianMode::Exact,
+            multipliers: None,
+        },
+    )
+    .unwrap();
+    let mut scratch = Vec::new();
+    let reg = settings.regularization;
+    tr.assemble_hessian(&mut ws, |b, n| reg.apply(b, n, &mut scratch));
+    let mut qp = ocp::qp::ConicQp::new(&tr, &settings.qp);
+    qp.set_tolerance(1e-8, settings.qp.refine_below);
+    // A unit Levenberg shift makes the QP strongly convex, so its step is unique and comparable.
+    qp.load(&ws, 1.0, 0.0);
+    let first = qp.solve();
+    // Clarabel is not a dependency of the test crate: its status compared by name.
+    assert_eq!(format!("{:?}", first.status), "Solved");
+    let x0 = qp.primal().to_vec();
+    let safe = qp.retry_safe(settings.qp.retry_static_regularization);
+    assert_eq!(format!("{:?}", safe.status), "Solved");
+    let scale = x0.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+    let diff = x0
+        .iter()
+        .zip(qp.primal())
+        .fold(0.0f64, |a, (p, q)| a.max((p - q).abs()));
+    eprintln!("fallback vs plain step: max difference {diff:.3e} (scale {scale:.3e})");
+    assert!(diff <= 1e-5 * scale, "fallback step differs by {diff:.3e}");
+    let again = qp.solve();
+    assert_eq!(again.status, first.status);
+    assert_eq!(again.iterations, first.iterations);
+    assert_eq!(qp.primal(), &x0[..]);
+}

@@ -63,6 +63,8 @@ pub struct ConicQp {
     slacks: usize,
     /// How many times the Clarabel solver was (re)built.
     pub builds: usize,
+    /// The live solver still runs with the fallback settings of [`ConicQp::retry_safe`].
+    restore_settings: bool,
 }
 
 fn clarabel_settings(s: &QpSettings) -> DefaultSettings<f64> {
@@ -76,6 +78,7 @@ fn clarabel_settings(s: &QpSettings) -> DefaultSettings<f64> {
         .max_iter(s.max_iter)
         .iterative_refinement_enable(s.iterative_refinement)
         .equilibrate_enable(s.equilibrate)
+        .static_regularization_constant(s.static_regularization)
         .direct_solve_method(s.linear_solver.clone())
         .build()
         .expect("valid Clarabel settings")
@@ -113,6 +116,7 @@ impl ConicQp {
             jac_pos: None,
             slacks: 0,
             builds: 0,
+            restore_settings: false,
         }
     }
 
@@ -192,6 +196,7 @@ impl ConicQp {
             jac_pos: Some(map[..nj].to_vec()),
             slacks: ns,
             builds: 0,
+            restore_settings: false,
         }
     }
 
@@ -237,11 +242,33 @@ impl ConicQp {
         self.settings.tol_gap_rel = tol;
         self.settings.tol_feas = tol;
         self.settings.iterative_refinement_enable = tol < refine_below;
+        self.restore_settings = false;
         if let Some(s) = self.solver.as_mut()
             && s.update_settings(self.settings.clone()).is_err()
         {
             self.solver = None;
         }
+    }
+
+    /// Re-solves the loaded QP once with safer KKT settings: iterative refinement on and the static
+    /// regularization raised to `static_reg` (tolerances unchanged). The fallback for a solve that ended
+    /// in `NumericalError`/`InsufficientProgress`. The configured settings come back at the next
+    /// [`ConicQp::solve`] (a second-order correction re-solve of this QP keeps the safe ones). Clarabel
+    /// accepts both changes in place, without a rebuild.
+    pub fn retry_safe(&mut self, static_reg: f64) -> QpOutcome {
+        let mut safe = self.settings.clone();
+        safe.iterative_refinement_enable = true;
+        safe.static_regularization_constant = static_reg;
+        if let Some(s) = self.solver.as_mut()
+            && s.update_settings(safe.clone()).is_err()
+        {
+            self.solver = None;
+        }
+        let configured = std::mem::replace(&mut self.settings, safe);
+        let out = self.solve();
+        self.settings = configured;
+        self.restore_settings = true;
+        out
     }
 
     /// Changes the solver settings (kept for the next solve).
@@ -253,6 +280,12 @@ impl ConicQp {
     /// Solves the loaded QP, updating the existing Clarabel solver in place when it can.
     pub fn solve(&mut self) -> QpOutcome {
         let t0 = Instant::now();
+        if std::mem::take(&mut self.restore_settings)
+            && let Some(s) = self.solver.as_mut()
+            && s.update_settings(self.settings.clone()).is_err()
+        {
+            self.solver = None;
+        }
         let updated = match &mut self.solver {
             Some(s) => s
                 .update_P(&self.p.nzval)

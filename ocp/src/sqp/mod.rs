@@ -53,6 +53,8 @@ pub struct Sqp {
     row_cones: Vec<(usize, Cone)>,
     row_groups: Vec<usize>,
     penalty: f64,
+    /// QP solves of the current run that needed the safe-settings retry ([`QpSettings::retry_on_failure`]).
+    qp_retries: usize,
     log: Option<Box<dyn Write + Send>>,
 }
 
@@ -106,6 +108,7 @@ impl Sqp {
             reg_scratch: Vec::new(),
             row_cones,
             row_groups,
+            qp_retries: 0,
             log: None,
         }
     }
@@ -439,7 +442,7 @@ impl Sqp {
             out = Some(o);
             break;
         }
-        let Some(out) = out else {
+        let Some(mut out) = out else {
             return Step::Stop(
                 SqpStatus::QpFailure { qp_status: "DualInfeasible".into() },
                 "the QP stayed unbounded after Levenberg shifts up to 1e0: the problem may be unbounded below".into(),
@@ -447,6 +450,18 @@ impl Sqp {
                 reg,
             );
         };
+        // The defined fallback for a breakdown of Clarabel's KKT solves (see `QpSettings::retry_on_failure`).
+        let mut retried = false;
+        if self.settings.qp.retry_on_failure && qp_breakdown(out.status) {
+            let first = out;
+            out = self
+                .qp
+                .retry_safe(self.settings.qp.retry_static_regularization);
+            timing.qp += out.time;
+            out.iterations += first.iterations;
+            retried = true;
+            self.note_retry("QP", first.status, out.status);
+        }
         let accept_almost = self.settings.qp.accept_almost_solved;
         let solved = out.status == SolverStatus::Solved
             || (accept_almost && out.status == SolverStatus::AlmostSolved);
@@ -468,8 +483,20 @@ impl Sqp {
                 .elastic
                 .get_or_insert_with(|| ConicQp::elastic(&self.tr, &self.settings.qp));
             el.load(&self.ws, lev.max(1e-8), rho);
-            let o = el.solve();
+            let mut o = el.solve();
             timing.qp += o.time;
+            let mut el_retry = None;
+            if self.settings.qp.retry_on_failure && qp_breakdown(o.status) {
+                let first = o;
+                o = el.retry_safe(self.settings.qp.retry_static_regularization);
+                timing.qp += o.time;
+                o.iterations += first.iterations;
+                el_retry = Some(first.status);
+            }
+            if let Some(first) = el_retry {
+                self.note_retry("elastic QP", first, o.status);
+            }
+            let el = self.elastic.as_ref().expect("elastic QP set up above");
             if !matches!(o.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
                 return Step::Stop(
                     SqpStatus::QpFailure {
@@ -510,7 +537,14 @@ impl Sqp {
                 SqpStatus::QpFailure {
                     qp_status: format!("{:?}", out.status),
                 },
-                format!("Clarabel could not solve the QP: {:?}", out.status),
+                if retried {
+                    format!(
+                        "Clarabel could not solve the QP: {:?}, also after the retry with iterative refinement and static regularization {:.0e}",
+                        out.status, self.settings.qp.retry_static_regularization
+                    )
+                } else {
+                    format!("Clarabel could not solve the QP: {:?}", out.status)
+                },
                 out.iterations,
                 reg,
             );
@@ -623,6 +657,7 @@ impl Sqp {
         let mut iter = 0;
         let mut stall = 0usize;
         let mut last_viol = f64::INFINITY;
+        self.qp_retries = 0;
         loop {
             if let Err(e) = self.linearize(&mut timing) {
                 status = SqpStatus::NumericalError;
@@ -719,6 +754,13 @@ impl Sqp {
             }
         }
         timing.total = t0.elapsed().as_secs_f64();
+        let mut message = message;
+        if self.qp_retries > 0 {
+            message.push_str(&format!(
+                " ({} QP solve(s) retried with iterative refinement and static regularization {:.0e} after a Clarabel breakdown)",
+                self.qp_retries, self.settings.qp.retry_static_regularization
+            ));
+        }
         if let Some(w) = self.log.as_mut() {
             let _ = writeln!(w, "status: {status:?}: {message}");
         }
@@ -737,9 +779,29 @@ impl Sqp {
         }
     }
 
+    /// Counts a safe-settings QP retry and writes it to the log.
+    fn note_retry(&mut self, what: &str, first: SolverStatus, then: SolverStatus) {
+        self.qp_retries += 1;
+        let reg = self.settings.qp.retry_static_regularization;
+        if let Some(w) = self.log.as_mut() {
+            let _ = writeln!(
+                w,
+                "  {what}: Clarabel {first:?}; retried with iterative refinement and static regularization {reg:.0e}: {then:?}"
+            );
+        }
+    }
+
     fn log_row(&mut self, row: Option<&SqpInfo>) {
         if let (Some(w), Some(r)) = (self.log.as_mut(), row) {
             let _ = log::row(w.as_mut(), r);
         }
     }
+}
+
+/// Clarabel statuses of a breakdown of its KKT solves or step lengths, as opposed to a verdict on the QP.
+fn qp_breakdown(status: SolverStatus) -> bool {
+    matches!(
+        status,
+        SolverStatus::NumericalError | SolverStatus::InsufficientProgress
+    )
 }

@@ -30,6 +30,30 @@ pub struct QpSettings {
     pub linear_solver: String,
     /// Accept Clarabel's reduced-accuracy "almost solved" status as a step.
     pub accept_almost_solved: bool,
+    /// Clarabel's static regularization of the KKT diagonal (its default, 1e-8).
+    #[serde(default = "default_static_regularization")]
+    pub static_regularization: f64,
+    /// The defined fallback for a QP that Clarabel ends in `NumericalError` or `InsufficientProgress`:
+    /// the same QP is re-solved once with iterative refinement on and the static regularization raised
+    /// to `retry_static_regularization`; the SQP log and the solution message say so. Near the optimum
+    /// of the forces formulation several friction cones sit at their apex (zero contact force), the
+    /// interior-point scaling of those cones degenerates and the LDL factorization of the KKT system
+    /// loses its pivots at `1e-8`.
+    #[serde(default = "default_true")]
+    pub retry_on_failure: bool,
+    /// Static regularization of the fallback solve.
+    #[serde(default = "default_retry_static_regularization")]
+    pub retry_static_regularization: f64,
+}
+
+fn default_static_regularization() -> f64 {
+    1e-8
+}
+fn default_retry_static_regularization() -> f64 {
+    1e-7
+}
+fn default_true() -> bool {
+    true
 }
 
 impl Default for QpSettings {
@@ -46,6 +70,9 @@ impl Default for QpSettings {
             loose_tol: 1e-7,
             refine_below: 1e-8,
             accept_almost_solved: true,
+            static_regularization: default_static_regularization(),
+            retry_on_failure: true,
+            retry_static_regularization: default_retry_static_regularization(),
         }
     }
 }
