@@ -3,25 +3,30 @@ use criterion::Criterion;
 use std::hint::black_box;
 use stride::robotics::centroidal::ControlKind;
 use stride::robotics::locomotion::mpc::{Mpc, MpcSettings, plant_step};
-use stride::robotics::locomotion::{LocomotionSettings, ResolvedProblem, Scenario, solve};
+use stride::robotics::locomotion::{
+    LocomotionSettings, ResolvedProblem, Scenario, mixtures_from_model, solve,
+};
+use stride::robotics::occupancy::OccupancyModel;
 
-/// Registers the locomotion benches: every bundled scenario in both formulations, no occupancy term
-/// (the shipped mixtures are not a dependency of this crate area), whole solve including assembly.
+/// Registers the locomotion benches: every bundled scenario in both formulations with the occupancy
+/// term of the shipped mixtures (as `stride solve` and `stride bench`), whole solve including assembly.
 pub fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("locomotion");
     g.sample_size(10);
     for name in stride::robotics::locomotion::BUILTIN_SCENARIOS {
         let sc = Scenario::builtin(name, None).expect("bundled scenario");
+        let model = OccupancyModel::builtin(&sc.robot.name).expect("shipped mixtures");
+        let mixtures = mixtures_from_model(&model);
         for (tag, control) in [
             ("wrench", ControlKind::Wrench),
             ("forces", ControlKind::Forces),
         ] {
             let settings = LocomotionSettings {
                 control,
-                occupancy: false,
+                occupancy: true,
                 ..LocomotionSettings::default()
             };
-            let p = ResolvedProblem::new(&sc, &settings, None).expect("resolved");
+            let p = ResolvedProblem::new(&sc, &settings, Some(&mixtures)).expect("resolved");
             g.bench_function(format!("{name}/{tag}"), |b| {
                 b.iter(|| {
                     let s = solve(black_box(&p), None).expect("solve");

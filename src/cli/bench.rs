@@ -1,5 +1,6 @@
-//! `stride bench`: every bundled scenario in both control formulations, the columns of thesis Table 4.1
-//! beside the thesis's own figures, and the Fig. 4.8 overlay (wrench vs forces on `long-steps`).
+//! `stride bench`: every bundled scenario in both control formulations (with the occupancy term of the
+//! shipped mixtures unless `--no-occupancy`), the columns of thesis Table 4.1 beside the thesis's own
+//! figures, and the Fig. 4.8 overlay (wrench vs forces on `long-steps`).
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -8,8 +9,9 @@ use clap::Args;
 use robotics::centroidal::ControlKind;
 use robotics::locomotion::report::{Checks, Summary};
 use robotics::locomotion::{
-    BUILTIN_SCENARIOS, LocomotionSettings, ResolvedProblem, Scenario, solve,
+    BUILTIN_SCENARIOS, LocomotionSettings, ResolvedProblem, Scenario, mixtures_from_model, solve,
 };
+use robotics::occupancy::OccupancyModel;
 
 /// Arguments of `stride bench`.
 #[derive(Debug, Args)]
@@ -27,6 +29,10 @@ pub struct BenchArgs {
     /// Package root for `package://` URIs of the URDF (repeatable).
     #[arg(long = "package-root", requires = "urdf")]
     pub package_roots: Vec<PathBuf>,
+    /// Solve without the occupancy term (by default the built-in robots use their shipped mixtures, as
+    /// `stride solve` does; a `--urdf` robot has none and always runs without).
+    #[arg(long)]
+    pub no_occupancy: bool,
 }
 
 /// The thesis's Table 4.1 figures (MUSCOD-II, i7 2.2 GHz): scenario, control, motion s, time s, iterations.
@@ -74,13 +80,17 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut long_steps = Vec::new();
     for name in BUILTIN_SCENARIOS {
         let sc = Scenario::builtin(name, robot.clone())?;
+        let mixtures = (!args.no_occupancy && robot.is_none())
+            .then(|| OccupancyModel::builtin(&sc.robot.name).ok())
+            .flatten()
+            .map(|m| mixtures_from_model(&m));
         for control in [ControlKind::Wrench, ControlKind::Forces] {
             let settings = LocomotionSettings {
                 control,
-                occupancy: false,
+                occupancy: mixtures.is_some(),
                 ..LocomotionSettings::default()
             };
-            let p = ResolvedProblem::new(&sc, &settings, None)?;
+            let p = ResolvedProblem::new(&sc, &settings, mixtures.as_ref())?;
             let s = solve(&p, None)?;
             let m = Summary::new(&p, &s);
             let c = Checks::compute(&p, &s)?;
