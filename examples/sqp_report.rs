@@ -5,7 +5,9 @@
 use std::time::Instant;
 
 use ocp::benchmarks::{Chain, centroidal_problem, chain_line, chain_problem};
-use ocp::{EvalRequest, Guess, HessianMode, Sqp, SqpSettings, Transcription, Workspace};
+use ocp::{
+    EvalRequest, Guess, HessianMode, Regularization, Sqp, SqpSettings, Transcription, Workspace,
+};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -122,4 +124,34 @@ fn main() {
         "chain of masses: one real-time iteration {:.3} ms (median)",
         t_rti * 1e3
     );
+
+    // What the default convexification costs against per-block projection (same problems, GN).
+    let projected = SqpSettings {
+        regularization: Regularization::EigenProjection {
+            min_eigenvalue: 1e-8,
+        },
+        ..gn.clone()
+    };
+    println!(
+        "\nregularization: convexify (default) vs per-block eigenvalue projection, RTI medians"
+    );
+    for (name, problem) in [
+        ("centroidal N = 80", centroidal_problem(80)),
+        ("chain of masses", chain_problem(&x0)),
+    ] {
+        let mut row = Vec::new();
+        for settings in [&gn, &projected] {
+            let mut sqp = Sqp::new(&problem, settings.clone());
+            let sol = sqp.solve(&Guess::new(&problem)).expect("guess");
+            let mut its = 0;
+            let t = time_it(30, || its = sqp.rti_step().1.qp_iterations);
+            row.push(format!(
+                "{:.3} ms ({} QP its; full solve {} its)",
+                t * 1e3,
+                its,
+                sol.iterations
+            ));
+        }
+        println!("  {name:<18} {} | {}", row[0], row[1]);
+    }
 }
