@@ -81,13 +81,7 @@ fn long_steps_converges_in_both_formulations() {
     assert_solution("long-steps", &pf, &sf);
     // Both formulations reach CoM trajectories of similar shape (thesis Fig. 4.8): same node grid, so
     // compare node by node. 0.1 m bounds the difference; the measured value is printed.
-    let (a, b) = (com_path(&sw), com_path(&sf));
-    assert_eq!(a.len(), b.len());
-    let d = a
-        .iter()
-        .zip(&b)
-        .flat_map(|(p, q)| (0..3).map(move |j| (p[j] - q[j]).abs()))
-        .fold(0.0_f64, f64::max);
+    let d = report::max_com_difference(&sw, &sf).expect("same node grid");
     eprintln!("long-steps: max CoM difference wrench vs forces {d:.4} m");
     assert!(d < 0.1, "CoM difference {d}");
     // Fig. 4.8 overlay: 9 panels per series.
@@ -97,7 +91,7 @@ fn long_steps_converges_in_both_formulations() {
     assert_eq!(svg.matches("<polyline").count(), 18);
     assert!(svg.trim_end().ends_with("</svg>"));
     // The CoM ends where asked: above the closed feet at x = 1.35.
-    let last = a[a.len() - 1];
+    let last = *com_path(&sw).last().expect("nodes");
     assert!((last[0] - 1.35).abs() < 1e-6);
 }
 

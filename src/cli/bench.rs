@@ -126,6 +126,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
     }
     if long_steps.len() == 2 {
+        if let Some(d) =
+            robotics::locomotion::report::max_com_difference(&long_steps[0].1, &long_steps[1].1)
+        {
+            writeln!(
+                out,
+                "long-steps: max CoM difference wrench vs forces {:.1} mm (thesis Fig. 4.8: marginal)",
+                d * 1e3
+            )?;
+        }
         let mass = Scenario::builtin("long-steps", None)?.robot.mass;
         let series: Vec<(&str, &_)> = long_steps.iter().map(|(t, s)| (*t, s)).collect();
         let mut svg = Vec::new();

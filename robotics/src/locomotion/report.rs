@@ -541,3 +541,20 @@ pub fn write_csv(
     });
     res
 }
+
+/// Largest per-axis difference of the CoM between two solutions on the same node grid (thesis Fig. 4.8:
+/// the two control formulations), or `None` when their node counts differ.
+pub fn max_com_difference(a: &LocomotionSolution, b: &LocomotionSolution) -> Option<f64> {
+    let path = |s: &LocomotionSolution| {
+        let mut v = Vec::new();
+        for_each_node(s, |_, _, _, x, _| v.push([x[0], x[1], x[2]]));
+        v
+    };
+    let (pa, pb) = (path(a), path(b));
+    (pa.len() == pb.len()).then(|| {
+        pa.iter()
+            .zip(&pb)
+            .flat_map(|(p, q)| (0..3).map(move |j| (p[j] - q[j]).abs()))
+            .fold(0.0_f64, f64::max)
+    })
+}
