@@ -260,8 +260,8 @@ impl Function for Rest3D {
     }
 }
 
-#[test]
-fn minimum_time_in_a_second_order_cone() {
+/// Rest to rest in minimum time to the unit-distance point `d` (a skew direction), `||u|| <= 1`.
+fn minimum_time_soc_problem() -> ([f64; 3], Problem) {
     let d = [1.0 / 3.0, 2.0 / 3.0, -2.0 / 3.0];
     let problem = Problem::builder()
         .phase(
@@ -274,6 +274,12 @@ fn minimum_time_in_a_second_order_cone() {
         .initial_state(&[0.0; 6])
         .build()
         .unwrap();
+    (d, problem)
+}
+
+#[test]
+fn minimum_time_in_a_second_order_cone() {
+    let (d, problem) = minimum_time_soc_problem();
     let mut sqp = Sqp::new(&problem, SqpSettings::default());
     let sol = sqp.solve(&Guess::new(&problem)).unwrap();
     assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
@@ -541,6 +547,22 @@ fn nan_in_user_dynamics_is_a_numerical_error_naming_phase_and_interval() {
 }
 
 #[test]
+fn controls_are_read_in_place_after_a_solve() {
+    // `Sqp::control` (the allocation-free read of MPC loops) returns exactly the solution's controls.
+    let (_, problem) = minimum_time_soc_problem();
+    let mut sqp = Sqp::new(&problem, SqpSettings::default());
+    let sol = sqp.solve(&Guess::new(&problem)).unwrap();
+    for (i, u) in sol.trajectory.phases[0].controls.iter().enumerate() {
+        assert_eq!(sqp.control(0, i), Some(&u[..]));
+    }
+    assert_eq!(
+        sqp.control(0, sol.trajectory.phases[0].controls.len()),
+        None
+    );
+    assert_eq!(sqp.control(1, 0), None);
+}
+
+#[test]
 fn warm_start_from_a_converged_solution_takes_at_most_one_iteration() {
     let d = [1.0 / 3.0, 2.0 / 3.0, -2.0 / 3.0];
     let problem = Problem::builder()
@@ -570,18 +592,7 @@ fn qp_fallback_solves_the_same_qp_and_restores_the_settings() {
     // KKT diagonal, which perturb the step by that order at most; QP tolerance 1e-8). The next plain
     // solve runs with the configured settings again: same data, same settings, so Clarabel repeats
     // the first solve bit for bit.
-    let d = [1.0 / 3.0, 2.0 / 3.0, -2.0 / 3.0];
-    let problem = Problem::builder()
-        .phase(
-            Phase::new("go", Point3, 20)
-                .free_duration(0.5, 10.0, 3.0)
-                .running_cost("time", One)
-                .path_constraint("|u| <= 1", UnitBall, Cone::SecondOrder(4))
-                .terminal_constraint("rest at target", Rest3D(d), Cone::Zero(6)),
-        )
-        .initial_state(&[0.0; 6])
-        .build()
-        .unwrap();
+    let (_, problem) = minimum_time_soc_problem();
     let settings = SqpSettings::default();
     let tr = ocp::Transcription::new(&problem);
     let mut ws = ocp::Workspace::new(&tr);

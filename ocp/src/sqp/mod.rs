@@ -192,9 +192,20 @@ impl Sqp {
         Ok(())
     }
 
-    /// The current point as a trajectory.
+    /// The current point as a trajectory (allocates; see [`Sqp::control`] for the hot path).
     pub fn current(&self) -> Guess {
         self.tr.unpack(&self.z)
+    }
+
+    /// The current control of `interval` of `phase` (its control node, for piecewise-linear controls),
+    /// read in place: what a model-predictive controller applies after [`Sqp::rti_step`]. `None` when
+    /// the phase or interval does not exist.
+    pub fn control(&self, phase: usize, interval: usize) -> Option<&[f64]> {
+        let lay = self.tr.layout().phases.get(phase)?;
+        (interval < lay.control_nodes).then(|| {
+            let c = lay.control(interval);
+            &self.z[c..c + lay.nu]
+        })
     }
 
     /// One real-time iteration (RTI) for model-predictive control: linearize at the current point, solve
@@ -211,7 +222,16 @@ impl Sqp {
         }
         let reg = self.regularize();
         self.load_qp(self.settings.levenberg);
-        let out = self.qp.solve();
+        let mut out = self.qp.solve();
+        // The same defined fallback as in a full solve: one re-solve with safe settings, logged.
+        if self.settings.qp.retry_on_failure && qp_breakdown(out.status) {
+            let first = out;
+            out = self
+                .qp
+                .retry_safe(self.settings.qp.retry_static_regularization);
+            out.iterations += first.iterations;
+            self.note_retry("QP (real-time iteration)", first.status, out.status);
+        }
         let ok = matches!(
             out.status,
             SolverStatus::Solved | SolverStatus::AlmostSolved

@@ -994,9 +994,12 @@ impl Mpc {
         self.x0[NX] = t;
         self.sqp.set_initial_state(&self.x0)?;
         let (status, info) = self.sqp.rti_step();
-        let cur = self.sqp.current();
         let mut control = [0.0; NU];
-        control.copy_from_slice(&cur.phases[0].controls[0][..NU]);
+        let first = self
+            .sqp
+            .control(0, 0)
+            .ok_or_else(|| invalid("window intervals", 0.0, "the window has no control"))?;
+        control.copy_from_slice(&first[..NU]);
         let time = t0.elapsed().as_secs_f64();
         self.k += 1;
         Ok(StepOutput {
