@@ -34,6 +34,18 @@ pub trait FunctionObject: Eval<f64> + Eval<D1> + Eval<D2> {
     fn inputs(&self) -> Option<&[usize]> {
         None
     }
+    /// Analytic value, gradient and Hessian over the inputs, if the function provides them
+    /// (see [`crate::Function::derivatives`]).
+    fn derivatives(
+        &self,
+        _x: &[f64],
+        _u: &[f64],
+        _p: &[f64],
+        _grad: &mut [f64],
+        _hess: &mut [f64],
+    ) -> Option<f64> {
+        None
+    }
 }
 
 /// A dual with the derivative in direction `k` of the chunk set to 1 (or no derivative if `k` is None).

@@ -166,3 +166,37 @@ fn gauss_newton_equals_exact_hessian_on_linear_least_squares() {
         assert!(close(*x, *y, 1e-12), "GN {x} vs exact {y}");
     }
 }
+
+#[test]
+fn analytic_cost_derivatives_match_the_dual_numbers() {
+    // The same problem with the cost's hand-written derivatives and with dual numbers: objective,
+    // gradient, Jacobian and Gauss-Newton Hessian agree to round-off (1e-10 relative: both are exact,
+    // they differ only in the order of floating-point operations).
+    use super::models::{AnalyticNegLog, DeclaredNegLog, analytic_cost_problem};
+    let (pa, pd) = (
+        analytic_cost_problem(AnalyticNegLog),
+        analytic_cost_problem(DeclaredNegLog),
+    );
+    let (ta, td) = (Transcription::new(&pa), Transcription::new(&pd));
+    let (mut wa, mut wd) = (Workspace::new(&ta), Workspace::new(&td));
+    let mut seed = 7u64;
+    for _ in 0..3 {
+        let z = random_point(&ta, &mut seed);
+        let req = EvalRequest::Derivatives {
+            hessian: HessianMode::GaussNewton,
+            multipliers: None,
+        };
+        ta.evaluate(&z, &mut wa, req).unwrap();
+        td.evaluate(&z, &mut wd, req).unwrap();
+        let close = |a: &[f64], b: &[f64], what: &str| {
+            let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                assert!((x - y).abs() <= 1e-10 * scale, "{what}[{i}]: {x} vs {y}");
+            }
+        };
+        close(&[wa.objective], &[wd.objective], "objective");
+        close(&wa.gradient, &wd.gradient, "gradient");
+        close(&wa.jacobian, &wd.jacobian, "jacobian");
+        close(&wa.hessian, &wd.hessian, "hessian");
+    }
+}

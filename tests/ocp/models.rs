@@ -83,6 +83,70 @@ impl Function for DeclaredNegLog {
     }
 }
 
+/// [`DeclaredNegLog`] with hand-written derivatives ([`Function::derivatives`]): the transcription then
+/// builds its sensitivities by the chain rule instead of dual numbers.
+pub struct AnalyticNegLog;
+impl Function for AnalyticNegLog {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
+        NegLogMixture.eval(x, u, p, out)
+    }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        Some(vec![0, 1, 2])
+    }
+    fn derivatives(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        _p: &[f64],
+        grad: &mut [f64],
+        hess: &mut [f64],
+    ) -> Option<f64> {
+        // -log(0.6 e^a + 0.4 e^b) + u^4 with a, b the Gaussian exponents: responsibilities r_k,
+        // exponent gradients g_k = -(x - m_k)/s_k^2 and Hessians -I/s_k^2.
+        let comps = [(0.6, [0.0, 0.0], 1.0f64), (0.4, [1.0, -0.5], 0.7)];
+        let e: Vec<f64> = comps
+            .iter()
+            .map(|(_, m, s)| -((x[0] - m[0]).powi(2) + (x[1] - m[1]).powi(2)) * (0.5 / (s * s)))
+            .collect();
+        let emax = e[0].max(e[1]);
+        let terms: Vec<f64> = comps
+            .iter()
+            .zip(&e)
+            .map(|((w, _, _), ek)| w * (ek - emax).exp())
+            .collect();
+        let sum: f64 = terms.iter().sum();
+        let lse = emax + sum.ln();
+        let mut gbar = [0.0; 2];
+        let mut h = [[0.0; 2]; 2];
+        let mut outer = [[0.0; 2]; 2];
+        for (k, (_, m, s)) in comps.iter().enumerate() {
+            let r = terms[k] / sum;
+            let g = [-(x[0] - m[0]) / (s * s), -(x[1] - m[1]) / (s * s)];
+            for a in 0..2 {
+                gbar[a] += r * g[a];
+                h[a][a] += -r / (s * s);
+                for b in 0..2 {
+                    outer[a][b] += r * g[a] * g[b];
+                }
+            }
+        }
+        grad[0] = -gbar[0];
+        grad[1] = -gbar[1];
+        grad[2] = 4.0 * u[0].powi(3);
+        hess.fill(0.0);
+        for a in 0..2 {
+            for b in 0..2 {
+                hess[a * 3 + b] = -(h[a][b] + outer[a][b] - gbar[a] * gbar[b]);
+            }
+        }
+        hess[8] = 12.0 * u[0] * u[0];
+        Some(-lse + u[0].powi(4))
+    }
+}
+
 /// The constant 1: as a running cost, its integral is the phase duration (minimum time).
 pub struct One;
 impl Function for One {
@@ -222,6 +286,10 @@ pub fn factory() -> Vec<(&'static str, Problem)> {
                 .unwrap(),
         ),
         (
+            "a general cost with analytic derivatives (free duration, parameter)",
+            analytic_cost_problem(AnalyticNegLog),
+        ),
+        (
             "general costs and a constraint declaring their inputs (free duration, parameter)",
             Problem::builder()
                 .phase(
@@ -237,4 +305,20 @@ pub fn factory() -> Vec<(&'static str, Problem)> {
                 .unwrap(),
         ),
     ]
+}
+
+/// A pendulum phase whose running cost is `cost` (a [`NegLogMixture`] variant): the same problem with
+/// [`AnalyticNegLog`] and with [`DeclaredNegLog`] must evaluate identically.
+pub fn analytic_cost_problem<F: Function>(cost: F) -> Problem {
+    Problem::builder()
+        .phase(
+            Phase::new("swing", Pendulum, 3)
+                .substeps(2)
+                .free_duration(0.5, 4.0, 1.3)
+                .running_cost("neglog", cost)
+                .running_least_squares("mixed", MixedResidual, &[1.0, 0.5]),
+        )
+        .parameters(&[0.5], &[2.0], &[1.2])
+        .build()
+        .unwrap()
 }

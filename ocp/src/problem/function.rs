@@ -54,6 +54,24 @@ pub trait Function: Send + Sync + 'static {
     fn inputs(&self) -> Option<Vec<usize>> {
         None
     }
+    /// Analytic value, gradient and Hessian of a scalar function (`dim() == 1`) at a plain point, for a
+    /// term that is much cheaper this way than with dual numbers (a Gaussian-mixture density, say).
+    /// `grad` has one entry per input of [`Function::inputs`] (all of `[x, u, p]` when undeclared) and
+    /// `hess` is the row-major square of that size. Return `None` (the default) to let the dual
+    /// numbers do it. Used for running costs: their first-order sensitivities follow by the chain rule
+    /// through the RK4 stages, their Gauss-Newton-mode Hessians directly; exact-Hessian mode and
+    /// constraints keep the dual numbers. The derivative tests compare both paths.
+    fn derivatives(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        p: &[f64],
+        grad: &mut [f64],
+        hess: &mut [f64],
+    ) -> Option<f64> {
+        let _ = (x, u, p, grad, hess);
+        None
+    }
 }
 
 /// Object-safe adapter for [`Dynamics`].
@@ -84,6 +102,16 @@ impl<T: Function> FunctionObject for FunctionAdapter<T> {
     }
     fn inputs(&self) -> Option<&[usize]> {
         self.1.as_deref()
+    }
+    fn derivatives(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        p: &[f64],
+        grad: &mut [f64],
+        hess: &mut [f64],
+    ) -> Option<f64> {
+        self.0.derivatives(x, u, p, grad, hess)
     }
 }
 

@@ -83,6 +83,10 @@ pub struct Workspace {
     nval: Vec<f64>,
     njac: Vec<f64>,
     nhess: Vec<f64>,
+    /// Point, gradient and Hessian of analytic derivatives ([`crate::Function::derivatives`]).
+    an_pt: Vec<f64>,
+    an_g: Vec<f64>,
+    an_h: Vec<f64>,
 }
 
 impl Workspace {
@@ -140,6 +144,9 @@ impl Workspace {
             nval: vec![0.0; nout],
             njac: vec![0.0; nout * nn],
             nhess: vec![0.0; nn * nn],
+            an_pt: vec![0.0; nn],
+            an_g: vec![0.0; nn],
+            an_h: vec![0.0; nn * nn],
         };
         // Constant Jacobian entries are written once.
         for b in &tr.blocks {
@@ -361,6 +368,9 @@ impl Transcription {
             st_w,
             st_s,
             gloc,
+            an_pt,
+            an_g,
+            an_h,
             ..
         } = ws;
         self.layout.interval_vars(k, i, vars);
@@ -420,6 +430,12 @@ impl Transcription {
                     let mut row = 0;
                     for t in &ph.running {
                         let d = t.f.dim();
+                        if matches!(t.form, CostForm::General)
+                            && let Some(l) = analytic_first(&*t.f, xs, us, p, an_pt, an_g, an_h)
+                        {
+                            acc += w * l;
+                            continue;
+                        }
                         Eval::<D1>::eval(&*t.f, xs, us, p, &mut out[..d]);
                         match &t.form {
                             CostForm::General => acc += w * out[0],
@@ -532,6 +548,7 @@ impl Transcription {
         if ggn {
             // Generalized Gauss-Newton for general running terms: w Sᵀ ∇²l S at each stage point.
             let (nhess, b2) = (&mut ws.nhess, &mut ws.b2);
+            let (an_g, an_h) = (&mut ws.an_g, &mut ws.an_h);
             for s in 0..n_stages {
                 let pt = &st_pt[s * nn..(s + 1) * nn];
                 nhess[..nn * nn].fill(0.0);
@@ -540,6 +557,21 @@ impl Transcription {
                     .iter()
                     .filter(|t| matches!(t.form, CostForm::General))
                 {
+                    let (xp, up, pp) = (&pt[..nx], &pt[nx..nx + nu], &pt[nx + nu..]);
+                    let declared = t.f.inputs();
+                    let na = declared.map_or(nn, <[usize]>::len);
+                    if t.f
+                        .derivatives(xp, up, pp, &mut an_g[..na], &mut an_h[..na * na])
+                        .is_some()
+                    {
+                        let act = |i: usize| declared.map_or(i, |v| v[i]);
+                        for a in 0..na {
+                            for c in 0..na {
+                                nhess[act(a) * nn + act(c)] += an_h[a * na + c];
+                            }
+                        }
+                        continue;
+                    }
                     node_hessian(
                         &*t.f,
                         &pt[..nx],
@@ -975,6 +1007,50 @@ fn node_jacobian(
 }
 
 /// Adds the Hessian (full, row-major `nn x nn`) of `combine(f(x, u, p))` to `h`, in W2 x W2 blocks.
+/// A general term's value as a first-order dual from its analytic derivatives
+/// ([`crate::Function::derivatives`]): `l(v) + Σ_i ∂l/∂v_i (v_i - v_i.re)` over the declared inputs,
+/// which carries the chain rule through whatever the inputs depend on. `None` when the function has
+/// no analytic derivatives.
+fn analytic_first(
+    f: &dyn FunctionObject,
+    x: &[D1],
+    u: &[D1],
+    p: &[D1],
+    pt: &mut [f64],
+    g: &mut [f64],
+    h: &mut [f64],
+) -> Option<D1> {
+    let (nx, nu) = (x.len(), u.len());
+    let nn = nx + nu + p.len();
+    let input = |j: usize| {
+        if j < nx {
+            x[j]
+        } else if j < nx + nu {
+            u[j - nx]
+        } else {
+            p[j - nx - nu]
+        }
+    };
+    for (j, v) in pt[..nn].iter_mut().enumerate() {
+        *v = input(j).re;
+    }
+    let declared = f.inputs();
+    let na = declared.map_or(nn, <[usize]>::len);
+    let v = f.derivatives(
+        &pt[..nx],
+        &pt[nx..nx + nu],
+        &pt[nx + nu..nn],
+        &mut g[..na],
+        &mut h[..na * na],
+    )?;
+    let mut l = D1::from(v);
+    for (i, gi) in g[..na].iter().enumerate() {
+        let d = input(declared.map_or(i, |v| v[i]));
+        l += (d - d.re) * *gi;
+    }
+    Some(l)
+}
+
 fn node_hessian(
     f: &dyn FunctionObject,
     x: &[f64],

@@ -326,6 +326,34 @@ impl Function for OccupancyCost {
         // The CoM position only: its Hessian blocks are 3 x 3, one second-order pass per stage.
         Some(vec![0, 1, 2])
     }
+    fn derivatives(
+        &self,
+        x: &[f64],
+        _u: &[f64],
+        _p: &[f64],
+        grad: &mut [f64],
+        hess: &mut [f64],
+    ) -> Option<f64> {
+        // The mixtures' closed-form value, gradient and Hessian (no dual numbers, no allocation).
+        let c = [x[0], x[1], x[2]];
+        let mut value = 0.0;
+        grad[..3].fill(0.0);
+        hess[..9].fill(0.0);
+        for k in &self.costs {
+            let e = k.eval(&c);
+            value += e.value;
+            for a in 0..3 {
+                grad[a] += e.gradient[a];
+                for b in 0..3 {
+                    hess[a * 3 + b] += e.hessian[a][b];
+                }
+            }
+        }
+        let w = self.weight;
+        grad[..3].iter_mut().for_each(|g| *g *= w);
+        hess[..9].iter_mut().for_each(|h| *h *= w);
+        Some(value * w)
+    }
 }
 
 fn is_foot(effector: &str) -> bool {
@@ -799,4 +827,73 @@ pub fn solve(
     }
     let duration = sol.trajectory.phases.iter().map(|p| p.duration).sum();
     Ok(LocomotionSolution { sqp: sol, duration })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::occupancy::{GmmCost, RigidTransform};
+
+    #[test]
+    fn occupancy_cost_derivatives_match_central_differences() {
+        // The analytic path the transcription uses for the occupancy term, against central
+        // differences of the plain evaluation: step 1e-5 m, so the truncation error is ~1e-10 on the
+        // gradient and ~1e-6 on the Hessian (from differences of the analytic gradient).
+        let model = OccupancyModel::builtin("talos").expect("shipped mixtures");
+        let mix = mixtures_from_model(&model);
+        let gmm = mix.get("left_foot").expect("a foot mixture");
+        let place = RigidTransform::new(
+            [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            [0.05, 0.1, 0.0],
+        )
+        .unwrap();
+        let cost = OccupancyCost {
+            costs: vec![
+                GmmCost::new(gmm, RigidTransform::identity()).unwrap(),
+                GmmCost::new(gmm, place).unwrap(),
+            ],
+            weight: 0.7,
+        };
+        let f = |c: &[f64; 3]| {
+            let mut x = [0.0; 9];
+            x[..3].copy_from_slice(c);
+            let mut out = [0.0];
+            cost.eval(&x, &[0.0; 6], &[], &mut out);
+            out[0]
+        };
+        let grad_at = |c: &[f64; 3]| {
+            let mut x = [0.0; 9];
+            x[..3].copy_from_slice(c);
+            let (mut g, mut h) = ([0.0; 3], [0.0; 9]);
+            let v = cost
+                .derivatives(&x, &[0.0; 6], &[], &mut g, &mut h)
+                .unwrap();
+            (v, g, h)
+        };
+        for c in [[0.02, 0.05, 0.75], [-0.05, 0.12, 0.7], [0.1, 0.0, 0.8]] {
+            let (v, g, h) = grad_at(&c);
+            assert!((v - f(&c)).abs() <= 1e-12 * (1.0 + v.abs()));
+            let eps = 1e-5;
+            for a in 0..3 {
+                let (mut cp, mut cm) = (c, c);
+                cp[a] += eps;
+                cm[a] -= eps;
+                let fd = (f(&cp) - f(&cm)) / (2.0 * eps);
+                assert!(
+                    (g[a] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                    "grad {a}: {} vs {fd}",
+                    g[a]
+                );
+                let (gp, gm) = (grad_at(&cp).1, grad_at(&cm).1);
+                for b in 0..3 {
+                    let fdh = (gp[b] - gm[b]) / (2.0 * eps);
+                    let hv = h[b * 3 + a];
+                    assert!(
+                        (hv - fdh).abs() <= 1e-4 * (1.0 + fdh.abs()),
+                        "hess {b},{a}: {hv} vs {fdh}"
+                    );
+                }
+            }
+        }
+    }
 }
