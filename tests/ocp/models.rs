@@ -107,16 +107,11 @@ impl Function for AnalyticNegLog {
         // -log(0.6 e^a + 0.4 e^b) + u^4 with a, b the Gaussian exponents: responsibilities r_k,
         // exponent gradients g_k = -(x - m_k)/s_k^2 and Hessians -I/s_k^2.
         let comps = [(0.6, [0.0, 0.0], 1.0f64), (0.4, [1.0, -0.5], 0.7)];
-        let e: Vec<f64> = comps
-            .iter()
-            .map(|(_, m, s)| -((x[0] - m[0]).powi(2) + (x[1] - m[1]).powi(2)) * (0.5 / (s * s)))
-            .collect();
+        // Arrays, not vectors: the no-allocation test evaluates this model too.
+        let e = comps
+            .map(|(_, m, s)| -((x[0] - m[0]).powi(2) + (x[1] - m[1]).powi(2)) * (0.5 / (s * s)));
         let emax = e[0].max(e[1]);
-        let terms: Vec<f64> = comps
-            .iter()
-            .zip(&e)
-            .map(|((w, _, _), ek)| w * (ek - emax).exp())
-            .collect();
+        let terms = [0, 1].map(|k| comps[k].0 * (e[k] - emax).exp());
         let sum: f64 = terms.iter().sum();
         let lse = emax + sum.ln();
         let mut gbar = [0.0; 2];
