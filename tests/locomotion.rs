@@ -335,11 +335,19 @@ fn cli_solve_writes_its_outputs() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn occupancy_must_show_on_long_steps() {
-    // The shipped HRP-2-class mixtures (what `stride solve long-steps` uses), wrench control.
+/// A bundled scenario solved in wrench control without and with the occupancy term of the shipped
+/// HRP-2-class mixtures (what `stride solve` uses): the mixtures, then both problems and solutions.
+fn with_and_without_occupancy(
+    name: &str,
+) -> (
+    Mixtures,
+    ResolvedProblem,
+    LocomotionSolution,
+    ResolvedProblem,
+    LocomotionSolution,
+) {
     let mix = mixtures_from_model(&OccupancyModel::builtin("hrp2").unwrap());
-    let sc = Scenario::builtin("long-steps", None).unwrap();
+    let sc = Scenario::builtin(name, None).unwrap();
     let off = settings(ControlKind::Wrench);
     let on = LocomotionSettings {
         occupancy: true,
@@ -348,6 +356,13 @@ fn occupancy_must_show_on_long_steps() {
     let (p0, s0) = run(&sc, &off);
     let p1 = ResolvedProblem::new(&sc, &on, Some(&mix)).unwrap();
     let s1 = solve(&p1, None).unwrap();
+    (mix, p0, s0, p1, s1)
+}
+
+#[test]
+fn occupancy_must_show_on_long_steps() {
+    // The shipped HRP-2-class mixtures (what `stride solve long-steps` uses), wrench control.
+    let (mix, p0, s0, p1, s1) = with_and_without_occupancy("long-steps");
     assert_solution("long-steps without occupancy", &p0, &s0);
     assert_solution("long-steps with occupancy", &p1, &s1);
     let region = RegionSettings::default();
@@ -414,16 +429,7 @@ fn occupancy_must_show_on_long_steps() {
 fn occupancy_must_show_on_stairs_10cm() {
     // Thesis Exp. 2 (where the thesis shows Fig. 4.9's effect): the same must-show with the shipped
     // HRP-2-class mixtures, wrench control.
-    let mix = mixtures_from_model(&OccupancyModel::builtin("hrp2").unwrap());
-    let sc = Scenario::builtin("stairs-10cm", None).unwrap();
-    let off = settings(ControlKind::Wrench);
-    let on = LocomotionSettings {
-        occupancy: true,
-        ..off.clone()
-    };
-    let (p0, s0) = run(&sc, &off);
-    let p1 = ResolvedProblem::new(&sc, &on, Some(&mix)).unwrap();
-    let s1 = solve(&p1, None).unwrap();
+    let (mix, p0, s0, p1, s1) = with_and_without_occupancy("stairs-10cm");
     assert!(s0.converged() && s1.converged());
     let region = RegionSettings::default();
     let a = occupancy_report(&p0, &s0, &mix, &region).unwrap();
