@@ -13,6 +13,9 @@
 //! The *elastic* variant (used when the QP is infeasible) relaxes every row with nonnegative slacks
 //! `t` penalized by `ρ Σ t`: zero rows as `g + JΔ = t⁺ - t⁻`, nonnegative rows as `g + JΔ + t >= 0`,
 //! and each Lorentz cone's first row by `+ t`. It is always feasible.
+mod envelope;
+mod ipm;
+
 use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
@@ -21,8 +24,9 @@ use clarabel::solver::{
 };
 
 use crate::problem::Cone;
-use crate::sqp::QpSettings;
+use crate::sqp::{QpBackend, QpSettings};
 use crate::transcription::{CscPattern, Transcription, Workspace};
+use ipm::{IpmStatus, IpmTolerances, QpData, StructuredIpm};
 
 /// The outcome of one QP solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,7 +69,25 @@ pub struct ConicQp {
     pub builds: usize,
     /// The live solver still runs with the fallback settings of [`ConicQp::retry_safe`].
     restore_settings: bool,
+    backend: QpBackend,
+    /// stride's structured interior point (built at the first solve; `None` inside if unsupported).
+    ipm: Option<Option<Box<StructuredIpm>>>,
+    /// The last solution came from the structured interior point (else from Clarabel).
+    last_ipm: bool,
+    /// QPs the structured interior point handed to Clarabel (did not converge there).
+    pub handed_to_clarabel: usize,
 }
+
+/// Iteration cap of the structured interior point: it converges in 10-25 iterations where it works at
+/// all, and a QP it cannot solve should reach Clarabel quickly.
+const STRUCTURED_MAX_ITER: u32 = 60;
+
+/// Static regularization of the structured interior point's reduced KKT matrix. Its cone block holds
+/// `W⁻²`, which reaches 1e9-1e10 on friction cones at their apex near the optimum; round-off of that size
+/// swamps a smaller shift, pivots of cost-free force directions come out with the wrong sign and the
+/// step is lost. 1e-6 keeps every force-control QP of the bundled scenarios solvable; refinement on the
+/// full system and termination on the true residuals keep the answer exact.
+const STRUCTURED_STATIC_REGULARIZATION: f64 = 1e-6;
 
 fn clarabel_settings(s: &QpSettings) -> DefaultSettings<f64> {
     DefaultSettingsBuilder::default()
@@ -117,6 +139,10 @@ impl ConicQp {
             slacks: 0,
             builds: 0,
             restore_settings: false,
+            backend: settings.backend,
+            ipm: None,
+            last_ipm: false,
+            handed_to_clarabel: 0,
         }
     }
 
@@ -197,6 +223,10 @@ impl ConicQp {
             slacks: ns,
             builds: 0,
             restore_settings: false,
+            backend: settings.backend,
+            ipm: None,
+            last_ipm: false,
+            handed_to_clarabel: 0,
         }
     }
 
@@ -265,7 +295,7 @@ impl ConicQp {
             self.solver = None;
         }
         let configured = std::mem::replace(&mut self.settings, safe);
-        let out = self.solve();
+        let out = self.solve_clarabel();
         self.settings = configured;
         self.restore_settings = true;
         out
@@ -274,11 +304,80 @@ impl ConicQp {
     /// Changes the solver settings (kept for the next solve).
     pub fn set_settings(&mut self, settings: &QpSettings) {
         self.settings = clarabel_settings(settings);
+        self.backend = settings.backend;
         self.solver = None;
     }
 
-    /// Solves the loaded QP, updating the existing Clarabel solver in place when it can.
+    /// Solves the loaded QP: with the structured interior point first when the backend says so, and
+    /// with Clarabel if that one is not configured, does not support the cones, or does not converge.
     pub fn solve(&mut self) -> QpOutcome {
+        if let Some(out) = self.solve_structured() {
+            return out;
+        }
+        self.solve_clarabel()
+    }
+
+    /// The structured interior point's attempt; `None` when Clarabel must solve this QP.
+    fn solve_structured(&mut self) -> Option<QpOutcome> {
+        if self.backend != QpBackend::Structured {
+            return None;
+        }
+        let t0 = Instant::now();
+        let (n, m) = (self.n, self.m);
+        let ipm = self
+            .ipm
+            .get_or_insert_with(|| {
+                StructuredIpm::new(
+                    n,
+                    &self.p.colptr,
+                    &self.p.rowval,
+                    &self.a.colptr,
+                    &self.a.rowval,
+                    m,
+                    &self.cones,
+                )
+                .map(Box::new)
+            })
+            .as_mut()?;
+        let data = QpData {
+            p_colptr: &self.p.colptr,
+            p_rowval: &self.p.rowval,
+            p: &self.p.nzval,
+            q: &self.q,
+            a_colptr: &self.a.colptr,
+            a_rowval: &self.a.rowval,
+            a: &self.a.nzval,
+            b: &self.b,
+        };
+        let s = &self.settings;
+        let tol = IpmTolerances {
+            gap_abs: s.tol_gap_abs,
+            gap_rel: s.tol_gap_rel,
+            feas: s.tol_feas,
+            max_iter: s.max_iter.min(STRUCTURED_MAX_ITER),
+            static_regularization: s
+                .static_regularization_constant
+                .max(STRUCTURED_STATIC_REGULARIZATION),
+        };
+        match ipm.solve(&data, &tol) {
+            IpmStatus::Solved => {
+                self.last_ipm = true;
+                Some(QpOutcome {
+                    status: SolverStatus::Solved,
+                    iterations: ipm.iterations,
+                    time: t0.elapsed().as_secs_f64(),
+                })
+            }
+            IpmStatus::Failed => {
+                self.handed_to_clarabel += 1;
+                None
+            }
+        }
+    }
+
+    /// Solves the loaded QP with Clarabel, updating the existing solver in place when it can.
+    fn solve_clarabel(&mut self) -> QpOutcome {
+        self.last_ipm = false;
         let t0 = Instant::now();
         if std::mem::take(&mut self.restore_settings)
             && let Some(s) = self.solver.as_mut()
@@ -338,15 +437,19 @@ impl ConicQp {
         if let Some(q) = q {
             self.q[..q.len()].copy_from_slice(q);
         }
+        if self.last_ipm {
+            // Clarabel's copy of P and A may be stale: solve afresh.
+            return self.solve();
+        }
         let t0 = Instant::now();
         let Some(s) = self.solver.as_mut() else {
-            return self.solve();
+            return self.solve_clarabel();
         };
         if s.update_b(&self.b)
             .and_then(|_| s.update_q(&self.q))
             .is_err()
         {
-            return self.solve();
+            return self.solve_clarabel();
         }
         s.solve();
         QpOutcome {
@@ -358,10 +461,20 @@ impl ConicQp {
 
     /// Primal solution of the last solve (the step `Δ`, then slacks for the elastic QP).
     pub fn primal(&self) -> &[f64] {
+        if self.last_ipm
+            && let Some(Some(ipm)) = &self.ipm
+        {
+            return ipm.primal();
+        }
         self.solver.as_ref().map_or(&[], |s| &s.solution.x)
     }
-    /// Dual solution (constraint multipliers) of the last solve.
+    /// Dual solution (constraint multipliers, Clarabel's sign convention) of the last solve.
     pub fn dual(&self) -> &[f64] {
+        if self.last_ipm
+            && let Some(Some(ipm)) = &self.ipm
+        {
+            return ipm.dual();
+        }
         self.solver.as_ref().map_or(&[], |s| &s.solution.z)
     }
     /// Number of QP variables.

@@ -25,7 +25,7 @@ use std::time::Instant;
 use clarabel::solver::SolverStatus;
 
 pub use regularization::Regularization;
-pub use settings::{QpSettings, SqpSettings};
+pub use settings::{QpBackend, QpSettings, SqpSettings};
 pub use solution::{KktResiduals, SqpInfo, SqpSolution, SqpStatus, SqpTiming};
 
 use crate::problem::Cone;
@@ -728,6 +728,7 @@ impl Sqp {
         let mut stall = 0usize;
         let mut last_viol = f64::INFINITY;
         self.qp_retries = 0;
+        let handoffs0 = self.handoffs();
         loop {
             if let Err(e) = self.linearize(&mut timing) {
                 status = SqpStatus::NumericalError;
@@ -831,6 +832,12 @@ impl Sqp {
                 self.qp_retries, self.settings.qp.retry_static_regularization
             ));
         }
+        let qp_handoffs = self.handoffs() - handoffs0;
+        if qp_handoffs > 0 {
+            message.push_str(&format!(
+                " ({qp_handoffs} QP(s) solved by Clarabel after the structured interior point did not converge)"
+            ));
+        }
         if let Some(w) = self.log.as_mut() {
             let _ = writeln!(w, "status: {status:?}: {message}");
         }
@@ -846,7 +853,13 @@ impl Sqp {
             iterations: iter,
             timing,
             info,
+            qp_handoffs,
         }
+    }
+
+    /// QPs handed from the structured interior point to Clarabel so far (plain and elastic QPs).
+    fn handoffs(&self) -> usize {
+        self.qp.handed_to_clarabel + self.elastic.as_ref().map_or(0, |e| e.handed_to_clarabel)
     }
 
     /// Counts a safe-settings QP retry and writes it to the log.

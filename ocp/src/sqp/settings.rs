@@ -44,6 +44,23 @@ pub struct QpSettings {
     /// Static regularization of the fallback solve.
     #[serde(default = "default_retry_static_regularization")]
     pub retry_static_regularization: f64,
+    /// Which interior point solves the QPs.
+    #[serde(default)]
+    pub backend: QpBackend,
+}
+
+/// The QP solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpBackend {
+    /// stride's own interior point (Mehrotra, Nesterov-Todd scaling) on an envelope LDLᵀ of the KKT
+    /// system in reverse Cuthill-McKee order: several times faster than a general sparse LDLᵀ on the
+    /// banded multiple-shooting structure. A QP it does not solve (no convergence within its iteration
+    /// cap, a breakdown, or an infeasible QP, which it cannot certify) goes to Clarabel.
+    #[default]
+    Structured,
+    /// Clarabel only.
+    Clarabel,
 }
 
 fn default_static_regularization() -> f64 {
@@ -73,6 +90,7 @@ impl Default for QpSettings {
             static_regularization: default_static_regularization(),
             retry_on_failure: true,
             retry_static_regularization: default_retry_static_regularization(),
+            backend: QpBackend::default(),
         }
     }
 }

@@ -69,7 +69,7 @@ pub struct SqpInfo {
 pub struct SqpTiming {
     /// Whole solve.
     pub total: f64,
-    /// Clarabel solves (setup included).
+    /// QP solves (setup included).
     pub qp: f64,
     /// Sensitivities: derivative evaluations of the transcription.
     pub derivatives: f64,
@@ -107,4 +107,7 @@ pub struct SqpSolution {
     pub timing: SqpTiming,
     /// The iteration table.
     pub info: Vec<SqpInfo>,
+    /// QPs of this run that the structured interior point handed to Clarabel ([`crate::QpBackend`]).
+    #[serde(default)]
+    pub qp_handoffs: usize,
 }

@@ -1,0 +1,1133 @@
+//! stride's own primal-dual interior point for the conic QP of [`super::ConicQp`], built on the
+//! envelope LDLᵀ of [`super::envelope`]:
+//!
+//! ```text
+//! min ½ xᵀ P x + qᵀ x   s.t.   A x + s = b,   s ∈ K = {0}ⁿᵉ × R₊ⁿⁿ × Q₁ × ... × Q_k
+//! ```
+//!
+//! (Clarabel's form, so both solvers read the same data and return the same multipliers `z`.)
+//! Mehrotra's predictor-corrector with Nesterov-Todd scaling, as in CVXOPT's `coneqp`. Each iteration
+//! eliminates the cone rows stage by stage (`Φ = P + Gᵀ W⁻² G`, every cone row touching only its
+//! stage's variables) and factors the reduced quasi-definite system
+//!
+//! ```text
+//! [ Φ + δI   Aₑᵀ ] [Δx]
+//! [ Aₑ      -δI  ] [Δy]
+//! ```
+//!
+//! in envelope storage, with iterative refinement against the unregularized matrix. There is no
+//! homogeneous embedding, hence no infeasibility certificate: a QP that does not converge within the
+//! iteration limit, stalls or breaks down is reported as failed, and [`super::ConicQp`] then solves it
+//! with Clarabel (which does certify infeasibility). This solver is the fast path for feasible,
+//! OCP-structured QPs; Clarabel stays the reference.
+use clarabel::solver::SupportedConeT;
+
+use super::envelope::EnvelopeSymbolic;
+
+/// Tolerances of one solve (Clarabel's meaning).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct IpmTolerances {
+    pub(crate) gap_abs: f64,
+    pub(crate) gap_rel: f64,
+    pub(crate) feas: f64,
+    pub(crate) max_iter: u32,
+    pub(crate) static_regularization: f64,
+}
+
+/// Outcome of one solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum IpmStatus {
+    /// Converged to the tolerances.
+    Solved,
+    /// Iteration limit, stalled step or numerical breakdown: solve it another way.
+    Failed,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Zero,
+    Nonneg,
+    Soc,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct ConeBlock {
+    kind: Kind,
+    start: usize,
+    dim: usize,
+}
+
+/// A second-order cone's elimination data: the union of the columns its rows touch, where each row
+/// entry lands in the dense local block, and where each local pair lands in the envelope.
+#[derive(Debug, Clone)]
+struct SocElimination {
+    cone: usize,
+    cols: Vec<usize>,
+    /// (local row, local column, position in `A.nzval`).
+    entries: Vec<(usize, usize, usize)>,
+    /// Envelope position of local pair `(a, b)`, `b <= a`, row-major lower triangle.
+    pairs: Vec<usize>,
+}
+
+/// Borrowed numeric data of one QP (Clarabel's CSC arrays; `P` upper triangle).
+pub(crate) struct QpData<'a> {
+    pub(crate) p_colptr: &'a [usize],
+    pub(crate) p_rowval: &'a [usize],
+    pub(crate) p: &'a [f64],
+    pub(crate) q: &'a [f64],
+    pub(crate) a_colptr: &'a [usize],
+    pub(crate) a_rowval: &'a [usize],
+    pub(crate) a: &'a [f64],
+    pub(crate) b: &'a [f64],
+}
+
+/// The interior point with its symbolic analysis and all work vectors (allocated once).
+pub(crate) struct StructuredIpm {
+    n: usize,
+    m: usize,
+    cones: Vec<ConeBlock>,
+    /// Barrier degree: nonnegative rows plus second-order cones.
+    degree: f64,
+    /// KKT node of each zero-cone row (`n + e`), `usize::MAX` for cone rows.
+    eq_node: Vec<usize>,
+    sym: EnvelopeSymbolic,
+    signs: Vec<f64>,
+    /// Envelope position of every `P` entry.
+    p_pos: Vec<usize>,
+    /// Row-wise `A`: for row r, entries `row_ptr[r]..row_ptr[r+1]` of `row_apos` (positions in `A`).
+    row_ptr: Vec<usize>,
+    row_apos: Vec<usize>,
+    /// Envelope position of each zero-row entry (aligned with the row-wise arrays; unused elsewhere).
+    row_env: Vec<usize>,
+    /// Nonnegative rows: pair positions, `nn_ptr[r]..nn_ptr[r+1]` (row-major lower triangle of the row's
+    /// entries).
+    nn_ptr: Vec<usize>,
+    nn_pos: Vec<usize>,
+    soc: Vec<SocElimination>,
+    kkt: Vec<f64>,
+    fact: Vec<f64>,
+    // Iterate (full-length row vectors: `s = 0` on zero rows, `z` holds their multipliers).
+    x: Vec<f64>,
+    s: Vec<f64>,
+    z: Vec<f64>,
+    dx: Vec<f64>,
+    ds: Vec<f64>,
+    dz: Vec<f64>,
+    rx: Vec<f64>,
+    rr: Vec<f64>,
+    // Nesterov-Todd scaling: `w` per nonnegative row; per cone `eta` and `wbar` (on its rows).
+    w: Vec<f64>,
+    eta: Vec<f64>,
+    lambda: Vec<f64>,
+    // Work.
+    bx: Vec<f64>,
+    br: Vec<f64>,
+    bx0: Vec<f64>,
+    br0: Vec<f64>,
+    dx0: Vec<f64>,
+    dz0: Vec<f64>,
+    t1: Vec<f64>,
+    t2: Vec<f64>,
+    t3: Vec<f64>,
+    px: Vec<f64>,
+    rhs: Vec<f64>,
+    sol: Vec<f64>,
+    res: Vec<f64>,
+    corr: Vec<f64>,
+    local: Vec<f64>,
+    /// Interior-point iterations of the last solve.
+    pub(crate) iterations: u32,
+}
+
+impl StructuredIpm {
+    /// Symbolic analysis of a QP structure; `None` if it holds a cone this solver does not handle.
+    pub(crate) fn new(
+        n: usize,
+        p_colptr: &[usize],
+        p_rowval: &[usize],
+        a_colptr: &[usize],
+        a_rowval: &[usize],
+        m: usize,
+        cones: &[SupportedConeT<f64>],
+    ) -> Option<Self> {
+        let mut blocks = Vec::new();
+        let mut row = 0;
+        for c in cones {
+            let (kind, dim) = match *c {
+                SupportedConeT::ZeroConeT(d) => (Kind::Zero, d),
+                SupportedConeT::NonnegativeConeT(d) => (Kind::Nonneg, d),
+                SupportedConeT::SecondOrderConeT(d) => (Kind::Soc, d),
+                _ => return None,
+            };
+            if kind == Kind::Soc && dim < 2 {
+                return None;
+            }
+            blocks.push(ConeBlock {
+                kind,
+                start: row,
+                dim,
+            });
+            row += dim;
+        }
+        if row != m {
+            return None;
+        }
+        let mut eq_node = vec![usize::MAX; m];
+        let mut meq = 0;
+        let mut degree = 0.0;
+        for bl in &blocks {
+            match bl.kind {
+                Kind::Zero => {
+                    for r in bl.start..bl.start + bl.dim {
+                        eq_node[r] = n + meq;
+                        meq += 1;
+                    }
+                }
+                Kind::Nonneg => degree += bl.dim as f64,
+                Kind::Soc => degree += 1.0,
+            }
+        }
+        // Row-wise copy of A's structure.
+        let mut count = vec![0usize; m + 1];
+        for &r in &a_rowval[..a_colptr[n]] {
+            count[r + 1] += 1;
+        }
+        for r in 0..m {
+            count[r + 1] += count[r];
+        }
+        let row_ptr = count.clone();
+        let nnz = a_colptr[n];
+        let mut row_col = vec![0; nnz];
+        let mut row_apos = vec![0; nnz];
+        let mut fill = count;
+        for c in 0..n {
+            for k in a_colptr[c]..a_colptr[c + 1] {
+                let r = a_rowval[k];
+                row_col[fill[r]] = c;
+                row_apos[fill[r]] = k;
+                fill[r] += 1;
+            }
+        }
+        // Pattern of the reduced KKT matrix.
+        let mut edges = Vec::new();
+        for c in 0..n {
+            for k in p_colptr[c]..p_colptr[c + 1] {
+                edges.push((p_rowval[k], c));
+            }
+        }
+        let mut soc_cols: Vec<Vec<usize>> = Vec::new();
+        for bl in &blocks {
+            match bl.kind {
+                Kind::Zero => {
+                    for r in bl.start..bl.start + bl.dim {
+                        for k in row_ptr[r]..row_ptr[r + 1] {
+                            edges.push((eq_node[r], row_col[k]));
+                        }
+                    }
+                }
+                Kind::Nonneg => {
+                    for r in bl.start..bl.start + bl.dim {
+                        let cols = &row_col[row_ptr[r]..row_ptr[r + 1]];
+                        for (i, &a) in cols.iter().enumerate() {
+                            for &b in &cols[..i] {
+                                edges.push((a, b));
+                            }
+                        }
+                    }
+                }
+                Kind::Soc => {
+                    let mut cols: Vec<usize> = (bl.start..bl.start + bl.dim)
+                        .flat_map(|r| row_col[row_ptr[r]..row_ptr[r + 1]].iter().copied())
+                        .collect();
+                    cols.sort_unstable();
+                    cols.dedup();
+                    for (i, &a) in cols.iter().enumerate() {
+                        for &b in &cols[..i] {
+                            edges.push((a, b));
+                        }
+                    }
+                    soc_cols.push(cols);
+                }
+            }
+        }
+        let nk = n + meq;
+        let sym = EnvelopeSymbolic::new(nk, &edges);
+        let pos = |i: usize, j: usize| sym.position(i, j).expect("pattern entry in the envelope");
+        let mut p_pos = Vec::with_capacity(p_colptr[n]);
+        for c in 0..n {
+            for k in p_colptr[c]..p_colptr[c + 1] {
+                p_pos.push(pos(p_rowval[k], c));
+            }
+        }
+        let mut row_env = vec![0; nnz];
+        let mut nn_ptr = vec![0; m + 1];
+        let mut nn_pos = Vec::new();
+        let mut soc = Vec::new();
+        let mut soc_iter = soc_cols.into_iter();
+        for (ci, bl) in blocks.iter().enumerate() {
+            match bl.kind {
+                Kind::Zero => {
+                    for r in bl.start..bl.start + bl.dim {
+                        for k in row_ptr[r]..row_ptr[r + 1] {
+                            row_env[k] = pos(eq_node[r], row_col[k]);
+                        }
+                    }
+                }
+                Kind::Nonneg => {
+                    for r in bl.start..bl.start + bl.dim {
+                        let cols = &row_col[row_ptr[r]..row_ptr[r + 1]];
+                        for (i, &a) in cols.iter().enumerate() {
+                            for &b in &cols[..=i] {
+                                nn_pos.push(pos(a, b));
+                            }
+                        }
+                        nn_ptr[r + 1] = nn_pos.len();
+                    }
+                }
+                Kind::Soc => {
+                    let cols = soc_iter.next().expect("one column set per cone");
+                    let mut entries = Vec::new();
+                    for (lr, r) in (bl.start..bl.start + bl.dim).enumerate() {
+                        for k in row_ptr[r]..row_ptr[r + 1] {
+                            let lc = cols
+                                .binary_search(&row_col[k])
+                                .expect("column in the union");
+                            entries.push((lr, lc, row_apos[k]));
+                        }
+                    }
+                    let mut pairs = Vec::new();
+                    for (i, &a) in cols.iter().enumerate() {
+                        for &b in &cols[..=i] {
+                            pairs.push(pos(a, b));
+                        }
+                    }
+                    soc.push(SocElimination {
+                        cone: ci,
+                        cols,
+                        entries,
+                        pairs,
+                    });
+                }
+            }
+            if bl.kind != Kind::Nonneg {
+                for r in bl.start..bl.start + bl.dim {
+                    nn_ptr[r + 1] = nn_pos.len();
+                }
+            }
+        }
+        let signs: Vec<f64> = (0..nk).map(|i| if i < n { 1.0 } else { -1.0 }).collect();
+        let len = sym.len();
+        let local = soc
+            .iter()
+            .map(|e| blocks[e.cone].dim * e.cols.len())
+            .max()
+            .unwrap_or(0);
+        let zeros = |k| vec![0.0; k];
+        Some(Self {
+            n,
+            m,
+            degree,
+            eq_node,
+            signs,
+            p_pos,
+            row_ptr,
+            row_apos,
+            row_env,
+            nn_ptr,
+            nn_pos,
+            soc,
+            kkt: zeros(len),
+            fact: zeros(len),
+            x: zeros(n),
+            s: zeros(m),
+            z: zeros(m),
+            dx: zeros(n),
+            ds: zeros(m),
+            dz: zeros(m),
+            rx: zeros(n),
+            rr: zeros(m),
+            w: zeros(m),
+            eta: zeros(blocks.len()),
+            lambda: zeros(m),
+            bx: zeros(n),
+            br: zeros(m),
+            bx0: zeros(n),
+            br0: zeros(m),
+            dx0: zeros(n),
+            dz0: zeros(m),
+            t1: zeros(m),
+            t2: zeros(m),
+            t3: zeros(m),
+            px: zeros(n),
+            rhs: zeros(nk),
+            sol: zeros(nk),
+            res: zeros(nk),
+            corr: zeros(nk),
+            local: zeros(2 * local),
+            iterations: 0,
+            cones: blocks,
+            sym,
+        })
+    }
+
+    /// Primal solution of the last successful solve.
+    pub(crate) fn primal(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// Multipliers of the last successful solve (Clarabel's `z`, every row).
+    pub(crate) fn dual(&self) -> &[f64] {
+        &self.z
+    }
+
+    /// Solves one QP from scratch (no warm start: interior points do not profit from one).
+    pub(crate) fn solve(&mut self, d: &QpData<'_>, tol: &IpmTolerances) -> IpmStatus {
+        self.iterations = 0;
+        let (n, m) = (self.n, self.m);
+        // Start (CVXOPT): with W = I, solve [P Aᵀ; A -I] for (x, u); s = -u, z = u, both pushed inside
+        // their cones.
+        self.set_identity_scaling();
+        if !self.assemble_and_factor(d, tol.static_regularization) {
+            return IpmStatus::Failed;
+        }
+        for i in 0..n {
+            self.bx[i] = -d.q[i];
+        }
+        self.br.copy_from_slice(d.b);
+        if !self.solve_refined(d) {
+            return IpmStatus::Failed;
+        }
+        self.x.copy_from_slice(&self.dx);
+        for r in 0..m {
+            let u = self.dz[r];
+            self.z[r] = u;
+            self.s[r] = if self.eq_node[r] == usize::MAX {
+                -u
+            } else {
+                0.0
+            };
+        }
+        shift_into_cones(&self.cones, &mut self.s);
+        shift_into_cones(&self.cones, &mut self.z);
+
+        let b_norm = inf_norm(d.b);
+        let q_norm = inf_norm(d.q);
+        for it in 0..tol.max_iter {
+            // Residuals.
+            sym_upper_mul(d.p_colptr, d.p_rowval, d.p, &self.x, &mut self.px);
+            csc_mul_t(d.a_colptr, d.a_rowval, d.a, &self.z, &mut self.rx);
+            let atz = inf_norm(&self.rx);
+            for i in 0..n {
+                self.rx[i] += self.px[i] + d.q[i];
+            }
+            csc_mul(d.a_colptr, d.a_rowval, d.a, &self.x, &mut self.rr);
+            for r in 0..m {
+                self.rr[r] += self.s[r] - d.b[r];
+            }
+            let xpx = dotp(&self.x, &self.px);
+            let pcost = 0.5 * xpx + dotp(d.q, &self.x);
+            let dcost = -0.5 * xpx - dotp(d.b, &self.z);
+            let gap = conic_dot(&self.cones, &self.s, &self.z);
+            let pres = inf_norm(&self.rr);
+            let dres = inf_norm(&self.rx);
+            let pscale = 1.0f64.max(b_norm + inf_norm(&self.x) + inf_norm(&self.s));
+            let dscale = 1.0f64.max(q_norm + inf_norm(&self.px) + atz);
+            let gap_tol = tol.gap_abs + tol.gap_rel * pcost.abs().min(dcost.abs());
+            if !(pres.is_finite() && dres.is_finite() && gap.is_finite()) {
+                return IpmStatus::Failed;
+            }
+            if pres <= tol.feas * pscale
+                && dres <= tol.feas * dscale
+                && gap.max((pcost - dcost).abs()) <= gap_tol
+            {
+                self.iterations = it;
+                return IpmStatus::Solved;
+            }
+            if !self.update_scaling() {
+                self.iterations = it;
+                return IpmStatus::Failed;
+            }
+            if !self.assemble_and_factor(d, tol.static_regularization) {
+                self.iterations = it;
+                return IpmStatus::Failed;
+            }
+            // Predictor: ds = -λ∘λ, whose scaled rhs is bz = -rz + s.
+            for i in 0..n {
+                self.bx[i] = -self.rx[i];
+            }
+            for r in 0..m {
+                self.br[r] = -self.rr[r] + self.s[r];
+            }
+            if !self.solve_refined(d) {
+                self.iterations = it;
+                return IpmStatus::Failed;
+            }
+            let (cones, w, eta) = (&self.cones, &self.w, &self.eta);
+            // Δs_a = -s - W² Δz_a.
+            wmul(cones, w, eta, &self.dz, Dir::Forward, &mut self.t1);
+            wmul(cones, w, eta, &self.t1, Dir::Forward, &mut self.ds);
+            for r in 0..m {
+                self.ds[r] = if self.eq_node[r] == usize::MAX {
+                    -self.s[r] - self.ds[r]
+                } else {
+                    0.0
+                };
+            }
+            let alpha_a = max_step(cones, &self.s, &self.ds)
+                .min(max_step(cones, &self.z, &self.dz))
+                .min(1.0);
+            let mu = if self.degree > 0.0 {
+                gap / self.degree
+            } else {
+                0.0
+            };
+            let sigma = (1.0 - alpha_a).powi(3);
+            // Corrector: d_s = -λ∘λ - (W⁻¹Δs_a)∘(WΔz_a) + σμe; t = λ \ d_s; bz = -rz - W t.
+            wmul(cones, w, eta, &self.ds, Dir::Inverse, &mut self.t1);
+            wmul(cones, w, eta, &self.dz, Dir::Forward, &mut self.t2);
+            jordan_product(cones, &self.t1, &self.t2, &mut self.t3);
+            jordan_product(cones, &self.lambda, &self.lambda, &mut self.t1);
+            for r in 0..m {
+                self.t3[r] = -self.t1[r] - self.t3[r];
+            }
+            add_identity(cones, sigma * mu, &mut self.t3);
+            // t2 = t = λ \ d_s (kept for Δs below), t1 = W t.
+            if !jordan_divide(cones, &self.lambda, &self.t3, &mut self.t2) {
+                self.iterations = it;
+                return IpmStatus::Failed;
+            }
+            wmul(cones, w, eta, &self.t2, Dir::Forward, &mut self.t1);
+            for i in 0..n {
+                self.bx[i] = -self.rx[i];
+            }
+            for r in 0..m {
+                self.br[r] = if self.eq_node[r] == usize::MAX {
+                    -self.rr[r] - self.t1[r]
+                } else {
+                    -self.rr[r]
+                };
+            }
+            let t_keep = std::mem::take(&mut self.t2);
+            let ok = self.solve_refined(d);
+            self.t2 = t_keep;
+            if !ok {
+                self.iterations = it;
+                return IpmStatus::Failed;
+            }
+            // Δs = W (t - W Δz).
+            let (cones, w, eta) = (&self.cones, &self.w, &self.eta);
+            wmul(cones, w, eta, &self.dz, Dir::Forward, &mut self.t1);
+            for r in 0..m {
+                self.t2[r] -= self.t1[r];
+            }
+            wmul(cones, w, eta, &self.t2, Dir::Forward, &mut self.ds);
+            for r in 0..m {
+                if self.eq_node[r] != usize::MAX {
+                    self.ds[r] = 0.0;
+                }
+            }
+            let alpha = (0.99
+                * max_step(cones, &self.s, &self.ds).min(max_step(cones, &self.z, &self.dz)))
+            .min(1.0);
+            if !(alpha > 1e-10) {
+                self.iterations = it + 1;
+                return IpmStatus::Failed;
+            }
+            for i in 0..n {
+                self.x[i] += alpha * self.dx[i];
+            }
+            for r in 0..m {
+                self.s[r] += alpha * self.ds[r];
+                self.z[r] += alpha * self.dz[r];
+            }
+        }
+        self.iterations = tol.max_iter;
+        IpmStatus::Failed
+    }
+
+    fn set_identity_scaling(&mut self) {
+        self.w.fill(1.0);
+        self.eta.fill(1.0);
+        for bl in &self.cones {
+            if bl.kind == Kind::Soc {
+                self.w[bl.start..bl.start + bl.dim].fill(0.0);
+                self.w[bl.start] = 1.0;
+            }
+        }
+    }
+
+    /// Nesterov-Todd scaling at `(s, z)` and `λ = W z`; false if an iterate left its cone.
+    fn update_scaling(&mut self) -> bool {
+        for (ci, bl) in self.cones.iter().enumerate() {
+            let rg = bl.start..bl.start + bl.dim;
+            match bl.kind {
+                Kind::Zero => {}
+                Kind::Nonneg => {
+                    for r in rg {
+                        let (s, z) = (self.s[r], self.z[r]);
+                        if !(s > 0.0 && z > 0.0) {
+                            return false;
+                        }
+                        self.w[r] = (s / z).sqrt();
+                        self.lambda[r] = (s * z).sqrt();
+                    }
+                }
+                Kind::Soc => {
+                    let (s, z) = (&self.s[rg.clone()], &self.z[rg.clone()]);
+                    let sjs = soc_det(s);
+                    let zjz = soc_det(z);
+                    if !(sjs > 0.0 && zjz > 0.0 && s[0] > 0.0 && z[0] > 0.0) {
+                        return false;
+                    }
+                    let (ns, nz) = (sjs.sqrt(), zjz.sqrt());
+                    let sz: f64 = s.iter().zip(z).map(|(a, b)| a * b).sum::<f64>() / (ns * nz);
+                    let gamma = (0.5 * (1.0 + sz)).sqrt();
+                    let wb = &mut self.w[rg.clone()];
+                    wb[0] = (s[0] / ns + z[0] / nz) / (2.0 * gamma);
+                    for i in 1..bl.dim {
+                        wb[i] = (s[i] / ns - z[i] / nz) / (2.0 * gamma);
+                    }
+                    self.eta[ci] = (sjs / zjz).sqrt().sqrt();
+                }
+            }
+        }
+        // λ = W z on the second-order cones.
+        let z = std::mem::take(&mut self.z);
+        let mut lam = std::mem::take(&mut self.lambda);
+        for (ci, bl) in self.cones.iter().enumerate() {
+            if bl.kind == Kind::Soc {
+                let rg = bl.start..bl.start + bl.dim;
+                soc_w(
+                    self.eta[ci],
+                    &self.w[rg.clone()],
+                    &z[rg.clone()],
+                    &mut lam[rg],
+                    false,
+                );
+            }
+        }
+        self.z = z;
+        self.lambda = lam;
+        true
+    }
+
+    /// Assembles `[P + Gᵀ W⁻² G, Aₑᵀ; Aₑ, 0]` and factors it with `±δ` on the diagonal.
+    fn assemble_and_factor(&mut self, d: &QpData<'_>, delta: f64) -> bool {
+        let kkt = &mut self.kkt;
+        kkt.fill(0.0);
+        for (p, v) in self.p_pos.iter().zip(d.p) {
+            kkt[*p] += v;
+        }
+        for bl in &self.cones {
+            let rg = bl.start..bl.start + bl.dim;
+            match bl.kind {
+                Kind::Zero => {
+                    for r in rg {
+                        for k in self.row_ptr[r]..self.row_ptr[r + 1] {
+                            kkt[self.row_env[k]] += d.a[self.row_apos[k]];
+                        }
+                    }
+                }
+                Kind::Nonneg => {
+                    for r in rg {
+                        let winv2 = 1.0 / (self.w[r] * self.w[r]);
+                        let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
+                        let mut t = self.nn_ptr[r];
+                        for i in lo..hi {
+                            let vi = winv2 * d.a[self.row_apos[i]];
+                            for j in lo..=i {
+                                kkt[self.nn_pos[t]] += vi * d.a[self.row_apos[j]];
+                                t += 1;
+                            }
+                        }
+                    }
+                }
+                Kind::Soc => {}
+            }
+        }
+        for e in &self.soc {
+            let bl = self.cones[e.cone];
+            let (dim, k) = (bl.dim, e.cols.len());
+            let (g, bmat) = self.local.split_at_mut(dim * k);
+            let g = &mut g[..dim * k];
+            g.fill(0.0);
+            for &(lr, lc, ap) in &e.entries {
+                g[lc * dim + lr] = d.a[ap];
+            }
+            // B = W⁻¹ G column by column; then Gᵀ W⁻² G = Bᵀ B.
+            let wb = &self.w[bl.start..bl.start + dim];
+            for c in 0..k {
+                soc_w(
+                    self.eta[e.cone],
+                    wb,
+                    &g[c * dim..(c + 1) * dim],
+                    &mut bmat[c * dim..(c + 1) * dim],
+                    true,
+                );
+            }
+            let mut t = 0;
+            for a in 0..k {
+                let ba = &bmat[a * dim..(a + 1) * dim];
+                for b in 0..=a {
+                    let bb = &bmat[b * dim..(b + 1) * dim];
+                    kkt[e.pairs[t]] += dotp(ba, bb);
+                    t += 1;
+                }
+            }
+        }
+        self.fact.copy_from_slice(kkt);
+        for i in 0..self.sym.n() {
+            self.fact[self.sym.diagonal(i)] += self.signs[i] * delta;
+        }
+        self.sym
+            .factor(&mut self.fact, &self.signs, 1e-13, 2e-7)
+            .is_some()
+    }
+
+    /// [`Self::solve_kkt`] with iterative refinement on the full system
+    /// `[P Aₑᵀ Gᵀ; Aₑ 0 0; G 0 -W²]`: the reduced system holds `W⁻²`, whose range grows without bound
+    /// near the optimum, so its solution alone loses the digits the dual residual needs.
+    fn solve_refined(&mut self, d: &QpData<'_>) -> bool {
+        let (n, m) = (self.n, self.m);
+        if !self.solve_kkt(d) {
+            return false;
+        }
+        self.bx0.copy_from_slice(&self.bx);
+        self.br0.copy_from_slice(&self.br);
+        let scale = inf_norm(&self.bx0).max(inf_norm(&self.br0)).max(1.0);
+        let mut last = f64::INFINITY;
+        for _ in 0..4 {
+            // Residual of the full system at (dx, dz).
+            sym_upper_mul(d.p_colptr, d.p_rowval, d.p, &self.dx, &mut self.px);
+            csc_mul_t(d.a_colptr, d.a_rowval, d.a, &self.dz, &mut self.bx);
+            let mut err = 0.0f64;
+            for i in 0..n {
+                self.bx[i] = self.bx0[i] - self.px[i] - self.bx[i];
+                err = err.max(self.bx[i].abs());
+            }
+            csc_mul(d.a_colptr, d.a_rowval, d.a, &self.dx, &mut self.br);
+            wmul(
+                &self.cones,
+                &self.w,
+                &self.eta,
+                &self.dz,
+                Dir::Forward,
+                &mut self.t1,
+            );
+            wmul(
+                &self.cones,
+                &self.w,
+                &self.eta,
+                &self.t1,
+                Dir::Forward,
+                &mut self.t3,
+            );
+            for r in 0..m {
+                let w2dz = if self.eq_node[r] == usize::MAX {
+                    self.t3[r]
+                } else {
+                    0.0
+                };
+                self.br[r] = self.br0[r] - (self.br[r] - w2dz);
+                err = err.max(self.br[r].abs());
+            }
+            if !err.is_finite() {
+                return false;
+            }
+            if err <= 1e-14 * scale || err > 0.5 * last {
+                break;
+            }
+            last = err;
+            self.dx0.copy_from_slice(&self.dx);
+            self.dz0.copy_from_slice(&self.dz);
+            if !self.solve_kkt(d) {
+                return false;
+            }
+            for i in 0..n {
+                self.dx[i] += self.dx0[i];
+            }
+            for r in 0..m {
+                self.dz[r] += self.dz0[r];
+            }
+        }
+        self.bx.copy_from_slice(&self.bx0);
+        self.br.copy_from_slice(&self.br0);
+        true
+    }
+
+    /// Solves the scaled KKT system for right-hand sides `bx` (n) and `br` (m: `by` on zero rows, `bz`
+    /// on cone rows) into `dx`, `dz` (`Δy` on zero rows). False if the solve is not finite.
+    fn solve_kkt(&mut self, d: &QpData<'_>) -> bool {
+        let (n, m) = (self.n, self.m);
+        // rhs_x = bx + Gᵀ W⁻² bz.
+        let mut t = std::mem::take(&mut self.t3);
+        let mut u = std::mem::take(&mut self.ds);
+        wmul(
+            &self.cones,
+            &self.w,
+            &self.eta,
+            &self.br,
+            Dir::Inverse,
+            &mut u,
+        );
+        wmul(&self.cones, &self.w, &self.eta, &u, Dir::Inverse, &mut t);
+        for r in 0..m {
+            if self.eq_node[r] != usize::MAX {
+                t[r] = 0.0;
+            }
+        }
+        csc_mul_t(d.a_colptr, d.a_rowval, d.a, &t, &mut self.dx);
+        for i in 0..n {
+            self.rhs[i] = self.bx[i] + self.dx[i];
+        }
+        for r in 0..m {
+            let e = self.eq_node[r];
+            if e != usize::MAX {
+                self.rhs[e] = self.br[r];
+            }
+        }
+        self.sym.permute(&self.rhs, &mut self.sol);
+        self.res.copy_from_slice(&self.sol); // permuted rhs
+        self.sym.solve_permuted(&self.fact, &mut self.sol);
+        // Iterative refinement against the unregularized matrix.
+        let rhs_norm = inf_norm(&self.res);
+        for _ in 0..6 {
+            self.sym.mul_permuted(&self.kkt, &self.sol, &mut self.corr);
+            let mut err = 0.0f64;
+            for (c, r) in self.corr.iter_mut().zip(&self.res) {
+                *c = r - *c;
+                err = err.max(c.abs());
+            }
+            if !err.is_finite() {
+                self.t3 = t;
+                self.ds = u;
+                return false;
+            }
+            if err <= 1e-13 * rhs_norm.max(1.0) {
+                break;
+            }
+            self.sym.solve_permuted(&self.fact, &mut self.corr);
+            for (x, c) in self.sol.iter_mut().zip(&self.corr) {
+                *x += c;
+            }
+        }
+        self.sym.unpermute(&self.sol, &mut self.rhs);
+        self.dx.copy_from_slice(&self.rhs[..n]);
+        // Δz = W⁻²(G Δx - bz) on cone rows; Δy on zero rows.
+        csc_mul(d.a_colptr, d.a_rowval, d.a, &self.dx, &mut u);
+        for r in 0..m {
+            u[r] -= self.br[r];
+        }
+        wmul(&self.cones, &self.w, &self.eta, &u, Dir::Inverse, &mut t);
+        wmul(
+            &self.cones,
+            &self.w,
+            &self.eta,
+            &t,
+            Dir::Inverse,
+            &mut self.dz,
+        );
+        for r in 0..m {
+            let e = self.eq_node[r];
+            if e != usize::MAX {
+                self.dz[r] = self.rhs[e];
+            }
+        }
+        self.t3 = t;
+        self.ds = u;
+        self.dx.iter().all(|v| v.is_finite()) && self.dz.iter().all(|v| v.is_finite())
+    }
+}
+
+/// `out = W v` (Forward) or `W⁻¹ v` (Inverse) on the cone rows; zero rows untouched.
+fn wmul(cones: &[ConeBlock], w: &[f64], eta: &[f64], v: &[f64], dir: Dir, out: &mut [f64]) {
+    for (ci, bl) in cones.iter().enumerate() {
+        let rg = bl.start..bl.start + bl.dim;
+        match bl.kind {
+            Kind::Zero => {}
+            Kind::Nonneg => {
+                for r in rg {
+                    out[r] = match dir {
+                        Dir::Forward => w[r] * v[r],
+                        Dir::Inverse => v[r] / w[r],
+                    };
+                }
+            }
+            Kind::Soc => soc_w(
+                eta[ci],
+                &w[rg.clone()],
+                &v[rg.clone()],
+                &mut out[rg],
+                dir == Dir::Inverse,
+            ),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Dir {
+    Forward,
+    Inverse,
+}
+
+/// `s0² - ||s1||²`.
+fn soc_det(s: &[f64]) -> f64 {
+    s[0] * s[0] - s[1..].iter().map(|v| v * v).sum::<f64>()
+}
+
+/// `W v = η H(w̄) v` or `W⁻¹ v = J H(w̄) J v / η`, with `H(w̄) = [w̄₀ w̄₁ᵀ; w̄₁ I + w̄₁w̄₁ᵀ/(1 + w̄₀)]` the
+/// hyperbolic rotation of the Nesterov-Todd point (`w̄ᵀ J w̄ = 1`, `J = diag(1, -1, ...)`).
+fn soc_w(eta: f64, wb: &[f64], v: &[f64], out: &mut [f64], inverse: bool) {
+    let w1v1: f64 = wb[1..].iter().zip(&v[1..]).map(|(a, b)| a * b).sum();
+    let (sign, scale) = if inverse {
+        (-1.0, 1.0 / eta)
+    } else {
+        (1.0, eta)
+    };
+    let c = sign * v[0] + w1v1 / (1.0 + wb[0]);
+    out[0] = scale * (wb[0] * v[0] + sign * w1v1);
+    for i in 1..wb.len() {
+        out[i] = scale * (v[i] + c * wb[i]);
+    }
+}
+
+/// Moves `v` strictly inside the cones (CVXOPT's start): `v += (1 + t) e` where `t` is how far outside
+/// it is, if it is not comfortably inside.
+fn shift_into_cones(cones: &[ConeBlock], v: &mut [f64]) {
+    let mut t = f64::NEG_INFINITY;
+    let mut norm = 0.0f64;
+    for bl in cones {
+        let rg = bl.start..bl.start + bl.dim;
+        match bl.kind {
+            Kind::Zero => {}
+            Kind::Nonneg => {
+                for r in rg {
+                    t = t.max(-v[r]);
+                    norm = norm.max(v[r].abs());
+                }
+            }
+            Kind::Soc => {
+                let x = &v[rg];
+                let n1 = x[1..].iter().map(|a| a * a).sum::<f64>().sqrt();
+                t = t.max(n1 - x[0]);
+                norm = norm.max(x[0].abs()).max(n1);
+            }
+        }
+    }
+    if t == f64::NEG_INFINITY {
+        return;
+    }
+    if t >= -1e-8 * norm.max(1.0) {
+        add_identity(cones, 1.0 + t, v);
+    }
+}
+
+/// `v += a e` (`e` the identity of every cone).
+fn add_identity(cones: &[ConeBlock], a: f64, v: &mut [f64]) {
+    for bl in cones {
+        match bl.kind {
+            Kind::Zero => {}
+            Kind::Nonneg => v[bl.start..bl.start + bl.dim]
+                .iter_mut()
+                .for_each(|x| *x += a),
+            Kind::Soc => v[bl.start] += a,
+        }
+    }
+}
+
+/// Jordan product `u ∘ v` on the cone rows.
+fn jordan_product(cones: &[ConeBlock], u: &[f64], v: &[f64], out: &mut [f64]) {
+    for bl in cones {
+        let rg = bl.start..bl.start + bl.dim;
+        match bl.kind {
+            Kind::Zero => out[rg].fill(0.0),
+            Kind::Nonneg => {
+                for r in rg {
+                    out[r] = u[r] * v[r];
+                }
+            }
+            Kind::Soc => {
+                let (u, v) = (&u[rg.clone()], &v[rg.clone()]);
+                let o = &mut out[rg];
+                o[0] = dotp(u, v);
+                for i in 1..u.len() {
+                    o[i] = u[0] * v[i] + v[0] * u[i];
+                }
+            }
+        }
+    }
+}
+
+/// `out = λ \ d` (solves `λ ∘ out = d`); false if `λ` is not strictly inside.
+fn jordan_divide(cones: &[ConeBlock], lam: &[f64], d: &[f64], out: &mut [f64]) -> bool {
+    for bl in cones {
+        let rg = bl.start..bl.start + bl.dim;
+        match bl.kind {
+            Kind::Zero => out[rg].fill(0.0),
+            Kind::Nonneg => {
+                for r in rg {
+                    out[r] = d[r] / lam[r];
+                }
+            }
+            Kind::Soc => {
+                let (l, dd) = (&lam[rg.clone()], &d[rg.clone()]);
+                let det = soc_det(l);
+                if !(det > 0.0 && l[0] > 0.0) {
+                    return false;
+                }
+                let o = &mut out[rg];
+                let l1d1: f64 = l[1..].iter().zip(&dd[1..]).map(|(a, b)| a * b).sum();
+                let u0 = (l[0] * dd[0] - l1d1) / det;
+                o[0] = u0;
+                for i in 1..l.len() {
+                    o[i] = (dd[i] - u0 * l[i]) / l[0];
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Largest `α >= 0` with `v + α dv` in the cones (`+inf` if unbounded).
+fn max_step(cones: &[ConeBlock], v: &[f64], dv: &[f64]) -> f64 {
+    let mut alpha = f64::INFINITY;
+    for bl in cones {
+        let rg = bl.start..bl.start + bl.dim;
+        match bl.kind {
+            Kind::Zero => {}
+            Kind::Nonneg => {
+                for r in rg {
+                    if dv[r] < 0.0 {
+                        alpha = alpha.min(-v[r] / dv[r]);
+                    }
+                }
+            }
+            Kind::Soc => {
+                let (x, d) = (&v[rg.clone()], &dv[rg]);
+                // q(α) = a α² + 2 b α + c, c > 0 inside; the smallest positive root bounds the step.
+                let a = soc_det(d);
+                let b = x[0] * d[0] - x[1..].iter().zip(&d[1..]).map(|(p, q)| p * q).sum::<f64>();
+                let c = soc_det(x).max(0.0);
+                let disc = b * b - a * c;
+                if disc >= 0.0 && (a < 0.0 || b < 0.0) {
+                    let den = disc.sqrt() - b;
+                    alpha = alpha.min(if den > 0.0 { c / den } else { 0.0 });
+                }
+                // Guard the first coordinate too (round-off near the apex).
+                if d[0] < 0.0 {
+                    alpha = alpha.min(-x[0] / d[0]);
+                }
+            }
+        }
+    }
+    alpha
+}
+
+/// `sᵀ z` over the cone rows.
+fn conic_dot(cones: &[ConeBlock], s: &[f64], z: &[f64]) -> f64 {
+    cones
+        .iter()
+        .filter(|b| b.kind != Kind::Zero)
+        .map(|b| dotp(&s[b.start..b.start + b.dim], &z[b.start..b.start + b.dim]))
+        .sum()
+}
+
+fn dotp(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
+/// `y = P x`, `P` symmetric given by its upper triangle in CSC.
+fn sym_upper_mul(colptr: &[usize], rowval: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
+    y.fill(0.0);
+    for c in 0..x.len() {
+        for k in colptr[c]..colptr[c + 1] {
+            let r = rowval[k];
+            y[r] += val[k] * x[c];
+            if r != c {
+                y[c] += val[k] * x[r];
+            }
+        }
+    }
+}
+
+/// `y = A x` (CSC).
+fn csc_mul(colptr: &[usize], rowval: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
+    y.fill(0.0);
+    for (c, &xc) in x.iter().enumerate() {
+        for k in colptr[c]..colptr[c + 1] {
+            y[rowval[k]] += val[k] * xc;
+        }
+    }
+}
+
+/// `y = Aᵀ x` (CSC).
+fn csc_mul_t(colptr: &[usize], rowval: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
+    for (c, yc) in y.iter_mut().enumerate() {
+        *yc = (colptr[c]..colptr[c + 1])
+            .map(|k| val[k] * x[rowval[k]])
+            .sum();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Nesterov-Todd scaling of a second-order cone maps `z` and `s` to the same `λ`
+    /// (`W z = W⁻¹ s`), and `W⁻¹` inverts `W` (round-off: 1e-12).
+    #[test]
+    fn nesterov_todd_scaling_of_a_second_order_cone() {
+        let cones = [ConeBlock {
+            kind: Kind::Soc,
+            start: 0,
+            dim: 3,
+        }];
+        let mut ipm_w = vec![0.0; 3];
+        let mut eta = [0.0];
+        let s = [2.0, 0.5, -0.7];
+        let z = [1.5, -0.3, 0.4];
+        // Same formulas as update_scaling.
+        let (ns, nz) = (soc_det(&s).sqrt(), soc_det(&z).sqrt());
+        let gamma = (0.5 * (1.0 + dotp(&s, &z) / (ns * nz))).sqrt();
+        ipm_w[0] = (s[0] / ns + z[0] / nz) / (2.0 * gamma);
+        for i in 1..3 {
+            ipm_w[i] = (s[i] / ns - z[i] / nz) / (2.0 * gamma);
+        }
+        eta[0] = (soc_det(&s) / soc_det(&z)).sqrt().sqrt();
+        assert!((soc_det(&ipm_w) - 1.0).abs() < 1e-12, "w̄ᵀ J w̄ = 1");
+        let mut wz = [0.0; 3];
+        let mut winv_s = [0.0; 3];
+        soc_w(eta[0], &ipm_w, &z, &mut wz, false);
+        soc_w(eta[0], &ipm_w, &s, &mut winv_s, true);
+        for i in 0..3 {
+            assert!((wz[i] - winv_s[i]).abs() < 1e-12, "{wz:?} vs {winv_s:?}");
+        }
+        let mut back = [0.0; 3];
+        soc_w(eta[0], &ipm_w, &wz, &mut back, true);
+        for i in 0..3 {
+            assert!((back[i] - z[i]).abs() < 1e-12);
+        }
+        let _ = cones;
+    }
+
+    /// The step to the boundary of a second-order cone lands on the boundary.
+    #[test]
+    fn max_step_reaches_the_cone_boundary() {
+        let cones = [ConeBlock {
+            kind: Kind::Soc,
+            start: 0,
+            dim: 3,
+        }];
+        let x = [1.0, 0.2, 0.1];
+        let d = [-0.5, 1.0, 0.3];
+        let a = max_step(&cones, &x, &d);
+        let y: Vec<f64> = x.iter().zip(&d).map(|(p, q)| p + a * q).collect();
+        assert!(soc_det(&y).abs() < 1e-12 && y[0] > 0.0, "{y:?}");
+        let inside = [0.1, 0.0, 0.0];
+        assert_eq!(max_step(&cones, &x, &inside), f64::INFINITY);
+    }
+}
