@@ -72,7 +72,8 @@ fn long_steps_sequence_is_expressible_exactly() {
 
 #[test]
 fn stairs_generator_places_feet_on_treads() {
-    // `stairs-10cm`: six 10 cm steps 30 cm long, SS 1.4 s, DS 0.2 s, alternating gait.
+    // Six 10 cm steps 30 cm long, SS 1.4 s, DS 0.2 s, the generator's default alternating gait (the
+    // bundled `stairs-10cm` climbs step-to: see `locomotion::stairs_scenarios_last_as_in_table_4_1`).
     let p = StairsParams {
         step_height: 0.10,
         step_length: 0.30,
@@ -116,7 +117,8 @@ fn stairs_generator_places_feet_on_treads() {
 
 #[test]
 fn handrail_generator_durations_and_rail_geometry() {
-    // `stairs-handrail-15cm`: four 15 cm steps, right hand on the rail, DS 1.8 s, triple 0.4 s.
+    // Four 15 cm steps, right hand on the rail, DS 1.8 s, triple 0.4 s, the generator's default
+    // alternating gait (the bundled `stairs-handrail-15cm` climbs step-to).
     let p = HandrailParams {
         stairs: StairsParams {
             step_height: 0.15,

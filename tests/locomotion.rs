@@ -167,6 +167,108 @@ fn low_friction_stairs_stay_inside_the_tight_cones() {
     });
 }
 
+/// The heights (stair index) of the left and right foot in a phase, where present.
+fn foot_stairs(ph: &stride::robotics::contact::ContactPhase, h: f64) -> [Option<i64>; 2] {
+    ["left_foot", "right_foot"].map(|e| {
+        ph.contact(e).map(|c| {
+            let z = c.position().z;
+            let k = (z / h).round();
+            // Treads sit at exact multiples of the riser height (1e-12: rounding of k * h).
+            assert!((z - k * h).abs() < 1e-12, "{e} off a tread at z = {z}");
+            k as i64
+        })
+    })
+}
+
+#[test]
+fn stairs_scenarios_last_as_in_table_4_1() {
+    // Thesis Table 4.1: Exp. 2 (`stairs-10cm`) lasts 24 s, Exp. 3 (`stairs-handrail-15cm`) 36 s. The totals
+    // are sums of a few dozen decimal durations: 1e-9 leaves room for their rounding only.
+    let s10 = Scenario::builtin("stairs-10cm", None).unwrap();
+    let hr = Scenario::builtin("stairs-handrail-15cm", None).unwrap();
+    let hr_hrp2 = Scenario::builtin("stairs-handrail-15cm", Some(RobotSpec::hrp2())).unwrap();
+    for (sc, want) in [(&s10, 24.0), (&hr, 36.0), (&hr_hrp2, 36.0)] {
+        let t = sc.sequence.total_duration();
+        assert!((t - want).abs() < 1e-9, "{} lasts {t} s", sc.name);
+    }
+    // Step-to gait (both feet on every stair): 2 swings per stair, each foot climbs exactly one stair per
+    // swing, the feet are never more than one stair apart and every stair holds both feet at some phase.
+    for (sc, stairs, h) in [(&s10, 6_i64, 0.10), (&hr, 4, 0.15)] {
+        let phases = &sc.sequence.phases;
+        let mut swings = 0;
+        let mut last = [0_i64; 2];
+        let mut both_on = vec![false; stairs as usize + 1];
+        for ph in phases {
+            let f = foot_stairs(ph, h);
+            match f {
+                [Some(l), Some(r)] => {
+                    assert!(
+                        (l - r).abs() <= 1,
+                        "{}: feet on stairs {l} and {r}",
+                        sc.name
+                    );
+                    for (j, k) in [l, r].into_iter().enumerate() {
+                        assert!(
+                            k == last[j] || k == last[j] + 1,
+                            "{}: a foot skips a stair",
+                            sc.name
+                        );
+                        last[j] = k;
+                    }
+                    if l == r {
+                        both_on[l as usize] = true;
+                    }
+                }
+                [Some(_), None] | [None, Some(_)] => swings += 1,
+                [None, None] => panic!("{}: a phase without feet", sc.name),
+            }
+        }
+        assert_eq!(swings, 2 * stairs, "{}", sc.name);
+        assert!(both_on.iter().all(|&b| b), "{}: {both_on:?}", sc.name);
+        assert_eq!(last, [stairs, stairs], "{}", sc.name);
+    }
+    // The handrail: the right hand regrasps after every swing but the last (7 feet-only phases); each grasp
+    // is 0.1 m ahead of the feet's mid-point when it is taken, so the hand advances half a stair (0.15 m)
+    // per regrasp; with one foot down, the hand stays within 0.1 m of that stance foot along x (a support
+    // segment across the body, never a hand left far behind or reaching far ahead).
+    let mut grasps: Vec<f64> = Vec::new();
+    let mut regrasps = 0;
+    for ph in &hr.sequence.phases {
+        let (l, r) = (ph.contact("left_foot"), ph.contact("right_foot"));
+        let Some(hand) = ph.contact("right_hand") else {
+            regrasps += 1;
+            assert!(
+                l.is_some() && r.is_some(),
+                "the hand moves with one foot down"
+            );
+            continue;
+        };
+        let x = hand.position().x;
+        if grasps.last().is_none_or(|g| (g - x).abs() > 1e-12) {
+            let (l, r) = (l.unwrap(), r.unwrap());
+            let mid = 0.5 * (l.position().x + r.position().x);
+            // 1e-12: rounding of the placement sums.
+            assert!(
+                (x - mid - 0.1).abs() < 1e-12,
+                "grasp at {x}, feet mid-point {mid}"
+            );
+            grasps.push(x);
+        }
+        if let Some(stance) = match (l, r) {
+            (Some(f), None) | (None, Some(f)) => Some(f),
+            _ => None,
+        } {
+            let d = x - stance.position().x;
+            assert!(d.abs() <= 0.1 + 1e-12, "hand {d} m from the stance foot");
+        }
+    }
+    assert_eq!(regrasps, 7);
+    assert_eq!(grasps.len(), 8);
+    for w in grasps.windows(2) {
+        assert!((w[1] - w[0] - 0.15).abs() < 1e-12, "{grasps:?}");
+    }
+}
+
 /// A hand-built CoM mixture in a foot frame: two components above the sole, forward and centred.
 fn foot_mixture() -> GaussianMixture {
     let cov = |sx: f64, sy: f64, sz: f64| [sx * sx, 0.0, 0.0, 0.0, sy * sy, 0.0, 0.0, 0.0, sz * sz];

@@ -6,7 +6,8 @@ use serde::{Deserialize, Serialize};
 
 use super::LocomotionError;
 use crate::contact::{
-    ContactSequence, Foot, FootSize, HandrailParams, StairsParams, SupportDurations, WalkParams,
+    ContactSequence, Foot, FootSize, HandrailParams, HandrailSide, StairGait, StairsParams,
+    SupportDurations, WalkParams,
 };
 use crate::kinematics::{center_of_mass, frame_placement};
 use crate::model::{ModelError, PackageResolver, RobotData, RobotModel, RootJoint, Srdf};
@@ -271,30 +272,69 @@ impl Scenario {
         Ok(Self::with("long-steps", robot, seq))
     }
 
-    /// `stairs-10cm` (thesis Exp. 2): six 10 cm steps 30 cm long, alternating feet, single support 1.4 s,
-    /// double support 0.2 s, friction `mu`.
+    /// `stairs-10cm` (thesis Exp. 2): six 10 cm stairs 30 cm long climbed step-to
+    /// ([`StairGait::StepTo`]: the leading right foot goes up a stair, then the left foot joins it, 12
+    /// swings), single support 1.4 s, double support 0.2 s, initial and final double supports 2.5 s:
+    /// 2.5 + 12 x 1.4 + 11 x 0.2 + 2.5 = 24.0 s, the motion duration of thesis Table 4.1. The thesis gives
+    /// the 1.4 s / 0.2 s supports and the 24 s total; one foot per stair (7 swings) would last 13.0 s with
+    /// 1 s end supports and could not reach 24 s without 6.5 s end supports, so both feet land on every
+    /// stair. Friction `mu`.
     ///
     /// # Errors
     /// Propagates generator errors.
     pub fn stairs_10cm(robot: RobotSpec, mu: f64) -> Result<Self, LocomotionError> {
         let seq = StairsParams {
+            step_height: 0.10,
+            step_length: 0.30,
+            steps: 6,
+            first_foot: Foot::Right,
+            gait: StairGait::StepTo,
             foot: robot.foot,
             mu,
+            durations: SupportDurations {
+                single: 1.4,
+                double: 0.2,
+                triple: 0.4,
+                initial: Some(2.5),
+                final_: Some(2.5),
+                bounds_fraction: None,
+            },
             ..StairsParams::default()
         }
         .build()?;
         Ok(Self::with("stairs-10cm", robot, seq))
     }
 
-    /// `stairs-handrail-15cm` (thesis Exp. 3): four 15 cm steps 30 cm long, the right hand on a handrail,
-    /// double supports 1.8 s and triple supports 0.4 s.
+    /// `stairs-handrail-15cm` (thesis Exp. 3): four 15 cm stairs 30 cm long climbed step-to
+    /// ([`StairGait::StepTo`], 8 swings) with the right hand on a handrail, regrasped after every swing.
+    /// Double supports (one foot plus the hand, or the two feet while the hand moves) last 1.8 s, triple
+    /// supports 0.4 s, the initial and final triple supports 1.7 s:
+    /// 1.7 + 8 x 1.8 + 7 x 0.4 + 7 x (1.8 + 0.4) + 1.7 = 36.0 s, the motion duration of thesis Table 4.1
+    /// (one foot per stair, 5 swings, would last 21.4 s with 1 s end supports). The hand grasps 0.1 m ahead of the feet's
+    /// mid-point, so it advances half a stair per regrasp (see [`HandrailParams`]).
     ///
     /// # Errors
     /// Propagates generator errors.
     pub fn stairs_handrail_15cm(robot: RobotSpec, mu: f64) -> Result<Self, LocomotionError> {
         let mut p = HandrailParams::default();
+        p.stairs.step_height = 0.15;
+        p.stairs.step_length = 0.30;
+        p.stairs.steps = 4;
+        p.stairs.first_foot = Foot::Right;
+        p.stairs.gait = StairGait::StepTo;
         p.stairs.foot = robot.foot;
         p.stairs.mu = mu;
+        p.stairs.durations = SupportDurations {
+            single: 1.8,
+            double: 1.8,
+            triple: 0.4,
+            initial: Some(1.7),
+            final_: Some(1.7),
+            bounds_fraction: None,
+        };
+        p.side = HandrailSide::Right;
+        p.regrasp_every = 1;
+        p.hand_move = None;
         let seq = p.build()?;
         Ok(Self::with("stairs-handrail-15cm", robot, seq))
     }
