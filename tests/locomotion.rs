@@ -167,6 +167,19 @@ fn low_friction_stairs_stay_inside_the_tight_cones() {
     });
 }
 
+#[test]
+fn stairs_handrail_converges_in_both_formulations() {
+    // Thesis Exp. 3 as bundled (36 s, step-to, TALOS class), occupancy term off as in the other
+    // convergence tests: the must-show checks of `assert_solution` in both formulations, with the hand's
+    // point contact in every foot-and-hand phase.
+    let sc = Scenario::builtin("stairs-handrail-15cm", None).unwrap();
+    assert_eq!(sc.robot.name, "talos");
+    for control in [ControlKind::Wrench, ControlKind::Forces] {
+        let (p, s) = run(&sc, &settings(control));
+        assert_solution("stairs-handrail-15cm", &p, &s);
+    }
+}
+
 /// The heights (stair index) of the left and right foot in a phase, where present.
 fn foot_stairs(ph: &stride::robotics::contact::ContactPhase, h: f64) -> [Option<i64>; 2] {
     ["left_foot", "right_foot"].map(|e| {
