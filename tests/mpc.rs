@@ -88,8 +88,8 @@ fn push_and_no_push() {
     // Without a disturbance the closed loop follows the open-loop optimal plan. It is not exactly the
     // plan: the window's cost trades the effort terms against the tracking terms (w_c = 1e4, w_v = w_l =
     // 1e3), and the window is 1 s instead of the whole motion. 2 mm bounds that trade-off (measured
-    // 0.6-0.7 mm on walk, long-steps and stairs-10cm with the 2.5 s window); the push must move the CoM
-    // measurably farther.
+    // 0.6-0.7 mm on walk and long-steps, 0.23 mm on the 24 s step-to stairs-10cm, with the 2.5 s
+    // window); the push must move the CoM measurably farther.
     assert!(
         free.max_plan_deviation < 2e-3,
         "deviation {}",

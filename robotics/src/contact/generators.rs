@@ -447,6 +447,10 @@ impl HandrailSide {
 /// friction `hand_mu`. The hand grasps at `x = mean feet x + hand_ahead` and moves again after every
 /// `regrasp_every` foot swings, in a phase with the two feet only (duration `hand_move`, or the double
 /// support duration). Typical sequence: triple, (foot + hand) double, triple, feet-only double, triple, ...
+/// With [`StairGait::StepTo`] and a regrasp after every swing the grasp advances half a stair each time:
+/// `hand_ahead` ahead of the trailing foot while the leading foot swings, `hand_ahead - step_length / 2`
+/// from the leading foot while the trailing foot joins it (0.1 m and -0.05 m by default: beside the stance
+/// foot either way).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct HandrailParams {
     /// The staircase and feet.

@@ -98,7 +98,7 @@ pub struct BalanceTolerances {
     /// Largest kinematic-box violation of the CoM at any control step (m). The plan touches its boxes
     /// (active constraints) and the window does not enforce them by default, so the closed loop may pass
     /// them by part of its tracking error: measured 0.04 mm on `walk`, 0.64 mm on `long-steps` and
-    /// 0.5 mm on `stairs-10cm` with the default weights; 1 mm by default.
+    /// 0.13 mm on `stairs-10cm` (24 s, step-to) with the default weights; 1 mm by default.
     pub kinematic_box: f64,
     /// The robot has fallen when its CoM is farther than this from the plan (m): the loop stops there.
     pub fall_distance: f64,

@@ -306,12 +306,14 @@ impl Scenario {
     }
 
     /// `stairs-handrail-15cm` (thesis Exp. 3): four 15 cm stairs 30 cm long climbed step-to
-    /// ([`StairGait::StepTo`], 8 swings) with the right hand on a handrail, regrasped after every swing.
-    /// Double supports (one foot plus the hand, or the two feet while the hand moves) last 1.8 s, triple
-    /// supports 0.4 s, the initial and final triple supports 1.7 s:
+    /// ([`StairGait::StepTo`], 8 swings) with the right hand on a handrail, regrasped after every swing
+    /// but the last. Double supports (one foot plus the hand, or the two feet while the hand moves) last
+    /// 1.8 s, triple supports 0.4 s, the initial and final triple supports 1.7 s:
     /// 1.7 + 8 x 1.8 + 7 x 0.4 + 7 x (1.8 + 0.4) + 1.7 = 36.0 s, the motion duration of thesis Table 4.1
-    /// (one foot per stair, 5 swings, would last 21.4 s with 1 s end supports). The hand grasps 0.1 m ahead of the feet's
-    /// mid-point, so it advances half a stair per regrasp (see [`HandrailParams`]).
+    /// (the thesis gives the 1.8 s / 0.4 s supports and the 36 s total; one foot per stair, 5 swings,
+    /// would last 21.4 s with 1 s end supports). The hand grasps 0.1 m ahead of the feet's mid-point, so
+    /// it advances half a stair per regrasp and, with one foot down, stays within 0.1 m of the stance
+    /// foot along x (see [`HandrailParams`]).
     ///
     /// # Errors
     /// Propagates generator errors.
