@@ -182,4 +182,13 @@ impl Function for Affine {
             *o = acc;
         }
     }
+    /// The columns with a nonzero coefficient: the transcription then keeps the QP rows of an affine
+    /// constraint as sparse as its matrix (a friction cone touches one point's force, not the whole
+    /// node).
+    fn inputs(&self) -> Option<Vec<usize>> {
+        let used: Vec<usize> = (0..self.cols)
+            .filter(|&c| (0..self.rows).any(|r| self.a[r * self.cols + c] != 0.0))
+            .collect();
+        (!used.is_empty() && used.len() < self.cols).then_some(used)
+    }
 }

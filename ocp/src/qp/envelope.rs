@@ -73,6 +73,17 @@ impl EnvelopeSymbolic {
         }
     }
 
+    /// Multiply-adds of one factorization.
+    pub(crate) fn factor_flops(&self) -> f64 {
+        let mut f = 0.0;
+        for i in 0..self.n {
+            for j in self.first[i]..i {
+                f += (j - self.first[i].max(self.first[j])) as f64;
+            }
+        }
+        f
+    }
+
     /// Matrix dimension.
     pub(crate) fn n(&self) -> usize {
         self.n
@@ -179,6 +190,7 @@ impl EnvelopeSymbolic {
     }
 
     /// `y = A x` for the symmetric matrix `A` in envelope storage, both vectors permuted.
+    #[cfg(test)]
     pub(crate) fn mul_permuted(&self, a: &[f64], x: &[f64], y: &mut [f64]) {
         y.fill(0.0);
         for i in 0..self.n {

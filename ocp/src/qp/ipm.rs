@@ -132,8 +132,6 @@ pub(crate) struct StructuredIpm {
     px: Vec<f64>,
     rhs: Vec<f64>,
     sol: Vec<f64>,
-    res: Vec<f64>,
-    corr: Vec<f64>,
     local: Vec<f64>,
     /// Interior-point iterations of the last solve.
     pub(crate) iterations: u32,
@@ -315,6 +313,21 @@ impl StructuredIpm {
                 }
             }
         }
+        if std::env::var_os("STRIDE_IPM_DEBUG").is_some() {
+            eprintln!(
+                "envelope: socs {} cols {} n {nk} len {} flops {:.3e} pnnz {} annz {nnz} m {m} nn_rows {}",
+                soc.len(),
+                soc.iter().map(|e| e.cols.len()).sum::<usize>(),
+                sym.len(),
+                sym.factor_flops(),
+                p_colptr[n],
+                blocks
+                    .iter()
+                    .filter(|b| b.kind == Kind::Nonneg)
+                    .map(|b| b.dim)
+                    .sum::<usize>()
+            );
+        }
         let signs: Vec<f64> = (0..nk).map(|i| if i < n { 1.0 } else { -1.0 }).collect();
         let len = sym.len();
         let local = soc
@@ -361,8 +374,6 @@ impl StructuredIpm {
             px: zeros(n),
             rhs: zeros(nk),
             sol: zeros(nk),
-            res: zeros(nk),
-            corr: zeros(nk),
             local: zeros(2 * local),
             iterations: 0,
             cones: blocks,
@@ -787,30 +798,7 @@ impl StructuredIpm {
             }
         }
         self.sym.permute(&self.rhs, &mut self.sol);
-        self.res.copy_from_slice(&self.sol); // permuted rhs
         self.sym.solve_permuted(&self.fact, &mut self.sol);
-        // Iterative refinement against the unregularized matrix.
-        let rhs_norm = inf_norm(&self.res);
-        for _ in 0..6 {
-            self.sym.mul_permuted(&self.kkt, &self.sol, &mut self.corr);
-            let mut err = 0.0f64;
-            for (c, r) in self.corr.iter_mut().zip(&self.res) {
-                *c = r - *c;
-                err = err.max(c.abs());
-            }
-            if !err.is_finite() {
-                self.t3 = t;
-                self.ds = u;
-                return false;
-            }
-            if err <= 1e-13 * rhs_norm.max(1.0) {
-                break;
-            }
-            self.sym.solve_permuted(&self.fact, &mut self.corr);
-            for (x, c) in self.sol.iter_mut().zip(&self.corr) {
-                *x += c;
-            }
-        }
         self.sym.unpermute(&self.sol, &mut self.rhs);
         self.dx.copy_from_slice(&self.rhs[..n]);
         // Δz = W⁻²(G Δx - bz) on cone rows; Δy on zero rows.

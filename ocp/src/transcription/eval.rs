@@ -943,7 +943,7 @@ impl Transcription {
         deriv: bool,
     ) -> std::result::Result<(), ()> {
         let d = b.rows;
-        let nn = b.vars.len();
+        let nn = x.len() + u.len() + p.len();
         if deriv {
             node_jacobian(
                 f,
@@ -954,9 +954,20 @@ impl Transcription {
                 &mut ws.nval[..d],
                 &mut ws.njac[..d * nn],
             );
-            ws.jtrip[b.slot..b.slot + d * nn].copy_from_slice(&ws.njac[..d * nn]);
             if ws.njac[..d * nn].iter().any(|v| !v.is_finite()) {
                 return Err(());
+            }
+            match f.inputs() {
+                None => ws.jtrip[b.slot..b.slot + d * nn].copy_from_slice(&ws.njac[..d * nn]),
+                Some(idx) => {
+                    // The pattern holds the declared columns only (see `Transcription::new`).
+                    let nd = idx.len();
+                    for r in 0..d {
+                        for (q, &j) in idx.iter().enumerate() {
+                            ws.jtrip[b.slot + r * nd + q] = ws.njac[r * nn + j];
+                        }
+                    }
+                }
             }
         } else {
             Eval::<f64>::eval(f, x, u, p, &mut ws.b64.out[..d]);

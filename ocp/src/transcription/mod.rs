@@ -238,13 +238,19 @@ impl Transcription {
                 };
                 for i in nodes {
                     layout.node_vars(k, i, &mut vars);
+                    // Declared inputs are a sparsity contract: the Jacobian pattern keeps only their
+                    // columns, which keeps the QP's cone rows as sparse as the physics.
+                    let cols = match c.f.inputs() {
+                        Some(idx) => idx.iter().map(|&j| vars[j]).collect(),
+                        None => vars.clone(),
+                    };
                     push(
                         &mut blocks,
                         BlockKind::Node { k, i, term: t },
                         c.cone.dim(),
                         c.cone,
                         g,
-                        vars.clone(),
+                        cols,
                         Vec::new(),
                     );
                 }
