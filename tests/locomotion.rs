@@ -36,6 +36,9 @@ fn assert_solution(name: &str, p: &ResolvedProblem, s: &LocomotionSolution) {
         s.sqp.status,
         s.sqp.message
     );
+    // stride's structured interior point solves every QP of the bundled scenarios itself; a hand-off
+    // to Clarabel would mean it broke down (the solution would still be right, but slow).
+    assert_eq!(s.sqp.qp_handoffs, 0, "{name}: {}", s.sqp.message);
     let c = Checks::compute(p, s).unwrap();
     eprintln!(
         "{name} {:?}: {} it, objective {:.6}, {c:?}",
@@ -697,13 +700,15 @@ fn forces_with_occupancy_survives_a_clarabel_breakdown() {
     // factorization of the QP broke down with friction cones at their apex. The fallback
     // (`QpSettings::retry_on_failure`: the same QP once more with iterative refinement and static
     // regularization 1e-7) must carry the solve to convergence, and the solution must pass the
-    // same must-show checks (tolerances in `assert_solution`).
+    // same must-show checks (tolerances in `assert_solution`). The default structured interior point
+    // does not break down here, so the QPs go to Clarabel directly to keep this path covered.
     let sc = Scenario::builtin("walk", None).unwrap();
     let mix = mixtures_from_model(&OccupancyModel::builtin(&sc.robot.name).unwrap());
-    let on = LocomotionSettings {
+    let mut on = LocomotionSettings {
         control: ControlKind::Forces,
         ..LocomotionSettings::default()
     };
+    on.sqp.qp.backend = ocp::QpBackend::Clarabel;
     assert!(on.occupancy && on.sqp.qp.retry_on_failure);
     let p = ResolvedProblem::new(&sc, &on, Some(&mix)).unwrap();
     let s = solve(&p, None).unwrap();

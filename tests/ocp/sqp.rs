@@ -631,3 +631,44 @@ fn qp_fallback_solves_the_same_qp_and_restores_the_settings() {
     assert_eq!(again.iterations, first.iterations);
     assert_eq!(qp.primal(), &x0[..]);
 }
+
+/// The structured interior point (default backend) and Clarabel reach the same optimum on a
+/// free-duration problem with a second-order cone and on the cart-pole swing-up, and the structured
+/// one solves every QP itself (no hand-off to Clarabel). The SQP stops at 1e-6 stationarity and both
+/// backends solve each QP to 1e-10, so duration and objective agree to 1e-6.
+#[test]
+fn qp_backends_reach_the_same_optimum() {
+    let problems = [
+        ("minimum-time SOC", minimum_time_soc_problem().1),
+        ("cart-pole", super::examples::cartpole_problem(40)),
+    ];
+    for (name, problem) in &problems {
+        let run = |backend: ocp::QpBackend| {
+            let mut settings = SqpSettings {
+                max_iter: 150,
+                ..SqpSettings::default()
+            };
+            settings.qp.backend = backend;
+            let mut sqp = diagnostic_solver_with(problem, settings);
+            let sol = sqp.solve(&Guess::new(problem)).unwrap();
+            assert_eq!(
+                sol.status,
+                SqpStatus::Converged,
+                "{name} {backend:?}: {}",
+                sol.message
+            );
+            sol
+        };
+        let a = run(ocp::QpBackend::Structured);
+        let b = run(ocp::QpBackend::Clarabel);
+        assert_eq!(a.qp_handoffs, 0, "{name}: {}", a.message);
+        assert!(
+            (a.objective - b.objective).abs() < 1e-6 * (1.0 + b.objective.abs()),
+            "{name}: objective {} vs {}",
+            a.objective,
+            b.objective
+        );
+        let (ta, tb) = (&a.trajectory.phases[0], &b.trajectory.phases[0]);
+        assert!((ta.duration - tb.duration).abs() < 1e-6, "{name}: duration");
+    }
+}

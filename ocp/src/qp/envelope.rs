@@ -73,17 +73,6 @@ impl EnvelopeSymbolic {
         }
     }
 
-    /// Multiply-adds of one factorization.
-    pub(crate) fn factor_flops(&self) -> f64 {
-        let mut f = 0.0;
-        for i in 0..self.n {
-            for j in self.first[i]..i {
-                f += (j - self.first[i].max(self.first[j])) as f64;
-            }
-        }
-        f
-    }
-
     /// Matrix dimension.
     pub(crate) fn n(&self) -> usize {
         self.n

@@ -24,6 +24,14 @@ use clarabel::solver::SupportedConeT;
 
 use super::envelope::EnvelopeSymbolic;
 
+/// Refinement steps per KKT solve at most, and their relative tolerances: one step is taken unless the
+/// first solve is already accurate to 1e-12 (the tightest QP tolerance is 1e-10); a further step only
+/// if the refined residual is still above 1e-9. On the bundled locomotion QPs one step gives the same
+/// interior-point iteration counts as three, at two thirds of the cost.
+const MAX_REFINEMENT: usize = 3;
+const REFINEMENT_TOL: f64 = 1e-12;
+const REFINEMENT_TOL_AGAIN: f64 = 1e-9;
+
 /// Tolerances of one solve (Clarabel's meaning).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct IpmTolerances {
@@ -71,8 +79,6 @@ struct SocElimination {
 
 /// Borrowed numeric data of one QP (Clarabel's CSC arrays; `P` upper triangle).
 pub(crate) struct QpData<'a> {
-    pub(crate) p_colptr: &'a [usize],
-    pub(crate) p_rowval: &'a [usize],
     pub(crate) p: &'a [f64],
     pub(crate) q: &'a [f64],
     pub(crate) a_colptr: &'a [usize],
@@ -97,6 +103,17 @@ pub(crate) struct StructuredIpm {
     /// Row-wise `A`: for row r, entries `row_ptr[r]..row_ptr[r+1]` of `row_apos` (positions in `A`).
     row_ptr: Vec<usize>,
     row_apos: Vec<usize>,
+    /// Column of each row-wise entry, and its value (refreshed from `A` at every solve): products with
+    /// `A` gather along rows instead of scattering along columns.
+    row_col: Vec<usize>,
+    row_val: Vec<f64>,
+    /// Cone (non-zero-cone) rows, for the products of the reduced solves, which need `G` only.
+    cone_rows: Vec<usize>,
+    /// `P` with both triangles in CSC (`pf_src` points into `P.nzval`), for gathered products.
+    pf_ptr: Vec<usize>,
+    pf_row: Vec<usize>,
+    pf_src: Vec<usize>,
+    pf_val: Vec<f64>,
     /// Envelope position of each zero-row entry (aligned with the row-wise arrays; unused elsewhere).
     row_env: Vec<usize>,
     /// Nonnegative rows: pair positions, `nn_ptr[r]..nn_ptr[r+1]` (row-major lower triangle of the row's
@@ -313,21 +330,6 @@ impl StructuredIpm {
                 }
             }
         }
-        if std::env::var_os("STRIDE_IPM_DEBUG").is_some() {
-            eprintln!(
-                "envelope: socs {} cols {} n {nk} len {} flops {:.3e} pnnz {} annz {nnz} m {m} nn_rows {}",
-                soc.len(),
-                soc.iter().map(|e| e.cols.len()).sum::<usize>(),
-                sym.len(),
-                sym.factor_flops(),
-                p_colptr[n],
-                blocks
-                    .iter()
-                    .filter(|b| b.kind == Kind::Nonneg)
-                    .map(|b| b.dim)
-                    .sum::<usize>()
-            );
-        }
         let signs: Vec<f64> = (0..nk).map(|i| if i < n { 1.0 } else { -1.0 }).collect();
         let len = sym.len();
         let local = soc
@@ -335,6 +337,26 @@ impl StructuredIpm {
             .map(|e| blocks[e.cone].dim * e.cols.len())
             .max()
             .unwrap_or(0);
+        let cone_rows: Vec<usize> = (0..m).filter(|&r| eq_node[r] == usize::MAX).collect();
+        let mut pf_cols: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+        for c in 0..n {
+            for k in p_colptr[c]..p_colptr[c + 1] {
+                let r = p_rowval[k];
+                pf_cols[c].push((r, k));
+                if r != c {
+                    pf_cols[r].push((c, k));
+                }
+            }
+        }
+        let mut pf_ptr = vec![0];
+        let (mut pf_row, mut pf_src) = (Vec::new(), Vec::new());
+        for col in &pf_cols {
+            for &(r, k) in col {
+                pf_row.push(r);
+                pf_src.push(k);
+            }
+            pf_ptr.push(pf_row.len());
+        }
         let zeros = |k| vec![0.0; k];
         Some(Self {
             n,
@@ -345,6 +367,13 @@ impl StructuredIpm {
             p_pos,
             row_ptr,
             row_apos,
+            row_val: zeros(nnz),
+            row_col,
+            cone_rows,
+            pf_val: zeros(pf_src.len()),
+            pf_ptr,
+            pf_row,
+            pf_src,
             row_env,
             nn_ptr,
             nn_pos,
@@ -395,6 +424,12 @@ impl StructuredIpm {
     pub(crate) fn solve(&mut self, d: &QpData<'_>, tol: &IpmTolerances) -> IpmStatus {
         self.iterations = 0;
         let (n, m) = (self.n, self.m);
+        for (v, &k) in self.row_val.iter_mut().zip(&self.row_apos) {
+            *v = d.a[k];
+        }
+        for (v, &k) in self.pf_val.iter_mut().zip(&self.pf_src) {
+            *v = d.p[k];
+        }
         // Start (CVXOPT): with W = I, solve [P Aᵀ; A -I] for (x, u); s = -u, z = u, both pushed inside
         // their cones.
         self.set_identity_scaling();
@@ -425,13 +460,25 @@ impl StructuredIpm {
         let q_norm = inf_norm(d.q);
         for it in 0..tol.max_iter {
             // Residuals.
-            sym_upper_mul(d.p_colptr, d.p_rowval, d.p, &self.x, &mut self.px);
-            csc_mul_t(d.a_colptr, d.a_rowval, d.a, &self.z, &mut self.rx);
+            gather_mul(
+                &self.pf_ptr,
+                &self.pf_row,
+                &self.pf_val,
+                &self.x,
+                &mut self.px,
+            );
+            gather_mul(d.a_colptr, d.a_rowval, d.a, &self.z, &mut self.rx);
             let atz = inf_norm(&self.rx);
             for i in 0..n {
                 self.rx[i] += self.px[i] + d.q[i];
             }
-            csc_mul(d.a_colptr, d.a_rowval, d.a, &self.x, &mut self.rr);
+            gather_mul(
+                &self.row_ptr,
+                &self.row_col,
+                &self.row_val,
+                &self.x,
+                &mut self.rr,
+            );
             for r in 0..m {
                 self.rr[r] += self.s[r] - d.b[r];
             }
@@ -469,7 +516,8 @@ impl StructuredIpm {
             for r in 0..m {
                 self.br[r] = -self.rr[r] + self.s[r];
             }
-            if !self.solve_refined(d) {
+            // The predictor only sets the centring and the second-order term: no refinement.
+            if !self.solve_kkt() {
                 self.iterations = it;
                 return IpmStatus::Failed;
             }
@@ -540,7 +588,7 @@ impl StructuredIpm {
             let alpha = (0.99
                 * max_step(cones, &self.s, &self.ds).min(max_step(cones, &self.z, &self.dz)))
             .min(1.0);
-            if !(alpha > 1e-10) {
+            if alpha.is_nan() || alpha <= 1e-10 {
                 self.iterations = it + 1;
                 return IpmStatus::Failed;
             }
@@ -700,23 +748,35 @@ impl StructuredIpm {
     /// near the optimum, so its solution alone loses the digits the dual residual needs.
     fn solve_refined(&mut self, d: &QpData<'_>) -> bool {
         let (n, m) = (self.n, self.m);
-        if !self.solve_kkt(d) {
+        if !self.solve_kkt() {
             return false;
         }
         self.bx0.copy_from_slice(&self.bx);
         self.br0.copy_from_slice(&self.br);
         let scale = inf_norm(&self.bx0).max(inf_norm(&self.br0)).max(1.0);
         let mut last = f64::INFINITY;
-        for _ in 0..4 {
+        for step in 0..MAX_REFINEMENT {
             // Residual of the full system at (dx, dz).
-            sym_upper_mul(d.p_colptr, d.p_rowval, d.p, &self.dx, &mut self.px);
-            csc_mul_t(d.a_colptr, d.a_rowval, d.a, &self.dz, &mut self.bx);
+            gather_mul(
+                &self.pf_ptr,
+                &self.pf_row,
+                &self.pf_val,
+                &self.dx,
+                &mut self.px,
+            );
+            gather_mul(d.a_colptr, d.a_rowval, d.a, &self.dz, &mut self.bx);
             let mut err = 0.0f64;
             for i in 0..n {
                 self.bx[i] = self.bx0[i] - self.px[i] - self.bx[i];
                 err = err.max(self.bx[i].abs());
             }
-            csc_mul(d.a_colptr, d.a_rowval, d.a, &self.dx, &mut self.br);
+            gather_mul(
+                &self.row_ptr,
+                &self.row_col,
+                &self.row_val,
+                &self.dx,
+                &mut self.br,
+            );
             wmul(
                 &self.cones,
                 &self.w,
@@ -745,13 +805,18 @@ impl StructuredIpm {
             if !err.is_finite() {
                 return false;
             }
-            if err <= 1e-14 * scale || err > 0.5 * last {
+            let tol = if step == 0 {
+                REFINEMENT_TOL
+            } else {
+                REFINEMENT_TOL_AGAIN
+            };
+            if err <= tol * scale || err > 0.5 * last {
                 break;
             }
             last = err;
             self.dx0.copy_from_slice(&self.dx);
             self.dz0.copy_from_slice(&self.dz);
-            if !self.solve_kkt(d) {
+            if !self.solve_kkt() {
                 return false;
             }
             for i in 0..n {
@@ -768,7 +833,7 @@ impl StructuredIpm {
 
     /// Solves the scaled KKT system for right-hand sides `bx` (n) and `br` (m: `by` on zero rows, `bz`
     /// on cone rows) into `dx`, `dz` (`Δy` on zero rows). False if the solve is not finite.
-    fn solve_kkt(&mut self, d: &QpData<'_>) -> bool {
+    fn solve_kkt(&mut self) -> bool {
         let (n, m) = (self.n, self.m);
         // rhs_x = bx + Gᵀ W⁻² bz.
         let mut t = std::mem::take(&mut self.t3);
@@ -787,7 +852,14 @@ impl StructuredIpm {
                 t[r] = 0.0;
             }
         }
-        csc_mul_t(d.a_colptr, d.a_rowval, d.a, &t, &mut self.dx);
+        self.dx.fill(0.0);
+        for &r in &self.cone_rows {
+            let tr = t[r];
+            let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
+            for (&c, &v) in self.row_col[lo..hi].iter().zip(&self.row_val[lo..hi]) {
+                self.dx[c] += v * tr;
+            }
+        }
         for i in 0..n {
             self.rhs[i] = self.bx[i] + self.dx[i];
         }
@@ -802,7 +874,14 @@ impl StructuredIpm {
         self.sym.unpermute(&self.sol, &mut self.rhs);
         self.dx.copy_from_slice(&self.rhs[..n]);
         // Δz = W⁻²(G Δx - bz) on cone rows; Δy on zero rows.
-        csc_mul(d.a_colptr, d.a_rowval, d.a, &self.dx, &mut u);
+        for &r in &self.cone_rows {
+            let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
+            u[r] = self.row_col[lo..hi]
+                .iter()
+                .zip(&self.row_val[lo..hi])
+                .map(|(&c, &v)| v * self.dx[c])
+                .sum();
+        }
         for r in 0..m {
             u[r] -= self.br[r];
         }
@@ -1028,36 +1107,15 @@ fn inf_norm(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
-/// `y = P x`, `P` symmetric given by its upper triangle in CSC.
-fn sym_upper_mul(colptr: &[usize], rowval: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
-    y.fill(0.0);
-    for c in 0..x.len() {
-        for k in colptr[c]..colptr[c + 1] {
-            let r = rowval[k];
-            y[r] += val[k] * x[c];
-            if r != c {
-                y[c] += val[k] * x[r];
-            }
+/// `y = M x` for `M` stored by rows (or `y = Mᵀ x` for `M` stored by columns): one gathered dot
+/// product per output entry.
+fn gather_mul(ptr: &[usize], idx: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
+    for (w, yo) in ptr.windows(2).zip(y.iter_mut()) {
+        let mut acc = 0.0;
+        for (&j, &v) in idx[w[0]..w[1]].iter().zip(&val[w[0]..w[1]]) {
+            acc += v * x[j];
         }
-    }
-}
-
-/// `y = A x` (CSC).
-fn csc_mul(colptr: &[usize], rowval: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
-    y.fill(0.0);
-    for (c, &xc) in x.iter().enumerate() {
-        for k in colptr[c]..colptr[c + 1] {
-            y[rowval[k]] += val[k] * xc;
-        }
-    }
-}
-
-/// `y = Aᵀ x` (CSC).
-fn csc_mul_t(colptr: &[usize], rowval: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
-    for (c, yc) in y.iter_mut().enumerate() {
-        *yc = (colptr[c]..colptr[c + 1])
-            .map(|k| val[k] * x[rowval[k]])
-            .sum();
+        *yo = acc;
     }
 }
 
@@ -1100,6 +1158,147 @@ mod tests {
             assert!((back[i] - z[i]).abs() < 1e-12);
         }
         let _ = cones;
+    }
+
+    /// A random chain-structured conic QP (stage variables coupled to the next stage by equalities,
+    /// nonnegative and second-order cone rows per stage, PSD banded `P`), made feasible and bounded by
+    /// construction, solved by this interior point and by Clarabel (the reference). Both run at 1e-10,
+    /// so primal solutions and multipliers agree to 1e-6 (strictly convex: the solution is unique;
+    /// strict complementarity of the random instance keeps the multipliers unique too).
+    #[test]
+    fn structured_ipm_matches_clarabel_on_random_chain_qps() {
+        use clarabel::algebra::CscMatrix;
+        use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
+        let mut seed = 11u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for trial in 0..5 {
+            let (stages, nz) = (12, 5);
+            let n = stages * nz;
+            // Dense triplets, then CSC.
+            let mut p = vec![vec![0.0; n]; n];
+            for k in 0..stages {
+                let o = k * nz;
+                let g: Vec<f64> = (0..nz * nz).map(|_| rnd()).collect();
+                for i in 0..nz {
+                    for j in 0..nz {
+                        let v: f64 = (0..nz).map(|t| g[i * nz + t] * g[j * nz + t]).sum();
+                        p[o + i][o + j] += v;
+                    }
+                    p[o + i][o + i] += 0.1;
+                }
+            }
+            let q: Vec<f64> = (0..n).map(|_| rnd()).collect();
+            let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
+            let mut cones = Vec::new();
+            // Equalities: x_{k+1}[0..2] = M (stage k) - coupling.
+            let mut eq = 0;
+            for k in 0..stages - 1 {
+                for r in 0..2 {
+                    let mut row: Vec<(usize, f64)> = (0..nz).map(|j| (k * nz + j, rnd())).collect();
+                    row.push(((k + 1) * nz + r, -1.0));
+                    rows.push(row);
+                    eq += 1;
+                }
+            }
+            cones.push(SupportedConeT::ZeroConeT(eq));
+            let mut nn = 0;
+            for k in 0..stages {
+                for _ in 0..2 {
+                    rows.push((0..nz).map(|j| (k * nz + j, rnd())).collect());
+                    nn += 1;
+                }
+            }
+            cones.push(SupportedConeT::NonnegativeConeT(nn));
+            for k in 0..stages {
+                for _ in 0..3 {
+                    rows.push((0..3).map(|j| (k * nz + 2 + j, rnd())).collect());
+                }
+                cones.push(SupportedConeT::SecondOrderConeT(3));
+            }
+            let m = rows.len();
+            // b = A x_f + s_f with s_f inside the cones.
+            let xf: Vec<f64> = (0..n).map(|_| rnd()).collect();
+            let mut b: Vec<f64> = rows
+                .iter()
+                .map(|row| row.iter().map(|&(c, v)| v * xf[c]).sum())
+                .collect();
+            let mut r = eq;
+            for _ in 0..nn {
+                b[r] += 0.5 + rnd().abs();
+                r += 1;
+            }
+            for _ in 0..stages {
+                b[r] += 2.0;
+                b[r + 1] += rnd();
+                b[r + 2] += rnd();
+                r += 3;
+            }
+            // CSC of P (upper) and A.
+            let (mut pc, mut pr, mut pv) = (vec![0], Vec::new(), Vec::new());
+            for (c, _) in p.iter().enumerate() {
+                for (rr, prow) in p.iter().enumerate().take(c + 1) {
+                    if prow[c] != 0.0 {
+                        pr.push(rr);
+                        pv.push(prow[c]);
+                    }
+                }
+                pc.push(pr.len());
+            }
+            let mut cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+            for (ri, row) in rows.iter().enumerate() {
+                for &(c, v) in row {
+                    cols[c].push((ri, v));
+                }
+            }
+            let (mut ac, mut ar, mut av) = (vec![0], Vec::new(), Vec::new());
+            for col in &cols {
+                for &(ri, v) in col {
+                    ar.push(ri);
+                    av.push(v);
+                }
+                ac.push(ar.len());
+            }
+            let mut ipm = StructuredIpm::new(n, &pc, &pr, &ac, &ar, m, &cones).expect("supported");
+            let data = QpData {
+                p: &pv,
+                q: &q,
+                a_colptr: &ac,
+                a_rowval: &ar,
+                a: &av,
+                b: &b,
+            };
+            let tol = IpmTolerances {
+                gap_abs: 1e-10,
+                gap_rel: 1e-10,
+                feas: 1e-10,
+                max_iter: 60,
+                static_regularization: 1e-6,
+            };
+            assert_eq!(ipm.solve(&data, &tol), IpmStatus::Solved, "trial {trial}");
+            let settings = DefaultSettingsBuilder::default()
+                .verbose(false)
+                .tol_gap_abs(1e-10)
+                .tol_gap_rel(1e-10)
+                .tol_feas(1e-10)
+                .build()
+                .unwrap();
+            let pm = CscMatrix::new(n, n, pc.clone(), pr.clone(), pv.clone());
+            let am = CscMatrix::new(m, n, ac.clone(), ar.clone(), av.clone());
+            let mut cl = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).unwrap();
+            cl.solve();
+            assert_eq!(cl.solution.status, SolverStatus::Solved);
+            for (a, c) in ipm.primal().iter().zip(&cl.solution.x) {
+                assert!((a - c).abs() < 1e-6, "trial {trial}: x {a} vs {c}");
+            }
+            for (a, c) in ipm.dual().iter().zip(&cl.solution.z) {
+                assert!((a - c).abs() < 1e-6, "trial {trial}: z {a} vs {c}");
+            }
+        }
     }
 
     /// The step to the boundary of a second-order cone lands on the boundary.

@@ -340,8 +340,6 @@ impl ConicQp {
             })
             .as_mut()?;
         let data = QpData {
-            p_colptr: &self.p.colptr,
-            p_rowval: &self.p.rowval,
             p: &self.p.nzval,
             q: &self.q,
             a_colptr: &self.a.colptr,

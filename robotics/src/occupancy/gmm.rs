@@ -392,46 +392,6 @@ impl GaussianMixture {
     }
 }
 
-#[cfg(test)]
-mod mass_level_tests {
-    use super::GaussianMixture;
-
-    /// 1-D standard normal: the 95 % highest-density region is |x| <= 1.95996, so the level is
-    /// log N(1.95996). The Monte-Carlo quantile of |x| has a standard error of about 6e-3 with 1e5
-    /// draws (sqrt(.05 .95 / 1e5) / (2 phi(1.96))), i.e. 1.2e-2 in log-density: 0.04 is 3 se.
-    #[test]
-    fn standard_normal_level() {
-        let g = GaussianMixture::new(1, vec![1.0], vec![0.0], vec![1.0]).unwrap();
-        let l = g.mass_level(0.95, 100_000, 7).unwrap();
-        let z: f64 = 1.959_963_985;
-        let exact = -0.5 * (2.0 * std::f64::consts::PI).ln() - 0.5 * z * z;
-        assert!((l - exact).abs() < 0.04, "{l} vs {exact}");
-        // Same seed, same level.
-        assert_eq!(l, g.mass_level(0.95, 100_000, 7).unwrap());
-    }
-
-    /// 3-D anisotropic Gaussian: the region is the Mahalanobis ball of radius^2 = chi2_3(0.95) =
-    /// 7.814728, so the level is -3/2 log 2pi - 1/2 log det S - 7.814728 / 2. The chi2 quantile's
-    /// standard error with 1e5 draws is about 0.02 (density of chi2_3 at 7.81 is 0.0154), i.e. 0.01
-    /// in log-density: 0.03 is 3 se.
-    #[test]
-    fn gaussian_3d_level_and_marginal() {
-        let s = [0.04, 0.01, 0.0, 0.01, 0.09, 0.0, 0.0, 0.0, 0.01];
-        let g = GaussianMixture::new(3, vec![1.0], vec![0.1, -0.2, 0.7], s.to_vec()).unwrap();
-        let det = 0.04 * 0.09 * 0.01 - 0.01 * 0.01 * 0.01;
-        let exact = -1.5 * (2.0 * std::f64::consts::PI).ln() - 0.5 * f64::ln(det) - 7.814_728 / 2.0;
-        let l = g.mass_level(0.95, 100_000, 3).unwrap();
-        assert!((l - exact).abs() < 0.03, "{l} vs {exact}");
-        let m = g.marginal_axes(&[2, 0]).unwrap();
-        assert_eq!(m.dim(), 2);
-        assert_eq!(m.mean(0), &[0.7, 0.1]);
-        assert_eq!(m.covariance(0), &[0.01, 0.0, 0.0, 0.04]);
-        assert!(g.marginal_axes(&[0, 0]).is_err());
-        assert!(g.marginal_axes(&[3]).is_err());
-        assert!(g.mass_level(1.0, 1000, 1).is_err());
-    }
-}
-
 impl TryFrom<GaussianMixtureData> for GaussianMixture {
     type Error = OccupancyError;
 
@@ -503,5 +463,45 @@ impl From<GaussianMixture> for GaussianMixtureData {
                 })
                 .collect(),
         }
+    }
+}
+
+#[cfg(test)]
+mod mass_level_tests {
+    use super::GaussianMixture;
+
+    /// 1-D standard normal: the 95 % highest-density region is |x| <= 1.95996, so the level is
+    /// log N(1.95996). The Monte-Carlo quantile of |x| has a standard error of about 6e-3 with 1e5
+    /// draws (sqrt(.05 .95 / 1e5) / (2 phi(1.96))), i.e. 1.2e-2 in log-density: 0.04 is 3 se.
+    #[test]
+    fn standard_normal_level() {
+        let g = GaussianMixture::new(1, vec![1.0], vec![0.0], vec![1.0]).unwrap();
+        let l = g.mass_level(0.95, 100_000, 7).unwrap();
+        let z: f64 = 1.959_963_985;
+        let exact = -0.5 * (2.0 * std::f64::consts::PI).ln() - 0.5 * z * z;
+        assert!((l - exact).abs() < 0.04, "{l} vs {exact}");
+        // Same seed, same level.
+        assert_eq!(l, g.mass_level(0.95, 100_000, 7).unwrap());
+    }
+
+    /// 3-D anisotropic Gaussian: the region is the Mahalanobis ball of radius^2 = chi2_3(0.95) =
+    /// 7.814728, so the level is -3/2 log 2pi - 1/2 log det S - 7.814728 / 2. The chi2 quantile's
+    /// standard error with 1e5 draws is about 0.02 (density of chi2_3 at 7.81 is 0.0154), i.e. 0.01
+    /// in log-density: 0.03 is 3 se.
+    #[test]
+    fn gaussian_3d_level_and_marginal() {
+        let s = [0.04, 0.01, 0.0, 0.01, 0.09, 0.0, 0.0, 0.0, 0.01];
+        let g = GaussianMixture::new(3, vec![1.0], vec![0.1, -0.2, 0.7], s.to_vec()).unwrap();
+        let det = 0.04 * 0.09 * 0.01 - 0.01 * 0.01 * 0.01;
+        let exact = -1.5 * (2.0 * std::f64::consts::PI).ln() - 0.5 * f64::ln(det) - 7.814_728 / 2.0;
+        let l = g.mass_level(0.95, 100_000, 3).unwrap();
+        assert!((l - exact).abs() < 0.03, "{l} vs {exact}");
+        let m = g.marginal_axes(&[2, 0]).unwrap();
+        assert_eq!(m.dim(), 2);
+        assert_eq!(m.mean(0), &[0.7, 0.1]);
+        assert_eq!(m.covariance(0), &[0.01, 0.0, 0.0, 0.04]);
+        assert!(g.marginal_axes(&[0, 0]).is_err());
+        assert!(g.marginal_axes(&[3]).is_err());
+        assert!(g.mass_level(1.0, 1000, 1).is_err());
     }
 }
