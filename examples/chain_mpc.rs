@@ -1,7 +1,7 @@
 //! Closed-loop NMPC with real-time iterations on a nonlinear system: the chain of masses.
 //!
 //! The plant is the same nonlinear chain, integrated finely with RK4; it starts perturbed and is
-//! pushed sideways for 1 s. Each control step does one SQP iteration (linearize, one Clarabel QP,
+//! pushed sideways for 1 s. Each control step does one SQP iteration (linearize, one QP,
 //! full step) from the shifted previous solution, applies the first control, and measures the time.
 //!
 //! Run with `cargo run --release --example chain_mpc`.

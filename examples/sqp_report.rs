@@ -52,9 +52,7 @@ fn main() {
         t_eval * 1e3
     );
 
-    println!(
-        "\nSQP iteration (linearize + Clarabel QP + step) against the horizon, one 6-D SOC per node:"
-    );
+    println!("\nSQP iteration (linearize + QP + step) against the horizon, one 6-D SOC per node:");
     println!(
         "{:>6} {:>12} {:>8} {:>14} {:>14}",
         "N", "rti[ms]", "qp_it", "solve iters", "solve[ms]"
@@ -153,5 +151,40 @@ fn main() {
             ));
         }
         println!("  {name:<18} {} | {}", row[0], row[1]);
+    }
+
+    // The structured interior point (default) against Clarabel on the same QPs.
+    let clarabel = {
+        let mut s = gn.clone();
+        s.qp.backend = ocp::QpBackend::Clarabel;
+        s
+    };
+    println!("\nQP backend: structured interior point (default) vs Clarabel, RTI medians");
+    for (name, problem) in [
+        ("centroidal N = 80", centroidal_problem(80)),
+        ("centroidal N = 400", centroidal_problem(400)),
+        ("chain of masses", chain_problem(&x0)),
+    ] {
+        let mut times = Vec::new();
+        let mut row = Vec::new();
+        for settings in [&gn, &clarabel] {
+            let mut sqp = Sqp::new(&problem, settings.clone());
+            let sol = sqp.solve(&Guess::new(&problem)).expect("guess");
+            let mut its = 0;
+            let t = time_it(30, || its = sqp.rti_step().1.qp_iterations);
+            times.push(t);
+            row.push(format!(
+                "{:.3} ms ({} QP its; full solve {:.1} ms)",
+                t * 1e3,
+                its,
+                sol.timing.total * 1e3
+            ));
+        }
+        println!(
+            "  {name:<18} {} | {}  (ratio {:.2})",
+            row[0],
+            row[1],
+            times[1] / times[0]
+        );
     }
 }

@@ -31,7 +31,7 @@ pub enum Command {
     /// Receding-horizon control (real-time iterations) of the centroidal model with a push.
     ///
     /// The plan (the full OCP, solved once) is the reference; each 1/intervals-per-second control step
-    /// shifts the window, sets the measured state, does one SQP iteration (linearization + one Clarabel QP)
+    /// shifts the window, sets the measured state, does one SQP iteration (linearization + one QP)
     /// and applies the first wrench to the plant (the centroidal model plus the push at the CoM). The
     /// window's cost is effort plus plan tracking, with no occupancy term (the plan has it with
     /// --plan-occupancy). Prints the median and worst time per control step and the balance verdict with

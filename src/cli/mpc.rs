@@ -15,7 +15,7 @@ use super::solve::{load_scenario, robot_of};
 /// Arguments of `stride mpc`.
 ///
 /// The plan (the full OCP of eq. 4.20, solved once) is the reference; each control step shifts a window
-/// of `--horizon` seconds, sets the measured state, does one SQP iteration (linearize + one Clarabel QP)
+/// of `--horizon` seconds, sets the measured state, does one SQP iteration (linearize + one QP)
 /// and applies the first wrench. The window's cost is effort plus plan tracking: it has no occupancy term
 /// (the plan has it only with `--plan-occupancy`).
 #[derive(Debug, Args)]

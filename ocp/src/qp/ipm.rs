@@ -24,13 +24,11 @@ use clarabel::solver::SupportedConeT;
 
 use super::envelope::EnvelopeSymbolic;
 
-/// Refinement steps per KKT solve at most, and their relative tolerances: one step is taken unless the
-/// first solve is already accurate to 1e-12 (the tightest QP tolerance is 1e-10); a further step only
-/// if the refined residual is still above 1e-9. On the bundled locomotion QPs one step gives the same
-/// interior-point iteration counts as three, at two thirds of the cost.
-const MAX_REFINEMENT: usize = 3;
+/// One refinement step per corrector solve, skipped when the first solve is already accurate to
+/// 1e-12 (the tightest QP tolerance is 1e-10). On the bundled locomotion QPs one step gives the same
+/// interior-point iteration counts as three, and each step costs three sparse products and a solve.
+const MAX_REFINEMENT: usize = 1;
 const REFINEMENT_TOL: f64 = 1e-12;
-const REFINEMENT_TOL_AGAIN: f64 = 1e-9;
 
 /// Tolerances of one solve (Clarabel's meaning).
 #[derive(Debug, Clone, Copy)]
@@ -755,7 +753,7 @@ impl StructuredIpm {
         self.br0.copy_from_slice(&self.br);
         let scale = inf_norm(&self.bx0).max(inf_norm(&self.br0)).max(1.0);
         let mut last = f64::INFINITY;
-        for step in 0..MAX_REFINEMENT {
+        for _ in 0..MAX_REFINEMENT {
             // Residual of the full system at (dx, dz).
             gather_mul(
                 &self.pf_ptr,
@@ -805,12 +803,7 @@ impl StructuredIpm {
             if !err.is_finite() {
                 return false;
             }
-            let tol = if step == 0 {
-                REFINEMENT_TOL
-            } else {
-                REFINEMENT_TOL_AGAIN
-            };
-            if err <= tol * scale || err > 0.5 * last {
+            if err <= REFINEMENT_TOL * scale || err > 0.5 * last {
                 break;
             }
             last = err;
