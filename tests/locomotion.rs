@@ -567,6 +567,36 @@ fn occupancy_must_show_on_stairs_10cm() {
 }
 
 #[test]
+fn occupancy_must_show_on_the_hrp2_handrail() {
+    // Thesis Exp. 3 on the HRP-2 class: feet and right hand (the hand's mixture is the CoM density in
+    // the gripper frame). With the rail scaled to the robot the CoM stays inside every contact's 95 %
+    // region at every node, and the term raises the stance-foot mean log-density.
+    let mix = mixtures_from_model(&OccupancyModel::builtin("hrp2").unwrap());
+    let sc = Scenario::builtin("stairs-handrail-15cm", Some(RobotSpec::hrp2())).unwrap();
+    let off = settings(ControlKind::Wrench);
+    let on = LocomotionSettings {
+        occupancy: true,
+        ..off.clone()
+    };
+    let (p0, s0) = run(&sc, &off);
+    let p1 = ResolvedProblem::new(&sc, &on, Some(&mix)).unwrap();
+    let s1 = solve(&p1, None).unwrap();
+    assert_solution("hrp2 handrail, occupancy off", &p0, &s0);
+    assert_solution("hrp2 handrail, occupancy on", &p1, &s1);
+    let region = RegionSettings::default();
+    let a = occupancy_report(&p0, &s0, &mix, &region).unwrap();
+    let b = occupancy_report(&p1, &s1, &mix, &region).unwrap();
+    assert!(b.feet.unwrap().mean_log_density > a.feet.unwrap().mean_log_density);
+    assert!(b.inside_everywhere, "{b:?}");
+    assert!(
+        b.effectors
+            .iter()
+            .any(|e| e.effector == "right_hand" && e.nodes > 0),
+        "the hand's region is checked"
+    );
+}
+
+#[test]
 fn cone_margin_figures_in_both_formulations() {
     let sc = Scenario::builtin("walk", None).unwrap();
     for (control, panels) in [(ControlKind::Wrench, 4), (ControlKind::Forces, 2)] {

@@ -9,11 +9,10 @@
 //! the with-term verdict: `long-steps` 1.503 / 0.255, inside (without: outside at 3 node-foot pairs);
 //! `stairs-10cm` (24 s, step-to) 1.623 / 0.642, inside; `walk` 1.062 / -0.187, inside;
 //! `stairs-handrail-15cm` (36 s, step-to, TALOS class) 1.238 / 0.723, inside. On
-//! `stairs-handrail-15cm --robot hrp2` the feet gain (1.614 / 1.271) but the right hand leaves its region
-//! at 14 of 258 nodes (margin -0.29 at t = 32.1 s, the triple support just after the last regrasp, the
-//! hand on the rail 0.28 m above the CoM; 11 nodes without the term): the cost maximises the product of
-//! the densities, not each factor, and the rail (0.9 m above the nosing line) is set for the taller
-//! TALOS class.
+//! `stairs-handrail-15cm --robot hrp2` (rail scaled to the robot, 0.795 m) 1.656 / 1.270, inside, the
+//! right hand too (mean log p -0.66, min margin +0.76). With the TALOS rail height (0.9 m) the smaller
+//! robot's hand left its region at 14 of 258 nodes: the cost maximises the product of the densities,
+//! not each factor, and could not bring a hand 0.28 m above the CoM back inside.
 // Index loops over parallel small arrays read closer to the equations than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 use std::io::Write;

@@ -313,7 +313,9 @@ impl Scenario {
     /// (the thesis gives the 1.8 s / 0.4 s supports and the 36 s total; one foot per stair, 5 swings,
     /// would last 21.4 s with 1 s end supports). The hand grasps 0.1 m ahead of the feet's mid-point, so
     /// it advances half a stair per regrasp and, with one foot down, stays within 0.1 m of the stance
-    /// foot along x (see [`HandrailParams`]).
+    /// foot along x (see [`HandrailParams`]). The rail is 0.9 m above the stair nosing line and 0.45 m
+    /// to the right for the TALOS class; for another robot both scale with its CoM height (a rail
+    /// built for the robot, as the thesis's two experiments used two different staircases).
     ///
     /// # Errors
     /// Propagates generator errors.
@@ -335,6 +337,12 @@ impl Scenario {
             bounds_fraction: None,
         };
         p.side = HandrailSide::Right;
+        // The rail is placed for the robot: 0.9 m high and 0.45 m to the side for the TALOS class,
+        // scaled by the CoM height otherwise (HRP-2 class: 0.795 m and 0.398 m). At 0.9 m the
+        // smaller robot's hand leaves its learned 95 % region at 14 of 258 nodes.
+        let scale = robot.com_height / RobotSpec::talos().com_height;
+        p.height *= scale;
+        p.offset *= scale;
         p.regrasp_every = 1;
         p.hand_move = None;
         let seq = p.build()?;
