@@ -40,7 +40,7 @@ pub fn bench(c: &mut Criterion) {
 }
 
 /// One control step of `stride mpc --scenario walk --horizon 2.5` (shift, measured state, one RTI:
-/// linearization + one Clarabel QP, control read-out), measured along the closed loop with the issue's
+/// linearization + one QP, control read-out), measured along the closed loop with the issue's
 /// push: each sample steps the controller from the plant state, the plant integration and the restart at
 /// the end of the run are outside the timing.
 pub fn mpc_step(c: &mut Criterion) {

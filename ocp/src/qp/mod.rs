@@ -1,4 +1,4 @@
-//! The convex conic QP handed to Clarabel at every SQP iteration:
+//! The convex conic QP of every SQP iteration:
 //!
 //! ```text
 //! min ½ Δᵀ H Δ + ∇fᵀ Δ   s.t.   g(z) + J Δ ∈ K      (Clarabel form: A = -J, b = g, s ∈ K)
@@ -9,6 +9,10 @@
 //! otherwise). The sparsity pattern is fixed when the solver is set up (presolve off, structural zeros
 //! kept); each iteration only overwrites values through `update_P/q/A/b`. The solver is rebuilt only
 //! if Clarabel refuses an update.
+//!
+//! Two interior points read these arrays ([`crate::QpBackend`]): stride's structured one (`ipm.rs`, on
+//! the envelope LDLᵀ of `envelope.rs`), tried first by default, and Clarabel, which solves what the
+//! first one does not (and alone certifies infeasibility, which sends the SQP to the elastic QP).
 //!
 //! The *elastic* variant (used when the QP is infeasible) relaxes every row with nonnegative slacks
 //! `t` penalized by `ρ Σ t`: zero rows as `g + JΔ = t⁺ - t⁻`, nonnegative rows as `g + JΔ + t >= 0`,

@@ -1,4 +1,5 @@
-//! Sequential quadratic programming on the transcription, with Clarabel conic subproblems.
+//! Sequential quadratic programming on the transcription, with conic QP subproblems (the structured
+//! interior point of [`crate::qp`], Clarabel as fallback and infeasibility certificate).
 //!
 //! Each iteration evaluates the transcription and its derivatives, makes the Hessian PSD
 //! ([`Regularization`]), solves one conic QP ([`crate::qp`]) and takes a step chosen by a backtracking

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 use super::Regularization;
 use crate::HessianMode;
 
-/// Settings of the inner Clarabel QP solves.
+/// Settings of the inner QP solves (the structured interior point and Clarabel).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct QpSettings {
     /// Absolute duality-gap tolerance.
@@ -30,7 +30,8 @@ pub struct QpSettings {
     pub linear_solver: String,
     /// Accept Clarabel's reduced-accuracy "almost solved" status as a step.
     pub accept_almost_solved: bool,
-    /// Clarabel's static regularization of the KKT diagonal (its default, 1e-8).
+    /// Static regularization of the KKT diagonal: Clarabel's (its default, 1e-8); the structured interior
+    /// point uses at least 1e-6 (see `ocp::qp`).
     #[serde(default = "default_static_regularization")]
     pub static_regularization: f64,
     /// The defined fallback for a QP that Clarabel ends in `NumericalError` or `InsufficientProgress`:
