@@ -200,3 +200,53 @@ fn analytic_cost_derivatives_match_the_dual_numbers() {
         close(&wa.hessian, &wd.hessian, "hessian");
     }
 }
+
+/// A curved general running cost `x0⁴ + x0 x1 u0²` (not least squares).
+struct Quartic;
+impl ocp::Function for Quartic {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn eval<D: ocp::Scalar>(&self, x: &[D], u: &[D], _p: &[D], out: &mut [D]) {
+        out[0] = x[0] * x[0] * x[0] * x[0] + x[0] * x[1] * u[0] * u[0];
+    }
+}
+
+#[test]
+fn generalized_gauss_newton_is_exact_for_a_general_cost_on_linear_dynamics() {
+    // Linear dynamics and a fixed duration make every RK4 stage point affine in the node variables,
+    // so the projected block w Sᵀ ∇²l S of the Gauss-Newton mode is the exact Hessian of the running
+    // cost: the two modes agree to round-off (1e-10 relative) at a random point.
+    use ocp::{Phase, Problem};
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("a", super::models::DoubleIntegrator, 5)
+                .substeps(3)
+                .duration(1.2)
+                .running_cost("quartic", Quartic),
+        )
+        .initial_state(&[0.3, -0.2])
+        .build()
+        .unwrap();
+    let tr = Transcription::new(&problem);
+    let mut seed = 5;
+    let z = random_point(&tr, &mut seed);
+    let (mut a, mut b) = (Workspace::new(&tr), Workspace::new(&tr));
+    for (ws, hessian) in [
+        (&mut a, HessianMode::GaussNewton),
+        (&mut b, HessianMode::Exact),
+    ] {
+        let req = EvalRequest::Derivatives {
+            hessian,
+            multipliers: None,
+        };
+        tr.evaluate(&z, ws, req).unwrap();
+    }
+    assert!(
+        a.hessian.iter().any(|v| v.abs() > 1e-3),
+        "the cost is curved"
+    );
+    for (x, y) in a.hessian.iter().zip(&b.hessian) {
+        assert!(close(*x, *y, 1e-10), "GGN {x} vs exact {y}");
+    }
+}

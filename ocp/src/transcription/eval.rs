@@ -87,6 +87,8 @@ pub struct Workspace {
     an_pt: Vec<f64>,
     an_g: Vec<f64>,
     an_h: Vec<f64>,
+    /// `∇²l S` rows of the generalized Gauss-Newton block (`nn x nloc`).
+    ggn_t: Vec<f64>,
 }
 
 impl Workspace {
@@ -147,6 +149,7 @@ impl Workspace {
             an_pt: vec![0.0; nn],
             an_g: vec![0.0; nn],
             an_h: vec![0.0; nn * nn],
+            ggn_t: vec![0.0; nn * nloc],
         };
         // Constant Jacobian entries are written once.
         for b in &tr.blocks {
@@ -548,7 +551,7 @@ impl Transcription {
         if ggn {
             // Generalized Gauss-Newton for general running terms: w Sᵀ ∇²l S at each stage point.
             let (nhess, b2) = (&mut ws.nhess, &mut ws.b2);
-            let (an_g, an_h) = (&mut ws.an_g, &mut ws.an_h);
+            let (an_g, an_h, tmat) = (&mut ws.an_g, &mut ws.an_h, &mut ws.ggn_t);
             for s in 0..n_stages {
                 let pt = &st_pt[s * nn..(s + 1) * nn];
                 nhess[..nn * nn].fill(0.0);
@@ -584,17 +587,28 @@ impl Transcription {
                 }
                 let sm = &st_s[s * nn * nloc..(s + 1) * nn * nloc];
                 let w = st_w[s];
+                // w Sᵀ H S in two products, T = w H S then Sᵀ T, over the rows of H that are not zero
+                // (a term of a few inputs, like the CoM density, touches 3 of them).
                 for a in 0..nn {
-                    for b in 0..nn {
-                        let hab = w * nhess[a * nn + b];
+                    let hrow = &nhess[a * nn..(a + 1) * nn];
+                    if hrow.iter().all(|v| *v == 0.0) {
+                        continue;
+                    }
+                    let trow = &mut tmat[a * nloc..(a + 1) * nloc];
+                    trow.fill(0.0);
+                    for (b, &hab) in hrow.iter().enumerate() {
                         if hab != 0.0 {
-                            for c in 0..nloc {
-                                let sac = sm[a * nloc + c];
-                                if sac != 0.0 {
-                                    for d in 0..nloc {
-                                        h[c * nloc + d] += sac * hab * sm[b * nloc + d];
-                                    }
-                                }
+                            let hw = w * hab;
+                            for (t, sv) in trow.iter_mut().zip(&sm[b * nloc..(b + 1) * nloc]) {
+                                *t += hw * sv;
+                            }
+                        }
+                    }
+                    for c in 0..nloc {
+                        let sac = sm[a * nloc + c];
+                        if sac != 0.0 {
+                            for (hv, t) in h[c * nloc..(c + 1) * nloc].iter_mut().zip(trow.iter()) {
+                                *hv += sac * t;
                             }
                         }
                     }
