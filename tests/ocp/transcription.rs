@@ -325,3 +325,43 @@ fn evaluation_does_not_allocate() {
         }
     }
 }
+
+#[test]
+fn the_structured_qp_solve_does_not_allocate() {
+    // The interior point's buffers are set up with the QP; refilling values and solving again must not
+    // touch the heap (Clarabel is not involved: the structured backend solves these QPs itself).
+    for (name, problem) in factory() {
+        let tr = Transcription::new(&problem);
+        let mut ws = Workspace::new(&tr);
+        let z = tr.pack(&Guess::new(&problem)).unwrap();
+        let req = EvalRequest::Derivatives {
+            hessian: HessianMode::GaussNewton,
+            multipliers: None,
+        };
+        tr.evaluate(&z, &mut ws, req).unwrap();
+        let mut qp = ocp::qp::ConicQp::new(&tr, &ocp::QpSettings::default());
+        // A Levenberg shift keeps every factory QP strictly convex whatever its Gauss-Newton blocks.
+        qp.load(&ws, 1e-3, 0.0);
+        let first = qp.solve(); // builds the symbolic analysis
+        qp.load(&ws, 1e-3, 0.0);
+        let before = ALLOCS.with(|c| c.get());
+        let again = qp.solve();
+        let after = ALLOCS.with(|c| c.get());
+        if qp.handed_to_clarabel > 0 {
+            // A factory QP the structured solver leaves to Clarabel (say, an infeasible linearization)
+            // is outside this test's claim.
+            eprintln!(
+                "{name}: QP handed to Clarabel ({:?}), skipped",
+                first.status
+            );
+            continue;
+        }
+        assert_eq!(again.status, first.status, "{name}");
+        assert_eq!(
+            after - before,
+            0,
+            "{name}: the QP solve allocated {} times",
+            after - before
+        );
+    }
+}
