@@ -330,6 +330,7 @@ fn evaluation_does_not_allocate() {
 fn the_structured_qp_solve_does_not_allocate() {
     // The interior point's buffers are set up with the QP; refilling values and solving again must not
     // touch the heap (Clarabel is not involved: the structured backend solves these QPs itself).
+    let mut checked = 0;
     for (name, problem) in factory() {
         let tr = Transcription::new(&problem);
         let mut ws = Workspace::new(&tr);
