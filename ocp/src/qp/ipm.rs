@@ -28,6 +28,8 @@ use super::envelope::EnvelopeSymbolic;
 /// 1e-12 (the tightest QP tolerance is 1e-10). On the bundled locomotion QPs one step gives the same
 /// interior-point iteration counts as three, and each step costs three sparse products and a solve.
 const MAX_REFINEMENT: usize = 1;
+/// Corrector solves are refined once the duality gap is below this (relative to the objective).
+const REFINE_GAP: f64 = 1e-4;
 const REFINEMENT_TOL: f64 = 1e-12;
 
 /// Tolerances of one solve (Clarabel's meaning).
@@ -565,7 +567,13 @@ impl StructuredIpm {
                 };
             }
             let t_keep = std::mem::take(&mut self.t2);
-            let ok = self.solve_refined(d);
+            // Far from the optimum the scaling is mild and the step is cut by the cones anyway: the
+            // refinement pays off only once the gap is small.
+            let ok = if gap <= REFINE_GAP * pcost.abs().max(1.0) {
+                self.solve_refined(d)
+            } else {
+                self.solve_kkt()
+            };
             self.t2 = t_keep;
             if !ok {
                 self.iterations = it;
