@@ -24,10 +24,14 @@ use clarabel::solver::SupportedConeT;
 
 use super::envelope::EnvelopeSymbolic;
 
-/// One refinement step per corrector solve, skipped when the first solve is already accurate to
-/// 1e-12 (the tightest QP tolerance is 1e-10). On the bundled locomotion QPs one step gives the same
-/// interior-point iteration counts as three, and each step costs three sparse products and a solve.
-const MAX_REFINEMENT: usize = 1;
+/// Up to two refinement steps per corrector solve, each skipped when the solve is already accurate
+/// to 1e-12 (the tightest QP tolerance is 1e-10); each step costs three sparse products and a solve.
+/// On the bundled locomotion QPs one step gives the same interior-point iteration counts as three,
+/// but with many strictly complementary active second-order cones `W⁻²` spans ~1/μ² and one step
+/// leaves errors that grow ~1000x per iteration once μ < 1e-9 (the residuals then stall above the
+/// tolerance and the solve fails): the second step removes them (test
+/// `many_active_and_inactive_cones_match_clarabel`).
+const MAX_REFINEMENT: usize = 2;
 const REFINEMENT_TOL: f64 = 1e-12;
 
 /// Tolerances of one solve (Clarabel's meaning).
@@ -1070,8 +1074,16 @@ fn max_step(cones: &[ConeBlock], v: &[f64], dv: &[f64]) -> f64 {
                 let c = soc_det(x).max(0.0);
                 let disc = b * b - a * c;
                 if disc >= 0.0 && (a < 0.0 || b < 0.0) {
-                    let den = disc.sqrt() - b;
-                    alpha = alpha.min(if den > 0.0 { c / den } else { 0.0 });
+                    // The root formula without cancellation: with `b > 0` (only with `a < 0`)
+                    // `√disc - b` cancels when c is small (an iterate near the boundary) and the step
+                    // lands far from the root, past it or at 0.
+                    let root = if b > 0.0 {
+                        (b + disc.sqrt()) / -a
+                    } else {
+                        let den = disc.sqrt() - b;
+                        if den > 0.0 { c / den } else { 0.0 }
+                    };
+                    alpha = alpha.min(root);
                 }
                 // Guard the first coordinate too (round-off near the apex).
                 if d[0] < 0.0 {
@@ -1309,5 +1321,736 @@ mod tests {
         assert!(soc_det(&y).abs() < 1e-12 && y[0] > 0.0, "{y:?}");
         let inside = [0.1, 0.0, 0.0];
         assert_eq!(max_step(&cones, &x, &inside), f64::INFINITY);
+    }
+
+    // ---- Edge cases (review). Shared helpers: a QP as dense P plus row lists, converted to CSC
+    // exactly like the random chain test, solved by this IPM and by Clarabel's DefaultSolver.
+
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
+
+    /// A QP in test form: `P` dense symmetric (upper triangle taken), `A` by rows.
+    struct TestQp {
+        n: usize,
+        p: Vec<Vec<f64>>,
+        q: Vec<f64>,
+        rows: Vec<Vec<(usize, f64)>>,
+        b: Vec<f64>,
+        cones: Vec<SupportedConeT<f64>>,
+    }
+
+    struct Csc {
+        pc: Vec<usize>,
+        pr: Vec<usize>,
+        pv: Vec<f64>,
+        ac: Vec<usize>,
+        ar: Vec<usize>,
+        av: Vec<f64>,
+    }
+
+    impl TestQp {
+        fn new(n: usize) -> Self {
+            Self {
+                n,
+                p: vec![vec![0.0; n]; n],
+                q: vec![0.0; n],
+                rows: Vec::new(),
+                b: Vec::new(),
+                cones: Vec::new(),
+            }
+        }
+
+        /// Appends a cone with its rows `(entries, b)`.
+        fn push(&mut self, cone: SupportedConeT<f64>, rows: Vec<(Vec<(usize, f64)>, f64)>) {
+            for (r, b) in rows {
+                self.rows.push(r);
+                self.b.push(b);
+            }
+            self.cones.push(cone);
+        }
+
+        fn m(&self) -> usize {
+            self.rows.len()
+        }
+
+        fn csc(&self) -> Csc {
+            let n = self.n;
+            let (mut pc, mut pr, mut pv) = (vec![0], Vec::new(), Vec::new());
+            for c in 0..n {
+                for r in 0..=c {
+                    if self.p[r][c] != 0.0 {
+                        pr.push(r);
+                        pv.push(self.p[r][c]);
+                    }
+                }
+                pc.push(pr.len());
+            }
+            let mut cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+            for (ri, row) in self.rows.iter().enumerate() {
+                for &(c, v) in row {
+                    cols[c].push((ri, v));
+                }
+            }
+            let (mut ac, mut ar, mut av) = (vec![0], Vec::new(), Vec::new());
+            for col in &cols {
+                for &(ri, v) in col {
+                    ar.push(ri);
+                    av.push(v);
+                }
+                ac.push(ar.len());
+            }
+            Csc {
+                pc,
+                pr,
+                pv,
+                ac,
+                ar,
+                av,
+            }
+        }
+
+        /// This IPM at 1e-10 tolerances (the tightest the SQP uses): status, x, z, iterations.
+        fn ipm(&self) -> (IpmStatus, Vec<f64>, Vec<f64>, u32) {
+            let c = self.csc();
+            self.ipm_with(&c, &self.q, &self.b)
+        }
+
+        fn ipm_with(&self, c: &Csc, q: &[f64], b: &[f64]) -> (IpmStatus, Vec<f64>, Vec<f64>, u32) {
+            let mut ipm =
+                StructuredIpm::new(self.n, &c.pc, &c.pr, &c.ac, &c.ar, self.m(), &self.cones)
+                    .expect("supported cones");
+            let data = QpData {
+                p: &c.pv,
+                q,
+                a_colptr: &c.ac,
+                a_rowval: &c.ar,
+                a: &c.av,
+                b,
+            };
+            let st = ipm.solve(&data, &TOL);
+            (
+                st,
+                ipm.primal().to_vec(),
+                ipm.dual().to_vec(),
+                ipm.iterations,
+            )
+        }
+
+        fn clarabel(&self) -> (SolverStatus, Vec<f64>, Vec<f64>) {
+            let c = self.csc();
+            let settings = DefaultSettingsBuilder::default()
+                .verbose(false)
+                .tol_gap_abs(1e-10)
+                .tol_gap_rel(1e-10)
+                .tol_feas(1e-10)
+                .build()
+                .expect("settings");
+            let pm = CscMatrix::new(self.n, self.n, c.pc, c.pr, c.pv);
+            let am = CscMatrix::new(self.m(), self.n, c.ac, c.ar, c.av);
+            let mut cl =
+                DefaultSolver::new(&pm, &self.q, &am, &self.b, &self.cones, settings).expect("qp");
+            cl.solve();
+            (
+                cl.solution.status,
+                cl.solution.x.clone(),
+                cl.solution.z.clone(),
+            )
+        }
+    }
+
+    const TOL: IpmTolerances = IpmTolerances {
+        gap_abs: 1e-10,
+        gap_rel: 1e-10,
+        feas: 1e-10,
+        max_iter: 60,
+        static_regularization: 1e-6,
+    };
+
+    fn assert_close(what: &str, a: &[f64], b: &[f64], tol: f64) {
+        assert_eq!(a.len(), b.len(), "{what}: lengths");
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!(
+                (x - y).abs() <= tol,
+                "{what}[{i}]: {x} vs {y} (tol {tol})\n{a:?}\n{b:?}"
+            );
+        }
+    }
+
+    /// Solves with both; both must be Solved, and x, z agree to `tol`. Returns the IPM's (x, z).
+    fn matches_clarabel(qp: &TestQp, tol: f64, what: &str) -> (Vec<f64>, Vec<f64>) {
+        let (st, x, z, it) = qp.ipm();
+        assert_eq!(
+            st,
+            IpmStatus::Solved,
+            "{what}: IPM status after {it} iterations"
+        );
+        let (cst, cx, cz) = qp.clarabel();
+        assert_eq!(cst, SolverStatus::Solved, "{what}: Clarabel");
+        assert_close(&format!("{what} x"), &x, &cx, tol);
+        assert_close(&format!("{what} z"), &z, &cz, tol);
+        (x, z)
+    }
+
+    /// Case 1: An LP (`P = 0`): `min x0 + 2x1 + 3x2 + x3/2` s.t. `x >= 0`, `Σx = 1`, `x0 - x1 = 0.2`. The
+    /// optimum is the nondegenerate vertex x = (0.2, 0, 0, 0.8) with unique multipliers, so both
+    /// solvers at 1e-10 agree to 1e-7 (an LP's interior point error is O(μ), μ ~ 1e-11 here) and match
+    /// the vertex to 1e-7.
+    #[test]
+    fn lp_with_nonnegative_rows_and_equalities_matches_clarabel() {
+        let mut qp = TestQp::new(4);
+        qp.q = vec![1.0, 2.0, 3.0, 0.5];
+        qp.push(
+            SupportedConeT::ZeroConeT(2),
+            vec![
+                ((0..4).map(|j| (j, 1.0)).collect(), 1.0),
+                (vec![(0, 1.0), (1, -1.0)], 0.2),
+            ],
+        );
+        qp.push(
+            SupportedConeT::NonnegativeConeT(4),
+            (0..4).map(|j| (vec![(j, -1.0)], 0.0)).collect(),
+        );
+        let (x, z) = matches_clarabel(&qp, 1e-7, "LP");
+        assert_close("LP vertex", &x, &[0.2, 0.0, 0.0, 0.8], 1e-7);
+        // Dual feasibility by hand: q + Aᵀz = 0 with z on x1, x2 strictly positive (active bounds).
+        assert!(z[3] > 0.1 && z[4] > 0.1, "{z:?}");
+    }
+
+    /// Case 2: Equality rows only (barrier degree 0, no cone at all): the solution is the KKT system's,
+    /// solved here densely as the independent truth. 1e-8: the IPM's static regularization (1e-6) is
+    /// removed by refinement to O(δ²) and the KKT matrix is well conditioned.
+    #[test]
+    fn equality_only_qp_matches_clarabel_and_the_kkt_solution() {
+        let n = 6;
+        let mut qp = TestQp::new(n);
+        for i in 0..n {
+            qp.p[i][i] = 2.0 + i as f64 * 0.3;
+            if i + 1 < n {
+                qp.p[i][i + 1] = 0.5;
+                qp.p[i + 1][i] = 0.5;
+            }
+            qp.q[i] = (i as f64 * 1.3).sin();
+        }
+        let rows = vec![
+            (vec![(0, 1.0), (1, 1.0), (2, 1.0)], 1.0),
+            (vec![(2, 1.0), (3, -2.0)], -0.5),
+            (vec![(4, 1.0), (5, 3.0), (0, -1.0)], 2.0),
+        ];
+        qp.push(SupportedConeT::ZeroConeT(3), rows);
+        let (x, z) = matches_clarabel(&qp, 1e-8, "equality QP");
+        // Dense KKT [P Aᵀ; A 0] [x; z] = [-q; b] by Gaussian elimination with partial pivoting.
+        let m = qp.m();
+        let k = n + m;
+        let mut mat = vec![vec![0.0; k + 1]; k];
+        for i in 0..n {
+            mat[i][..n].copy_from_slice(&qp.p[i]);
+            mat[i][k] = -qp.q[i];
+        }
+        for (r, row) in qp.rows.iter().enumerate() {
+            for &(c, v) in row {
+                mat[n + r][c] = v;
+                mat[c][n + r] = v;
+            }
+            mat[n + r][k] = qp.b[r];
+        }
+        for col in 0..k {
+            let piv = (col..k)
+                .max_by(|&a, &b| mat[a][col].abs().total_cmp(&mat[b][col].abs()))
+                .expect("rows");
+            mat.swap(col, piv);
+            for r in 0..k {
+                if r != col {
+                    let f = mat[r][col] / mat[col][col];
+                    for c in col..=k {
+                        mat[r][c] -= f * mat[col][c];
+                    }
+                }
+            }
+        }
+        let sol: Vec<f64> = (0..k).map(|i| mat[i][k] / mat[i][i]).collect();
+        assert_close("x vs KKT", &x, &sol[..n], 1e-8);
+        assert_close("z vs KKT", &z, &sol[n..], 1e-8);
+    }
+
+    /// Case 3a: A two-dimensional second-order cone (`|x| <= 2`, written as `(2, x) ∈ Q²`, its first row
+    /// has no entry in `A`): `min ½(x - 3)²` sits at x = 2 with z = (1, -1) (from `x - 3 - z1 = 0`
+    /// and `z ⊥ s = (2, 2)` on the boundary). 1e-7: strictly complementary, O(μ) error.
+    #[test]
+    fn second_order_cone_of_dimension_two() {
+        let mut qp = TestQp::new(1);
+        qp.p[0][0] = 1.0;
+        qp.q[0] = -3.0;
+        qp.push(
+            SupportedConeT::SecondOrderConeT(2),
+            vec![(vec![], 2.0), (vec![(0, -1.0)], 0.0)],
+        );
+        let (x, z) = matches_clarabel(&qp, 1e-7, "Q2");
+        assert_close("Q2 x", &x, &[2.0], 1e-7);
+        assert_close("Q2 z", &z, &[1.0, -1.0], 1e-7);
+    }
+
+    /// Case 3b: A seven-dimensional cone: `min ½||x - c||²` over the unit ball of R⁶ with `||c|| = 3`:
+    /// x = c/3, z = (2, -2c/3) (the multiplier of `(1, x) ∈ Q⁷`). 1e-7 as above.
+    #[test]
+    fn second_order_cone_of_dimension_seven() {
+        let n = 6;
+        let mut qp = TestQp::new(n);
+        let c = [1.0, -2.0, 0.5, 1.5, -1.0, 0.0];
+        let norm = c.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let c: Vec<f64> = c.iter().map(|v| 3.0 * v / norm).collect();
+        for i in 0..n {
+            qp.p[i][i] = 1.0;
+            qp.q[i] = -c[i];
+        }
+        let mut rows = vec![(vec![], 1.0)];
+        rows.extend((0..n).map(|i| (vec![(i, -1.0)], 0.0)));
+        qp.push(SupportedConeT::SecondOrderConeT(7), rows);
+        let (x, z) = matches_clarabel(&qp, 1e-7, "Q7");
+        let xs: Vec<f64> = c.iter().map(|v| v / 3.0).collect();
+        assert_close("Q7 x", &x, &xs, 1e-7);
+        let mut zs = vec![2.0];
+        zs.extend(c.iter().map(|v| -2.0 * v / 3.0));
+        assert_close("Q7 z", &z, &zs, 1e-7);
+    }
+
+    /// Case 3c: The optimum at the apex: `(t, x) ∈ Q⁴` with `min ½(t² + ||x||²) + 2t - cᵀx`, `||c|| < 2`.
+    /// At 0 the gradient `(2, -c)` lies strictly inside the cone, so (t, x) = 0 and z = (2, -c): s at
+    /// the apex, z interior (strictly complementary). 1e-7: O(μ) error.
+    #[test]
+    fn second_order_cone_optimum_at_the_apex() {
+        let mut qp = TestQp::new(4);
+        let c = [0.5, -0.3, 0.4];
+        for i in 0..4 {
+            qp.p[i][i] = 1.0;
+        }
+        qp.q = vec![2.0, -c[0], -c[1], -c[2]];
+        qp.push(
+            SupportedConeT::SecondOrderConeT(4),
+            (0..4).map(|i| (vec![(i, -1.0)], 0.0)).collect(),
+        );
+        let (x, z) = matches_clarabel(&qp, 1e-7, "apex");
+        assert_close("apex x", &x, &[0.0; 4], 1e-7);
+        assert_close("apex z", &z, &[2.0, -c[0], -c[1], -c[2]], 1e-7);
+    }
+
+    /// Case 4a: Many cones, a third active and the rest inactive, strictly complementary by construction:
+    /// blocks `x_k ∈ R³` with `||x_k|| <= r_k` (Q⁴) and `x_k[0] <= u_k`, targets `c_k` well inside
+    /// or well outside. Unique primal and dual (strictly convex, strictly complementary, linearly
+    /// independent active constraints). 1e-5 against Clarabel: the stopping test bounds the gap at
+    /// ~2e-9 here, and with `λmin(P) = 1` that allows `||x - x*|| <= √(2 gap)` ~ 6e-5 in principle;
+    /// observed 1.2e-6 on z (and 1e-6 on x when all cones are active; the exact weighted projection
+    /// gives 0.94742647 for x[0], IPM 0.94742741, Clarabel 0.94742634). Before the second refinement
+    /// step this returned Failed after 12 iterations (primal residual 5e-13 at it. 8, 3e-3 at 12).
+    #[test]
+    fn many_active_and_inactive_cones_match_clarabel() {
+        // `deep`: the halfspace 0.3 below the target (multiplier 0.3); otherwise at -0.2 (the
+        // instance that failed with one refinement step; its halfspace multipliers are small).
+        // `all_active`: every ball active.
+        for (deep, all_active) in [(true, false), (false, false), (false, true)] {
+            let what = format!("many cones (deep {deep}, all active {all_active})");
+            let blocks = 20;
+            let n = 3 * blocks;
+            let mut qp = TestQp::new(n);
+            let mut soc_rows = Vec::new();
+            let mut nn_rows = Vec::new();
+            for k in 0..blocks {
+                let o = 3 * k;
+                let dir = [(k as f64).cos(), (k as f64 * 0.7).sin(), 0.3];
+                let nd = dir.iter().map(|v| v * v).sum::<f64>().sqrt();
+                // Every third block far outside the ball, every third well inside, the rest cut by
+                // the halfspace only.
+                let mode = if all_active { 0 } else { k % 3 };
+                let (len, r, u) = match mode {
+                    0 => (3.0, 1.0, 10.0),
+                    1 => (0.3, 1.0, 10.0),
+                    _ if deep => (0.5, 5.0, 0.5 * dir[0] / nd - 0.3),
+                    _ => (0.5, 5.0, -0.2),
+                };
+                for i in 0..3 {
+                    qp.p[o + i][o + i] = 1.0 + 0.1 * i as f64;
+                    qp.q[o + i] = -qp.p[o + i][o + i] * len * dir[i] / nd;
+                }
+                let mut rows = vec![(vec![], r)];
+                rows.extend((0..3).map(|i| (vec![(o + i, -1.0)], 0.0)));
+                soc_rows.push(rows);
+                nn_rows.push((vec![(o, 1.0)], u));
+            }
+            qp.push(SupportedConeT::NonnegativeConeT(blocks), nn_rows);
+            for rows in soc_rows {
+                qp.push(SupportedConeT::SecondOrderConeT(4), rows);
+            }
+            let (_, z) = matches_clarabel(&qp, 1e-5, &what);
+            if !deep || all_active {
+                continue;
+            }
+            // The pattern is the intended one: multipliers of active balls clearly nonzero, of
+            // inactive ones at zero; the halfspace cuts its target 0.3 deep, so its multiplier is
+            // P₀₀ · 0.3 = 0.3, or 0 where inactive.
+            for k in 0..blocks {
+                let zs = z[blocks + 4 * k];
+                match k % 3 {
+                    0 => assert!(zs > 0.1, "block {k}: {zs}"),
+                    _ => assert!(zs.abs() < 1e-6, "block {k}: {zs}"),
+                }
+                let zn = z[k];
+                if k % 3 == 2 {
+                    assert!(
+                        (zn - 0.3).abs() < 1e-5,
+                        "block {k}: halfspace multiplier {zn}"
+                    );
+                } else {
+                    assert!(zn.abs() < 1e-6, "block {k}: halfspace multiplier {zn}");
+                }
+            }
+        }
+    }
+
+    /// Case 4b: Degenerate optima (an active constraint with a zero multiplier, and duplicated rows that
+    /// make the multipliers non-unique). The IPM may fail (Clarabel then solves); if it claims
+    /// Solved, x must match Clarabel to 1e-4 (degenerate: the interior point's error is O(√μ), not
+    /// O(μ), and μ ~ 1e-11) and the objective to 1e-7.
+    #[test]
+    fn degenerate_qps_never_solved_wrong() {
+        let mut cases = Vec::new();
+        // min ½(x0 - 1)² + ½(x1 + 1)² s.t. x0 <= 1 (active, multiplier 0), x1 >= -1 (same).
+        let mut qp = TestQp::new(2);
+        qp.p[0][0] = 1.0;
+        qp.p[1][1] = 1.0;
+        qp.q = vec![-1.0, 1.0];
+        qp.push(
+            SupportedConeT::NonnegativeConeT(2),
+            vec![(vec![(0, 1.0)], 1.0), (vec![(1, -1.0)], 1.0)],
+        );
+        cases.push(("zero multiplier", qp));
+        // min ½||x - c||² with ||x|| <= 1, ||c|| = 1: on the boundary with a zero multiplier.
+        let mut qp = TestQp::new(3);
+        let c = [0.6, 0.0, 0.8];
+        for i in 0..3 {
+            qp.p[i][i] = 1.0;
+            qp.q[i] = -c[i];
+        }
+        let mut rows = vec![(vec![], 1.0)];
+        rows.extend((0..3).map(|i| (vec![(i, -1.0)], 0.0)));
+        qp.push(SupportedConeT::SecondOrderConeT(4), rows);
+        cases.push(("SOC zero multiplier", qp));
+        // LP with the same active row three times and a duplicated equality (rank-deficient Aₑ).
+        let mut qp = TestQp::new(2);
+        qp.q = vec![1.0, 1.0];
+        qp.push(
+            SupportedConeT::ZeroConeT(2),
+            vec![
+                (vec![(0, 1.0), (1, -1.0)], 0.0),
+                (vec![(0, 1.0), (1, -1.0)], 0.0),
+            ],
+        );
+        qp.push(
+            SupportedConeT::NonnegativeConeT(3),
+            vec![
+                (vec![(0, -1.0)], -1.0),
+                (vec![(0, -1.0)], -1.0),
+                (vec![(0, -2.0)], -2.0),
+            ],
+        );
+        cases.push(("duplicated rows", qp));
+        for (what, qp) in &cases {
+            let (cst, cx, _) = qp.clarabel();
+            assert_eq!(cst, SolverStatus::Solved, "{what}: Clarabel");
+            let (st, x, _, it) = qp.ipm();
+            assert!(it <= TOL.max_iter, "{what}: {it} iterations");
+            if st == IpmStatus::Solved {
+                assert_close(what, &x, &cx, 1e-4);
+                let obj = |x: &[f64]| {
+                    let mut f = 0.0;
+                    for i in 0..qp.n {
+                        f += qp.q[i] * x[i];
+                        for j in 0..qp.n {
+                            f += 0.5 * x[i] * qp.p[i][j] * x[j];
+                        }
+                    }
+                    f
+                };
+                assert!((obj(&x) - obj(&cx)).abs() < 1e-7, "{what}: objective");
+            }
+        }
+    }
+
+    /// Case 5: Infeasible (contradicting equalities; an empty intersection of halfspaces; a ball and a
+    /// halfspace apart) and unbounded (`P = 0`, q along a free direction; a ray inside a cone) QPs:
+    /// Clarabel certifies each, and the IPM must report Failed within its iteration cap.
+    #[test]
+    fn infeasible_and_unbounded_qps_fail() {
+        let mut cases = Vec::new();
+        let mut qp = TestQp::new(2);
+        qp.p[0][0] = 1.0;
+        qp.p[1][1] = 1.0;
+        qp.push(
+            SupportedConeT::ZeroConeT(2),
+            vec![(vec![(0, 1.0)], 1.0), (vec![(0, 1.0)], 2.0)],
+        );
+        cases.push((
+            "contradicting equalities",
+            qp,
+            SolverStatus::PrimalInfeasible,
+        ));
+        let mut qp = TestQp::new(1);
+        qp.p[0][0] = 1.0;
+        qp.push(
+            SupportedConeT::NonnegativeConeT(2),
+            vec![(vec![(0, -1.0)], -1.0), (vec![(0, 1.0)], 0.0)],
+        );
+        cases.push(("x >= 1 and x <= 0", qp, SolverStatus::PrimalInfeasible));
+        let mut qp = TestQp::new(2);
+        qp.p[0][0] = 1.0;
+        qp.p[1][1] = 1.0;
+        qp.push(
+            SupportedConeT::SecondOrderConeT(3),
+            vec![
+                (vec![], 1.0),
+                (vec![(0, -1.0)], 0.0),
+                (vec![(1, -1.0)], 0.0),
+            ],
+        );
+        qp.push(
+            SupportedConeT::NonnegativeConeT(1),
+            vec![(vec![(0, -1.0)], -2.0)],
+        );
+        cases.push((
+            "ball and halfspace apart",
+            qp,
+            SolverStatus::PrimalInfeasible,
+        ));
+        let mut qp = TestQp::new(2);
+        qp.q = vec![1.0, -1.0];
+        qp.push(
+            SupportedConeT::NonnegativeConeT(1),
+            vec![(vec![(0, -1.0)], 0.0)],
+        );
+        cases.push(("free direction", qp, SolverStatus::DualInfeasible));
+        let mut qp = TestQp::new(3);
+        qp.q = vec![-1.0, 0.0, 0.5];
+        qp.push(
+            SupportedConeT::SecondOrderConeT(3),
+            (0..3).map(|i| (vec![(i, -1.0)], 0.0)).collect(),
+        );
+        cases.push(("ray in a cone", qp, SolverStatus::DualInfeasible));
+        for (what, qp, expect) in &cases {
+            let (cst, _, _) = qp.clarabel();
+            assert_eq!(cst, *expect, "{what}: Clarabel's certificate");
+            let (st, x, _, it) = qp.ipm();
+            assert_eq!(st, IpmStatus::Failed, "{what}: x = {x:?}");
+            assert!(it <= TOL.max_iter, "{what}: {it} iterations");
+        }
+    }
+
+    /// Case 6: A NaN or an infinity in any of q, b, P or A: Failed, no panic.
+    #[test]
+    fn non_finite_data_fails_without_panicking() {
+        let mut qp = TestQp::new(3);
+        for i in 0..3 {
+            qp.p[i][i] = 1.0;
+            qp.q[i] = 0.5 - i as f64;
+        }
+        qp.p[0][1] = 0.2;
+        qp.p[1][0] = 0.2;
+        qp.push(
+            SupportedConeT::ZeroConeT(1),
+            vec![(vec![(0, 1.0), (2, 1.0)], 1.0)],
+        );
+        qp.push(
+            SupportedConeT::NonnegativeConeT(1),
+            vec![(vec![(1, -1.0)], 0.0)],
+        );
+        let mut rows = vec![(vec![], 2.0)];
+        rows.extend((0..3).map(|i| (vec![(i, -1.0)], 0.0)));
+        qp.push(SupportedConeT::SecondOrderConeT(4), rows);
+        assert_eq!(qp.ipm().0, IpmStatus::Solved, "the clean QP solves");
+        let c0 = qp.csc();
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for i in 0..3 {
+                let mut q = qp.q.clone();
+                q[i] = bad;
+                assert_eq!(
+                    qp.ipm_with(&c0, &q, &qp.b).0,
+                    IpmStatus::Failed,
+                    "q[{i}] = {bad}"
+                );
+            }
+            for r in 0..qp.m() {
+                let mut b = qp.b.clone();
+                b[r] = bad;
+                assert_eq!(
+                    qp.ipm_with(&c0, &qp.q, &b).0,
+                    IpmStatus::Failed,
+                    "b[{r}] = {bad}"
+                );
+            }
+            for k in 0..c0.pv.len() {
+                let mut c = qp.csc();
+                c.pv[k] = bad;
+                let st = qp.ipm_with(&c, &qp.q, &qp.b).0;
+                assert_eq!(st, IpmStatus::Failed, "P entry {k} = {bad}");
+            }
+            for k in 0..c0.av.len() {
+                let mut c = qp.csc();
+                c.av[k] = bad;
+                let st = qp.ipm_with(&c, &qp.q, &qp.b).0;
+                assert_eq!(st, IpmStatus::Failed, "A entry {k} = {bad}");
+            }
+        }
+    }
+
+    /// Case 7: A dense column: a free "phase duration" T enters every stage's dynamics equality and a
+    /// bound per stage, so its KKT node has degree > 128 and is ordered last by the envelope. The
+    /// IPM must still match Clarabel (strictly convex, 1e-6 as the random chain test).
+    #[test]
+    fn dense_coupling_variable_matches_clarabel() {
+        let (stages, nz) = (50, 4);
+        let n = stages * nz + 1;
+        let t = n - 1;
+        let mut qp = TestQp::new(n);
+        for i in 0..stages * nz {
+            qp.p[i][i] = 1.0 + 0.1 * (i % nz) as f64;
+            qp.q[i] = 0.3 * (i as f64 * 0.37).sin();
+        }
+        qp.p[t][t] = 0.5;
+        qp.q[t] = -1.0;
+        let mut eq = Vec::new();
+        for k in 0..stages - 1 {
+            let (o, o1) = (k * nz, (k + 1) * nz);
+            // x_{k+1} = x_k + T·(a_k + u_k): linearized dynamics with a duration.
+            eq.push((
+                vec![
+                    (o1, 1.0),
+                    (o, -1.0),
+                    (o + 2, -0.1),
+                    (t, -0.05 * (k as f64).cos()),
+                ],
+                0.0,
+            ));
+            eq.push((
+                vec![(o1 + 1, 1.0), (o + 1, -1.0), (o + 3, -0.1), (t, 0.02)],
+                0.0,
+            ));
+        }
+        eq.push((vec![(0, 1.0)], 1.0));
+        eq.push((vec![(1, 1.0)], -0.5));
+        let ne = eq.len();
+        qp.push(SupportedConeT::ZeroConeT(ne), eq);
+        let mut nn: Vec<(Vec<(usize, f64)>, f64)> = (0..stages)
+            .map(|k| (vec![(k * nz + 2, 1.0), (t, -0.3)], 0.2))
+            .collect();
+        nn.push((vec![(t, -1.0)], -0.1));
+        nn.push((vec![(t, 1.0)], 3.0));
+        let nnn = nn.len();
+        qp.push(SupportedConeT::NonnegativeConeT(nnn), nn);
+        for k in 0..stages {
+            let o = k * nz;
+            qp.push(
+                SupportedConeT::SecondOrderConeT(3),
+                vec![
+                    (vec![], 0.8),
+                    (vec![(o + 2, -1.0)], 0.0),
+                    (vec![(o + 3, -1.0)], 0.0),
+                ],
+            );
+        }
+        matches_clarabel(&qp, 1e-6, "dense T");
+    }
+
+    /// Case 8a: `max_step` when the iterate is very close to the boundary and the direction leaves the
+    /// cone at a far root (`a < 0`, `b > 0`, small `c`). Truth: bisection on the smallest eigenvalue
+    /// `y0 - ||y1||` of `y = x + αd`, concave in α, so `{α >= 0: y ∈ Q}` is an interval `[0, r]`.
+    /// The step must find r to 1e-9 relative. Before the fix, ε = 3.6e-15 gave 31.75 for r = 21.14
+    /// (a step out of the cone) and ε = 1.6e-16 gave 0 (a blocked step).
+    #[test]
+    fn max_step_near_the_boundary_finds_the_far_root() {
+        let cones = [ConeBlock {
+            kind: Kind::Soc,
+            start: 0,
+            dim: 3,
+        }];
+        let eig = |x: &[f64; 3], d: &[f64; 3], a: f64| {
+            let y: Vec<f64> = x.iter().zip(d).map(|(p, q)| p + a * q).collect();
+            y[0] - y[1].hypot(y[2])
+        };
+        let mut seed = 3u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let mut far = 0;
+        for trial in 0..2000 {
+            let eps = 10f64.powf(-6.0 - 10.0 * (rnd() + 1.0) / 2.0);
+            let (v1, v2) = (rnd(), rnd());
+            let nv = v1.hypot(v2);
+            let x = [1.0, (1.0 - eps) * v1 / nv, (1.0 - eps) * v2 / nv];
+            let d = [rnd(), rnd(), rnd()];
+            let a = max_step(&cones, &x, &d);
+            let (mut lo, mut hi) = (0.0, 1.0);
+            while eig(&x, &d, hi) >= 0.0 {
+                hi *= 2.0;
+                if hi > 1e12 {
+                    break;
+                }
+            }
+            if hi > 1e12 {
+                assert_eq!(a, f64::INFINITY, "trial {trial}");
+                continue;
+            }
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                if eig(&x, &d, mid) >= 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            if lo > 1e-3 {
+                far += 1;
+                assert!(
+                    (a - lo).abs() <= 1e-9 * lo,
+                    "trial {trial}: eps {eps}, step {a}, root {lo}"
+                );
+            } else {
+                // A near root: the step is that small too (the root itself is then ill-determined).
+                assert!(a <= 1e-3 + 1e-9, "trial {trial}: step {a}, root {lo}");
+            }
+        }
+        assert!(far > 100, "{far} far roots sampled");
+    }
+
+    /// Case 8b: `jordan_divide` inverts `jordan_product` (λ strictly inside; round-off 1e-12).
+    #[test]
+    fn jordan_divide_inverts_the_product() {
+        let cones = [
+            ConeBlock {
+                kind: Kind::Nonneg,
+                start: 0,
+                dim: 2,
+            },
+            ConeBlock {
+                kind: Kind::Soc,
+                start: 2,
+                dim: 5,
+            },
+            ConeBlock {
+                kind: Kind::Soc,
+                start: 7,
+                dim: 2,
+            },
+        ];
+        let lam = [0.5, 2.0, 3.0, 1.0, -0.5, 0.7, 1.2, 1.0, 0.3];
+        let d = [1.0, -1.0, 0.3, -2.0, 0.1, 0.4, -0.9, 0.2, 1.5];
+        let mut u = [0.0; 9];
+        assert!(jordan_divide(&cones, &lam, &d, &mut u));
+        let mut back = [0.0; 9];
+        jordan_product(&cones, &lam, &u, &mut back);
+        assert_close("λ ∘ (λ \\ d)", &back, &d, 1e-12);
+        // λ on the boundary: refused, no division by zero.
+        let mut edge = lam;
+        edge[7] = 0.3;
+        assert!(!jordan_divide(&cones, &edge, &d, &mut u));
     }
 }
