@@ -407,4 +407,88 @@ mod tests {
         let sym = EnvelopeSymbolic::new(n, &edges);
         assert_eq!(sym.len(), 2 * n - 1, "envelope of a path is its band");
     }
+
+    /// Dense rows: a chain of 300 nodes (a free phase duration `T`, positive pivot, and a dense
+    /// constraint-like node, negative pivot, both coupled to every chain node; both have degree
+    /// > 128, the dense threshold). The ordering puts the two dense nodes last and keeps the chain's
+    /// band (envelope = chain band + two full rows), and the factorization solves to 1e-10 relative
+    /// residual (well conditioned: diagonally dominant chain, dense couplings of size 0.05).
+    #[test]
+    fn dense_rows_are_ordered_last_and_solved() {
+        let nc = 300;
+        let n = nc + 2;
+        let (t, c) = (nc, nc + 1);
+        let mut a = vec![vec![0.0; n]; n];
+        let mut edges = Vec::new();
+        // Chain numbered in a scrambled order, so the ordering has work to do.
+        let label = |i: usize| (i * 7) % nc;
+        for i in 0..nc {
+            let li = label(i);
+            a[li][li] = 4.0 + (i as f64 * 0.3).sin();
+            if i + 1 < nc {
+                let lj = label(i + 1);
+                let v = 1.0 + 0.5 * (i as f64).cos();
+                a[li][lj] = v;
+                a[lj][li] = v;
+                edges.push((li, lj));
+            }
+            for (d, v) in [(t, 0.05 * (i as f64).cos()), (c, 0.05 + 0.01 * (i % 5) as f64)] {
+                a[li][d] = v;
+                a[d][li] = v;
+                edges.push((d, li));
+            }
+        }
+        a[t][t] = 2.0;
+        a[c][c] = -1.0;
+        a[t][c] = 0.3;
+        a[c][t] = 0.3;
+        edges.push((t, c));
+        let sym = EnvelopeSymbolic::new(n, &edges);
+        let mut last = [sym.perm[n - 2], sym.perm[n - 1]];
+        last.sort_unstable();
+        assert_eq!(last, [t, c], "dense nodes ordered last");
+        let full_rows = (n - 1) + n;
+        assert_eq!(sym.len(), (2 * nc - 1) + full_rows, "chain band plus two full rows");
+        let mut vals = vec![0.0; sym.len()];
+        for i in 0..n {
+            for j in 0..=i {
+                if a[i][j] != 0.0 {
+                    vals[sym.position(i, j).expect("pattern entry")] = a[i][j];
+                }
+            }
+        }
+        let signs: Vec<f64> = (0..n).map(|i| if i == c { -1.0 } else { 1.0 }).collect();
+        let replaced = sym.factor(&mut vals, &signs, 1e-13, 1e-7).expect("finite");
+        assert_eq!(replaced, 0, "quasi-definite: no pivot replaced");
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos()).collect();
+        let mut bp = vec![0.0; n];
+        sym.permute(&b, &mut bp);
+        sym.solve_permuted(&vals, &mut bp);
+        let mut x = vec![0.0; n];
+        sym.unpermute(&bp, &mut x);
+        for i in 0..n {
+            let r: f64 = (0..n).map(|j| a[i][j] * x[j]).sum::<f64>() - b[i];
+            assert!(r.abs() < 1e-10, "row {i}: residual {r}");
+        }
+    }
+
+    /// A non-finite entry makes `factor` return `None` (the IPM then reports Failed), no panic.
+    #[test]
+    fn non_finite_entries_are_reported() {
+        let edges = [(0, 1), (1, 2)];
+        let sym = EnvelopeSymbolic::new(3, &edges);
+        for bad in [f64::NAN, f64::INFINITY] {
+            for (i, j) in [(0, 0), (1, 0), (2, 1), (2, 2)] {
+                let mut vals = vec![0.0; sym.len()];
+                for k in 0..3 {
+                    vals[sym.diagonal(k)] = 2.0;
+                }
+                vals[sym.position(1, 0).expect("entry")] = 0.5;
+                vals[sym.position(2, 1).expect("entry")] = 0.5;
+                vals[sym.position(i, j).expect("entry")] = bad;
+                let r = sym.factor(&mut vals, &[1.0; 3], 1e-13, 1e-7);
+                assert_eq!(r, None, "({i}, {j}) = {bad}");
+            }
+        }
+    }
 }

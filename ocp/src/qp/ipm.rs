@@ -2053,4 +2053,97 @@ mod tests {
         edge[7] = 0.3;
         assert!(!jordan_divide(&cones, &edge, &d, &mut u));
     }
+
+    // A counting allocator for the whole `ocp` lib test binary (the only one there: move it to a
+    // shared test module if another test needs it). Counts per thread, so parallel tests do not
+    // disturb each other.
+    struct Counting;
+
+    thread_local! {
+        static ALLOCS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    }
+
+    // SAFETY: forwards to the system allocator; only counts.
+    unsafe impl std::alloc::GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+            let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+            // SAFETY: same contract as the caller's.
+            unsafe { std::alloc::System.alloc(layout) }
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+            // SAFETY: same contract as the caller's.
+            unsafe { std::alloc::System.dealloc(ptr, layout) }
+        }
+        unsafe fn realloc(
+            &self,
+            ptr: *mut u8,
+            layout: std::alloc::Layout,
+            new_size: usize,
+        ) -> *mut u8 {
+            let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+            // SAFETY: same contract as the caller's.
+            unsafe { std::alloc::System.realloc(ptr, layout, new_size) }
+        }
+    }
+
+    #[global_allocator]
+    static GLOBAL: Counting = Counting;
+
+    /// Case 8c: a whole `solve` (start, iterations, refinement, every cone kind and the dense-column
+    /// structure) allocates nothing: all buffers come from `new`. Also a failing solve (NaN in q).
+    #[test]
+    fn solve_does_not_allocate() {
+        let (stages, nz) = (8, 4);
+        let n = stages * nz + 1;
+        let t = n - 1;
+        let mut qp = TestQp::new(n);
+        for i in 0..n {
+            qp.p[i][i] = 1.0;
+            qp.q[i] = 0.2 * (i as f64).cos();
+        }
+        let mut eq = Vec::new();
+        for k in 0..stages - 1 {
+            let (o, o1) = (k * nz, (k + 1) * nz);
+            eq.push((vec![(o1, 1.0), (o, -1.0), (o + 2, -0.1), (t, -0.05)], 0.0));
+        }
+        qp.push(SupportedConeT::ZeroConeT(stages - 1), eq);
+        let nn: Vec<_> = (0..stages)
+            .map(|k| (vec![(k * nz + 1, 1.0), (t, -0.3)], 0.5))
+            .collect();
+        qp.push(SupportedConeT::NonnegativeConeT(stages), nn);
+        for k in 0..stages {
+            let o = k * nz;
+            qp.push(
+                SupportedConeT::SecondOrderConeT(3),
+                vec![
+                    (vec![], 0.8),
+                    (vec![(o + 2, -1.0)], 0.0),
+                    (vec![(o + 3, -1.0)], 0.0),
+                ],
+            );
+        }
+        let c = qp.csc();
+        let before = ALLOCS.with(std::cell::Cell::get);
+        let mut ipm = StructuredIpm::new(n, &c.pc, &c.pr, &c.ac, &c.ar, qp.m(), &qp.cones)
+            .expect("supported");
+        // The counter works: the symbolic analysis does allocate.
+        assert!(ALLOCS.with(std::cell::Cell::get) > before);
+        let mut q_nan = qp.q.clone();
+        q_nan[3] = f64::NAN;
+        for (q, expect) in [(&qp.q, IpmStatus::Solved), (&q_nan, IpmStatus::Failed)] {
+            let data = QpData {
+                p: &c.pv,
+                q,
+                a_colptr: &c.ac,
+                a_rowval: &c.ar,
+                a: &c.av,
+                b: &qp.b,
+            };
+            let before = ALLOCS.with(std::cell::Cell::get);
+            let st = ipm.solve(&data, &TOL);
+            let after = ALLOCS.with(std::cell::Cell::get);
+            assert_eq!(st, expect);
+            assert_eq!(after - before, 0, "solve allocated {} times", after - before);
+        }
+    }
 }
