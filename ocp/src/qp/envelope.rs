@@ -432,7 +432,10 @@ mod tests {
                 a[lj][li] = v;
                 edges.push((li, lj));
             }
-            for (d, v) in [(t, 0.05 * (i as f64).cos()), (c, 0.05 + 0.01 * (i % 5) as f64)] {
+            for (d, v) in [
+                (t, 0.05 * (i as f64).cos()),
+                (c, 0.05 + 0.01 * (i % 5) as f64),
+            ] {
                 a[li][d] = v;
                 a[d][li] = v;
                 edges.push((d, li));
@@ -448,7 +451,11 @@ mod tests {
         last.sort_unstable();
         assert_eq!(last, [t, c], "dense nodes ordered last");
         let full_rows = (n - 1) + n;
-        assert_eq!(sym.len(), (2 * nc - 1) + full_rows, "chain band plus two full rows");
+        assert_eq!(
+            sym.len(),
+            (2 * nc - 1) + full_rows,
+            "chain band plus two full rows"
+        );
         let mut vals = vec![0.0; sym.len()];
         for i in 0..n {
             for j in 0..=i {

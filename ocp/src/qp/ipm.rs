@@ -1572,6 +1572,21 @@ mod tests {
         assert_close("z vs KKT", &z, &sol[n..], 1e-8);
     }
 
+    /// Case 2b: no rows at all (`m = 0`): x = -P⁻¹q for a diagonal P, to 1e-9 (refinement removes
+    /// the 1e-6 static regularization to O(δ²)).
+    #[test]
+    fn unconstrained_qp_without_rows() {
+        let mut qp = TestQp::new(3);
+        for i in 0..3 {
+            qp.p[i][i] = 1.0 + i as f64;
+            qp.q[i] = 1.0 - i as f64;
+        }
+        let (st, x, z, _) = qp.ipm();
+        assert_eq!(st, IpmStatus::Solved);
+        assert!(z.is_empty());
+        assert_close("x", &x, &[-1.0, 0.0, 1.0 / 3.0], 1e-9);
+    }
+
     /// Case 3a: A two-dimensional second-order cone (`|x| <= 2`, written as `(2, x) ∈ Q²`, its first row
     /// has no entry in `A`): `min ½(x - 3)²` sits at x = 2 with z = (1, -1) (from `x - 3 - z1 = 0`
     /// and `z ⊥ s = (2, 2)` on the boundary). 1e-7: strictly complementary, O(μ) error.
@@ -1816,6 +1831,37 @@ mod tests {
         );
         cases.push((
             "ball and halfspace apart",
+            qp,
+            SolverStatus::PrimalInfeasible,
+        ));
+        // Infeasible with a direction (1, 1) along which x can drift unboundedly (P = 0, q = 0): the
+        // relative residual scale grows with ||x||, which must not fake convergence.
+        let mut qp = TestQp::new(2);
+        qp.push(
+            SupportedConeT::NonnegativeConeT(2),
+            vec![
+                (vec![(0, -1.0), (1, 1.0)], -1.0),
+                (vec![(0, 1.0), (1, -1.0)], 0.0),
+            ],
+        );
+        cases.push((
+            "infeasible with a free drift",
+            qp,
+            SolverStatus::PrimalInfeasible,
+        ));
+        // Infeasible and unbounded at once: x0 >= 1, x0 <= 0, min -x1 with x1 >= 0.
+        let mut qp = TestQp::new(2);
+        qp.q = vec![0.0, -1.0];
+        qp.push(
+            SupportedConeT::NonnegativeConeT(3),
+            vec![
+                (vec![(0, -1.0)], -1.0),
+                (vec![(0, 1.0)], 0.0),
+                (vec![(1, -1.0)], 0.0),
+            ],
+        );
+        cases.push((
+            "infeasible and unbounded",
             qp,
             SolverStatus::PrimalInfeasible,
         ));
@@ -2143,7 +2189,12 @@ mod tests {
             let st = ipm.solve(&data, &TOL);
             let after = ALLOCS.with(std::cell::Cell::get);
             assert_eq!(st, expect);
-            assert_eq!(after - before, 0, "solve allocated {} times", after - before);
+            assert_eq!(
+                after - before,
+                0,
+                "solve allocated {} times",
+                after - before
+            );
         }
     }
 }
