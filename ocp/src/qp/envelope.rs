@@ -408,11 +408,11 @@ mod tests {
         assert_eq!(sym.len(), 2 * n - 1, "envelope of a path is its band");
     }
 
-    /// Dense rows: a chain of 300 nodes (a free phase duration `T`, positive pivot, and a dense
-    /// constraint-like node, negative pivot, both coupled to every chain node; both have degree
-    /// > 128, the dense threshold). The ordering puts the two dense nodes last and keeps the chain's
-    /// band (envelope = chain band + two full rows), and the factorization solves to 1e-10 relative
-    /// residual (well conditioned: diagonally dominant chain, dense couplings of size 0.05).
+    /// Dense rows: a chain of 300 nodes plus a free phase duration `T` (positive pivot) and a dense
+    /// constraint-like node (negative pivot), both coupled to every chain node, so both have a
+    /// degree above the dense threshold of 128. The ordering puts the two dense nodes last and keeps
+    /// the chain's band (envelope = chain band + two full rows), and the factorization solves to
+    /// 1e-10 residual (well conditioned: diagonally dominant chain, dense couplings of size 0.05).
     #[test]
     fn dense_rows_are_ordered_last_and_solved() {
         let nc = 300;
