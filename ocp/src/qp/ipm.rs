@@ -1888,6 +1888,40 @@ mod tests {
         }
     }
 
+    /// Case 5b: cone rows without any `A` entry (the constant `s = b` must lie in the cone): with b
+    /// inside, the QP solves to Clarabel's answer (1e-7) and the constant rows' multipliers vanish
+    /// (inactive); with b outside (infeasible), Failed within the cap, no panic.
+    #[test]
+    fn constant_cone_rows() {
+        for (b0, feasible) in [(2.0, true), (0.5, false)] {
+            let mut qp = TestQp::new(2);
+            qp.p[0][0] = 1.0;
+            qp.p[1][1] = 2.0;
+            qp.q = vec![-1.0, 0.5];
+            qp.push(
+                SupportedConeT::NonnegativeConeT(2),
+                vec![(vec![(0, 1.0)], 0.5), (vec![], b0 - 1.0)],
+            );
+            qp.push(
+                SupportedConeT::SecondOrderConeT(3),
+                vec![(vec![], b0), (vec![], 1.0), (vec![], 0.0)],
+            );
+            let (cst, cx, cz) = qp.clarabel();
+            let (st, x, z, it) = qp.ipm();
+            assert!(it <= TOL.max_iter);
+            if feasible {
+                assert_eq!(cst, SolverStatus::Solved);
+                assert_eq!(st, IpmStatus::Solved, "{it} iterations");
+                assert_close("x", &x, &cx, 1e-7);
+                assert_close("z", &z, &cz, 1e-7);
+                assert_close("constant rows' z", &z[1..], &[0.0; 4], 1e-7);
+            } else {
+                assert_eq!(cst, SolverStatus::PrimalInfeasible);
+                assert_eq!(st, IpmStatus::Failed);
+            }
+        }
+    }
+
     /// Case 6: A NaN or an infinity in any of q, b, P or A: Failed, no panic.
     #[test]
     fn non_finite_data_fails_without_panicking() {
