@@ -32,8 +32,10 @@ use super::envelope::EnvelopeSymbolic;
 /// tolerance and the solve fails): the second step removes them (test
 /// `many_active_and_inactive_cones_match_clarabel`).
 const MAX_REFINEMENT: usize = 2;
-/// Corrector solves are refined once the duality gap is below this (relative to the objective).
-const REFINE_GAP: f64 = 1e-4;
+/// Iterations over which a residual above its tolerance must halve, or the solve is given up.
+const STALL_WINDOW: u32 = 15;
+/// Iterates larger than this (relative to the data) are taken for a divergence.
+const DIVERGENCE: f64 = 1e10;
 const REFINEMENT_TOL: f64 = 1e-12;
 
 /// Tolerances of one solve (Clarabel's meaning).
@@ -462,6 +464,7 @@ impl StructuredIpm {
 
         let b_norm = inf_norm(d.b);
         let q_norm = inf_norm(d.q);
+        let mut checkpoint = (f64::INFINITY, f64::INFINITY);
         for it in 0..tol.max_iter {
             // Residuals.
             gather_mul(
@@ -497,6 +500,27 @@ impl StructuredIpm {
             let gap_tol = tol.gap_abs + tol.gap_rel * pcost.abs().min(dcost.abs());
             if !(pres.is_finite() && dres.is_finite() && gap.is_finite()) {
                 return IpmStatus::Failed;
+            }
+            // Iterates running off to infinity are how an infeasible or unbounded QP shows itself
+            // without a homogeneous embedding: hand it to Clarabel (which certifies it) at once
+            // instead of at the iteration cap.
+            if inf_norm(&self.x).max(inf_norm(&self.z)) > DIVERGENCE * (1.0 + b_norm + q_norm) {
+                self.iterations = it;
+                return IpmStatus::Failed;
+            }
+            // So does a residual that stops decreasing: every STALL_WINDOW iterations each residual
+            // still above its tolerance must have halved.
+            if it > 0 && it % STALL_WINDOW == 0 {
+                let stalled = |now: f64, then: f64, tol: f64| now > tol && now > 0.5 * then;
+                if stalled(pres, checkpoint.0, tol.feas * pscale)
+                    || stalled(dres, checkpoint.1, tol.feas * dscale)
+                {
+                    self.iterations = it;
+                    return IpmStatus::Failed;
+                }
+                checkpoint = (pres, dres);
+            } else if it == 0 {
+                checkpoint = (pres, dres);
             }
             if pres <= tol.feas * pscale
                 && dres <= tol.feas * dscale
@@ -571,13 +595,9 @@ impl StructuredIpm {
                 };
             }
             let t_keep = std::mem::take(&mut self.t2);
-            // Far from the optimum the scaling is mild and the step is cut by the cones anyway: the
-            // refinement pays off only once the gap is small.
-            let ok = if gap <= REFINE_GAP * pcost.abs().max(1.0) {
-                self.solve_refined(d)
-            } else {
-                self.solve_kkt()
-            };
+            // Refined from the first iteration: skipping it while the gap is large (1e-4) lost the
+            // brachistochrone's free-duration QPs to Clarabel.
+            let ok = self.solve_refined(d);
             self.t2 = t_keep;
             if !ok {
                 self.iterations = it;
@@ -1779,7 +1799,9 @@ mod tests {
             let (cst, cx, _) = qp.clarabel();
             assert_eq!(cst, SolverStatus::Solved, "{what}: Clarabel");
             let (st, x, _, it) = qp.ipm();
-            assert!(it <= TOL.max_iter, "{what}: {it} iterations");
+            // The divergence and stall tests hand such QPs on well before the cap.
+            assert!(it <= 2 * STALL_WINDOW, "{what}: {it} iterations");
+            eprintln!("{what}: failed after {it} iterations");
             if st == IpmStatus::Solved {
                 assert_close(what, &x, &cx, 1e-4);
                 let obj = |x: &[f64]| {
@@ -1892,7 +1914,9 @@ mod tests {
             assert_eq!(cst, *expect, "{what}: Clarabel's certificate");
             let (st, x, _, it) = qp.ipm();
             assert_eq!(st, IpmStatus::Failed, "{what}: x = {x:?}");
-            assert!(it <= TOL.max_iter, "{what}: {it} iterations");
+            // The divergence and stall tests hand such QPs on well before the cap.
+            assert!(it <= 2 * STALL_WINDOW, "{what}: {it} iterations");
+            eprintln!("{what}: failed after {it} iterations");
         }
     }
 
