@@ -364,5 +364,10 @@ fn the_structured_qp_solve_does_not_allocate() {
             "{name}: the QP solve allocated {} times",
             after - before
         );
+        checked += 1;
     }
+    assert!(
+        checked >= 3,
+        "only {checked} factory QPs were solved by the structured backend"
+    );
 }
