@@ -98,14 +98,20 @@ fn long_steps_converges_in_both_formulations() {
     assert!((last[0] - 1.35).abs() < 1e-6);
 }
 
-#[test]
-fn walk_converges_in_both_formulations() {
-    let sc = Scenario::builtin("walk", None).unwrap();
-    assert_eq!(sc.robot.name, "talos");
+/// A bundled scenario on its own robot class (`robot`) passes the must-show checks of
+/// `assert_solution` in both formulations.
+fn converges_in_both_formulations(name: &str, robot: &str) {
+    let sc = Scenario::builtin(name, None).unwrap();
+    assert_eq!(sc.robot.name, robot);
     for control in [ControlKind::Wrench, ControlKind::Forces] {
         let (p, s) = run(&sc, &settings(control));
-        assert_solution("walk", &p, &s);
+        assert_solution(name, &p, &s);
     }
+}
+
+#[test]
+fn walk_converges_in_both_formulations() {
+    converges_in_both_formulations("walk", "talos");
 }
 
 #[test]
@@ -175,12 +181,7 @@ fn stairs_handrail_converges_in_both_formulations() {
     // Thesis Exp. 3 as bundled (36 s, step-to, TALOS class), occupancy term off as in the other
     // convergence tests: the must-show checks of `assert_solution` in both formulations, with the hand's
     // point contact in every foot-and-hand phase.
-    let sc = Scenario::builtin("stairs-handrail-15cm", None).unwrap();
-    assert_eq!(sc.robot.name, "talos");
-    for control in [ControlKind::Wrench, ControlKind::Forces] {
-        let (p, s) = run(&sc, &settings(control));
-        assert_solution("stairs-handrail-15cm", &p, &s);
-    }
+    converges_in_both_formulations("stairs-handrail-15cm", "talos");
 }
 
 /// The heights (stair index) of the left and right foot in a phase, where present.
@@ -453,19 +454,25 @@ fn cli_solve_writes_its_outputs() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A bundled scenario solved in wrench control without and with the occupancy term of the shipped
-/// HRP-2-class mixtures (what `stride solve` uses): the mixtures, then both problems and solutions.
-fn with_and_without_occupancy(
-    name: &str,
-) -> (
+/// The mixtures, then the problem and solution without and with the occupancy term.
+type WithAndWithout = (
     Mixtures,
     ResolvedProblem,
     LocomotionSolution,
     ResolvedProblem,
     LocomotionSolution,
-) {
+);
+
+/// A bundled scenario solved in wrench control without and with the occupancy term of the shipped
+/// HRP-2-class mixtures (what `stride solve` uses): the mixtures, then both problems and solutions.
+fn with_and_without_occupancy(name: &str) -> WithAndWithout {
+    with_and_without_occupancy_on(name, None)
+}
+
+/// [`with_and_without_occupancy`] on a given robot class (`None`: the scenario's own).
+fn with_and_without_occupancy_on(name: &str, robot: Option<RobotSpec>) -> WithAndWithout {
     let mix = mixtures_from_model(&OccupancyModel::builtin("hrp2").unwrap());
-    let sc = Scenario::builtin(name, None).unwrap();
+    let sc = Scenario::builtin(name, robot).unwrap();
     let off = settings(ControlKind::Wrench);
     let on = LocomotionSettings {
         occupancy: true,
@@ -571,16 +578,8 @@ fn occupancy_must_show_on_the_hrp2_handrail() {
     // Thesis Exp. 3 on the HRP-2 class: feet and right hand (the hand's mixture is the CoM density in
     // the gripper frame). With the rail scaled to the robot the CoM stays inside every contact's 95 %
     // region at every node, and the term raises the stance-foot mean log-density.
-    let mix = mixtures_from_model(&OccupancyModel::builtin("hrp2").unwrap());
-    let sc = Scenario::builtin("stairs-handrail-15cm", Some(RobotSpec::hrp2())).unwrap();
-    let off = settings(ControlKind::Wrench);
-    let on = LocomotionSettings {
-        occupancy: true,
-        ..off.clone()
-    };
-    let (p0, s0) = run(&sc, &off);
-    let p1 = ResolvedProblem::new(&sc, &on, Some(&mix)).unwrap();
-    let s1 = solve(&p1, None).unwrap();
+    let (mix, p0, s0, p1, s1) =
+        with_and_without_occupancy_on("stairs-handrail-15cm", Some(RobotSpec::hrp2()));
     assert_solution("hrp2 handrail, occupancy off", &p0, &s0);
     assert_solution("hrp2 handrail, occupancy on", &p1, &s1);
     let region = RegionSettings::default();

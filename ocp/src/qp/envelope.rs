@@ -328,6 +328,39 @@ fn bfs_last_level(
 mod tests {
     use super::*;
 
+    /// Loads the dense symmetric `a` into `sym`'s envelope, factors it with the given pivot signs
+    /// (asserting no pivot is replaced: the test matrices are quasi-definite) and solves `a x = b`
+    /// to a 1e-10 residual; returns the envelope values before the factorization and `x`.
+    fn factor_and_solve(
+        sym: &EnvelopeSymbolic,
+        a: &[Vec<f64>],
+        signs: &[f64],
+        b: &[f64],
+    ) -> (Vec<f64>, Vec<f64>) {
+        let n = a.len();
+        let mut vals = vec![0.0; sym.len()];
+        for i in 0..n {
+            for j in 0..=i {
+                if a[i][j] != 0.0 {
+                    vals[sym.position(i, j).expect("pattern entry in the envelope")] = a[i][j];
+                }
+            }
+        }
+        let original = vals.clone();
+        let replaced = sym.factor(&mut vals, signs, 1e-13, 1e-7).expect("finite");
+        assert_eq!(replaced, 0, "quasi-definite: no pivot replaced");
+        let mut bp = vec![0.0; n];
+        sym.permute(b, &mut bp);
+        sym.solve_permuted(&vals, &mut bp);
+        let mut x = vec![0.0; n];
+        sym.unpermute(&bp, &mut x);
+        for i in 0..n {
+            let r: f64 = (0..n).map(|j| a[i][j] * x[j]).sum::<f64>() - b[i];
+            assert!(r.abs() < 1e-10, "row {i}: residual {r}");
+        }
+        (original, x)
+    }
+
     /// A random sparse symmetric quasi-definite matrix (dense-ish bands plus a dense row), factored and
     /// solved; the residual must be at round-off (1e-10 relative: the matrix is well conditioned).
     #[test]
@@ -363,29 +396,9 @@ mod tests {
             }
         }
         let sym = EnvelopeSymbolic::new(n, &edges);
-        let mut vals = vec![0.0; sym.len()];
-        for i in 0..n {
-            for j in 0..=i {
-                if dense[i][j] != 0.0 {
-                    let p = sym.position(i, j).expect("pattern entry in the envelope");
-                    vals[p] = dense[i][j];
-                }
-            }
-        }
         let signs: Vec<f64> = (0..n).map(|i| if i < nv { 1.0 } else { -1.0 }).collect();
-        let a = vals.clone();
-        let replaced = sym.factor(&mut vals, &signs, 1e-13, 1e-7).expect("finite");
-        assert_eq!(replaced, 0);
         let b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
-        let mut bp = vec![0.0; n];
-        sym.permute(&b, &mut bp);
-        sym.solve_permuted(&vals, &mut bp);
-        let mut x = vec![0.0; n];
-        sym.unpermute(&bp, &mut x);
-        for i in 0..n {
-            let r: f64 = (0..n).map(|j| dense[i][j] * x[j]).sum::<f64>() - b[i];
-            assert!(r.abs() < 1e-10, "row {i}: residual {r}");
-        }
+        let (a, x) = factor_and_solve(&sym, &dense, &signs, &b);
         // The envelope product agrees with the dense one.
         let mut xp = vec![0.0; n];
         sym.permute(&x, &mut xp);
@@ -456,27 +469,9 @@ mod tests {
             (2 * nc - 1) + full_rows,
             "chain band plus two full rows"
         );
-        let mut vals = vec![0.0; sym.len()];
-        for i in 0..n {
-            for j in 0..=i {
-                if a[i][j] != 0.0 {
-                    vals[sym.position(i, j).expect("pattern entry")] = a[i][j];
-                }
-            }
-        }
         let signs: Vec<f64> = (0..n).map(|i| if i == c { -1.0 } else { 1.0 }).collect();
-        let replaced = sym.factor(&mut vals, &signs, 1e-13, 1e-7).expect("finite");
-        assert_eq!(replaced, 0, "quasi-definite: no pivot replaced");
         let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos()).collect();
-        let mut bp = vec![0.0; n];
-        sym.permute(&b, &mut bp);
-        sym.solve_permuted(&vals, &mut bp);
-        let mut x = vec![0.0; n];
-        sym.unpermute(&bp, &mut x);
-        for i in 0..n {
-            let r: f64 = (0..n).map(|j| a[i][j] * x[j]).sum::<f64>() - b[i];
-            assert!(r.abs() < 1e-10, "row {i}: residual {r}");
-        }
+        factor_and_solve(&sym, &a, &signs, &b);
     }
 
     /// A non-finite entry makes `factor` return `None` (the IPM then reports Failed), no panic.

@@ -1200,8 +1200,6 @@ mod tests {
     /// strict complementarity of the random instance keeps the multipliers unique too).
     #[test]
     fn structured_ipm_matches_clarabel_on_random_chain_qps() {
-        use clarabel::algebra::CscMatrix;
-        use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
         let mut seed = 11u64;
         let mut rnd = move || {
             seed = seed
@@ -1211,126 +1209,54 @@ mod tests {
         };
         for trial in 0..5 {
             let (stages, nz) = (12, 5);
-            let n = stages * nz;
-            // Dense triplets, then CSC.
-            let mut p = vec![vec![0.0; n]; n];
+            let mut qp = TestQp::new(stages * nz);
             for k in 0..stages {
                 let o = k * nz;
                 let g: Vec<f64> = (0..nz * nz).map(|_| rnd()).collect();
                 for i in 0..nz {
                     for j in 0..nz {
-                        let v: f64 = (0..nz).map(|t| g[i * nz + t] * g[j * nz + t]).sum();
-                        p[o + i][o + j] += v;
+                        qp.p[o + i][o + j] +=
+                            (0..nz).map(|t| g[i * nz + t] * g[j * nz + t]).sum::<f64>();
                     }
-                    p[o + i][o + i] += 0.1;
+                    qp.p[o + i][o + i] += 0.1;
                 }
             }
-            let q: Vec<f64> = (0..n).map(|_| rnd()).collect();
-            let mut rows: Vec<Vec<(usize, f64)>> = Vec::new();
-            let mut cones = Vec::new();
-            // Equalities: x_{k+1}[0..2] = M (stage k) - coupling.
-            let mut eq = 0;
+            qp.q = (0..stages * nz).map(|_| rnd()).collect();
+            // b = A x_f + s_f with s_f inside the cones: feasible by construction.
+            let xf: Vec<f64> = (0..stages * nz).map(|_| rnd()).collect();
+            let at = |row: &[(usize, f64)]| row.iter().map(|&(c, v)| v * xf[c]).sum::<f64>();
+            let mut eq = Vec::new();
             for k in 0..stages - 1 {
                 for r in 0..2 {
                     let mut row: Vec<(usize, f64)> = (0..nz).map(|j| (k * nz + j, rnd())).collect();
                     row.push(((k + 1) * nz + r, -1.0));
-                    rows.push(row);
-                    eq += 1;
+                    let b = at(&row);
+                    eq.push((row, b));
                 }
             }
-            cones.push(SupportedConeT::ZeroConeT(eq));
-            let mut nn = 0;
+            qp.push(SupportedConeT::ZeroConeT(eq.len()), eq);
+            let mut nn = Vec::new();
             for k in 0..stages {
                 for _ in 0..2 {
-                    rows.push((0..nz).map(|j| (k * nz + j, rnd())).collect());
-                    nn += 1;
+                    let row: Vec<(usize, f64)> = (0..nz).map(|j| (k * nz + j, rnd())).collect();
+                    let b = at(&row) + 0.5 + rnd().abs();
+                    nn.push((row, b));
                 }
             }
-            cones.push(SupportedConeT::NonnegativeConeT(nn));
+            qp.push(SupportedConeT::NonnegativeConeT(nn.len()), nn);
             for k in 0..stages {
-                for _ in 0..3 {
-                    rows.push((0..3).map(|j| (k * nz + 2 + j, rnd())).collect());
-                }
-                cones.push(SupportedConeT::SecondOrderConeT(3));
+                let rows = (0..3)
+                    .map(|r| {
+                        let row: Vec<(usize, f64)> =
+                            (0..3).map(|j| (k * nz + 2 + j, rnd())).collect();
+                        let s = if r == 0 { 2.0 } else { rnd() };
+                        let b = at(&row) + s;
+                        (row, b)
+                    })
+                    .collect();
+                qp.push(SupportedConeT::SecondOrderConeT(3), rows);
             }
-            let m = rows.len();
-            // b = A x_f + s_f with s_f inside the cones.
-            let xf: Vec<f64> = (0..n).map(|_| rnd()).collect();
-            let mut b: Vec<f64> = rows
-                .iter()
-                .map(|row| row.iter().map(|&(c, v)| v * xf[c]).sum())
-                .collect();
-            let mut r = eq;
-            for _ in 0..nn {
-                b[r] += 0.5 + rnd().abs();
-                r += 1;
-            }
-            for _ in 0..stages {
-                b[r] += 2.0;
-                b[r + 1] += rnd();
-                b[r + 2] += rnd();
-                r += 3;
-            }
-            // CSC of P (upper) and A.
-            let (mut pc, mut pr, mut pv) = (vec![0], Vec::new(), Vec::new());
-            for (c, _) in p.iter().enumerate() {
-                for (rr, prow) in p.iter().enumerate().take(c + 1) {
-                    if prow[c] != 0.0 {
-                        pr.push(rr);
-                        pv.push(prow[c]);
-                    }
-                }
-                pc.push(pr.len());
-            }
-            let mut cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
-            for (ri, row) in rows.iter().enumerate() {
-                for &(c, v) in row {
-                    cols[c].push((ri, v));
-                }
-            }
-            let (mut ac, mut ar, mut av) = (vec![0], Vec::new(), Vec::new());
-            for col in &cols {
-                for &(ri, v) in col {
-                    ar.push(ri);
-                    av.push(v);
-                }
-                ac.push(ar.len());
-            }
-            let mut ipm = StructuredIpm::new(n, &pc, &pr, &ac, &ar, m, &cones).expect("supported");
-            let data = QpData {
-                p: &pv,
-                q: &q,
-                a_colptr: &ac,
-                a_rowval: &ar,
-                a: &av,
-                b: &b,
-            };
-            let tol = IpmTolerances {
-                gap_abs: 1e-10,
-                gap_rel: 1e-10,
-                feas: 1e-10,
-                max_iter: 60,
-                static_regularization: 1e-6,
-            };
-            assert_eq!(ipm.solve(&data, &tol), IpmStatus::Solved, "trial {trial}");
-            let settings = DefaultSettingsBuilder::default()
-                .verbose(false)
-                .tol_gap_abs(1e-10)
-                .tol_gap_rel(1e-10)
-                .tol_feas(1e-10)
-                .build()
-                .unwrap();
-            let pm = CscMatrix::new(n, n, pc.clone(), pr.clone(), pv.clone());
-            let am = CscMatrix::new(m, n, ac.clone(), ar.clone(), av.clone());
-            let mut cl = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).unwrap();
-            cl.solve();
-            assert_eq!(cl.solution.status, SolverStatus::Solved);
-            for (a, c) in ipm.primal().iter().zip(&cl.solution.x) {
-                assert!((a - c).abs() < 1e-6, "trial {trial}: x {a} vs {c}");
-            }
-            for (a, c) in ipm.dual().iter().zip(&cl.solution.z) {
-                assert!((a - c).abs() < 1e-6, "trial {trial}: z {a} vs {c}");
-            }
+            matches_clarabel(&qp, 1e-6, &format!("trial {trial}"));
         }
     }
 
