@@ -1412,6 +1412,36 @@ mod tests {
         }
     }
 
+    /// `||(x[i], x[i + 1])|| <= radius` as a 3-dimensional second-order cone.
+    fn push_disc(qp: &mut TestQp, i: usize, radius: f64) {
+        qp.push(
+            SupportedConeT::SecondOrderConeT(3),
+            vec![
+                (vec![], radius),
+                (vec![(i, -1.0)], 0.0),
+                (vec![(i + 1, -1.0)], 0.0),
+            ],
+        );
+    }
+
+    /// Rows of one cone block: `(entries, b)` per row.
+    type Block = (SupportedConeT<f64>, Vec<(Vec<(usize, f64)>, f64)>);
+
+    /// A test QP with `P = p_diag I`, linear term `q` (zeros if empty) and the given cone blocks.
+    fn qp_case(n: usize, p_diag: f64, q: &[f64], blocks: Vec<Block>) -> TestQp {
+        let mut qp = TestQp::new(n);
+        for i in 0..n {
+            qp.p[i][i] = p_diag;
+        }
+        if !q.is_empty() {
+            qp.q = q.to_vec();
+        }
+        for (cone, rows) in blocks {
+            qp.push(cone, rows);
+        }
+        qp
+    }
+
     const TOL: IpmTolerances = IpmTolerances {
         gap_abs: 1e-10,
         gap_rel: 1e-10,
@@ -1750,91 +1780,106 @@ mod tests {
     /// Clarabel certifies each, and the IPM must report Failed within its iteration cap.
     #[test]
     fn infeasible_and_unbounded_qps_fail() {
-        let mut cases = Vec::new();
-        let mut qp = TestQp::new(2);
-        qp.p[0][0] = 1.0;
-        qp.p[1][1] = 1.0;
-        qp.push(
-            SupportedConeT::ZeroConeT(2),
-            vec![(vec![(0, 1.0)], 1.0), (vec![(0, 1.0)], 2.0)],
-        );
-        cases.push((
-            "contradicting equalities",
-            qp,
-            SolverStatus::PrimalInfeasible,
-        ));
-        let mut qp = TestQp::new(1);
-        qp.p[0][0] = 1.0;
-        qp.push(
-            SupportedConeT::NonnegativeConeT(2),
-            vec![(vec![(0, -1.0)], -1.0), (vec![(0, 1.0)], 0.0)],
-        );
-        cases.push(("x >= 1 and x <= 0", qp, SolverStatus::PrimalInfeasible));
-        let mut qp = TestQp::new(2);
-        qp.p[0][0] = 1.0;
-        qp.p[1][1] = 1.0;
-        qp.push(
-            SupportedConeT::SecondOrderConeT(3),
-            vec![
-                (vec![], 1.0),
-                (vec![(0, -1.0)], 0.0),
-                (vec![(1, -1.0)], 0.0),
-            ],
-        );
-        qp.push(
-            SupportedConeT::NonnegativeConeT(1),
-            vec![(vec![(0, -1.0)], -2.0)],
-        );
-        cases.push((
-            "ball and halfspace apart",
-            qp,
-            SolverStatus::PrimalInfeasible,
-        ));
-        // Infeasible with a direction (1, 1) along which x can drift unboundedly (P = 0, q = 0): the
-        // relative residual scale grows with ||x||, which must not fake convergence.
-        let mut qp = TestQp::new(2);
-        qp.push(
-            SupportedConeT::NonnegativeConeT(2),
-            vec![
-                (vec![(0, -1.0), (1, 1.0)], -1.0),
-                (vec![(0, 1.0), (1, -1.0)], 0.0),
-            ],
-        );
-        cases.push((
-            "infeasible with a free drift",
-            qp,
-            SolverStatus::PrimalInfeasible,
-        ));
-        // Infeasible and unbounded at once: x0 >= 1, x0 <= 0, min -x1 with x1 >= 0.
-        let mut qp = TestQp::new(2);
-        qp.q = vec![0.0, -1.0];
-        qp.push(
-            SupportedConeT::NonnegativeConeT(3),
-            vec![
-                (vec![(0, -1.0)], -1.0),
-                (vec![(0, 1.0)], 0.0),
-                (vec![(1, -1.0)], 0.0),
-            ],
-        );
-        cases.push((
-            "infeasible and unbounded",
-            qp,
-            SolverStatus::PrimalInfeasible,
-        ));
-        let mut qp = TestQp::new(2);
-        qp.q = vec![1.0, -1.0];
-        qp.push(
-            SupportedConeT::NonnegativeConeT(1),
-            vec![(vec![(0, -1.0)], 0.0)],
-        );
-        cases.push(("free direction", qp, SolverStatus::DualInfeasible));
-        let mut qp = TestQp::new(3);
-        qp.q = vec![-1.0, 0.0, 0.5];
-        qp.push(
-            SupportedConeT::SecondOrderConeT(3),
-            (0..3).map(|i| (vec![(i, -1.0)], 0.0)).collect(),
-        );
-        cases.push(("ray in a cone", qp, SolverStatus::DualInfeasible));
+        use SolverStatus::{DualInfeasible, PrimalInfeasible};
+        use SupportedConeT::{NonnegativeConeT as Nn, SecondOrderConeT as Soc, ZeroConeT as Zero};
+        let cases = [
+            (
+                "contradicting equalities",
+                qp_case(
+                    2,
+                    1.0,
+                    &[],
+                    vec![(Zero(2), vec![(vec![(0, 1.0)], 1.0), (vec![(0, 1.0)], 2.0)])],
+                ),
+                PrimalInfeasible,
+            ),
+            (
+                "x >= 1 and x <= 0",
+                qp_case(
+                    1,
+                    1.0,
+                    &[],
+                    vec![(Nn(2), vec![(vec![(0, -1.0)], -1.0), (vec![(0, 1.0)], 0.0)])],
+                ),
+                PrimalInfeasible,
+            ),
+            (
+                "ball and halfspace apart",
+                qp_case(
+                    2,
+                    1.0,
+                    &[],
+                    vec![
+                        (
+                            Soc(3),
+                            vec![
+                                (vec![], 1.0),
+                                (vec![(0, -1.0)], 0.0),
+                                (vec![(1, -1.0)], 0.0),
+                            ],
+                        ),
+                        (Nn(1), vec![(vec![(0, -1.0)], -2.0)]),
+                    ],
+                ),
+                PrimalInfeasible,
+            ),
+            // Infeasible with a direction (1, 1) along which x can drift unboundedly (P = 0, q = 0):
+            // the relative residual scale grows with ||x||, which must not fake convergence.
+            (
+                "infeasible with a free drift",
+                qp_case(
+                    2,
+                    0.0,
+                    &[],
+                    vec![(
+                        Nn(2),
+                        vec![
+                            (vec![(0, -1.0), (1, 1.0)], -1.0),
+                            (vec![(0, 1.0), (1, -1.0)], 0.0),
+                        ],
+                    )],
+                ),
+                PrimalInfeasible,
+            ),
+            // Infeasible and unbounded at once: x0 >= 1, x0 <= 0, min -x1 with x1 >= 0.
+            (
+                "infeasible and unbounded",
+                qp_case(
+                    2,
+                    0.0,
+                    &[0.0, -1.0],
+                    vec![(
+                        Nn(3),
+                        vec![
+                            (vec![(0, -1.0)], -1.0),
+                            (vec![(0, 1.0)], 0.0),
+                            (vec![(1, -1.0)], 0.0),
+                        ],
+                    )],
+                ),
+                PrimalInfeasible,
+            ),
+            (
+                "free direction",
+                qp_case(
+                    2,
+                    0.0,
+                    &[1.0, -1.0],
+                    vec![(Nn(1), vec![(vec![(0, -1.0)], 0.0)])],
+                ),
+                DualInfeasible,
+            ),
+            (
+                "ray in a cone",
+                qp_case(
+                    3,
+                    0.0,
+                    &[-1.0, 0.0, 0.5],
+                    vec![(Soc(3), (0..3).map(|i| (vec![(i, -1.0)], 0.0)).collect())],
+                ),
+                DualInfeasible,
+            ),
+        ];
         for (what, qp, expect) in &cases {
             let (cst, _, _) = qp.clarabel();
             assert_eq!(cst, *expect, "{what}: Clarabel's certificate");
@@ -1983,14 +2028,7 @@ mod tests {
         qp.push(SupportedConeT::NonnegativeConeT(nnn), nn);
         for k in 0..stages {
             let o = k * nz;
-            qp.push(
-                SupportedConeT::SecondOrderConeT(3),
-                vec![
-                    (vec![], 0.8),
-                    (vec![(o + 2, -1.0)], 0.0),
-                    (vec![(o + 3, -1.0)], 0.0),
-                ],
-            );
+            push_disc(&mut qp, o + 2, 0.8);
         }
         matches_clarabel(&qp, 1e-6, "dense T");
     }
@@ -2151,14 +2189,7 @@ mod tests {
         qp.push(SupportedConeT::NonnegativeConeT(stages), nn);
         for k in 0..stages {
             let o = k * nz;
-            qp.push(
-                SupportedConeT::SecondOrderConeT(3),
-                vec![
-                    (vec![], 0.8),
-                    (vec![(o + 2, -1.0)], 0.0),
-                    (vec![(o + 3, -1.0)], 0.0),
-                ],
-            );
+            push_disc(&mut qp, o + 2, 0.8);
         }
         let c = qp.csc();
         let before = ALLOCS.with(std::cell::Cell::get);
