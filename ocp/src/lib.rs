@@ -74,7 +74,7 @@ pub use problem::{
     Problem, ProblemBuilder,
 };
 pub use sqp::{
-    QpBackend, QpSettings, Regularization, Sqp, SqpInfo, SqpSettings, SqpSolution, SqpStatus,
-    SqpTiming,
+    QpBackend, QpSettings, Regularization, RegularizationScratch, Sqp, SqpInfo, SqpSettings,
+    SqpSolution, SqpStatus, SqpTiming,
 };
 pub use transcription::{EvalRequest, HessianMode, Layout, Transcription, Workspace};

@@ -606,7 +606,7 @@ fn qp_fallback_solves_the_same_qp_and_restores_the_settings() {
         },
     )
     .unwrap();
-    let mut scratch = Vec::new();
+    let mut scratch = ocp::RegularizationScratch::default();
     let reg = settings.regularization;
     tr.assemble_hessian(&mut ws, |b, n| reg.apply(b, n, &mut scratch));
     let mut qp = ocp::qp::ConicQp::new(&tr, &settings.qp);

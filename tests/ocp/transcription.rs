@@ -371,3 +371,47 @@ fn the_structured_qp_solve_does_not_allocate() {
         "only {checked} factory QPs were solved by the structured backend"
     );
 }
+
+#[test]
+fn eigenvalue_projection_is_exact_and_does_not_allocate() {
+    // An indefinite 6x6 block with known eigenpairs: A = Q diag(l) Qᵀ, Q a Householder reflection.
+    // Projection must give Q diag(max(l, floor)) Qᵀ (faer's eigendecomposition: 1e-12 on entries of
+    // size 1) and report the largest shift; once the scratch has grown, it must not allocate.
+    let n = 6;
+    let v: Vec<f64> = (0..n).map(|i| 1.0 + 0.3 * i as f64).collect();
+    let vv: f64 = v.iter().map(|x| x * x).sum();
+    let q = |i: usize, j: usize| f64::from(u8::from(i == j)) - 2.0 * v[i] * v[j] / vv;
+    let l = [2.0, -1.5, 0.7, -0.2, 3.0, 1e-4];
+    let floor = 1e-3;
+    let build = |vals: &[f64]| -> Vec<f64> {
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = (0..n).map(|k| q(i, k) * vals[k] * q(j, k)).sum();
+            }
+        }
+        a
+    };
+    let block = build(&l);
+    let expected = build(&l.map(|x: f64| x.max(floor)));
+    let reg = ocp::Regularization::EigenProjection {
+        min_eigenvalue: floor,
+    };
+    let mut scratch = ocp::RegularizationScratch::default();
+    let mut warm = block.clone();
+    reg.apply(&mut warm, n, &mut scratch);
+    let mut b = block.clone();
+    let before = ALLOCS.with(|c| c.get());
+    let shift = reg.apply(&mut b, n, &mut scratch);
+    let after = ALLOCS.with(|c| c.get());
+    assert_eq!(
+        after - before,
+        0,
+        "projection allocated {} times",
+        after - before
+    );
+    assert!((shift - (floor + 1.5)).abs() < 1e-12, "shift {shift}");
+    for (x, y) in b.iter().zip(&expected) {
+        assert!((x - y).abs() < 1e-12, "{x} vs {y}");
+    }
+}

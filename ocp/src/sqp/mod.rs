@@ -25,7 +25,7 @@ use std::time::Instant;
 
 use clarabel::solver::SolverStatus;
 
-pub use regularization::Regularization;
+pub use regularization::{Regularization, RegularizationScratch};
 pub use settings::{QpBackend, QpSettings, SqpSettings};
 pub use solution::{KktResiduals, SqpInfo, SqpSolution, SqpStatus, SqpTiming};
 
@@ -51,7 +51,7 @@ pub struct Sqp {
     dz_soc: Vec<f64>,
     lam_qp: Vec<f64>,
     b_soc: Vec<f64>,
-    reg_scratch: Vec<f64>,
+    reg_scratch: RegularizationScratch,
     row_cones: Vec<(usize, Cone)>,
     row_groups: Vec<usize>,
     penalty: f64,
@@ -114,7 +114,7 @@ impl Sqp {
             trial,
             qp,
             elastic: None,
-            reg_scratch: Vec::new(),
+            reg_scratch: RegularizationScratch::default(),
             row_cones,
             row_groups,
             qp_retries: 0,

@@ -2,11 +2,68 @@
 //!
 //! Each dense Hessian block (one per shooting interval, node or transition) is made PSD on its own, so
 //! their sum is PSD. A block that passes a Cholesky test (with a tiny relative shift that tolerates
-//! semidefinite Gauss-Newton blocks) is left untouched and costs no allocation; an indefinite block
-//! has its eigenvalues projected up to `min_eigenvalue` (acados' "project") or mirrored. A Levenberg
-//! shift `levenberg * I` may be added on the whole diagonal on top.
-use nalgebra::DMatrix;
+//! semidefinite Gauss-Newton blocks) is left untouched; an indefinite block has its eigenvalues
+//! projected up to `min_eigenvalue` (acados' "project") or mirrored, by faer's self-adjoint
+//! eigendecomposition in a [`RegularizationScratch`] sized for the largest block, so neither path
+//! allocates once the scratch has grown. A Levenberg shift `levenberg * I` may be added on the whole
+//! diagonal on top.
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::{ComputeEigenvectors, self_adjoint_evd, self_adjoint_evd_scratch};
+use faer::reborrow::{Reborrow, ReborrowMut};
+use faer::{Mat, Par};
 use serde::{Deserialize, Serialize};
+
+/// Work space of [`Regularization::apply`]: the Cholesky test's factor and the eigendecomposition's
+/// matrices and stack, grown to the largest block seen (then reused without allocating).
+pub struct RegularizationScratch {
+    cap: usize,
+    chol: Vec<f64>,
+    a: Mat<f64>,
+    u: Mat<f64>,
+    s: Mat<f64>,
+    stack: Option<MemBuffer>,
+}
+
+impl Default for RegularizationScratch {
+    fn default() -> Self {
+        Self {
+            cap: 0,
+            chol: Vec::new(),
+            a: Mat::zeros(0, 0),
+            u: Mat::zeros(0, 0),
+            s: Mat::zeros(0, 1),
+            stack: None,
+        }
+    }
+}
+
+impl std::fmt::Debug for RegularizationScratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RegularizationScratch")
+            .field("capacity", &self.cap)
+            .finish()
+    }
+}
+
+impl RegularizationScratch {
+    fn ensure(&mut self, n: usize) {
+        if n <= self.cap && self.stack.is_some() {
+            return;
+        }
+        self.cap = n.max(self.cap);
+        let n = self.cap;
+        self.chol = vec![0.0; n * n];
+        self.a = Mat::zeros(n, n);
+        self.u = Mat::zeros(n, n);
+        self.s = Mat::zeros(n, 1);
+        self.stack = Some(MemBuffer::new(self_adjoint_evd_scratch::<f64>(
+            n,
+            ComputeEigenvectors::Yes,
+            Par::Seq,
+            Default::default(),
+        )));
+    }
+}
 
 /// How the Hessian is made positive semidefinite.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -74,7 +131,7 @@ fn is_psd(a: &[f64], n: usize, scratch: &mut [f64]) -> bool {
 
 impl Regularization {
     /// Regularizes one block in place; returns the largest eigenvalue shift applied (0 if none).
-    pub fn apply(&self, block: &mut [f64], n: usize, scratch: &mut Vec<f64>) -> f64 {
+    pub fn apply(&self, block: &mut [f64], n: usize, scratch: &mut RegularizationScratch) -> f64 {
         let (min_eigenvalue, mirror) = match *self {
             Regularization::EigenProjection { min_eigenvalue }
             | Regularization::Convexify { min_eigenvalue } => (min_eigenvalue, false),
@@ -84,29 +141,50 @@ impl Regularization {
         if block.iter().all(|v| *v == 0.0) {
             return 0.0;
         }
-        if scratch.len() < n * n {
-            scratch.resize(n * n, 0.0);
-        }
-        if is_psd(block, n, scratch) {
+        scratch.ensure(n);
+        if is_psd(block, n, &mut scratch.chol) {
             return 0.0;
         }
         // Symmetrize, decompose, clip eigenvalues, rebuild. Only indefinite blocks get here.
-        let m = DMatrix::from_fn(n, n, |i, j| 0.5 * (block[i * n + j] + block[j * n + i]));
-        let eig = m.symmetric_eigen();
+        let RegularizationScratch { a, u, s, stack, .. } = scratch;
+        let mut a = a.as_mut().submatrix_mut(0, 0, n, n);
+        for i in 0..n {
+            for j in 0..n {
+                a[(i, j)] = 0.5 * (block[i * n + j] + block[j * n + i]);
+            }
+        }
+        let mut u = u.as_mut().submatrix_mut(0, 0, n, n);
+        let s = s.as_mut().col_mut(0).subrows_mut(0, n);
+        let stack = MemStack::new(stack.as_mut().expect("scratch grown above"));
+        if self_adjoint_evd(
+            a.rb(),
+            s.as_diagonal_mut(),
+            Some(u.rb_mut()),
+            Par::Seq,
+            stack,
+            Default::default(),
+        )
+        .is_err()
+        {
+            // No convergence (non-finite entries): a shift large enough for any eigenvalue of a finite
+            // block would be meaningless, so leave the block and report an infinite shift.
+            return f64::INFINITY;
+        }
         let mut shift: f64 = 0.0;
-        let vals = eig.eigenvalues.map(|l| {
+        let vals = scratch.s.as_mut().col_mut(0);
+        for l in vals.subrows_mut(0, n).iter_mut() {
             let target = if mirror {
                 l.abs().max(min_eigenvalue)
             } else {
                 l.max(min_eigenvalue)
             };
-            shift = shift.max(target - l);
-            target
-        });
-        let r = &eig.eigenvectors * DMatrix::from_diagonal(&vals) * eig.eigenvectors.transpose();
+            shift = shift.max(target - *l);
+            *l = target;
+        }
+        let (u, vals) = (scratch.u.as_ref(), scratch.s.as_ref());
         for i in 0..n {
             for j in 0..n {
-                block[i * n + j] = r[(i, j)];
+                block[i * n + j] = (0..n).map(|k| u[(i, k)] * vals[(k, 0)] * u[(j, k)]).sum();
             }
         }
         shift
