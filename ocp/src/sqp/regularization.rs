@@ -170,21 +170,36 @@ impl Regularization {
             // block would be meaningless, so leave the block and report an infinite shift.
             return f64::INFINITY;
         }
+        // Only the clipped eigenvalues change: A_sym + Σ (target - λ) u uᵀ over them, a low-rank
+        // update (an indefinite Gauss-Newton block has a few negative directions, from the general
+        // cost terms), instead of rebuilding U diag Uᵀ.
+        for i in 0..n {
+            for j in 0..i {
+                let m = 0.5 * (block[i * n + j] + block[j * n + i]);
+                block[i * n + j] = m;
+                block[j * n + i] = m;
+            }
+        }
         let mut shift: f64 = 0.0;
-        let vals = scratch.s.as_mut().col_mut(0);
-        for l in vals.subrows_mut(0, n).iter_mut() {
+        let (u, vals) = (scratch.u.as_ref(), scratch.s.as_ref());
+        for k in 0..n {
+            let l = vals[(k, 0)];
             let target = if mirror {
                 l.abs().max(min_eigenvalue)
             } else {
                 l.max(min_eigenvalue)
             };
-            shift = shift.max(target - *l);
-            *l = target;
-        }
-        let (u, vals) = (scratch.u.as_ref(), scratch.s.as_ref());
-        for i in 0..n {
-            for j in 0..n {
-                block[i * n + j] = (0..n).map(|k| u[(i, k)] * vals[(k, 0)] * u[(j, k)]).sum();
+            let d = target - l;
+            if d == 0.0 {
+                continue;
+            }
+            shift = shift.max(d);
+            let uk = u.col(k);
+            for i in 0..n {
+                let di = d * uk[i];
+                for j in 0..n {
+                    block[i * n + j] += di * uk[j];
+                }
             }
         }
         shift
