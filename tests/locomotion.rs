@@ -484,19 +484,31 @@ fn with_and_without_occupancy_on(name: &str, robot: Option<RobotSpec>) -> WithAn
     (mix, p0, s0, p1, s1)
 }
 
+/// The occupancy reports (default 95 % regions) of the runs without and with the term, printed.
+fn reports(
+    mix: &Mixtures,
+    p0: &ResolvedProblem,
+    s0: &LocomotionSolution,
+    p1: &ResolvedProblem,
+    s1: &LocomotionSolution,
+) -> (report::OccupancyReport, report::OccupancyReport) {
+    let region = RegionSettings::default();
+    let a = occupancy_report(p0, s0, mix, &region).unwrap();
+    let b = occupancy_report(p1, s1, mix, &region).unwrap();
+    let mut text = Vec::new();
+    a.write_text("without", &mut text).unwrap();
+    b.write_text("with", &mut text).unwrap();
+    eprintln!("{}", String::from_utf8(text).unwrap());
+    (a, b)
+}
+
 #[test]
 fn occupancy_must_show_on_long_steps() {
     // The shipped HRP-2-class mixtures (what `stride solve long-steps` uses), wrench control.
     let (mix, p0, s0, p1, s1) = with_and_without_occupancy("long-steps");
     assert_solution("long-steps without occupancy", &p0, &s0);
     assert_solution("long-steps with occupancy", &p1, &s1);
-    let region = RegionSettings::default();
-    let a = occupancy_report(&p0, &s0, &mix, &region).unwrap();
-    let b = occupancy_report(&p1, &s1, &mix, &region).unwrap();
-    let mut text = Vec::new();
-    a.write_text("without", &mut text).unwrap();
-    b.write_text("with", &mut text).unwrap();
-    eprintln!("{}", String::from_utf8(text).unwrap());
+    let (a, b) = reports(&mix, &p0, &s0, &p1, &s1);
     let (fa, fb) = (a.feet.unwrap(), b.feet.unwrap());
     // Same node grid and contacts: the same (node, foot) pairs are evaluated in both runs.
     assert_eq!(fa.samples, fb.samples);
@@ -556,13 +568,7 @@ fn occupancy_must_show_on_stairs_10cm() {
     // HRP-2-class mixtures, wrench control.
     let (mix, p0, s0, p1, s1) = with_and_without_occupancy("stairs-10cm");
     assert!(s0.converged() && s1.converged());
-    let region = RegionSettings::default();
-    let a = occupancy_report(&p0, &s0, &mix, &region).unwrap();
-    let b = occupancy_report(&p1, &s1, &mix, &region).unwrap();
-    let mut text = Vec::new();
-    a.write_text("without", &mut text).unwrap();
-    b.write_text("with", &mut text).unwrap();
-    eprintln!("{}", String::from_utf8(text).unwrap());
+    let (a, b) = reports(&mix, &p0, &s0, &p1, &s1);
     let (fa, fb) = (a.feet.unwrap(), b.feet.unwrap());
     assert!(fb.mean_log_density > fa.mean_log_density);
     assert!(b.inside_everywhere, "{b:?}");
@@ -582,9 +588,7 @@ fn occupancy_must_show_on_the_hrp2_handrail() {
         with_and_without_occupancy_on("stairs-handrail-15cm", Some(RobotSpec::hrp2()));
     assert_solution("hrp2 handrail, occupancy off", &p0, &s0);
     assert_solution("hrp2 handrail, occupancy on", &p1, &s1);
-    let region = RegionSettings::default();
-    let a = occupancy_report(&p0, &s0, &mix, &region).unwrap();
-    let b = occupancy_report(&p1, &s1, &mix, &region).unwrap();
+    let (a, b) = reports(&mix, &p0, &s0, &p1, &s1);
     assert!(b.feet.unwrap().mean_log_density > a.feet.unwrap().mean_log_density);
     assert!(b.inside_everywhere, "{b:?}");
     assert!(
