@@ -37,6 +37,11 @@ const STALL_WINDOW: u32 = 15;
 /// Iterates larger than this (relative to the data) are taken for a divergence.
 const DIVERGENCE: f64 = 1e10;
 const REFINEMENT_TOL: f64 = 1e-12;
+/// A corrector direction is accurate enough once its error is below this fraction of the residual it
+/// is meant to remove (floored at a tenth of the termination tolerance): a step of length α then leaves
+/// a residual of about `(1 - α) r + α ε`, so a smaller error could not make the next iterate better.
+/// Early iterations, whose residuals are large, so skip refinement steps that only later ones need.
+const REFINEMENT_FRACTION: f64 = 1e-2;
 
 /// Tolerances of one solve (Clarabel's meaning).
 #[derive(Debug, Clone, Copy)]
@@ -446,7 +451,7 @@ impl StructuredIpm {
             self.bx[i] = -d.q[i];
         }
         self.br.copy_from_slice(d.b);
-        if !self.solve_refined(d) {
+        if !self.solve_refined(d, (0.0, 0.0)) {
             return IpmStatus::Failed;
         }
         self.x.copy_from_slice(&self.dx);
@@ -597,7 +602,11 @@ impl StructuredIpm {
             let t_keep = std::mem::take(&mut self.t2);
             // Refined from the first iteration: skipping it while the gap is large (1e-4) lost the
             // brachistochrone's free-duration QPs to Clarabel.
-            let ok = self.solve_refined(d);
+            let needed = (
+                REFINEMENT_FRACTION * dres.max(0.1 * tol.feas * dscale),
+                REFINEMENT_FRACTION * pres.max(0.1 * tol.feas * pscale),
+            );
+            let ok = self.solve_refined(d, needed);
             self.t2 = t_keep;
             if !ok {
                 self.iterations = it;
@@ -776,7 +785,10 @@ impl StructuredIpm {
     /// [`Self::solve_kkt`] with iterative refinement on the full system
     /// `[P Aₑᵀ Gᵀ; Aₑ 0 0; G 0 -W²]`: the reduced system holds `W⁻²`, whose range grows without bound
     /// near the optimum, so its solution alone loses the digits the dual residual needs.
-    fn solve_refined(&mut self, d: &QpData<'_>) -> bool {
+    ///
+    /// `needed` bounds the errors in the `x` rows and in the constraint rows below which the direction
+    /// is accepted (0 asks for [`REFINEMENT_TOL`]).
+    fn solve_refined(&mut self, d: &QpData<'_>, needed: (f64, f64)) -> bool {
         let (n, m) = (self.n, self.m);
         if !self.solve_kkt() {
             return false;
@@ -795,10 +807,10 @@ impl StructuredIpm {
                 &mut self.px,
             );
             gather_mul(d.a_colptr, d.a_rowval, d.a, &self.dz, &mut self.bx);
-            let mut err = 0.0f64;
+            let mut err_x = 0.0f64;
             for i in 0..n {
                 self.bx[i] = self.bx0[i] - self.px[i] - self.bx[i];
-                err = err.max(self.bx[i].abs());
+                err_x = err_x.max(self.bx[i].abs());
             }
             gather_mul(
                 &self.row_ptr,
@@ -823,6 +835,7 @@ impl StructuredIpm {
                 Dir::Forward,
                 &mut self.t3,
             );
+            let mut err_r = 0.0f64;
             for r in 0..m {
                 let w2dz = if self.eq_node[r] == usize::MAX {
                     self.t3[r]
@@ -830,12 +843,15 @@ impl StructuredIpm {
                     0.0
                 };
                 self.br[r] = self.br0[r] - (self.br[r] - w2dz);
-                err = err.max(self.br[r].abs());
+                err_r = err_r.max(self.br[r].abs());
             }
+            let err = err_x.max(err_r);
             if !err.is_finite() {
                 return false;
             }
-            if err <= REFINEMENT_TOL * scale || err > 0.5 * last {
+            let floor = REFINEMENT_TOL * scale;
+            let accurate = err_x <= floor.max(needed.0) && err_r <= floor.max(needed.1);
+            if accurate || err > 0.5 * last {
                 break;
             }
             last = err;
