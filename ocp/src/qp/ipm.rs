@@ -132,7 +132,7 @@ pub(crate) struct StructuredIpm {
     nn_ptr: Vec<usize>,
     nn_pos: Vec<usize>,
     soc: Vec<SocElimination>,
-    kkt: Vec<f64>,
+    /// The reduced KKT matrix in envelope storage, assembled in place and then factored in place.
     fact: Vec<f64>,
     // Iterate (full-length row vectors: `s = 0` on zero rows, `z` holds their multipliers).
     x: Vec<f64>,
@@ -389,7 +389,6 @@ impl StructuredIpm {
             nn_ptr,
             nn_pos,
             soc,
-            kkt: zeros(len),
             fact: zeros(len),
             x: zeros(n),
             s: zeros(m),
@@ -711,7 +710,8 @@ impl StructuredIpm {
 
     /// Assembles `[P + Gᵀ W⁻² G, Aₑᵀ; Aₑ, 0]` and factors it with `±δ` on the diagonal.
     fn assemble_and_factor(&mut self, d: &QpData<'_>, delta: f64) -> bool {
-        let kkt = &mut self.kkt;
+        // Assembled in place: the factorization overwrites it, and nothing else reads the matrix.
+        let kkt = &mut self.fact;
         kkt.fill(0.0);
         for (p, v) in self.p_pos.iter().zip(d.p) {
             kkt[*p] += v;
@@ -747,8 +747,9 @@ impl StructuredIpm {
             let bl = self.cones[e.cone];
             let (dim, k) = (bl.dim, e.cols.len());
             let (g, bmat) = self.local.split_at_mut(dim * k);
+            // `g` is all zeros between uses (its entries are cleared below), so only the pattern is
+            // written: the dense fill cost more than the products on these small cones.
             let g = &mut g[..dim * k];
-            g.fill(0.0);
             for &(lr, lc, ap) in &e.entries {
                 g[lc * dim + lr] = d.a[ap];
             }
@@ -772,8 +773,10 @@ impl StructuredIpm {
                     t += 1;
                 }
             }
+            for &(lr, lc, _) in &e.entries {
+                g[lc * dim + lr] = 0.0;
+            }
         }
-        self.fact.copy_from_slice(kkt);
         for i in 0..self.sym.n() {
             self.fact[self.sym.diagonal(i)] += self.signs[i] * delta;
         }
