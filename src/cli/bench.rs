@@ -33,6 +33,10 @@ pub struct BenchArgs {
     /// `stride solve` does; a `--urdf` robot has none and always runs without).
     #[arg(long)]
     pub no_occupancy: bool,
+    /// Solve each case this many times and report the median computation time (with the range), since
+    /// single runs on a shared machine vary by tens of percent.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
+    pub repeat: u32,
 }
 
 /// The thesis's Table 4.1 figures (MUSCOD-II, i7 2.2 GHz): scenario, control, motion s, time s, iterations.
@@ -91,8 +95,18 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 ..LocomotionSettings::default()
             };
             let p = ResolvedProblem::new(&sc, &settings, mixtures.as_ref())?;
-            let s = solve(&p, None)?;
-            let m = Summary::new(&p, &s);
+            let mut times = Vec::with_capacity(args.repeat as usize);
+            let mut s = solve(&p, None)?;
+            times.push(s.sqp.timing.total);
+            for _ in 1..args.repeat {
+                s = solve(&p, None)?;
+                times.push(s.sqp.timing.total);
+            }
+            let mut m = Summary::new(&p, &s);
+            let range = median_of(&mut times).map(|(median, lo, hi)| {
+                m.set_computation_time(median);
+                format!(" [{lo:.3}-{hi:.3} s over {} runs]", times.len())
+            });
             let c = Checks::compute(&p, &s)?;
             let tag = match control {
                 ControlKind::Wrench => "wrench",
@@ -104,7 +118,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 .map_or("-", |t| t.2);
             writeln!(
                 out,
-                "{:<22} {:<7} {:>7.1}s {:>8.3}s {:>5} {:>9.2} {:>12.3} {:>4.0}% {:>5.0}% {:>9}  {}   (reint {:.1e}, cone {:.1e}, rest {:.1e})",
+                "{:<22} {:<7} {:>7.1}s {:>8.3}s {:>5} {:>9.2} {:>12.3} {:>4.0}% {:>5.0}% {:>9}  {}   (reint {:.1e}, cone {:.1e}, rest {:.1e}){}",
                 name,
                 tag,
                 m.motion_duration,
@@ -118,7 +132,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 thesis,
                 c.reintegration,
                 c.cone_violation,
-                c.terminal_rest
+                c.terminal_rest,
+                range.unwrap_or_default()
             )?;
             if name == "long-steps" {
                 long_steps.push((tag, s));
@@ -146,4 +161,31 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         writeln!(out, "wrote {}", p.display())?;
     }
     Ok(())
+}
+
+/// Median, minimum and maximum of several timings (`None` for a single one, which needs no range).
+fn median_of(times: &mut [f64]) -> Option<(f64, f64, f64)> {
+    if times.len() < 2 {
+        return None;
+    }
+    times.sort_by(f64::total_cmp);
+    let n = times.len();
+    let median = if n % 2 == 1 {
+        times[n / 2]
+    } else {
+        0.5 * (times[n / 2 - 1] + times[n / 2])
+    };
+    Some((median, times[0], times[n - 1]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::median_of;
+
+    #[test]
+    fn median_and_range_of_timings() {
+        assert_eq!(median_of(&mut [0.3]), None);
+        assert_eq!(median_of(&mut [0.3, 0.1, 0.2]), Some((0.2, 0.1, 0.3)));
+        assert_eq!(median_of(&mut [0.4, 0.1, 0.2, 0.3]), Some((0.25, 0.1, 0.4)));
+    }
 }

@@ -440,6 +440,15 @@ impl Summary {
         }
     }
 
+    /// Replaces the computation time (a median over repeated solves, say) and the per-iteration
+    /// figures derived from it; the shares stay those of the solve the summary was made from.
+    pub fn set_computation_time(&mut self, seconds: f64) {
+        let per = seconds / self.iterations.max(1) as f64;
+        self.computation_time = seconds;
+        self.time_per_iteration = per;
+        self.ms_per_iteration_per_second = per * 1e3 / self.motion_duration.max(1e-9);
+    }
+
     /// Writes the summary as a two-column table in the form of thesis Table 4.1.
     ///
     /// # Errors
