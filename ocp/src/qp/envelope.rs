@@ -1,25 +1,43 @@
 //! Envelope (profile) LDLᵀ of a sparse symmetric quasi-definite matrix, in a reverse Cuthill-McKee
-//! order.
+//! order, stored and factored in panels of four rows.
 //!
 //! A multiple-shooting KKT system is a chain: every stage couples only with its neighbours. Ordered
 //! along the chain (which reverse Cuthill-McKee finds from the graph alone, without knowing what a stage
 //! is), the matrix is banded with a band about one stage wide, and its LDLᵀ factor has no fill outside
-//! the *envelope* (from the first nonzero of each row to the diagonal). Storing each row's envelope
-//! contiguously turns the factorization into short dense dot products, which is several times cheaper
-//! than a general sparse LDLᵀ that scatters through index arrays. A few dense rows (a free phase
+//! the *envelope* (from the first nonzero of each row to the diagonal). A few dense rows (a free phase
 //! duration touches every stage) are ordered last, where their long rows cost one extra band's work.
 //!
-//! Symbolic/numeric split as in faer: [`EnvelopeSymbolic`] (ordering, row extents, position lookups)
-//! is computed once per sparsity pattern; [`EnvelopeSymbolic::factor`] and [`EnvelopeSymbolic::solve`]
-//! work on value arrays the caller owns and do not allocate.
+//! Panels: the row envelopes are short (a dozen entries), so a row-by-row factorization spends most
+//! of its instructions on loop and bounds overhead, not on multiply-adds. Consecutive rows are therefore
+//! grouped into panels of [`LANES`] rows, stored densely over the columns from the panel's smallest
+//! first column to its last row, column-major (the four entries of a column are contiguous). The
+//! padding (entries left of a row's own envelope, above the diagonal inside the panel, and the lanes of
+//! a short panel) is exactly zero and stays zero in `L`, so the panel factorization computes the same
+//! numbers as the row-wise one (up to the order of the additions). Each update of the panel by an
+//! earlier column is then one `[f64; 4]` multiply-subtract that LLVM turns into vector instructions
+//! (one AVX or two SSE2 instructions), for four rows at once.
+//!
+//! Symbolic/numeric split as in faer: [`EnvelopeSymbolic`] (ordering, panels, position lookups) is
+//! computed once per sparsity pattern; [`EnvelopeSymbolic::factor`] and
+//! [`EnvelopeSymbolic::solve_permuted`] work on value arrays the caller owns and do not allocate.
 //!
 //! No pivoting: a quasi-definite matrix (positive definite block, then negative definite block, made so
 //! by a small static regularization) has an LDLᵀ factorization in every symmetric order (Vanderbei,
 //! 1995). A pivot of the wrong sign or too small is replaced by `±delta` and counted (dynamic
 //! regularization, as QDLDL in Clarabel does); iterative refinement against the unregularized matrix
 //! recovers the accuracy.
+//!
+//! The kernels are compiled twice: for the baseline target and, selected at run time, with AVX
+//! enabled. Both run the same sequence of IEEE operations (no fused multiply-add, no reassociation),
+//! so they return bit-identical results and a run does not depend on the machine's vector width.
 
-/// Ordering and envelope layout of a symmetric sparsity pattern.
+/// Rows per panel: one AVX `f64x4` vector.
+const LANES: usize = 4;
+
+/// One column of a panel: the entries of its [`LANES`] rows.
+type Col = [f64; LANES];
+
+/// Ordering and panel layout of a symmetric sparsity pattern.
 #[derive(Debug, Clone)]
 pub(crate) struct EnvelopeSymbolic {
     n: usize,
@@ -29,8 +47,35 @@ pub(crate) struct EnvelopeSymbolic {
     iperm: Vec<usize>,
     /// First column of the envelope of row `i` (new indices; `first[i] <= i`).
     first: Vec<usize>,
-    /// Offset of row `i` in the value arrays; row `i` holds columns `first[i]..=i`, diagonal last.
-    start: Vec<usize>,
+    /// Panel holding row `i`.
+    panel_of: Vec<usize>,
+    /// Position of the diagonal entry of row `i` (new indices).
+    diag: Vec<usize>,
+    panels: Vec<Panel>,
+    /// Length of the value arrays.
+    len: usize,
+}
+
+/// Rows `row..row + rows` (`rows <= LANES`), stored over columns `first..row + rows`, column `c` at
+/// `start + (c - first) * LANES`, row `r` in lane `r - row`.
+#[derive(Debug, Clone, Copy)]
+struct Panel {
+    row: usize,
+    rows: usize,
+    first: usize,
+    start: usize,
+}
+
+impl Panel {
+    /// Number of stored columns.
+    fn width(&self) -> usize {
+        self.row + self.rows - self.first
+    }
+
+    /// Number of columns left of the panel's own rows.
+    fn outer(&self) -> usize {
+        self.row - self.first
+    }
 }
 
 /// Nodes with more neighbours than this (or than `n / 16`) are ordered last: a row coupled to every
@@ -57,19 +102,26 @@ impl EnvelopeSymbolic {
                 }
             }
         }
-        let mut start = Vec::with_capacity(n + 1);
-        let mut off = 0;
-        for (i, &f) in first.iter().enumerate() {
-            start.push(off);
-            off += i - f + 1;
+        let panels = panels(&first);
+        let mut panel_of = vec![0; n];
+        let mut diag = vec![0; n];
+        for (k, p) in panels.iter().enumerate() {
+            for t in 0..p.rows {
+                let r = p.row + t;
+                panel_of[r] = k;
+                diag[r] = p.start + (r - p.first) * LANES + t;
+            }
         }
-        start.push(off);
+        let len = panels.last().map_or(0, |p| p.start + p.width() * LANES);
         Self {
             n,
             perm,
             iperm,
             first,
-            start,
+            panel_of,
+            diag,
+            panels,
+            len,
         }
     }
 
@@ -78,9 +130,15 @@ impl EnvelopeSymbolic {
         self.n
     }
 
-    /// Length of the value arrays (the envelope size, diagonal included).
+    /// Length of the value arrays (the envelope with its panel padding).
     pub(crate) fn len(&self) -> usize {
-        self.start[self.n]
+        self.len
+    }
+
+    /// Position of `(r, c)`, `c <= r` in the new numbering and inside the panel's columns.
+    fn slot(&self, r: usize, c: usize) -> usize {
+        let p = &self.panels[self.panel_of[r]];
+        p.start + (c - p.first) * LANES + (r - p.row)
     }
 
     /// Position of the symmetric entry `(i, j)` (original indices) in the value arrays, if the envelope
@@ -88,19 +146,19 @@ impl EnvelopeSymbolic {
     pub(crate) fn position(&self, i: usize, j: usize) -> Option<usize> {
         let (a, b) = (self.iperm[i], self.iperm[j]);
         let (r, c) = if a >= b { (a, b) } else { (b, a) };
-        (c >= self.first[r]).then(|| self.start[r] + c - self.first[r])
+        (c >= self.first[r]).then(|| self.slot(r, c))
     }
 
     /// Position of the diagonal entry of original index `i`.
     pub(crate) fn diagonal(&self, i: usize) -> usize {
-        let r = self.iperm[i];
-        self.start[r + 1] - 1
+        self.diag[self.iperm[i]]
     }
 
-    /// Factorizes in place: `values` holds the matrix in envelope storage on entry and `L` (unit
-    /// diagonal implied) with `D` on the diagonal on exit. `signs[i]` (original indices) is the expected
-    /// sign of pivot `i`; a pivot with `sign * d <= eps` becomes `sign * max(|d|, delta)`. Returns the number of
-    /// pivots so replaced, or `None` if a pivot is not finite.
+    /// Factorizes in place: `values` holds the matrix in envelope storage on entry (positions from
+    /// [`Self::position`]; the padding is ignored) and `L` (unit diagonal implied) with `D` on the
+    /// diagonal on exit, zeros in the padding. `signs[i]` (original indices) is the expected sign of
+    /// pivot `i`; a pivot with `sign * d <= eps` becomes `sign * max(|d|, delta)`. Returns the number
+    /// of pivots so replaced, or `None` if a pivot is not finite.
     pub(crate) fn factor(
         &self,
         values: &mut [f64],
@@ -108,60 +166,192 @@ impl EnvelopeSymbolic {
         eps: f64,
         delta: f64,
     ) -> Option<usize> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU supports AVX, checked just above.
+            return unsafe { self.factor_avx(values, signs, eps, delta) };
+        }
+        self.factor_kernel(values, signs, eps, delta)
+    }
+
+    /// [`Self::factor_kernel`] compiled with AVX (`[f64; 4]` arithmetic in one instruction).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn factor_avx(&self, values: &mut [f64], signs: &[f64], eps: f64, delta: f64) -> Option<usize> {
+        self.factor_kernel(values, signs, eps, delta)
+    }
+
+    /// Up-looking LDLᵀ panel by panel. For panel rows `R` and an earlier column `j`,
+    /// `W[R, j] = A[R, j] - Σ_k W[R, k] L[j, k]` (`W = L D`, one vector update per `k`); the panel's
+    /// own rows are then finished one at a time: row `r` turns its `W` into `L` and gets its pivot
+    /// `d_r = a_rr - Σ_k W[r, k] L[r, k]`, and its column is updated for the rows below it.
+    #[inline(always)]
+    fn factor_kernel(
+        &self,
+        values: &mut [f64],
+        signs: &[f64],
+        eps: f64,
+        delta: f64,
+    ) -> Option<usize> {
         let mut replaced = 0;
-        for i in 0..self.n {
-            let (fi, si) = (self.first[i], self.start[i]);
-            let (done, rest) = values.split_at_mut(si);
-            let row = &mut rest[..=i - fi];
-            // row[j - fi] becomes w_j = L_ij D_j for j < i.
-            for j in fi..i {
-                let (fj, sj) = (self.first[j], self.start[j]);
-                let k0 = fi.max(fj);
-                let lj = &done[sj + k0 - fj..sj + j - fj];
-                let wi = &row[k0 - fi..j - fi];
-                let t = row[j - fi] - dot(wi, lj);
-                row[j - fi] = t;
+        for p in &self.panels {
+            let (done, rest) = values.split_at_mut(p.start);
+            let (cur, _) = rest[..p.width() * LANES].as_chunks_mut::<LANES>();
+            // Padding left of each row's envelope (and whole unused lanes) must be zero: it is read.
+            for t in 0..LANES {
+                let lo = if t < p.rows {
+                    self.first[p.row + t]
+                } else {
+                    p.row + p.rows
+                };
+                for col in &mut cur[..lo - p.first] {
+                    col[t] = 0.0;
+                }
             }
-            let mut d = row[i - fi];
-            for j in fi..i {
-                let dj = done[self.start[j + 1] - 1];
-                let w = row[j - fi];
-                let l = w / dj;
-                d -= w * l;
-                row[j - fi] = l;
+            // Earlier columns: L[j, k] is final (row j belongs to an earlier panel q).
+            for j in p.first..p.row {
+                let q = &self.panels[self.panel_of[j]];
+                let lane = j - q.row;
+                assert!(lane < LANES);
+                let k0 = p.first.max(self.first[j]);
+                let (lj, _) = done
+                    [q.start + (k0 - q.first) * LANES..q.start + (j - q.first) * LANES]
+                    .as_chunks::<LANES>();
+                let (wk, wj) = cur.split_at_mut(j - p.first);
+                let mut acc = wj[0];
+                for (w, l) in wk[k0 - p.first..].iter().zip(lj) {
+                    let l = l[lane];
+                    for t in 0..LANES {
+                        acc[t] -= w[t] * l;
+                    }
+                }
+                wj[0] = acc;
             }
-            let sign = signs[self.perm[i]];
-            if !d.is_finite() {
-                return None;
+            // W -> L for the earlier columns (all of W[R, k] is final now, one vector division per
+            // column), and their contribution to the panel's own block, kept in registers:
+            // S[:, jj] = A[R, row + jj] - Σ_k W[R, k] L[row + jj, k], whose diagonal lanes are the
+            // partial pivots. The sums run over k in increasing order, as the row-wise algorithm's.
+            let (outer, own) = cur.split_at_mut(p.outer());
+            let mut s = [[0.0; LANES]; LANES];
+            s[..p.rows].copy_from_slice(own);
+            for (w, &dpos) in outer.iter_mut().zip(&self.diag[p.first..p.row]) {
+                let dk = done[dpos];
+                let mut l = *w;
+                for v in &mut l {
+                    *v /= dk;
+                }
+                for (sc, &lj) in s.iter_mut().zip(&l) {
+                    for t in 0..LANES {
+                        sc[t] -= w[t] * lj;
+                    }
+                }
+                *w = l;
             }
-            if sign * d <= eps {
-                // Flip rather than shrink: a tiny replacement turns the next pivots into huge ones of
-                // the wrong sign, and the error cascades along the band.
-                d = sign * d.abs().max(delta);
-                replaced += 1;
+            // The panel's own rows: a small dense LDLᵀ.
+            for jj in 0..p.rows {
+                let j = p.row + jj;
+                let mut d = s[jj][jj];
+                let sign = signs[self.perm[j]];
+                if !d.is_finite() {
+                    return None;
+                }
+                if sign * d <= eps {
+                    // Flip rather than shrink: a tiny replacement turns the next pivots into huge
+                    // ones of the wrong sign, and the error cascades along the band.
+                    d = sign * d.abs().max(delta);
+                    replaced += 1;
+                }
+                let w = s[jj];
+                let mut l = [0.0; LANES];
+                for t in jj + 1..LANES {
+                    l[t] = w[t] / d;
+                }
+                for kk in jj + 1..LANES {
+                    for t in 0..LANES {
+                        s[kk][t] -= w[t] * l[kk];
+                    }
+                }
+                l[jj] = d;
+                s[jj] = l;
             }
-            row[i - fi] = d;
+            own.copy_from_slice(&s[..p.rows]);
         }
         Some(replaced)
     }
 
     /// Solves `L D Lᵀ x = b` in place on the permuted vector `x` (see [`EnvelopeSymbolic::permute`]).
     pub(crate) fn solve_permuted(&self, factor: &[f64], x: &mut [f64]) {
-        for i in 0..self.n {
-            let (fi, si) = (self.first[i], self.start[i]);
-            let s = dot(&factor[si..si + i - fi], &x[fi..i]);
-            x[i] -= s;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU supports AVX, checked just above.
+            return unsafe { self.solve_avx(factor, x) };
         }
-        for i in 0..self.n {
-            x[i] /= factor[self.start[i + 1] - 1];
+        self.solve_kernel(factor, x);
+    }
+
+    /// [`Self::solve_kernel`] compiled with AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn solve_avx(&self, factor: &[f64], x: &mut [f64]) {
+        self.solve_kernel(factor, x);
+    }
+
+    /// Forward substitution with `L`, scaling by `D⁻¹`, back substitution with `Lᵀ`, panel by panel.
+    #[inline(always)]
+    fn solve_kernel(&self, factor: &[f64], x: &mut [f64]) {
+        let x = &mut x[..self.n];
+        for p in &self.panels {
+            let cols = self.columns(p, factor);
+            let (before, xp) = x[p.first..].split_at_mut(p.outer());
+            let xp = &mut xp[..p.rows];
+            let mut acc = [0.0; LANES];
+            acc[..p.rows].copy_from_slice(xp);
+            for (l, &xk) in cols.iter().zip(before.iter()) {
+                for t in 0..LANES {
+                    acc[t] -= l[t] * xk;
+                }
+            }
+            for jj in 0..p.rows {
+                let l = &cols[p.outer() + jj];
+                let xj = acc[jj];
+                for t in jj + 1..LANES {
+                    acc[t] -= l[t] * xj;
+                }
+            }
+            xp.copy_from_slice(&acc[..p.rows]);
         }
-        for i in (0..self.n).rev() {
-            let (fi, si) = (self.first[i], self.start[i]);
-            let xi = x[i];
-            for (xk, l) in x[fi..i].iter_mut().zip(&factor[si..si + i - fi]) {
-                *xk -= l * xi;
+        for p in &self.panels {
+            let cols = self.columns(p, factor);
+            for (t, xr) in x[p.row..p.row + p.rows].iter_mut().enumerate() {
+                *xr /= cols[p.outer() + t][t];
             }
         }
+        for p in self.panels.iter().rev() {
+            let cols = self.columns(p, factor);
+            let (before, xp) = x[p.first..].split_at_mut(p.outer());
+            let xp = &mut xp[..p.rows];
+            let mut xs = [0.0; LANES];
+            for jj in (0..p.rows).rev() {
+                let l = &cols[p.outer() + jj];
+                let mut s = xp[jj];
+                for t in jj + 1..p.rows {
+                    s -= l[t] * xs[t];
+                }
+                xs[jj] = s;
+            }
+            xp.copy_from_slice(&xs[..p.rows]);
+            for (l, xk) in cols.iter().zip(before.iter_mut()) {
+                *xk -= (l[0] * xs[0] + l[1] * xs[1]) + (l[2] * xs[2] + l[3] * xs[3]);
+            }
+        }
+    }
+
+    /// The stored columns of panel `p` in `values`.
+    #[inline(always)]
+    fn columns<'a>(&self, p: &Panel, values: &'a [f64]) -> &'a [Col] {
+        values[p.start..p.start + p.width() * LANES]
+            .as_chunks::<LANES>()
+            .0
     }
 
     /// `out[new] = v[perm[new]]`.
@@ -178,44 +368,56 @@ impl EnvelopeSymbolic {
         }
     }
 
+    /// Number of entries in the envelope proper (diagonal included, panel padding excluded).
+    #[cfg(test)]
+    pub(crate) fn envelope_len(&self) -> usize {
+        (0..self.n).map(|i| i - self.first[i] + 1).sum()
+    }
+
     /// `y = A x` for the symmetric matrix `A` in envelope storage, both vectors permuted.
     #[cfg(test)]
     pub(crate) fn mul_permuted(&self, a: &[f64], x: &[f64], y: &mut [f64]) {
         y.fill(0.0);
         for i in 0..self.n {
-            let (fi, si) = (self.first[i], self.start[i]);
-            let row = &a[si..si + i - fi];
-            let mut acc = a[si + i - fi] * x[i];
-            acc += dot(row, &x[fi..i]);
-            let xi = x[i];
-            for (yk, v) in y[fi..i].iter_mut().zip(row) {
-                *yk += v * xi;
+            y[i] += a[self.diag[i]] * x[i];
+            for c in self.first[i]..i {
+                let v = a[self.slot(i, c)];
+                y[i] += v * x[c];
+                y[c] += v * x[i];
             }
-            y[i] += acc;
         }
     }
 }
 
-/// Dot product with four independent accumulators, so the compiler can keep them in vector lanes
-/// (floating-point addition is not reassociated otherwise).
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let mut ca = a.chunks_exact(4);
-    let mut cb = b.chunks_exact(4);
-    for (x, y) in (&mut ca).zip(&mut cb) {
-        acc[0] += x[0] * y[0];
-        acc[1] += x[1] * y[1];
-        acc[2] += x[2] * y[2];
-        acc[3] += x[3] * y[3];
+/// Cuts the rows into panels of up to [`LANES`] consecutive rows. A row whose envelope starts far left
+/// of the panel's (a dense row after the chain) would widen the panel for all its rows: it starts a new
+/// panel when the widening costs more than half its own envelope.
+fn panels(first: &[usize]) -> Vec<Panel> {
+    let n = first.len();
+    let mut panels = Vec::with_capacity(n.div_ceil(LANES));
+    let (mut row, mut start) = (0, 0);
+    while row < n {
+        let mut f = first[row];
+        let mut end = row + 1;
+        while end < n && end < row + LANES {
+            let grow = f.saturating_sub(first[end]);
+            if 2 * grow > end + 1 - first[end] {
+                break;
+            }
+            f = f.min(first[end]);
+            end += 1;
+        }
+        let p = Panel {
+            row,
+            rows: end - row,
+            first: f,
+            start,
+        };
+        start += p.width() * LANES;
+        panels.push(p);
+        row = end;
     }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
-        s += x * y;
-    }
-    s
+    panels
 }
 
 fn adjacency(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<usize>> {
@@ -418,7 +620,11 @@ mod tests {
         let label = |i: usize| (i * 7) % n; // 7 is coprime with 30
         let edges: Vec<(usize, usize)> = (0..n - 1).map(|i| (label(i), label(i + 1))).collect();
         let sym = EnvelopeSymbolic::new(n, &edges);
-        assert_eq!(sym.len(), 2 * n - 1, "envelope of a path is its band");
+        assert_eq!(
+            sym.envelope_len(),
+            2 * n - 1,
+            "envelope of a path is its band"
+        );
     }
 
     /// Dense rows: a chain of 300 nodes plus a free phase duration `T` (positive pivot) and a dense
@@ -465,7 +671,7 @@ mod tests {
         assert_eq!(last, [t, c], "dense nodes ordered last");
         let full_rows = (n - 1) + n;
         assert_eq!(
-            sym.len(),
+            sym.envelope_len(),
             (2 * nc - 1) + full_rows,
             "chain band plus two full rows"
         );
