@@ -700,3 +700,339 @@ mod tests {
         }
     }
 }
+
+/// The row-wise envelope LDLᵀ this module used before the panels (one short dot product per entry),
+/// kept as the reference the panel kernels are checked against. Row `i` (new numbering) holds
+/// columns `first[i]..=i` contiguously from `start[i]`, diagonal last.
+#[cfg(test)]
+mod reference {
+    use super::EnvelopeSymbolic;
+
+    /// Row offsets of the row-wise storage.
+    pub(super) fn starts(first: &[usize]) -> Vec<usize> {
+        let mut start = vec![0];
+        for (i, &f) in first.iter().enumerate() {
+            start.push(start[i] + i - f + 1);
+        }
+        start
+    }
+
+    /// The envelope of `values` (panel storage of `sym`) copied into row-wise storage.
+    pub(super) fn to_rows(sym: &EnvelopeSymbolic, values: &[f64]) -> Vec<f64> {
+        let mut rows = Vec::new();
+        for i in 0..sym.n {
+            for c in sym.first[i]..=i {
+                rows.push(values[sym.slot(i, c)]);
+            }
+        }
+        rows
+    }
+
+    /// The former `EnvelopeSymbolic::factor`, verbatim but for the storage arguments.
+    pub(super) fn factor(
+        sym: &EnvelopeSymbolic,
+        values: &mut [f64],
+        signs: &[f64],
+        eps: f64,
+        delta: f64,
+    ) -> Option<usize> {
+        let (first, start) = (&sym.first, starts(&sym.first));
+        let mut replaced = 0;
+        for i in 0..sym.n {
+            let (fi, si) = (first[i], start[i]);
+            let (done, rest) = values.split_at_mut(si);
+            let row = &mut rest[..=i - fi];
+            for j in fi..i {
+                let (fj, sj) = (first[j], start[j]);
+                let k0 = fi.max(fj);
+                let lj = &done[sj + k0 - fj..sj + j - fj];
+                let wi = &row[k0 - fi..j - fi];
+                let t = row[j - fi] - dot(wi, lj);
+                row[j - fi] = t;
+            }
+            let mut d = row[i - fi];
+            for j in fi..i {
+                let dj = done[start[j + 1] - 1];
+                let w = row[j - fi];
+                let l = w / dj;
+                d -= w * l;
+                row[j - fi] = l;
+            }
+            let sign = signs[sym.perm[i]];
+            if !d.is_finite() {
+                return None;
+            }
+            if sign * d <= eps {
+                d = sign * d.abs().max(delta);
+                replaced += 1;
+            }
+            row[i - fi] = d;
+        }
+        Some(replaced)
+    }
+
+    /// The former `EnvelopeSymbolic::solve_permuted`.
+    pub(super) fn solve(sym: &EnvelopeSymbolic, factor: &[f64], x: &mut [f64]) {
+        let (first, start) = (&sym.first, starts(&sym.first));
+        for i in 0..sym.n {
+            let (fi, si) = (first[i], start[i]);
+            let s = dot(&factor[si..si + i - fi], &x[fi..i]);
+            x[i] -= s;
+        }
+        for i in 0..sym.n {
+            x[i] /= factor[start[i + 1] - 1];
+        }
+        for i in (0..sym.n).rev() {
+            let (fi, si) = (first[i], start[i]);
+            let xi = x[i];
+            for (xk, l) in x[fi..i].iter_mut().zip(&factor[si..si + i - fi]) {
+                *xk -= l * xi;
+            }
+        }
+    }
+
+    fn dot(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len().min(b.len());
+        let (a, b) = (&a[..n], &b[..n]);
+        let mut acc = [0.0f64; 4];
+        let mut ca = a.chunks_exact(4);
+        let mut cb = b.chunks_exact(4);
+        for (x, y) in (&mut ca).zip(&mut cb) {
+            acc[0] += x[0] * y[0];
+            acc[1] += x[1] * y[1];
+            acc[2] += x[2] * y[2];
+            acc[3] += x[3] * y[3];
+        }
+        let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+        for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+            s += x * y;
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod panel_tests {
+    use super::*;
+
+    /// Seeded uniform numbers in [-0.5, 0.5).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        }
+        fn below(&mut self, k: usize) -> usize {
+            (((self.next() + 0.5) * k as f64) as usize).min(k - 1)
+        }
+    }
+
+    /// A random symmetric quasi-definite matrix of `n` nodes: each node couples to a random subset of
+    /// the previous 1..=8 nodes (ragged envelopes), the last `dense` nodes to every other node (degree
+    /// > 128 when `n` > 130, so the ordering puts them last). Node signs are random; the diagonal has
+    /// the node's sign and dominates its row, so both sign blocks are definite and every symmetric
+    /// order has a well-conditioned LDLᵀ. Labels are scrambled so the ordering has work to do.
+    /// `flip` nodes get a diagonal of the wrong sign (pivot replacement).
+    struct Case {
+        a: Vec<Vec<f64>>,
+        edges: Vec<(usize, usize)>,
+        signs: Vec<f64>,
+    }
+
+    fn case(n: usize, dense: usize, flip: usize, seed: u64) -> Case {
+        let mut rng = Lcg(seed);
+        let mut label: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            label.swap(i, rng.below(i + 1));
+        }
+        let mut a = vec![vec![0.0; n]; n];
+        let mut edges = Vec::new();
+        let mut couple = |a: &mut Vec<Vec<f64>>, i: usize, j: usize, v: f64| {
+            let (li, lj) = (label[i], label[j]);
+            a[li][lj] = v;
+            a[lj][li] = v;
+            edges.push((li, lj));
+        };
+        let chain = n - dense;
+        for i in 1..chain {
+            let bw = 1 + rng.below(8);
+            for j in i.saturating_sub(bw)..i {
+                if j + 1 == i || rng.next() > 0.0 {
+                    couple(&mut a, i, j, rng.next());
+                }
+            }
+        }
+        for i in chain..n {
+            for j in 0..i {
+                couple(&mut a, i, j, 0.2 * rng.next());
+            }
+        }
+        let signs: Vec<f64> = (0..n)
+            .map(|_| if rng.next() > -0.2 { 1.0 } else { -1.0 })
+            .collect();
+        for i in 0..n {
+            let row: f64 = a[i].iter().map(|v| v.abs()).sum();
+            a[i][i] = signs[i] * (1.0 + row + rng.next());
+        }
+        for i in 0..flip.min(n) {
+            let k = label[(i * 7 + 3) % n];
+            a[k][k] = -a[k][k];
+        }
+        Case { a, edges, signs }
+    }
+
+    /// Panel storage of the dense symmetric `a`; the padding is filled with garbage that `factor` must
+    /// ignore.
+    fn load(sym: &EnvelopeSymbolic, a: &[Vec<f64>]) -> Vec<f64> {
+        let mut vals = vec![7.5; sym.len()];
+        for i in 0..a.len() {
+            for j in 0..=i {
+                if let Some(p) = sym.position(i, j) {
+                    vals[p] = a[i][j];
+                }
+            }
+        }
+        vals
+    }
+
+    /// Storage slots outside the envelope proper (padding).
+    fn padding(sym: &EnvelopeSymbolic) -> Vec<usize> {
+        let mut used = vec![false; sym.len()];
+        for i in 0..sym.n {
+            for c in sym.first[i]..=i {
+                used[sym.slot(i, c)] = true;
+            }
+        }
+        (0..sym.len()).filter(|&k| !used[k]).collect()
+    }
+
+    /// Factors `c` with the panel kernel and the row-wise reference and compares: same replaced-pivot
+    /// count, every `L`/`D` entry within 1e-12 relative (both compute the same sums, in different
+    /// orders: the reference's dot products use four partial sums, the panels sum sequentially; on
+    /// these diagonally dominant matrices the growth is O(1), so the two differ by a few hundred
+    /// ulps at most, and 1e-12 is ~4500 ulps), zeros in the padding, and a solve that matches the
+    /// reference to 1e-12 and the dense residual to 1e-11 (‖b‖ = O(1), condition O(10)).
+    /// Returns the replaced count.
+    fn check(c: &Case, delta: f64) -> usize {
+        let n = c.a.len();
+        let sym = EnvelopeSymbolic::new(n, &c.edges);
+        let mut vals = load(&sym, &c.a);
+        let mut rows = reference::to_rows(&sym, &vals);
+        let got = sym
+            .factor(&mut vals, &c.signs, 1e-13, delta)
+            .expect("finite");
+        let want = reference::factor(&sym, &mut rows, &c.signs, 1e-13, delta).expect("finite");
+        assert_eq!(got, want, "n = {n}: replaced pivots");
+        let fact_rows = reference::to_rows(&sym, &vals);
+        for (k, (x, y)) in fact_rows.iter().zip(&rows).enumerate() {
+            assert!(
+                (x - y).abs() <= 1e-12 * y.abs().max(1.0),
+                "n = {n}: entry {k}: panel {x} vs rows {y}"
+            );
+        }
+        for k in padding(&sym) {
+            assert_eq!(vals[k], 0.0, "n = {n}: padding slot {k}");
+        }
+        let b: Vec<f64> = (0..n).map(|i| (0.37 * i as f64).sin()).collect();
+        let mut xp = vec![0.0; n];
+        sym.permute(&b, &mut xp);
+        let mut xr = xp.clone();
+        sym.solve_permuted(&vals, &mut xp);
+        reference::solve(&sym, &rows, &mut xr);
+        for (x, y) in xp.iter().zip(&xr) {
+            assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0), "n = {n}: solve");
+        }
+        if got == 0 {
+            let mut x = vec![0.0; n];
+            sym.unpermute(&xp, &mut x);
+            for i in 0..n {
+                let r: f64 = (0..n).map(|j| c.a[i][j] * x[j]).sum::<f64>() - b[i];
+                assert!(r.abs() < 1e-11, "n = {n}: row {i}: residual {r}");
+            }
+        }
+        got
+    }
+
+    /// Every size from 1 to 41 (all remainders modulo the panel height), with 0, 1 and 2 trailing
+    /// coupled-to-everything rows, against the row-wise reference.
+    #[test]
+    fn panel_factor_matches_row_wise_on_small_sizes() {
+        for n in 1..=41 {
+            for dense in 0..=2.min(n - 1) {
+                let replaced = check(&case(n, dense, 0, 1000 + n as u64), 1e-7);
+                assert_eq!(replaced, 0, "quasi-definite: no pivot replaced");
+            }
+        }
+    }
+
+    /// Long chains with 1 to 3 dense rows (degree > 128, ordered last): the dense rows get a panel of
+    /// their own (no chain row pays for their width), and the factorization matches the reference.
+    #[test]
+    fn panel_factor_matches_row_wise_with_dense_rows() {
+        for (n, dense) in [(301, 1), (302, 2), (403, 3), (250, 0)] {
+            let c = case(n, dense, 0, n as u64);
+            let sym = EnvelopeSymbolic::new(n, &c.edges);
+            if dense > 0 {
+                let last = sym.panels.last().expect("panels");
+                assert_eq!((last.row, last.rows), (n - dense, dense), "n = {n}");
+            }
+            let widest_chain = sym.panels[..sym.panels.len() - usize::from(dense > 0)]
+                .iter()
+                .map(Panel::width)
+                .max()
+                .expect("chain panels");
+            assert!(
+                widest_chain < n / 4,
+                "n = {n}: chain panels keep the band's width"
+            );
+            assert_eq!(check(&c, 1e-7), 0);
+        }
+    }
+
+    /// Pivots of the wrong sign are replaced exactly as the row-wise code does: same count (nonzero),
+    /// same factors. (`delta` = 0.5 keeps the replaced pivots, hence the factor, well scaled, so the
+    /// 1e-12 comparison stays meaningful.)
+    #[test]
+    fn pivot_replacement_matches_row_wise() {
+        for (n, dense, flip) in [(9, 0, 2), (57, 1, 5), (160, 2, 9)] {
+            let replaced = check(&case(n, dense, flip, 77 + n as u64), 0.5);
+            assert!(
+                replaced > 0,
+                "n = {n}: the flipped diagonals trigger replacements"
+            );
+        }
+    }
+
+    /// The AVX and baseline builds of the kernels give bit-identical factors and solutions (same IEEE
+    /// operations in the same order, no FMA). Skips on CPUs without AVX.
+    #[test]
+    fn avx_and_baseline_kernels_agree_bitwise() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::arch::is_x86_feature_detected!("avx") {
+                eprintln!("skipped: no AVX on this CPU");
+                return;
+            }
+            for (n, dense, flip) in [(37, 1, 0), (302, 2, 3)] {
+                let c = case(n, dense, flip, 5 + n as u64);
+                let sym = EnvelopeSymbolic::new(n, &c.edges);
+                let mut v1 = load(&sym, &c.a);
+                let mut v2 = v1.clone();
+                // SAFETY: AVX support checked above.
+                let r1 = unsafe { sym.factor_avx(&mut v1, &c.signs, 1e-13, 0.5) };
+                let r2 = sym.factor_kernel(&mut v2, &c.signs, 1e-13, 0.5);
+                assert_eq!(r1, r2);
+                assert!(v1.iter().zip(&v2).all(|(x, y)| x.to_bits() == y.to_bits()));
+                let mut x1: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
+                let mut x2 = x1.clone();
+                // SAFETY: AVX support checked above.
+                unsafe { sym.solve_avx(&v1, &mut x1) };
+                sym.solve_kernel(&v2, &mut x2);
+                assert!(x1.iter().zip(&x2).all(|(x, y)| x.to_bits() == y.to_bits()));
+            }
+        }
+    }
+}
