@@ -830,18 +830,19 @@ mod panel_tests {
         }
     }
 
-    /// A random symmetric quasi-definite matrix of `n` nodes: each node couples to a random subset of
-    /// the previous 1..=8 nodes (ragged envelopes), the last `dense` nodes to every other node (degree
-    /// > 128 when `n` > 130, so the ordering puts them last). Node signs are random; the diagonal has
-    /// the node's sign and dominates its row, so both sign blocks are definite and every symmetric
-    /// order has a well-conditioned LDLᵀ. Labels are scrambled so the ordering has work to do.
-    /// `flip` nodes get a diagonal of the wrong sign (pivot replacement).
+    /// A test matrix (dense, original numbering), its pattern and its pivot signs.
     struct Case {
         a: Vec<Vec<f64>>,
         edges: Vec<(usize, usize)>,
         signs: Vec<f64>,
     }
 
+    /// A random symmetric quasi-definite matrix of `n` nodes: each node couples to a random subset of
+    /// the previous 1..=8 nodes (ragged envelopes), the last `dense` nodes to every other node (degree
+    /// above 128 when `n` > 130, so the ordering puts them last). Node signs are random; the diagonal has
+    /// the node's sign and dominates its row, so both sign blocks are definite and every symmetric
+    /// order has a well-conditioned LDLᵀ. Labels are scrambled so the ordering has work to do.
+    /// `flip` nodes get a diagonal of the wrong sign (pivot replacement).
     fn case(n: usize, dense: usize, flip: usize, seed: u64) -> Case {
         let mut rng = Lcg(seed);
         let mut label: Vec<usize> = (0..n).collect();
