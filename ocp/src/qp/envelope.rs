@@ -194,7 +194,7 @@ impl EnvelopeSymbolic {
         delta: f64,
     ) -> Option<usize> {
         let mut replaced = 0;
-        for p in &self.panels {
+        for (pi, p) in self.panels.iter().enumerate() {
             let (done, rest) = values.split_at_mut(p.start);
             let (cur, _) = rest[..p.width() * LANES].as_chunks_mut::<LANES>();
             // Padding left of each row's envelope (and whole unused lanes) must be zero: it is read.
@@ -208,24 +208,42 @@ impl EnvelopeSymbolic {
                     col[t] = 0.0;
                 }
             }
-            // Earlier columns: L[j, k] is final (row j belongs to an earlier panel q).
-            for j in p.first..p.row {
-                let q = &self.panels[self.panel_of[j]];
-                let lane = j - q.row;
-                assert!(lane < LANES);
-                let k0 = p.first.max(self.first[j]);
-                let (lj, _) = done
-                    [q.start + (k0 - q.first) * LANES..q.start + (j - q.first) * LANES]
-                    .as_chunks::<LANES>();
-                let (wk, wj) = cur.split_at_mut(j - p.first);
-                let mut acc = wj[0];
-                for (w, l) in wk[k0 - p.first..].iter().zip(lj) {
-                    let l = l[lane];
-                    for t in 0..LANES {
-                        acc[t] -= w[t] * l;
+            // Earlier columns, one earlier panel q at a time: for q's rows J,
+            // W[R, J] = A[R, J] - Σ_k W[R, k] L[J, k], first over the columns k left of q's rows (the
+            // four entries L[J, k] are contiguous: a 4x4 block update per k, the 4x4 block of W held in
+            // registers), then over q's own columns (its unit lower triangle). Columns of q left of
+            // `p.first` are zero in W and not stored. Each sum runs over k in increasing order.
+            if p.first < p.row {
+                for q in &self.panels[self.panel_of[p.first]..pi] {
+                    let lq = self.columns(q, done);
+                    let lo = q.row.max(p.first) - q.row;
+                    let k0 = p.first.max(q.first);
+                    let mut acc = [[0.0; LANES]; LANES];
+                    let stored = q.row + lo - p.first..q.row + q.rows - p.first;
+                    acc[lo..q.rows].copy_from_slice(&cur[stored.clone()]);
+                    if k0 < q.row {
+                        let wk = &cur[k0 - p.first..q.row - p.first];
+                        let lk = &lq[k0 - q.first..q.outer()];
+                        for (w, l) in wk.iter().zip(lk) {
+                            for (a, &lj) in acc.iter_mut().zip(l) {
+                                for t in 0..LANES {
+                                    a[t] -= w[t] * lj;
+                                }
+                            }
+                        }
                     }
+                    for (kk, l) in lq[q.outer()..].iter().enumerate() {
+                        let w = acc[kk];
+                        for (jj, a) in acc.iter_mut().enumerate() {
+                            if jj > kk {
+                                for t in 0..LANES {
+                                    a[t] -= w[t] * l[jj];
+                                }
+                            }
+                        }
+                    }
+                    cur[stored].copy_from_slice(&acc[lo..q.rows]);
                 }
-                wj[0] = acc;
             }
             // W -> L for the earlier columns (all of W[R, k] is final now, one vector division per
             // column), and their contribution to the panel's own block, kept in registers:
@@ -311,11 +329,12 @@ impl EnvelopeSymbolic {
                     acc[t] -= l[t] * xk;
                 }
             }
-            for jj in 0..p.rows {
-                let l = &cols[p.outer() + jj];
+            for (jj, l) in cols[p.outer()..].iter().enumerate() {
                 let xj = acc[jj];
-                for t in jj + 1..LANES {
-                    acc[t] -= l[t] * xj;
+                for t in 0..LANES {
+                    if t > jj {
+                        acc[t] -= l[t] * xj;
+                    }
                 }
             }
             xp.copy_from_slice(&acc[..p.rows]);
@@ -331,11 +350,12 @@ impl EnvelopeSymbolic {
             let (before, xp) = x[p.first..].split_at_mut(p.outer());
             let xp = &mut xp[..p.rows];
             let mut xs = [0.0; LANES];
-            for jj in (0..p.rows).rev() {
-                let l = &cols[p.outer() + jj];
+            for (jj, l) in cols[p.outer()..].iter().enumerate().rev() {
                 let mut s = xp[jj];
-                for t in jj + 1..p.rows {
-                    s -= l[t] * xs[t];
+                for t in 0..LANES {
+                    if t > jj {
+                        s -= l[t] * xs[t];
+                    }
                 }
                 xs[jj] = s;
             }
