@@ -220,7 +220,7 @@ impl EnvelopeSymbolic {
                     let k0 = p.first.max(q.first);
                     let mut acc = [[0.0; LANES]; LANES];
                     let stored = q.row + lo - p.first..q.row + q.rows - p.first;
-                    acc[lo..q.rows].copy_from_slice(&cur[stored.clone()]);
+                    copy_short(&mut acc[lo..q.rows], &cur[stored.clone()]);
                     if k0 < q.row {
                         let wk = &cur[k0 - p.first..q.row - p.first];
                         let lk = &lq[k0 - q.first..q.outer()];
@@ -242,7 +242,7 @@ impl EnvelopeSymbolic {
                             }
                         }
                     }
-                    cur[stored].copy_from_slice(&acc[lo..q.rows]);
+                    copy_short(&mut cur[stored], &acc[lo..q.rows]);
                 }
             }
             // W -> L for the earlier columns (all of W[R, k] is final now, one vector division per
@@ -251,7 +251,7 @@ impl EnvelopeSymbolic {
             // partial pivots. The sums run over k in increasing order, as the row-wise algorithm's.
             let (outer, own) = cur.split_at_mut(p.outer());
             let mut s = [[0.0; LANES]; LANES];
-            s[..p.rows].copy_from_slice(own);
+            copy_short(&mut s[..p.rows], own);
             for (w, &dpos) in outer.iter_mut().zip(&self.diag[p.first..p.row]) {
                 let dk = done[dpos];
                 let mut l = *w;
@@ -292,7 +292,7 @@ impl EnvelopeSymbolic {
                 l[jj] = d;
                 s[jj] = l;
             }
-            own.copy_from_slice(&s[..p.rows]);
+            copy_short(own, &s[..p.rows]);
         }
         Some(replaced)
     }
@@ -323,7 +323,7 @@ impl EnvelopeSymbolic {
             let (before, xp) = x[p.first..].split_at_mut(p.outer());
             let xp = &mut xp[..p.rows];
             let mut acc = [0.0; LANES];
-            acc[..p.rows].copy_from_slice(xp);
+            copy_short(&mut acc[..p.rows], xp);
             for (l, &xk) in cols.iter().zip(before.iter()) {
                 for t in 0..LANES {
                     acc[t] -= l[t] * xk;
@@ -337,7 +337,7 @@ impl EnvelopeSymbolic {
                     }
                 }
             }
-            xp.copy_from_slice(&acc[..p.rows]);
+            copy_short(xp, &acc[..p.rows]);
         }
         for p in &self.panels {
             let cols = self.columns(p, factor);
@@ -359,7 +359,7 @@ impl EnvelopeSymbolic {
                 }
                 xs[jj] = s;
             }
-            xp.copy_from_slice(&xs[..p.rows]);
+            copy_short(xp, &xs[..p.rows]);
             for (l, xk) in cols.iter().zip(before.iter_mut()) {
                 *xk -= (l[0] * xs[0] + l[1] * xs[1]) + (l[2] * xs[2] + l[3] * xs[3]);
             }
@@ -406,6 +406,17 @@ impl EnvelopeSymbolic {
                 y[c] += v * x[i];
             }
         }
+    }
+}
+
+/// `dst = src` for slices of at most [`LANES`] elements: a fixed-size copy for a full panel, because a
+/// variable-length copy becomes a `memcpy` call that costs more than the arithmetic around it.
+#[inline(always)]
+fn copy_short<T: Copy>(dst: &mut [T], src: &[T]) {
+    if dst.len() == LANES {
+        dst[..LANES].copy_from_slice(&src[..LANES]);
+    } else {
+        dst.copy_from_slice(src);
     }
 }
 
