@@ -266,7 +266,10 @@ impl EnvelopeSymbolic {
                 *w = l;
             }
             // The panel's own rows: a small dense LDLᵀ.
-            for jj in 0..p.rows {
+            for jj in 0..LANES {
+                if jj == p.rows {
+                    break;
+                }
                 let j = p.row + jj;
                 let mut d = s[jj][jj];
                 let sign = signs[self.perm[j]];
@@ -329,11 +332,15 @@ impl EnvelopeSymbolic {
                     acc[t] -= l[t] * xk;
                 }
             }
-            for (jj, l) in cols[p.outer()..].iter().enumerate() {
-                let xj = acc[jj];
-                for t in 0..LANES {
-                    if t > jj {
-                        acc[t] -= l[t] * xj;
+            // Fixed trip counts (with a test on `p.rows`) let LLVM unroll the in-panel loops.
+            for jj in 0..LANES {
+                if jj < p.rows {
+                    let l = &cols[p.outer() + jj];
+                    let xj = acc[jj];
+                    for t in 0..LANES {
+                        if t > jj {
+                            acc[t] -= l[t] * xj;
+                        }
                     }
                 }
             }
@@ -341,8 +348,11 @@ impl EnvelopeSymbolic {
         }
         for p in &self.panels {
             let cols = self.columns(p, factor);
-            for (t, xr) in x[p.row..p.row + p.rows].iter_mut().enumerate() {
-                *xr /= cols[p.outer() + t][t];
+            let xp = &mut x[p.row..p.row + p.rows];
+            for t in 0..LANES {
+                if t < p.rows {
+                    xp[t] /= cols[p.outer() + t][t];
+                }
             }
         }
         for p in self.panels.iter().rev() {
@@ -350,14 +360,17 @@ impl EnvelopeSymbolic {
             let (before, xp) = x[p.first..].split_at_mut(p.outer());
             let xp = &mut xp[..p.rows];
             let mut xs = [0.0; LANES];
-            for (jj, l) in cols[p.outer()..].iter().enumerate().rev() {
-                let mut s = xp[jj];
-                for t in 0..LANES {
-                    if t > jj {
-                        s -= l[t] * xs[t];
+            for jj in (0..LANES).rev() {
+                if jj < p.rows {
+                    let l = &cols[p.outer() + jj];
+                    let mut s = xp[jj];
+                    for t in 0..LANES {
+                        if t > jj {
+                            s -= l[t] * xs[t];
+                        }
                     }
+                    xs[jj] = s;
                 }
-                xs[jj] = s;
             }
             copy_short(xp, &xs[..p.rows]);
             for (l, xk) in cols.iter().zip(before.iter_mut()) {
