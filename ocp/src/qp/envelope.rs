@@ -181,10 +181,14 @@ impl EnvelopeSymbolic {
         self.factor_kernel(values, signs, eps, delta)
     }
 
-    /// Up-looking LDLᵀ panel by panel. For panel rows `R` and an earlier column `j`,
-    /// `W[R, j] = A[R, j] - Σ_k W[R, k] L[j, k]` (`W = L D`, one vector update per `k`); the panel's
-    /// own rows are then finished one at a time: row `r` turns its `W` into `L` and gets its pivot
-    /// `d_r = a_rr - Σ_k W[r, k] L[r, k]`, and its column is updated for the rows below it.
+    /// Up-looking LDLᵀ panel by panel (`W = L D` for the panel's rows `R` while they are built):
+    /// 1. every earlier column `j`: `W[R, j] = A[R, j] - Σ_k W[R, k] L[j, k]`, four columns (one
+    ///    earlier panel) at a time;
+    /// 2. `L[R, k] = W[R, k] / d_k`, and the panel's own block loses `Σ_k W[R, k] L[R', k]ᵀ`;
+    /// 3. a dense LDLᵀ of the own block, with the pivot replacement rule.
+    ///
+    /// This is the row-wise up-looking algorithm with its loops reordered; every entry's sum runs
+    /// over `k` in increasing order as before, with extra terms that are exact zeros (padding).
     #[inline(always)]
     fn factor_kernel(
         &self,
