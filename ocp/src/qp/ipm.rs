@@ -120,6 +120,8 @@ pub(crate) struct StructuredIpm {
     row_val: Vec<f64>,
     /// Cone (non-zero-cone) rows, for the products of the reduced solves, which need `G` only.
     cone_rows: Vec<usize>,
+    /// Zero rows and their KKT node: `(row, node)`.
+    eq_rows: Vec<(usize, usize)>,
     /// `P` with both triangles in CSC (`pf_src` points into `P.nzval`), for gathered products.
     pf_ptr: Vec<usize>,
     pf_row: Vec<usize>,
@@ -132,7 +134,9 @@ pub(crate) struct StructuredIpm {
     nn_ptr: Vec<usize>,
     nn_pos: Vec<usize>,
     soc: Vec<SocElimination>,
-    /// The reduced KKT matrix in envelope storage, assembled in place and then factored in place.
+    /// The part of the reduced KKT matrix that is fixed during a solve (`P`, `Aₑ`, `±δ`), assembled once.
+    base: Vec<f64>,
+    /// The reduced KKT matrix in envelope storage: `base` plus the scaled cone rows, factored in place.
     fact: Vec<f64>,
     // Iterate (full-length row vectors: `s = 0` on zero rows, `z` holds their multipliers).
     x: Vec<f64>,
@@ -349,6 +353,10 @@ impl StructuredIpm {
             .max()
             .unwrap_or(0);
         let cone_rows: Vec<usize> = (0..m).filter(|&r| eq_node[r] == usize::MAX).collect();
+        let eq_rows: Vec<(usize, usize)> = (0..m)
+            .filter(|&r| eq_node[r] != usize::MAX)
+            .map(|r| (r, eq_node[r]))
+            .collect();
         let mut pf_cols: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
         for c in 0..n {
             for k in p_colptr[c]..p_colptr[c + 1] {
@@ -381,6 +389,7 @@ impl StructuredIpm {
             row_val: zeros(nnz),
             row_col,
             cone_rows,
+            eq_rows,
             pf_val: zeros(pf_src.len()),
             pf_ptr,
             pf_row,
@@ -389,6 +398,7 @@ impl StructuredIpm {
             nn_ptr,
             nn_pos,
             soc,
+            base: zeros(len),
             fact: zeros(len),
             x: zeros(n),
             s: zeros(m),
@@ -443,7 +453,8 @@ impl StructuredIpm {
         // Start (CVXOPT): with W = I, solve [P Aᵀ; A -I] for (x, u); s = -u, z = u, both pushed inside
         // their cones.
         self.set_identity_scaling();
-        if !self.assemble_and_factor(d, tol.static_regularization) {
+        self.assemble_base(d, tol.static_regularization);
+        if !self.assemble_and_factor(d) {
             return IpmStatus::Failed;
         }
         for i in 0..n {
@@ -537,7 +548,7 @@ impl StructuredIpm {
                 self.iterations = it;
                 return IpmStatus::Failed;
             }
-            if !self.assemble_and_factor(d, tol.static_regularization) {
+            if !self.assemble_and_factor(d) {
                 self.iterations = it;
                 return IpmStatus::Failed;
             }
@@ -708,39 +719,41 @@ impl StructuredIpm {
         true
     }
 
-    /// Assembles `[P + Gᵀ W⁻² G, Aₑᵀ; Aₑ, 0]` and factors it with `±δ` on the diagonal.
-    fn assemble_and_factor(&mut self, d: &QpData<'_>, delta: f64) -> bool {
-        // Assembled in place: the factorization overwrites it, and nothing else reads the matrix.
-        let kkt = &mut self.fact;
-        kkt.fill(0.0);
+    /// Assembles the fixed part `[P + δI, Aₑᵀ; Aₑ, -δI]` into `base`.
+    fn assemble_base(&mut self, d: &QpData<'_>, delta: f64) {
+        let base = &mut self.base;
+        base.fill(0.0);
         for (p, v) in self.p_pos.iter().zip(d.p) {
-            kkt[*p] += v;
+            base[*p] += v;
         }
-        for bl in &self.cones {
-            let rg = bl.start..bl.start + bl.dim;
-            match bl.kind {
-                Kind::Zero => {
-                    for r in rg {
-                        for k in self.row_ptr[r]..self.row_ptr[r + 1] {
-                            kkt[self.row_env[k]] += d.a[self.row_apos[k]];
-                        }
+        for bl in self.cones.iter().filter(|bl| bl.kind == Kind::Zero) {
+            for r in bl.start..bl.start + bl.dim {
+                for k in self.row_ptr[r]..self.row_ptr[r + 1] {
+                    base[self.row_env[k]] += d.a[self.row_apos[k]];
+                }
+            }
+        }
+        for i in 0..self.sym.n() {
+            base[self.sym.diagonal(i)] += self.signs[i] * delta;
+        }
+    }
+
+    /// Assembles `[P + Gᵀ W⁻² G + δI, Aₑᵀ; Aₑ, -δI]` (the fixed part copied from `base`) and factors it.
+    fn assemble_and_factor(&mut self, d: &QpData<'_>) -> bool {
+        let kkt = &mut self.fact;
+        kkt.copy_from_slice(&self.base);
+        for bl in self.cones.iter().filter(|bl| bl.kind == Kind::Nonneg) {
+            for r in bl.start..bl.start + bl.dim {
+                let winv2 = 1.0 / (self.w[r] * self.w[r]);
+                let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
+                let mut t = self.nn_ptr[r];
+                for i in lo..hi {
+                    let vi = winv2 * d.a[self.row_apos[i]];
+                    for j in lo..=i {
+                        kkt[self.nn_pos[t]] += vi * d.a[self.row_apos[j]];
+                        t += 1;
                     }
                 }
-                Kind::Nonneg => {
-                    for r in rg {
-                        let winv2 = 1.0 / (self.w[r] * self.w[r]);
-                        let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
-                        let mut t = self.nn_ptr[r];
-                        for i in lo..hi {
-                            let vi = winv2 * d.a[self.row_apos[i]];
-                            for j in lo..=i {
-                                kkt[self.nn_pos[t]] += vi * d.a[self.row_apos[j]];
-                                t += 1;
-                            }
-                        }
-                    }
-                }
-                Kind::Soc => {}
             }
         }
         for e in &self.soc {
@@ -776,9 +789,6 @@ impl StructuredIpm {
             for &(lr, lc, _) in &e.entries {
                 g[lc * dim + lr] = 0.0;
             }
-        }
-        for i in 0..self.sym.n() {
-            self.fact[self.sym.diagonal(i)] += self.signs[i] * delta;
         }
         self.sym
             .factor(&mut self.fact, &self.signs, 1e-13, 2e-7)
@@ -878,8 +888,8 @@ impl StructuredIpm {
     /// Solves the scaled KKT system for right-hand sides `bx` (n) and `br` (m: `by` on zero rows, `bz`
     /// on cone rows) into `dx`, `dz` (`Δy` on zero rows). False if the solve is not finite.
     fn solve_kkt(&mut self) -> bool {
-        let (n, m) = (self.n, self.m);
-        // rhs_x = bx + Gᵀ W⁻² bz.
+        let n = self.n;
+        // rhs_x = bx + Gᵀ W⁻² bz; rhs_y = by.
         let mut t = std::mem::take(&mut self.t3);
         let mut u = std::mem::take(&mut self.ds);
         wmul(
@@ -891,27 +901,16 @@ impl StructuredIpm {
             &mut u,
         );
         wmul(&self.cones, &self.w, &self.eta, &u, Dir::Inverse, &mut t);
-        for r in 0..m {
-            if self.eq_node[r] != usize::MAX {
-                t[r] = 0.0;
-            }
-        }
-        self.dx.fill(0.0);
+        self.rhs[..n].copy_from_slice(&self.bx);
         for &r in &self.cone_rows {
             let tr = t[r];
             let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
             for (&c, &v) in self.row_col[lo..hi].iter().zip(&self.row_val[lo..hi]) {
-                self.dx[c] += v * tr;
+                self.rhs[c] += v * tr;
             }
         }
-        for i in 0..n {
-            self.rhs[i] = self.bx[i] + self.dx[i];
-        }
-        for r in 0..m {
-            let e = self.eq_node[r];
-            if e != usize::MAX {
-                self.rhs[e] = self.br[r];
-            }
+        for &(r, e) in &self.eq_rows {
+            self.rhs[e] = self.br[r];
         }
         self.sym.permute(&self.rhs, &mut self.sol);
         self.sym.solve_permuted(&self.fact, &mut self.sol);
@@ -920,14 +919,12 @@ impl StructuredIpm {
         // Δz = W⁻²(G Δx - bz) on cone rows; Δy on zero rows.
         for &r in &self.cone_rows {
             let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
-            u[r] = self.row_col[lo..hi]
+            let gdx: f64 = self.row_col[lo..hi]
                 .iter()
                 .zip(&self.row_val[lo..hi])
                 .map(|(&c, &v)| v * self.dx[c])
                 .sum();
-        }
-        for r in 0..m {
-            u[r] -= self.br[r];
+            u[r] = gdx - self.br[r];
         }
         wmul(&self.cones, &self.w, &self.eta, &u, Dir::Inverse, &mut t);
         wmul(
@@ -938,11 +935,8 @@ impl StructuredIpm {
             Dir::Inverse,
             &mut self.dz,
         );
-        for r in 0..m {
-            let e = self.eq_node[r];
-            if e != usize::MAX {
-                self.dz[r] = self.rhs[e];
-            }
+        for &(r, e) in &self.eq_rows {
+            self.dz[r] = self.rhs[e];
         }
         self.t3 = t;
         self.ds = u;
