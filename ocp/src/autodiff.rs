@@ -46,6 +46,19 @@ pub trait FunctionObject: Eval<f64> + Eval<D1> + Eval<D2> {
     ) -> Option<f64> {
         None
     }
+    /// Analytic value and Jacobian at a plain point, if the function provides them (see
+    /// [`crate::Function::jacobian`] and [`crate::Dynamics::jacobian`]): `out` gets the value (length
+    /// `dim`), `jac` the row-major `dim x (nx + nu + np)` Jacobian. `false` when not provided.
+    fn jacobian(
+        &self,
+        _x: &[f64],
+        _u: &[f64],
+        _p: &[f64],
+        _out: &mut [f64],
+        _jac: &mut [f64],
+    ) -> bool {
+        false
+    }
 }
 
 /// A dual with the derivative in direction `k` of the chunk set to 1 (or no derivative if `k` is None).
@@ -75,6 +88,16 @@ pub(crate) fn seed2(re: f64, a: Option<usize>, b: Option<usize>) -> D2 {
 #[inline]
 pub(crate) fn eps1(d: &D1, k: usize) -> f64 {
     d.eps.0.as_ref().map_or(0.0, |v| v[k])
+}
+
+/// Copies the derivatives of a first-order dual in the first `dst.len()` chunk directions into `dst`
+/// (zeros where none was propagated): one slice copy instead of a lookup per direction.
+#[inline]
+pub(crate) fn eps1_into(d: &D1, dst: &mut [f64]) {
+    match d.eps.0.as_ref() {
+        Some(v) => dst.copy_from_slice(&v.as_slice()[..dst.len()]),
+        None => dst.fill(0.0),
+    }
 }
 
 /// Mixed second derivative of a hyper-dual for directions (`a`, `b`).

@@ -33,6 +33,84 @@ pub fn cross<D: Scalar>(a: [D; 3], b: [D; 3]) -> [D; 3] {
     ]
 }
 
+/// `(∂(a x b)/∂a, ∂(a x b)/∂b)`, row-major 3 x 3 each.
+#[inline]
+fn cross_jacobians(a: [f64; 3], b: [f64; 3]) -> ([[f64; 3]; 3], [[f64; 3]; 3]) {
+    (
+        [[0.0, b[2], -b[1]], [-b[2], 0.0, b[0]], [b[1], -b[0], 0.0]],
+        [[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]],
+    )
+}
+
+/// Writes the Jacobian of the rates `(c_ddot, l_dot)` with respect to `[x, u, p]` (`nn` columns) into
+/// rows `row0..row0 + 6` of the row-major `jac` (zeros included). Both rates are bilinear in `(c, u)`:
+/// `c_ddot` depends on the forces only, `l_dot` on the CoM position and the controls.
+fn rates_jacobian(
+    points: Option<&[[f64; 3]]>,
+    x: &[f64],
+    u: &[f64],
+    jac: &mut [f64],
+    nn: usize,
+    row0: usize,
+) {
+    jac[row0 * nn..(row0 + 6) * nn].fill(0.0);
+    let c = [x[0], x[1], x[2]];
+    let mut set = |r: usize, col: usize, v: f64| jac[(row0 + r) * nn + col] = v;
+    match points {
+        None => {
+            // c_ddot = |g| f~ + g, l_dot = |g| (tau~ - c x f~).
+            let f = [u[0], u[1], u[2]];
+            let (dc, df) = cross_jacobians(c, f);
+            for i in 0..3 {
+                set(i, NX + i, G0);
+                set(3 + i, NX + 3 + i, G0);
+                for j in 0..3 {
+                    set(3 + i, j, -G0 * dc[i][j]);
+                    set(3 + i, NX + j, -G0 * df[i][j]);
+                }
+            }
+        }
+        Some(points) => {
+            // c_ddot = |g| sum f~_k + g, l_dot = |g| sum (p_k - c) x f~_k.
+            let mut fsum = [0.0; 3];
+            for (k, p) in points.iter().enumerate() {
+                let f = [u[3 * k], u[3 * k + 1], u[3 * k + 2]];
+                let r = [p[0] - x[0], p[1] - x[1], p[2] - x[2]];
+                let (_, df) = cross_jacobians(r, f);
+                for i in 0..3 {
+                    fsum[i] += f[i];
+                    set(i, NX + 3 * k + i, G0);
+                    for j in 0..3 {
+                        set(3 + i, NX + 3 * k + j, G0 * df[i][j]);
+                    }
+                }
+            }
+            // ∂/∂c of sum (p_k - c) x f_k = -∂(r x F)/∂r with F = sum f_k.
+            let (dr, _) = cross_jacobians(c, fsum);
+            for i in 0..3 {
+                for j in 0..3 {
+                    set(3 + i, j, -G0 * dr[i][j]);
+                }
+            }
+        }
+    }
+}
+
+/// The full Jacobian `[∂f/∂x, ∂f/∂u, ∂f/∂p]` (`NX x nn`, row-major) of the centroidal dynamics.
+fn dynamics_jacobian(
+    points: Option<&[[f64; 3]]>,
+    x: &[f64],
+    u: &[f64],
+    jac: &mut [f64],
+    nn: usize,
+) {
+    jac[..3 * nn].fill(0.0);
+    for i in 0..3 {
+        jac[i * nn + 3 + i] = 1.0;
+    }
+    rates_jacobian(points, x, u, jac, nn, 3);
+}
+
 /// Which control input drives the centroidal dynamics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -110,6 +188,11 @@ impl Dynamics for WrenchDynamics {
         dx[3..6].copy_from_slice(&a);
         dx[6..9].copy_from_slice(&l);
     }
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], dx: &mut [f64], jac: &mut [f64]) -> bool {
+        self.eval(x, u, p, dx);
+        dynamics_jacobian(None, x, u, jac, x.len() + u.len() + p.len());
+        true
+    }
 }
 
 /// Centroidal dynamics driven by the point forces `u_f` (eq. 4.4), 9 states, `3 K` controls.
@@ -132,6 +215,11 @@ impl Dynamics for ForceDynamics {
         dx[3..6].copy_from_slice(&a);
         dx[6..9].copy_from_slice(&l);
     }
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], dx: &mut [f64], jac: &mut [f64]) -> bool {
+        self.eval(x, u, p, dx);
+        dynamics_jacobian(Some(&self.points), x, u, jac, x.len() + u.len() + p.len());
+        true
+    }
 }
 
 /// Either dynamics, chosen at run time (so one code path serves both formulations).
@@ -150,6 +238,19 @@ impl CentroidalDynamics {
         match self {
             Self::Wrench => wrench_rates(x, u),
             Self::Forces(p) => force_rates(p, x, u),
+        }
+    }
+
+    /// Writes the Jacobian of [`CentroidalDynamics::rates`] with respect to `[x, u, p]` (`nn` columns,
+    /// `nn >= NX + nu`) into rows `row0..row0 + 6` of the row-major `jac`, zeros included.
+    pub fn rates_jacobian(&self, x: &[f64], u: &[f64], jac: &mut [f64], nn: usize, row0: usize) {
+        rates_jacobian(self.points(), x, u, jac, nn, row0);
+    }
+
+    fn points(&self) -> Option<&[[f64; 3]]> {
+        match self {
+            Self::Wrench => None,
+            Self::Forces(p) => Some(p),
         }
     }
 
@@ -188,6 +289,11 @@ impl Dynamics for CentroidalDynamics {
         dx[..3].copy_from_slice(&x[3..6]);
         dx[3..6].copy_from_slice(&a);
         dx[6..9].copy_from_slice(&l);
+    }
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], dx: &mut [f64], jac: &mut [f64]) -> bool {
+        self.eval(x, u, p, dx);
+        dynamics_jacobian(self.points(), x, u, jac, x.len() + u.len() + p.len());
+        true
     }
 }
 
@@ -256,6 +362,66 @@ mod tests {
             &u,
         );
         fd_check(&CentroidalDynamics::Forces(pts), &x, &u);
+    }
+
+    /// The analytic Jacobian hook against central differences of `eval`, with one extra parameter
+    /// column (must stay zero). The maps are bilinear, so central differences have no truncation error
+    /// and h = 1e-6 leaves rounding ~1e-10 on O(1)-O(10) entries: tolerance 1e-7.
+    fn analytic_check<T: Dynamics>(dy: &T, x: &[f64], u: &[f64]) {
+        let p = [0.3];
+        let nn = x.len() + u.len() + 1;
+        let (mut f, mut jac) = (vec![0.0; NX], vec![f64::NAN; NX * nn]);
+        assert!(dy.jacobian(x, u, &p, &mut f, &mut jac));
+        let mut f0 = vec![0.0; NX];
+        dy.eval(x, u, &p, &mut f0);
+        assert_eq!(f, f0, "value of the hook equals eval");
+        let h = 1e-6;
+        for j in 0..nn {
+            let (mut xp, mut xm, mut up, mut um, mut pp, mut pm) = (
+                x.to_vec(),
+                x.to_vec(),
+                u.to_vec(),
+                u.to_vec(),
+                p.to_vec(),
+                p.to_vec(),
+            );
+            if j < x.len() {
+                xp[j] += h;
+                xm[j] -= h;
+            } else if j < x.len() + u.len() {
+                up[j - x.len()] += h;
+                um[j - x.len()] -= h;
+            } else {
+                pp[0] += h;
+                pm[0] -= h;
+            }
+            let (mut fp, mut fm) = (vec![0.0; NX], vec![0.0; NX]);
+            dy.eval(&xp, &up, &pp, &mut fp);
+            dy.eval(&xm, &um, &pm, &mut fm);
+            for i in 0..NX {
+                let fd = (fp[i] - fm[i]) / (2.0 * h);
+                let a = jac[i * nn + j];
+                assert!((fd - a).abs() < 1e-7, "d f{i}/d z{j}: analytic {a} fd {fd}");
+            }
+        }
+    }
+
+    #[test]
+    fn analytic_jacobians_match_finite_differences() {
+        let x = [0.1, -0.2, 0.8, 0.3, 0.05, -0.1, 0.02, -0.03, 0.01];
+        let uw = [0.1, -0.05, 1.02, 0.2, 0.3, -0.01];
+        analytic_check(&WrenchDynamics, &x, &uw);
+        analytic_check(&CentroidalDynamics::Wrench, &x, &uw);
+        let pts = vec![[0.1, 0.1, 0.0], [-0.1, 0.1, 0.0], [0.3, -0.1, 0.1]];
+        let u = [0.01, 0.02, 0.3, -0.02, 0.0, 0.35, 0.0, 0.01, 0.33];
+        analytic_check(
+            &ForceDynamics {
+                points: pts.clone(),
+            },
+            &x,
+            &u,
+        );
+        analytic_check(&CentroidalDynamics::Forces(pts), &x, &u);
     }
 
     #[test]

@@ -32,6 +32,19 @@ pub trait Dynamics: Send + Sync + 'static {
     }
     /// Writes `f(x, u, p)` into `xdot` (length `nx`).
     fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], xdot: &mut [D]);
+    /// Optional analytic Jacobian at a plain point: writes `f(x, u, p)` into `xdot` and the row-major
+    /// `nx x (nx + nu + np)` Jacobian `[∂f/∂x, ∂f/∂u, ∂f/∂p]` into `jac` (every entry, zeros included),
+    /// and returns `true`. The default returns `false` and the dual numbers do it.
+    ///
+    /// When the dynamics and every running term of a phase provide analytic derivatives (this hook,
+    /// [`Function::jacobian`] for least-squares residuals, [`Function::derivatives`] for general
+    /// costs), the transcription propagates the RK4 sensitivities with plain `f64` matrices, one pass
+    /// per interval instead of one per 16 directions. Must agree with `eval`; the derivative tests
+    /// compare both paths.
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], xdot: &mut [f64], jac: &mut [f64]) -> bool {
+        let _ = (x, u, p, xdot, jac);
+        false
+    }
 }
 
 /// A vector function of one node `(x, u, p)`: a least-squares residual, a general cost (dimension 1),
@@ -72,6 +85,15 @@ pub trait Function: Send + Sync + 'static {
         let _ = (x, u, p, grad, hess);
         None
     }
+    /// Optional analytic value and Jacobian at a plain point: writes `g(x, u, p)` into `out` and the
+    /// row-major `dim x (nx + nu + np)` Jacobian into `jac` (every column, whatever
+    /// [`Function::inputs`] declares), and returns `true`. The default returns `false` and the dual
+    /// numbers do it. Used for least-squares running residuals (see [`Dynamics::jacobian`]) and for
+    /// node functions (constraints, terminal terms).
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        let _ = (x, u, p, out, jac);
+        false
+    }
 }
 
 /// Object-safe adapter for [`Dynamics`].
@@ -85,6 +107,9 @@ impl<T: Dynamics, D: Scalar> Eval<D> for DynamicsAdapter<T> {
 impl<T: Dynamics> FunctionObject for DynamicsAdapter<T> {
     fn dim(&self) -> usize {
         self.0.nx()
+    }
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        self.0.jacobian(x, u, p, out, jac)
     }
 }
 
@@ -112,6 +137,9 @@ impl<T: Function> FunctionObject for FunctionAdapter<T> {
         hess: &mut [f64],
     ) -> Option<f64> {
         self.0.derivatives(x, u, p, grad, hess)
+    }
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        self.0.jacobian(x, u, p, out, jac)
     }
 }
 
@@ -185,6 +213,17 @@ impl Function for Affine {
     /// The columns with a nonzero coefficient: the transcription then keeps the QP rows of an affine
     /// constraint as sparse as its matrix (a friction cone touches one point's force, not the whole
     /// node).
+    /// The constant matrix (columns beyond `cols` are zero).
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
+        let nn = x.len() + u.len() + p.len();
+        self.eval(x, u, p, out);
+        jac[..self.rows * nn].fill(0.0);
+        for r in 0..self.rows {
+            let n = self.cols.min(nn);
+            jac[r * nn..r * nn + n].copy_from_slice(&self.a[r * self.cols..r * self.cols + n]);
+        }
+        true
+    }
     fn inputs(&self) -> Option<Vec<usize>> {
         let used: Vec<usize> = (0..self.cols)
             .filter(|&c| (0..self.rows).any(|r| self.a[r * self.cols + c] != 0.0))

@@ -1,7 +1,7 @@
 //! In-place evaluation of the transcription: objective, gradient, constraints, Jacobian and Hessian
 //! blocks. All buffers live in a [`Workspace`] sized once; evaluating does not allocate.
 use super::{BlockKind, HessianMode, Transcription};
-use crate::autodiff::{D1, D2, Eval, FunctionObject, W1, W2, eps1, eps12, seed1, seed2};
+use crate::autodiff::{D1, D2, Eval, FunctionObject, W1, W2, eps1, eps1_into, eps12, seed1, seed2};
 use crate::error::{OcpError, Result};
 use crate::integrators::{Rk4Scratch, integrate_interval};
 use crate::problem::{CostForm, Placement};
@@ -48,6 +48,91 @@ impl<D: crate::Scalar> Bufs<D> {
     }
 }
 
+/// Plain-`f64` scratch of the analytic sensitivity pass ([`Transcription::interval_real`]).
+#[derive(Debug, Clone)]
+struct Real {
+    x: Vec<f64>,
+    /// `d x / d z_loc` (`nx x nloc`, row-major).
+    s: Vec<f64>,
+    xs: Vec<f64>,
+    /// Sensitivity of the current stage state.
+    sxs: Vec<f64>,
+    u0: Vec<f64>,
+    u1: Vec<f64>,
+    us: Vec<f64>,
+    /// The four stage slopes `k_1..k_4` (`4 x nx`).
+    kv: Vec<f64>,
+    /// Their sensitivities (`4 x nx x nloc`).
+    dk: Vec<f64>,
+    /// A Jacobian over `[x, u, p]` (dynamics or residual).
+    fj: Vec<f64>,
+    fv: Vec<f64>,
+    grow: Vec<f64>,
+    row: Vec<f64>,
+}
+
+impl Real {
+    fn new(nx: usize, nu: usize, nn: usize, nloc: usize, nout: usize) -> Self {
+        Self {
+            x: vec![0.0; nx],
+            s: vec![0.0; nx * nloc],
+            xs: vec![0.0; nx],
+            sxs: vec![0.0; nx * nloc],
+            u0: vec![0.0; nu],
+            u1: vec![0.0; nu],
+            us: vec![0.0; nu],
+            kv: vec![0.0; 4 * nx],
+            dk: vec![0.0; 4 * nx * nloc],
+            fj: vec![0.0; nout * nn],
+            fv: vec![0.0; nout],
+            grow: vec![0.0; nn],
+            row: vec![0.0; nloc],
+        }
+    }
+}
+
+/// Analytic derivatives of the general running terms at every stage point of the current interval
+/// (value, gradient and Hessian over the declared inputs), computed once per stage and reused by the
+/// later dual chunks and the Gauss-Newton block.
+#[derive(Debug, Clone)]
+struct StageCache {
+    /// Terms, gradient and Hessian entries per stage.
+    nt: usize,
+    gsz: usize,
+    hsz: usize,
+    v: Vec<f64>,
+    ok: Vec<bool>,
+    g: Vec<f64>,
+    h: Vec<f64>,
+    pt: Vec<f64>,
+}
+
+/// Where one term's entries sit in the [`StageCache`].
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    term: usize,
+    g: usize,
+    h: usize,
+}
+
+impl Slot {
+    fn advance(&mut self, na: usize) {
+        self.term += 1;
+        self.g += na;
+        self.h += na * na;
+    }
+}
+
+impl StageCache {
+    fn start(&self, stage: usize) -> Slot {
+        Slot {
+            term: stage * self.nt,
+            g: stage * self.gsz,
+            h: stage * self.hsz,
+        }
+    }
+}
+
 /// Values and derivatives of the transcription at one point, plus all working memory.
 ///
 /// The public fields hold the results of the last [`Transcription::evaluate`]: `jacobian` and
@@ -83,10 +168,10 @@ pub struct Workspace {
     nval: Vec<f64>,
     njac: Vec<f64>,
     nhess: Vec<f64>,
-    /// Point, gradient and Hessian of analytic derivatives ([`crate::Function::derivatives`]).
-    an_pt: Vec<f64>,
-    an_g: Vec<f64>,
-    an_h: Vec<f64>,
+    real: Real,
+    cache: StageCache,
+    analytic: bool,
+    analytic_count: usize,
     /// `∇²l S` rows of the generalized Gauss-Newton block (`nn x nloc`).
     ggn_t: Vec<f64>,
 }
@@ -122,6 +207,25 @@ impl Workspace {
             .max()
             .unwrap_or(0);
         let jtrip_len = tr.jac_map.len();
+        // Analytic-derivative cache sizes: general running terms, their inputs and Hessians.
+        let general = |p: &crate::problem::Phase| {
+            p.running
+                .iter()
+                .filter(|t| matches!(t.form, CostForm::General))
+                .map(|t| t.f.inputs().map_or(p.nx + p.nu + np, <[usize]>::len))
+                .collect::<Vec<_>>()
+        };
+        let nt = ph.iter().map(|p| general(p).len()).max().unwrap_or(0);
+        let gsz = ph
+            .iter()
+            .map(|p| general(p).iter().sum())
+            .max()
+            .unwrap_or(0);
+        let hsz = ph
+            .iter()
+            .map(|p| general(p).iter().map(|n| n * n).sum())
+            .max()
+            .unwrap_or(0);
         let mut ws = Self {
             objective: 0.0,
             gradient: vec![0.0; tr.layout.n],
@@ -146,9 +250,19 @@ impl Workspace {
             nval: vec![0.0; nout],
             njac: vec![0.0; nout * nn],
             nhess: vec![0.0; nn * nn],
-            an_pt: vec![0.0; nn],
-            an_g: vec![0.0; nn],
-            an_h: vec![0.0; nn * nn],
+            real: Real::new(nx, nu, nn, nloc, nout),
+            cache: StageCache {
+                nt,
+                gsz,
+                hsz,
+                v: vec![0.0; stages * nt],
+                ok: vec![false; stages * nt],
+                g: vec![0.0; stages * gsz],
+                h: vec![0.0; stages * hsz],
+                pt: vec![0.0; nn],
+            },
+            analytic: true,
+            analytic_count: 0,
             ggn_t: vec![0.0; nn * nloc],
         };
         // Constant Jacobian entries are written once.
@@ -159,6 +273,21 @@ impl Workspace {
             }
         }
         ws
+    }
+
+    /// Chooses how first-order sensitivities are computed (default `true`): with `true`, an interval
+    /// whose dynamics and running terms all provide analytic derivatives
+    /// ([`crate::Dynamics::jacobian`], [`crate::Function::jacobian`], [`crate::Function::derivatives`])
+    /// is propagated in plain `f64`; with `false` every interval uses the dual numbers. The results
+    /// agree to rounding; the switch exists to compare both paths and to measure them.
+    pub fn set_analytic_sensitivities(&mut self, on: bool) {
+        self.analytic = on;
+    }
+
+    /// How many intervals the last [`Transcription::evaluate`] propagated with the analytic path
+    /// (see [`Workspace::set_analytic_sensitivities`]).
+    pub fn analytic_intervals(&self) -> usize {
+        self.analytic_count
     }
 }
 
@@ -201,6 +330,7 @@ impl Transcription {
         };
         let hessian = !matches!(req, EvalRequest::FirstOrder);
         ws.objective = 0.0;
+        ws.analytic_count = 0;
         if deriv {
             ws.gradient.fill(0.0);
         }
@@ -350,38 +480,9 @@ impl Transcription {
         hessian: bool,
     ) -> Result<()> {
         let ph = &self.problem.phases[k];
-        let lay = &self.layout.phases[k];
         let (nx, nu, np) = (ph.nx, ph.nu, self.layout.np);
-        let pwl = lay.piecewise_linear();
-        let (t_val, _) = self.interval_seeds(k, z);
-        let inv_n = 1.0 / lay.intervals as f64;
-        let gb = &self.blocks[self.gap_block(k, i)];
-        let Workspace {
-            b1,
-            s1,
-            constraints,
-            objective,
-            gradient,
-            jtrip,
-            hblk,
-            vars,
-            ls_r,
-            ls_j,
-            st_pt,
-            st_w,
-            st_s,
-            gloc,
-            an_pt,
-            an_g,
-            an_h,
-            ..
-        } = ws;
-        self.layout.interval_vars(k, i, vars);
-        let nloc = vars.len();
-        // Local positions: x, u0, (u1), (T), p.
-        let iu1 = nx + nu;
-        let it = iu1 + if pwl { nu } else { 0 };
-        let ip = it + usize::from(lay.duration.is_some());
+        self.layout.interval_vars(k, i, &mut ws.vars);
+        let nloc = ws.vars.len();
         let nn = nx + nu + np;
         let nr: usize = ph
             .running
@@ -395,117 +496,31 @@ impl Transcription {
             .any(|t| matches!(t.form, CostForm::General));
         let ggn = hessian && mode == HessianMode::GaussNewton && has_general;
         let gn_ls = hessian && mode != HessianMode::Exact;
-        gloc[..nloc].fill(0.0);
-        let mut n_stages = 0;
-        for c0 in (0..nloc).step_by(W1) {
-            let sd = |j: usize| in_chunk(j, c0, W1);
-            let Bufs { x, u0, u1, p, out } = b1;
-            for j in 0..nx {
-                x[j] = seed1(z[vars[j]], sd(j));
-            }
-            for j in 0..nu {
-                u0[j] = seed1(z[vars[nx + j]], sd(nx + j));
-                if pwl {
-                    u1[j] = seed1(z[vars[iu1 + j]], sd(iu1 + j));
-                }
-            }
-            for j in 0..np {
-                p[j] = seed1(z[vars[ip + j]], sd(ip + j));
-            }
-            let dt = if lay.duration.is_some() {
-                seed1(t_val, sd(it)) * inv_n
-            } else {
-                D1::from(t_val * inv_n)
-            };
-            let (p, dynf) = (&p[..np], &*ph.dynamics);
-            let mut rhs = |x: &[D1], u: &[D1], o: &mut [D1]| Eval::<D1>::eval(dynf, x, u, p, o);
-            let mut acc = D1::from(0.0);
-            let mut sidx = 0;
-            integrate_interval(
-                &mut rhs,
-                &mut x[..nx],
-                &u0[..nu],
-                pwl.then_some(&u1[..nu]),
-                dt,
-                ph.substeps,
-                s1,
-                |xs, us, w| {
-                    let mut row = 0;
-                    for t in &ph.running {
-                        let d = t.f.dim();
-                        if matches!(t.form, CostForm::General)
-                            && let Some(l) = analytic_first(&*t.f, xs, us, p, an_pt, an_g, an_h)
-                        {
-                            acc += w * l;
-                            continue;
-                        }
-                        Eval::<D1>::eval(&*t.f, xs, us, p, &mut out[..d]);
-                        match &t.form {
-                            CostForm::General => acc += w * out[0],
-                            CostForm::LeastSquares { weights } => {
-                                for r in 0..d {
-                                    let rr = (sidx * nr + row) * nloc;
-                                    if weights[r] == 0.0 {
-                                        ls_r[sidx * nr + row] = 0.0;
-                                        ls_j[rr + c0..rr + (c0 + W1).min(nloc)].fill(0.0);
-                                    } else {
-                                        let big_r = (w * weights[r]).sqrt() * out[r];
-                                        ls_r[sidx * nr + row] = big_r.re;
-                                        for q in 0..W1.min(nloc - c0) {
-                                            ls_j[rr + c0 + q] = eps1(&big_r, q);
-                                        }
-                                    }
-                                    row += 1;
-                                }
-                            }
-                        }
-                    }
-                    if ggn {
-                        let pt = &mut st_pt[sidx * nn..(sidx + 1) * nn];
-                        st_w[sidx] = w.re;
-                        for (a, v) in xs.iter().chain(us.iter()).chain(p.iter()).enumerate() {
-                            pt[a] = v.re;
-                            let base = (sidx * nn + a) * nloc;
-                            for q in 0..W1.min(nloc - c0) {
-                                st_s[base + c0 + q] = eps1(v, q);
-                            }
-                        }
-                    }
-                    sidx += 1;
-                },
-            );
-            n_stages = sidx;
-            if c0 == 0 {
-                if !acc.re.is_finite() {
-                    return Err(nonfinite(self, k, format!("interval {i}"), "running cost"));
-                }
-                *objective += acc.re;
-            }
-            for q in 0..W1.min(nloc - c0) {
-                gloc[c0 + q] += eps1(&acc, q);
-            }
-            let next = lay.state(i + 1);
-            for j in 0..nx {
-                if c0 == 0 {
-                    if !x[j].re.is_finite() {
-                        return Err(nonfinite(self, k, format!("interval {i}"), "dynamics"));
-                    }
-                    constraints[gb.row0 + j] = x[j].re - z[next + j];
-                }
-                for q in 0..W1.min(nloc - c0) {
-                    let v = eps1(&x[j], q);
-                    if !v.is_finite() {
-                        return Err(nonfinite(
-                            self,
-                            k,
-                            format!("interval {i}"),
-                            "dynamics derivative",
-                        ));
-                    }
-                    jtrip[gb.slot + j * nloc + c0 + q] = v;
-                }
-            }
+        ws.gloc[..nloc].fill(0.0);
+        // The plain-f64 sensitivity pass when every piece has analytic derivatives, else the duals.
+        if ws.analytic && self.interval_real(k, i, z, ws, ggn, nr)? {
+            ws.analytic_count += 1;
+        } else {
+            self.interval_dual(k, i, z, ws, ggn, nr)?;
         }
+        let n_stages = 4 * ph.substeps;
+        let Workspace {
+            objective,
+            gradient,
+            hblk,
+            vars,
+            ls_r,
+            ls_j,
+            st_pt,
+            st_w,
+            st_s,
+            gloc,
+            cache,
+            nhess,
+            b2,
+            ggn_t: tmat,
+            ..
+        } = ws;
         let hb = &self.hblocks[self.interval_hblock[k][i]];
         let h = &mut hblk[hb.offset..hb.offset + nloc * nloc];
         // Least squares: value, exact gradient and (in GN/Mixed) the Gauss-Newton Hessian.
@@ -550,40 +565,38 @@ impl Transcription {
         }
         if ggn {
             // Generalized Gauss-Newton for general running terms: w Sᵀ ∇²l S at each stage point.
-            let (nhess, b2) = (&mut ws.nhess, &mut ws.b2);
-            let (an_g, an_h, tmat) = (&mut ws.an_g, &mut ws.an_h, &mut ws.ggn_t);
             for s in 0..n_stages {
                 let pt = &st_pt[s * nn..(s + 1) * nn];
                 nhess[..nn * nn].fill(0.0);
+                let mut slot = cache.start(s);
                 for t in ph
                     .running
                     .iter()
                     .filter(|t| matches!(t.form, CostForm::General))
                 {
-                    let (xp, up, pp) = (&pt[..nx], &pt[nx..nx + nu], &pt[nx + nu..]);
                     let declared = t.f.inputs();
                     let na = declared.map_or(nn, <[usize]>::len);
-                    if t.f
-                        .derivatives(xp, up, pp, &mut an_g[..na], &mut an_h[..na * na])
-                        .is_some()
-                    {
+                    // Analytic Hessians were stored when the stage was first evaluated.
+                    if cache.ok[slot.term] {
+                        let hh = &cache.h[slot.h..slot.h + na * na];
                         let act = |i: usize| declared.map_or(i, |v| v[i]);
                         for a in 0..na {
                             for c in 0..na {
-                                nhess[act(a) * nn + act(c)] += an_h[a * na + c];
+                                nhess[act(a) * nn + act(c)] += hh[a * na + c];
                             }
                         }
-                        continue;
+                    } else {
+                        node_hessian(
+                            &*t.f,
+                            &pt[..nx],
+                            &pt[nx..nx + nu],
+                            &pt[nx + nu..],
+                            b2,
+                            &mut nhess[..nn * nn],
+                            |o| o[0],
+                        );
                     }
-                    node_hessian(
-                        &*t.f,
-                        &pt[..nx],
-                        &pt[nx..nx + nu],
-                        &pt[nx + nu..],
-                        b2,
-                        &mut nhess[..nn * nn],
-                        |o| o[0],
-                    );
+                    slot.advance(na);
                 }
                 let sm = &st_s[s * nn * nloc..(s + 1) * nn * nloc];
                 let w = st_w[s];
@@ -616,6 +629,433 @@ impl Transcription {
             }
         }
         Ok(())
+    }
+
+    /// First-order sensitivities of interval `i` with vector duals, one RK4 pass per chunk of [`W1`]
+    /// local directions: the running-cost value and gradient (`gloc`), the least-squares residuals and
+    /// their Jacobians, the stage points and sensitivities for the generalized Gauss-Newton block, the
+    /// gap values and Jacobian.
+    fn interval_dual(
+        &self,
+        k: usize,
+        i: usize,
+        z: &[f64],
+        ws: &mut Workspace,
+        ggn: bool,
+        nr: usize,
+    ) -> Result<()> {
+        let ph = &self.problem.phases[k];
+        let lay = &self.layout.phases[k];
+        let (nx, nu, np) = (ph.nx, ph.nu, self.layout.np);
+        let pwl = lay.piecewise_linear();
+        let (t_val, _) = self.interval_seeds(k, z);
+        let inv_n = 1.0 / lay.intervals as f64;
+        let gb = &self.blocks[self.gap_block(k, i)];
+        let Workspace {
+            b1,
+            s1,
+            constraints,
+            objective,
+            jtrip,
+            vars,
+            ls_r,
+            ls_j,
+            st_pt,
+            st_w,
+            st_s,
+            gloc,
+            cache,
+            ..
+        } = ws;
+        let nloc = vars.len();
+        // Local positions: x, u0, (u1), (T), p.
+        let iu1 = nx + nu;
+        let it = iu1 + if pwl { nu } else { 0 };
+        let ip = it + usize::from(lay.duration.is_some());
+        let nn = nx + nu + np;
+        for c0 in (0..nloc).step_by(W1) {
+            let wq = W1.min(nloc - c0);
+            let sd = |j: usize| in_chunk(j, c0, W1);
+            let Bufs { x, u0, u1, p, out } = b1;
+            for j in 0..nx {
+                x[j] = seed1(z[vars[j]], sd(j));
+            }
+            for j in 0..nu {
+                u0[j] = seed1(z[vars[nx + j]], sd(nx + j));
+                if pwl {
+                    u1[j] = seed1(z[vars[iu1 + j]], sd(iu1 + j));
+                }
+            }
+            for j in 0..np {
+                p[j] = seed1(z[vars[ip + j]], sd(ip + j));
+            }
+            let dt = if lay.duration.is_some() {
+                seed1(t_val, sd(it)) * inv_n
+            } else {
+                D1::from(t_val * inv_n)
+            };
+            let (p, dynf) = (&p[..np], &*ph.dynamics);
+            let mut rhs = |x: &[D1], u: &[D1], o: &mut [D1]| Eval::<D1>::eval(dynf, x, u, p, o);
+            let mut acc = D1::from(0.0);
+            let mut sidx = 0;
+            integrate_interval(
+                &mut rhs,
+                &mut x[..nx],
+                &u0[..nu],
+                pwl.then_some(&u1[..nu]),
+                dt,
+                ph.substeps,
+                s1,
+                |xs, us, w| {
+                    let mut row = 0;
+                    let mut slot = cache.start(sidx);
+                    for t in &ph.running {
+                        let d = t.f.dim();
+                        if matches!(t.form, CostForm::General) {
+                            let na = t.f.inputs().map_or(nn, <[usize]>::len);
+                            let l = cached_first(&*t.f, xs, us, p, cache, slot, c0 == 0);
+                            slot.advance(na);
+                            if let Some(l) = l {
+                                acc += w * l;
+                                continue;
+                            }
+                        }
+                        Eval::<D1>::eval(&*t.f, xs, us, p, &mut out[..d]);
+                        match &t.form {
+                            CostForm::General => acc += w * out[0],
+                            CostForm::LeastSquares { weights } => {
+                                for r in 0..d {
+                                    let rr = (sidx * nr + row) * nloc + c0;
+                                    if weights[r] == 0.0 {
+                                        ls_r[sidx * nr + row] = 0.0;
+                                        ls_j[rr..rr + wq].fill(0.0);
+                                    } else {
+                                        let big_r = (w * weights[r]).sqrt() * out[r];
+                                        ls_r[sidx * nr + row] = big_r.re;
+                                        eps1_into(&big_r, &mut ls_j[rr..rr + wq]);
+                                    }
+                                    row += 1;
+                                }
+                            }
+                        }
+                    }
+                    if ggn {
+                        let pt = &mut st_pt[sidx * nn..(sidx + 1) * nn];
+                        st_w[sidx] = w.re;
+                        for (a, v) in xs.iter().chain(us.iter()).chain(p.iter()).enumerate() {
+                            pt[a] = v.re;
+                            let base = (sidx * nn + a) * nloc + c0;
+                            eps1_into(v, &mut st_s[base..base + wq]);
+                        }
+                    }
+                    sidx += 1;
+                },
+            );
+            if c0 == 0 {
+                if !acc.re.is_finite() {
+                    return Err(nonfinite(self, k, format!("interval {i}"), "running cost"));
+                }
+                *objective += acc.re;
+            }
+            if let Some(e) = acc.eps.0.as_ref() {
+                for (g, v) in gloc[c0..c0 + wq].iter_mut().zip(e.iter()) {
+                    *g += v;
+                }
+            }
+            let next = lay.state(i + 1);
+            for j in 0..nx {
+                if c0 == 0 {
+                    if !x[j].re.is_finite() {
+                        return Err(nonfinite(self, k, format!("interval {i}"), "dynamics"));
+                    }
+                    constraints[gb.row0 + j] = x[j].re - z[next + j];
+                }
+                let dst = &mut jtrip[gb.slot + j * nloc + c0..gb.slot + j * nloc + c0 + wq];
+                eps1_into(&x[j], dst);
+                if dst.iter().any(|v| !v.is_finite()) {
+                    return Err(nonfinite(
+                        self,
+                        k,
+                        format!("interval {i}"),
+                        "dynamics derivative",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// First-order sensitivities of interval `i` in plain `f64` (same outputs as
+    /// [`Transcription::interval_dual`]), from the analytic Jacobians of the dynamics and the running
+    /// terms: RK4 propagated together with its variational equations, `S' = f_x S + f_u S_u + f_p S_p`
+    /// stage by stage (the stage weights' dependence on a free duration included), in one pass for all
+    /// local directions. Returns `Ok(false)`, having committed nothing but scratch, as soon as a
+    /// piece lacks analytic derivatives.
+    fn interval_real(
+        &self,
+        k: usize,
+        i: usize,
+        z: &[f64],
+        ws: &mut Workspace,
+        ggn: bool,
+        nr: usize,
+    ) -> Result<bool> {
+        let ph = &self.problem.phases[k];
+        let lay = &self.layout.phases[k];
+        let (nx, nu, np) = (ph.nx, ph.nu, self.layout.np);
+        let pwl = lay.piecewise_linear();
+        let (t_val, _) = self.interval_seeds(k, z);
+        let inv_n = 1.0 / lay.intervals as f64;
+        let gb = &self.blocks[self.gap_block(k, i)];
+        let Workspace {
+            real,
+            constraints,
+            objective,
+            jtrip,
+            vars,
+            ls_r,
+            ls_j,
+            st_pt,
+            st_w,
+            st_s,
+            gloc,
+            cache,
+            ..
+        } = ws;
+        let nloc = vars.len();
+        let nn = nx + nu + np;
+        let iu1 = nx + nu;
+        let it = iu1 + if pwl { nu } else { 0 };
+        let free = lay.duration.is_some();
+        let cols = Cols {
+            nx,
+            nu,
+            np,
+            nloc,
+            u1: pwl.then_some(iu1),
+            ip: it + usize::from(free),
+        };
+        let p = &z[self.layout.parameters..self.layout.parameters + np];
+        let Real {
+            x,
+            s,
+            xs,
+            sxs,
+            u0,
+            u1,
+            us,
+            kv,
+            dk,
+            fj,
+            fv,
+            grow,
+            row: rowbuf,
+        } = real;
+        for j in 0..nx {
+            x[j] = z[vars[j]];
+        }
+        for j in 0..nu {
+            u0[j] = z[vars[nx + j]];
+            if pwl {
+                u1[j] = z[vars[iu1 + j]];
+            }
+        }
+        let s = &mut s[..nx * nloc];
+        s.fill(0.0);
+        for j in 0..nx {
+            s[j * nloc + j] = 1.0;
+        }
+        let dynf = &*ph.dynamics;
+        let substeps = ph.substeps;
+        // The same step arithmetic as `integrate_interval`; `d*` are derivatives with respect to T.
+        let dt = t_val * inv_n;
+        let h = dt * (1.0 / substeps as f64);
+        let dh = if free {
+            inv_n * (1.0 / substeps as f64)
+        } else {
+            0.0
+        };
+        let (half, dhalf) = (h * 0.5, dh * 0.5);
+        let (w_end, w_mid) = (h * (1.0 / 6.0), h * (1.0 / 3.0));
+        let (dw_end, dw_mid) = (dh * (1.0 / 6.0), dh * (1.0 / 3.0));
+        let mut acc = 0.0;
+        let mut sidx = 0;
+        for step in 0..substeps {
+            let t0 = step as f64 / substeps as f64;
+            let tm = (step as f64 + 0.5) / substeps as f64;
+            let t1 = (step as f64 + 1.0) / substeps as f64;
+            for stage in 0..4 {
+                let (tau, w, dw) = match stage {
+                    0 => (t0, w_end, dw_end),
+                    1 | 2 => (tm, w_mid, dw_mid),
+                    _ => (t1, w_end, dw_end),
+                };
+                // Stage point and its sensitivity: x + c k_prev, S + c dk_prev (+ dc k_prev on T).
+                if stage == 0 {
+                    xs[..nx].copy_from_slice(&x[..nx]);
+                    sxs[..nx * nloc].copy_from_slice(s);
+                } else {
+                    let (c, dc) = if stage == 3 { (h, dh) } else { (half, dhalf) };
+                    let kp = &kv[(stage - 1) * nx..stage * nx];
+                    let dkp = &dk[(stage - 1) * nx * nloc..stage * nx * nloc];
+                    for j in 0..nx {
+                        xs[j] = x[j] + c * kp[j];
+                        let (sr, dr) = (
+                            &mut sxs[j * nloc..(j + 1) * nloc],
+                            &dkp[j * nloc..(j + 1) * nloc],
+                        );
+                        for ((o, a), b) in sr.iter_mut().zip(&s[j * nloc..(j + 1) * nloc]).zip(dr) {
+                            *o = a + c * b;
+                        }
+                        if free {
+                            sr[it] += dc * kp[j];
+                        }
+                    }
+                }
+                for j in 0..nu {
+                    us[j] = if pwl {
+                        u0[j] + (u1[j] - u0[j]) * tau
+                    } else {
+                        u0[j]
+                    };
+                }
+                let (xs, us) = (&xs[..nx], &us[..nu]);
+                let sxs = &sxs[..nx * nloc];
+                let ks = &mut kv[stage * nx..(stage + 1) * nx];
+                if !dynf.jacobian(xs, us, p, ks, &mut fj[..nx * nn]) {
+                    return Ok(false);
+                }
+                let dks = &mut dk[stage * nx * nloc..(stage + 1) * nx * nloc];
+                for j in 0..nx {
+                    cols.chain(
+                        tau,
+                        &fj[j * nn..(j + 1) * nn],
+                        sxs,
+                        &mut dks[j * nloc..(j + 1) * nloc],
+                    );
+                }
+                // The running terms at the stage point.
+                let mut row = 0;
+                let mut slot = cache.start(sidx);
+                for t in &ph.running {
+                    let d = t.f.dim();
+                    match &t.form {
+                        CostForm::General => {
+                            let declared = t.f.inputs();
+                            let na = declared.map_or(nn, <[usize]>::len);
+                            let g = &mut cache.g[slot.g..slot.g + na];
+                            let Some(v) = t.f.derivatives(
+                                xs,
+                                us,
+                                p,
+                                g,
+                                &mut cache.h[slot.h..slot.h + na * na],
+                            ) else {
+                                return Ok(false);
+                            };
+                            cache.v[slot.term] = v;
+                            cache.ok[slot.term] = true;
+                            acc += w * v;
+                            grow[..nn].fill(0.0);
+                            for (a, ga) in g.iter().enumerate() {
+                                grow[declared.map_or(a, |v| v[a])] = *ga;
+                            }
+                            cols.chain(tau, &grow[..nn], sxs, &mut rowbuf[..nloc]);
+                            for (o, r) in gloc[..nloc].iter_mut().zip(&rowbuf[..nloc]) {
+                                *o += w * r;
+                            }
+                            if free {
+                                gloc[it] += dw * v;
+                            }
+                            slot.advance(na);
+                        }
+                        CostForm::LeastSquares { weights } => {
+                            if !t.f.jacobian(xs, us, p, &mut fv[..d], &mut fj[..d * nn]) {
+                                return Ok(false);
+                            }
+                            for r in 0..d {
+                                let ri = sidx * nr + row;
+                                let lj = &mut ls_j[ri * nloc..(ri + 1) * nloc];
+                                if weights[r] == 0.0 {
+                                    ls_r[ri] = 0.0;
+                                    lj.fill(0.0);
+                                } else {
+                                    // R = sqrt(w q) r: dR = sqrt(w q) dr + r q dw / (2 sqrt(w q)).
+                                    let sw = (w * weights[r]).sqrt();
+                                    ls_r[ri] = sw * fv[r];
+                                    cols.chain(tau, &fj[r * nn..(r + 1) * nn], sxs, lj);
+                                    lj.iter_mut().for_each(|v| *v *= sw);
+                                    if free {
+                                        lj[it] += fv[r] * (weights[r] * dw / (2.0 * sw));
+                                    }
+                                }
+                                row += 1;
+                            }
+                        }
+                    }
+                }
+                if ggn {
+                    let pt = &mut st_pt[sidx * nn..(sidx + 1) * nn];
+                    st_w[sidx] = w;
+                    pt[..nx].copy_from_slice(xs);
+                    pt[nx..nx + nu].copy_from_slice(us);
+                    pt[nx + nu..].copy_from_slice(p);
+                    let sm = &mut st_s[sidx * nn * nloc..(sidx + 1) * nn * nloc];
+                    sm[..nx * nloc].copy_from_slice(sxs);
+                    sm[nx * nloc..].fill(0.0);
+                    for m in 0..nu {
+                        cols.control_row(tau, m, &mut sm[(nx + m) * nloc..(nx + m + 1) * nloc]);
+                    }
+                    for q in 0..np {
+                        sm[(nx + nu + q) * nloc + cols.ip + q] = 1.0;
+                    }
+                }
+                sidx += 1;
+            }
+            // x += w_end (k1 + k4) + w_mid (k2 + k3), and likewise for S (plus the weights' T part).
+            let (k0, rest) = kv.split_at(nx);
+            let (k1, rest) = rest.split_at(nx);
+            let (k2, k3) = rest.split_at(nx);
+            let nb = nx * nloc;
+            for j in 0..nx {
+                x[j] += w_end * (k0[j] + k3[j]) + w_mid * (k1[j] + k2[j]);
+                let r = j * nloc..(j + 1) * nloc;
+                let sr = &mut s[r.clone()];
+                let (d0, d1) = (&dk[r.start..r.end], &dk[nb + r.start..nb + r.end]);
+                let (d2, d3) = (
+                    &dk[2 * nb + r.start..2 * nb + r.end],
+                    &dk[3 * nb + r.start..3 * nb + r.end],
+                );
+                for c in 0..nloc {
+                    sr[c] += w_end * (d0[c] + d3[c]) + w_mid * (d1[c] + d2[c]);
+                }
+                if free {
+                    sr[it] += dw_end * (k0[j] + k3[j]) + dw_mid * (k1[j] + k2[j]);
+                }
+            }
+        }
+        if !acc.is_finite() {
+            return Err(nonfinite(self, k, format!("interval {i}"), "running cost"));
+        }
+        *objective += acc;
+        let next = lay.state(i + 1);
+        for j in 0..nx {
+            if !x[j].is_finite() {
+                return Err(nonfinite(self, k, format!("interval {i}"), "dynamics"));
+            }
+            constraints[gb.row0 + j] = x[j] - z[next + j];
+            let row = &s[j * nloc..(j + 1) * nloc];
+            if row.iter().any(|v| !v.is_finite()) {
+                return Err(nonfinite(
+                    self,
+                    k,
+                    format!("interval {i}"),
+                    "dynamics derivative",
+                ));
+            }
+            jtrip[gb.slot + j * nloc..gb.slot + (j + 1) * nloc].copy_from_slice(row);
+        }
+        Ok(true)
     }
 
     fn interval_second(
@@ -1008,6 +1448,9 @@ fn node_jacobian(
     let (nx, nu, np) = (x.len(), u.len(), p.len());
     let nn = nx + nu + np;
     let d = val.len();
+    if f.jacobian(x, u, p, val, &mut jac[..d * nn]) {
+        return;
+    }
     for c0 in (0..nn.max(1)).step_by(W1) {
         let sd = |j: usize| in_chunk(j, c0, W1);
         for j in 0..nx {
@@ -1031,19 +1474,80 @@ fn node_jacobian(
     }
 }
 
-/// Adds the Hessian (full, row-major `nn x nn`) of `combine(f(x, u, p))` to `h`, in W2 x W2 blocks.
+/// Where the local directions of an interval sit (`x`, `u0`, `u1` when piecewise linear, `T` when
+/// free, `p`), for chaining a stage Jacobian through the stage sensitivity.
+#[derive(Debug, Clone, Copy)]
+struct Cols {
+    nx: usize,
+    nu: usize,
+    np: usize,
+    nloc: usize,
+    u1: Option<usize>,
+    ip: usize,
+}
+
+impl Cols {
+    /// `out = jrow · S_stage`: `jrow` is one row of a Jacobian over `[x, u, p]` at a stage point,
+    /// `sxs` the stage state's sensitivity (`nx x nloc`); the stage control is `u0` (or
+    /// `u0 + (u1 - u0) tau`) and the parameters are local directions themselves.
+    #[inline]
+    fn chain(&self, tau: f64, jrow: &[f64], sxs: &[f64], out: &mut [f64]) {
+        let (nx, nloc) = (self.nx, self.nloc);
+        out[..nloc].fill(0.0);
+        // Structural zeros of the Jacobian (most of them, for centroidal dynamics) cost a test only.
+        for (b, &f) in jrow[..nx].iter().enumerate() {
+            if f != 0.0 {
+                for (o, s) in out[..nloc].iter_mut().zip(&sxs[b * nloc..(b + 1) * nloc]) {
+                    *o += f * s;
+                }
+            }
+        }
+        let ju = &jrow[nx..nx + self.nu];
+        match self.u1 {
+            None => {
+                for (o, f) in out[nx..nx + self.nu].iter_mut().zip(ju) {
+                    *o += f;
+                }
+            }
+            Some(i1) => {
+                for (m, &f) in ju.iter().enumerate() {
+                    out[nx + m] += f * (1.0 - tau);
+                    out[i1 + m] += f * tau;
+                }
+            }
+        }
+        for q in 0..self.np {
+            out[self.ip + q] += jrow[nx + self.nu + q];
+        }
+    }
+
+    /// Sets the nonzero entries of the sensitivity of stage control `m` (a zeroed row of `nloc`).
+    #[inline]
+    fn control_row(&self, tau: f64, m: usize, out: &mut [f64]) {
+        match self.u1 {
+            None => out[self.nx + m] = 1.0,
+            Some(i1) => {
+                out[self.nx + m] = 1.0 - tau;
+                out[i1 + m] = tau;
+            }
+        }
+    }
+}
+
 /// A general term's value as a first-order dual from its analytic derivatives
 /// ([`crate::Function::derivatives`]): `l(v) + Σ_i ∂l/∂v_i (v_i - v_i.re)` over the declared inputs,
-/// which carries the chain rule through whatever the inputs depend on. `None` when the function has
-/// no analytic derivatives.
-fn analytic_first(
+/// which carries the chain rule through whatever the inputs depend on. With `compute` the derivatives
+/// are evaluated at the plain point and stored in `slot` (Hessian included, for the Gauss-Newton
+/// block); otherwise the stored ones are reused (the point is the same in every chunk). `None` when
+/// the function has no analytic derivatives.
+fn cached_first(
     f: &dyn FunctionObject,
     x: &[D1],
     u: &[D1],
     p: &[D1],
-    pt: &mut [f64],
-    g: &mut [f64],
-    h: &mut [f64],
+    cache: &mut StageCache,
+    slot: Slot,
+    compute: bool,
 ) -> Option<D1> {
     let (nx, nu) = (x.len(), u.len());
     let nn = nx + nu + p.len();
@@ -1056,26 +1560,37 @@ fn analytic_first(
             p[j - nx - nu]
         }
     };
-    for (j, v) in pt[..nn].iter_mut().enumerate() {
-        *v = input(j).re;
-    }
     let declared = f.inputs();
     let na = declared.map_or(nn, <[usize]>::len);
-    let v = f.derivatives(
-        &pt[..nx],
-        &pt[nx..nx + nu],
-        &pt[nx + nu..nn],
-        &mut g[..na],
-        &mut h[..na * na],
-    )?;
-    let mut l = D1::from(v);
-    for (i, gi) in g[..na].iter().enumerate() {
+    let StageCache {
+        v, ok, g, h, pt, ..
+    } = cache;
+    if compute {
+        for (j, v) in pt[..nn].iter_mut().enumerate() {
+            *v = input(j).re;
+        }
+        let r = f.derivatives(
+            &pt[..nx],
+            &pt[nx..nx + nu],
+            &pt[nx + nu..nn],
+            &mut g[slot.g..slot.g + na],
+            &mut h[slot.h..slot.h + na * na],
+        );
+        ok[slot.term] = r.is_some();
+        v[slot.term] = r.unwrap_or(0.0);
+    }
+    if !ok[slot.term] {
+        return None;
+    }
+    let mut l = D1::from(v[slot.term]);
+    for (i, gi) in g[slot.g..slot.g + na].iter().enumerate() {
         let d = input(declared.map_or(i, |v| v[i]));
         l += (d - d.re) * *gi;
     }
     Some(l)
 }
 
+/// Adds the Hessian (full, row-major `nn x nn`) of `combine(f(x, u, p))` to `h`, in W2 x W2 blocks.
 fn node_hessian(
     f: &dyn FunctionObject,
     x: &[f64],
@@ -1141,5 +1656,270 @@ fn node_hessian(
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Dynamics, Function, Phase, Problem, Scalar};
+
+    /// Nonlinear dynamics with a parameter: `x0' = x1`, `x1' = -p0 sin x0 + u0 x2`,
+    /// `x2' = u1 - x1 x2`, with its hand-written Jacobian when `analytic`.
+    struct Nl {
+        analytic: bool,
+        np: usize,
+    }
+    impl Dynamics for Nl {
+        fn nx(&self) -> usize {
+            3
+        }
+        fn nu(&self) -> usize {
+            2
+        }
+        fn np(&self) -> usize {
+            self.np
+        }
+        fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], dx: &mut [D]) {
+            dx[0] = x[1];
+            dx[1] = -(p[0] * x[0].sin()) + u[0] * x[2];
+            dx[2] = u[1] - x[1] * x[2];
+        }
+        fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], dx: &mut [f64], j: &mut [f64]) -> bool {
+            if !self.analytic {
+                return false;
+            }
+            self.eval(x, u, p, dx);
+            let nn = x.len() + u.len() + p.len();
+            j[..3 * nn].fill(0.0);
+            j[1] = 1.0;
+            j[nn] = -p[0] * x[0].cos();
+            j[nn + 2] = u[0];
+            j[nn + 3] = x[2];
+            j[nn + 5] = -x[0].sin();
+            j[2 * nn + 1] = -x[2];
+            j[2 * nn + 2] = -x[1];
+            j[2 * nn + 4] = 1.0;
+            true
+        }
+    }
+
+    /// Residual `(x0 x1, u0 + sin x2, u1 p0)`, with its Jacobian when `analytic`.
+    struct Res {
+        analytic: bool,
+    }
+    impl Function for Res {
+        fn dim(&self) -> usize {
+            3
+        }
+        fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], r: &mut [D]) {
+            r[0] = x[0] * x[1];
+            r[1] = u[0] + x[2].sin();
+            r[2] = u[1] * p[0];
+        }
+        fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], r: &mut [f64], j: &mut [f64]) -> bool {
+            if !self.analytic {
+                return false;
+            }
+            self.eval(x, u, p, r);
+            let nn = x.len() + u.len() + p.len();
+            j[..3 * nn].fill(0.0);
+            j[0] = x[1];
+            j[1] = x[0];
+            j[nn + 2] = x[2].cos();
+            j[nn + 3] = 1.0;
+            j[2 * nn + 4] = p[0];
+            j[2 * nn + 5] = u[1];
+            true
+        }
+    }
+
+    /// General cost `exp(0.3 x1) + 0.5 x2² u0` over the declared inputs `[x1, x2, u0]`, analytic.
+    struct Gen;
+    impl Function for Gen {
+        fn dim(&self) -> usize {
+            1
+        }
+        fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], o: &mut [D]) {
+            o[0] = (x[1] * 0.3).exp() + x[2] * x[2] * u[0] * 0.5;
+        }
+        fn inputs(&self) -> Option<Vec<usize>> {
+            Some(vec![1, 2, 3])
+        }
+        fn derivatives(
+            &self,
+            x: &[f64],
+            u: &[f64],
+            _p: &[f64],
+            g: &mut [f64],
+            h: &mut [f64],
+        ) -> Option<f64> {
+            let e = (0.3 * x[1]).exp();
+            g[..3].copy_from_slice(&[0.3 * e, x[2] * u[0], 0.5 * x[2] * x[2]]);
+            h[..9].copy_from_slice(&[0.09 * e, 0.0, 0.0, 0.0, u[0], x[2], 0.0, x[2], 0.0]);
+            Some(e + 0.5 * x[2] * x[2] * u[0])
+        }
+    }
+
+    /// One phase of `Nl` with both running terms; `extra` unused parameters widen the interval past one
+    /// dual chunk (16 directions).
+    fn problem(analytic: (bool, bool), free: bool, pwl: bool, extra: usize) -> Problem {
+        let mut ph = Phase::new(
+            "p",
+            Nl {
+                analytic: analytic.0,
+                np: 1 + extra,
+            },
+            4,
+        )
+        .substeps(2)
+        .running_least_squares(
+            "res",
+            Res {
+                analytic: analytic.1,
+            },
+            &[1.0, 0.0, 2.5],
+        )
+        .running_cost("gen", Gen);
+        ph = if free {
+            ph.free_duration(0.5, 2.0, 1.0)
+        } else {
+            ph.duration(0.9)
+        };
+        if pwl {
+            ph = ph.piecewise_linear_controls();
+        }
+        let np = 1 + extra;
+        Problem::builder()
+            .phase(ph)
+            .parameters(&vec![-10.0; np], &vec![10.0; np], &vec![1.0; np])
+            .build()
+            .expect("valid test problem")
+    }
+
+    fn point(tr: &Transcription) -> Vec<f64> {
+        let mut seed = 11u64;
+        let mut z: Vec<f64> = (0..tr.n())
+            .map(|_| {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+            })
+            .collect();
+        if let Some(v) = tr.layout.phases[0].duration {
+            z[v] = 1.1;
+        }
+        z[tr.layout.parameters] = 1.3;
+        z
+    }
+
+    /// `max |a - b| <= tol * max(1, max |b|)`.
+    fn agree(a: &[f64], b: &[f64], tol: f64, what: &str) {
+        let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!((x - y).abs() <= tol * scale, "{what}[{i}]: {x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn analytic_sensitivities_match_the_dual_path() {
+        // Both paths compute the same exact derivatives (RK4 and its variational equations); they
+        // differ only in the order of floating-point operations, so 1e-12 relative to the largest
+        // entry is round-off with margin. Every combination of free duration (T column), piecewise
+        // linear controls (u1 columns) and one or two dual chunks, in every Hessian mode.
+        for free in [false, true] {
+            for pwl in [false, true] {
+                for extra in [0, 12] {
+                    let tr = Transcription::new(&problem((true, true), free, pwl, extra));
+                    let z = point(&tr);
+                    let lam: Vec<f64> = (0..tr.m()).map(|r| 0.1 * r as f64 - 0.3).collect();
+                    for hessian in [
+                        HessianMode::GaussNewton,
+                        HessianMode::Mixed,
+                        HessianMode::Exact,
+                    ] {
+                        let req = EvalRequest::Derivatives {
+                            hessian,
+                            multipliers: Some(&lam),
+                        };
+                        let (mut wa, mut wd) = (Workspace::new(&tr), Workspace::new(&tr));
+                        wd.set_analytic_sensitivities(false);
+                        tr.evaluate(&z, &mut wa, req).unwrap();
+                        tr.evaluate(&z, &mut wd, req).unwrap();
+                        assert_eq!(wa.analytic_intervals(), 4, "analytic path taken");
+                        assert_eq!(wd.analytic_intervals(), 0, "dual path forced");
+                        let what = format!("free {free} pwl {pwl} extra {extra} {hessian:?}");
+                        agree(&[wa.objective], &[wd.objective], 1e-12, &what);
+                        agree(&wa.gradient, &wd.gradient, 1e-12, &what);
+                        agree(&wa.constraints, &wd.constraints, 1e-12, &what);
+                        agree(&wa.jacobian, &wd.jacobian, 1e-12, &what);
+                        agree(&wa.hessian, &wd.hessian, 1e-12, &what);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn dual_path_is_taken_without_every_analytic_derivative() {
+        // A phase whose dynamics or least-squares residual lacks the hook falls back to the dual
+        // numbers (no interval counted analytic) and gives the same results as the analytic problem.
+        let full = Transcription::new(&problem((true, true), true, true, 12));
+        let z = point(&full);
+        let req = EvalRequest::Derivatives {
+            hessian: HessianMode::GaussNewton,
+            multipliers: None,
+        };
+        let mut wf = Workspace::new(&full);
+        full.evaluate(&z, &mut wf, req).unwrap();
+        assert_eq!(wf.analytic_intervals(), 4);
+        for missing in [(false, true), (true, false), (false, false)] {
+            let tr = Transcription::new(&problem(missing, true, true, 12));
+            let mut ws = Workspace::new(&tr);
+            tr.evaluate(&z, &mut ws, req).unwrap();
+            assert_eq!(ws.analytic_intervals(), 0, "{missing:?} falls back");
+            // Same tolerance and reason as above.
+            agree(&ws.gradient, &wf.gradient, 1e-12, "gradient");
+            agree(&ws.jacobian, &wf.jacobian, 1e-12, "jacobian");
+            agree(&ws.hessian, &wf.hessian, 1e-12, "hessian");
+        }
+    }
+
+    #[test]
+    fn analytic_hooks_match_central_differences() {
+        // The test models' hand-written Jacobians against central differences of `eval`, h = 1e-6:
+        // truncation ~h² |f'''| ~1e-12 and rounding ~1e-10 on O(1) values, so 1e-8 is safe.
+        let (x, u, p) = ([0.3, -0.7, 0.4], [0.9, -0.2], [1.3, 0.0]);
+        let nn = 7;
+        let fd = |f: &dyn Fn(&[f64], &[f64], &[f64], &mut [f64]), d: usize, jac: &[f64]| {
+            let h = 1e-6;
+            for c in 0..nn {
+                let mut v: Vec<f64> = x.iter().chain(&u).chain(&p).copied().collect();
+                let (mut fp, mut fm) = (vec![0.0; d], vec![0.0; d]);
+                v[c] += h;
+                f(&v[..3], &v[3..5], &v[5..], &mut fp);
+                v[c] -= 2.0 * h;
+                f(&v[..3], &v[3..5], &v[5..], &mut fm);
+                for r in 0..d {
+                    let q = (fp[r] - fm[r]) / (2.0 * h);
+                    assert!(
+                        (q - jac[r * nn + c]).abs() < 1e-8,
+                        "{r},{c}: {q} vs {}",
+                        jac[r * nn + c]
+                    );
+                }
+            }
+        };
+        let (mut v, mut j) = ([0.0; 3], [0.0; 21]);
+        let dy = Nl {
+            analytic: true,
+            np: 2,
+        };
+        assert!(dy.jacobian(&x, &u, &p, &mut v, &mut j));
+        fd(&|x, u, p, o| Dynamics::eval(&dy, x, u, p, o), 3, &j);
+        let r = Res { analytic: true };
+        assert!(r.jacobian(&x, &u, &p, &mut v, &mut j));
+        fd(&|x, u, p, o| Function::eval(&r, x, u, p, o), 3, &j);
     }
 }

@@ -283,6 +283,13 @@ impl Function for RatesResidual {
         r[..3].copy_from_slice(&a);
         r[3..].copy_from_slice(&l);
     }
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], r: &mut [f64], jac: &mut [f64]) -> bool {
+        // Analytic rows: the transcription then propagates the RK4 sensitivities in plain f64.
+        self.eval(x, u, p, r);
+        self.0
+            .rates_jacobian(x, u, jac, x.len() + u.len() + p.len(), 0);
+        true
+    }
 }
 
 /// Terminal rest (eq. 4.20e): `(c - c_f, c_dot, l, c_ddot, l_dot) = 0`.
@@ -892,6 +899,102 @@ mod tests {
                         (hv - fdh).abs() <= 1e-4 * (1.0 + fdh.abs()),
                         "hess {b},{a}: {hv} vs {fdh}"
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn analytic_sensitivities_match_the_dual_path() {
+        // The centroidal dynamics and the effort residual have analytic Jacobians and the occupancy
+        // term analytic derivatives, so every interval takes the plain-f64 sensitivity pass; forcing the
+        // dual numbers must give the same values and derivatives up to the order of floating-point
+        // operations: 1e-12 relative to the largest entry. Both formulations, with free durations (the T
+        // column) and at a perturbed guess (nonzero velocities and momenta).
+        let model = OccupancyModel::builtin("talos").expect("shipped mixtures");
+        let mix = mixtures_from_model(&model);
+        let sc = crate::locomotion::Scenario::builtin("stairs-handrail-15cm", None).unwrap();
+        for (control, free) in [
+            (ControlKind::Wrench, false),
+            (ControlKind::Wrench, true),
+            (ControlKind::Forces, true),
+        ] {
+            let settings = LocomotionSettings {
+                control,
+                optimize_durations: free,
+                ..LocomotionSettings::default()
+            };
+            let rp = ResolvedProblem::new(&sc, &settings, Some(&mix)).unwrap();
+            let tr = ocp::Transcription::new(&rp.build().unwrap());
+            let mut z = tr.pack(&rp.initial_guess()).unwrap();
+            for (j, v) in z.iter_mut().enumerate() {
+                *v += 0.02 * (j as f64 * 0.7).sin();
+            }
+            let req = ocp::EvalRequest::Derivatives {
+                hessian: HessianMode::GaussNewton,
+                multipliers: None,
+            };
+            let (mut wa, mut wd) = (ocp::Workspace::new(&tr), ocp::Workspace::new(&tr));
+            wd.set_analytic_sensitivities(false);
+            tr.evaluate(&z, &mut wa, req).unwrap();
+            tr.evaluate(&z, &mut wd, req).unwrap();
+            let intervals: usize = tr.problem().phases().iter().map(|p| p.intervals()).sum();
+            assert_eq!(
+                wa.analytic_intervals(),
+                intervals,
+                "{control:?}: analytic path"
+            );
+            assert_eq!(wd.analytic_intervals(), 0);
+            let agree = |a: &[f64], b: &[f64], what: &str| {
+                let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                    assert!(
+                        (x - y).abs() <= 1e-12 * scale,
+                        "{control:?} free {free} {what}[{i}]: {x} vs {y}"
+                    );
+                }
+            };
+            agree(&[wa.objective], &[wd.objective], "objective");
+            agree(&wa.gradient, &wd.gradient, "gradient");
+            agree(&wa.constraints, &wd.constraints, "constraints");
+            agree(&wa.jacobian, &wd.jacobian, "jacobian");
+            agree(&wa.hessian, &wd.hessian, "hessian");
+        }
+    }
+
+    #[test]
+    fn rates_residual_jacobian_matches_central_differences() {
+        // The effort residual's analytic Jacobian (rows of the dynamics' rates) against central
+        // differences of `eval`: the rates are bilinear, so h = 1e-6 leaves rounding only (~1e-9 on
+        // entries of size |g| ~ 10): tolerance 1e-7.
+        let x = [0.1, -0.2, 0.8, 0.3, 0.05, -0.1, 0.02, -0.03, 0.01];
+        let pts = vec![[0.1, 0.1, 0.0], [-0.1, 0.1, 0.0], [0.3, -0.1, 0.1]];
+        for (dy, u) in [
+            (
+                CentroidalDynamics::Wrench,
+                vec![0.1, -0.05, 1.02, 0.2, 0.3, -0.01],
+            ),
+            (
+                CentroidalDynamics::Forces(pts),
+                vec![0.01, 0.02, 0.3, -0.02, 0.0, 0.35, 0.0, 0.01, 0.33],
+            ),
+        ] {
+            let res = RatesResidual(dy);
+            let nn = NX + u.len();
+            let (mut r, mut jac) = ([0.0; 6], vec![f64::NAN; 6 * nn]);
+            assert!(res.jacobian(&x, &u, &[], &mut r, &mut jac));
+            let h = 1e-6;
+            for c in 0..nn {
+                let mut v: Vec<f64> = x.iter().chain(&u).copied().collect();
+                let (mut rp, mut rm) = ([0.0; 6], [0.0; 6]);
+                v[c] += h;
+                res.eval(&v[..NX], &v[NX..], &[], &mut rp);
+                v[c] -= 2.0 * h;
+                res.eval(&v[..NX], &v[NX..], &[], &mut rm);
+                for i in 0..6 {
+                    let fd = (rp[i] - rm[i]) / (2.0 * h);
+                    let a = jac[i * nn + c];
+                    assert!((fd - a).abs() < 1e-7, "d r{i}/d z{c}: {a} vs {fd}");
                 }
             }
         }
