@@ -567,7 +567,9 @@ impl Transcription {
             // Generalized Gauss-Newton for general running terms: w Sᵀ ∇²l S at each stage point.
             for s in 0..n_stages {
                 let pt = &st_pt[s * nn..(s + 1) * nn];
-                nhess[..nn * nn].fill(0.0);
+                let sm = &st_s[s * nn * nloc..(s + 1) * nn * nloc];
+                let w = st_w[s];
+                let mut dense = false;
                 let mut slot = cache.start(s);
                 for t in ph
                     .running
@@ -576,16 +578,40 @@ impl Transcription {
                 {
                     let declared = t.f.inputs();
                     let na = declared.map_or(nn, <[usize]>::len);
-                    // Analytic Hessians were stored when the stage was first evaluated.
                     if cache.ok[slot.term] {
+                        // The analytic Hessian stored when the stage was evaluated, over the term's
+                        // own inputs (3 for the CoM density): w S_aᵀ H S_a with S_a those rows of S.
                         let hh = &cache.h[slot.h..slot.h + na * na];
                         let act = |i: usize| declared.map_or(i, |v| v[i]);
                         for a in 0..na {
+                            let trow = &mut tmat[a * nloc..(a + 1) * nloc];
+                            trow.fill(0.0);
                             for c in 0..na {
-                                nhess[act(a) * nn + act(c)] += hh[a * na + c];
+                                let hv = hh[a * na + c];
+                                if hv != 0.0 {
+                                    let hw = w * hv;
+                                    let srow = &sm[act(c) * nloc..(act(c) + 1) * nloc];
+                                    for (t, sv) in trow.iter_mut().zip(srow) {
+                                        *t += hw * sv;
+                                    }
+                                }
+                            }
+                            let arow = &sm[act(a) * nloc..(act(a) + 1) * nloc];
+                            for (c, &sac) in arow.iter().enumerate() {
+                                if sac != 0.0 {
+                                    for (hv, t) in
+                                        h[c * nloc..(c + 1) * nloc].iter_mut().zip(trow.iter())
+                                    {
+                                        *hv += sac * t;
+                                    }
+                                }
                             }
                         }
                     } else {
+                        if !dense {
+                            nhess[..nn * nn].fill(0.0);
+                            dense = true;
+                        }
                         node_hessian(
                             &*t.f,
                             &pt[..nx],
@@ -598,10 +624,11 @@ impl Transcription {
                     }
                     slot.advance(na);
                 }
-                let sm = &st_s[s * nn * nloc..(s + 1) * nn * nloc];
-                let w = st_w[s];
-                // w Sᵀ H S in two products, T = w H S then Sᵀ T, over the rows of H that are not zero
-                // (a term of a few inputs, like the CoM density, touches 3 of them).
+                if !dense {
+                    continue;
+                }
+                // Dual-number Hessians: w Sᵀ H S in two products, T = w H S then Sᵀ T, over the rows
+                // of H that are not zero.
                 for a in 0..nn {
                     let hrow = &nhess[a * nn..(a + 1) * nn];
                     if hrow.iter().all(|v| *v == 0.0) {
@@ -867,6 +894,12 @@ impl Transcription {
         }
         let dynf = &*ph.dynamics;
         let substeps = ph.substeps;
+        // Whether a general term reads controls or parameters (their stage-sensitivity rows).
+        let need_up = ph
+            .running
+            .iter()
+            .filter(|t| matches!(t.form, CostForm::General))
+            .any(|t| t.f.inputs().is_none_or(|v| v.iter().any(|&a| a >= nx)));
         // The same step arithmetic as `integrate_interval`; `d*` are derivatives with respect to T.
         let dt = t_val * inv_n;
         let h = dt * (1.0 / substeps as f64);
@@ -1002,12 +1035,15 @@ impl Transcription {
                     pt[nx + nu..].copy_from_slice(p);
                     let sm = &mut st_s[sidx * nn * nloc..(sidx + 1) * nn * nloc];
                     sm[..nx * nloc].copy_from_slice(sxs);
-                    sm[nx * nloc..].fill(0.0);
-                    for m in 0..nu {
-                        cols.control_row(tau, m, &mut sm[(nx + m) * nloc..(nx + m + 1) * nloc]);
-                    }
-                    for q in 0..np {
-                        sm[(nx + nu + q) * nloc + cols.ip + q] = 1.0;
+                    // Only the rows of the terms' inputs are read (every term is analytic here).
+                    if need_up {
+                        sm[nx * nloc..].fill(0.0);
+                        for m in 0..nu {
+                            cols.control_row(tau, m, &mut sm[(nx + m) * nloc..(nx + m + 1) * nloc]);
+                        }
+                        for q in 0..np {
+                            sm[(nx + nu + q) * nloc + cols.ip + q] = 1.0;
+                        }
                     }
                 }
                 sidx += 1;
