@@ -1928,7 +1928,8 @@ mod tests {
         // truncation ~h² |f'''| ~1e-12 and rounding ~1e-10 on O(1) values, so 1e-8 is safe.
         let (x, u, p) = ([0.3, -0.7, 0.4], [0.9, -0.2], [1.3, 0.0]);
         let nn = 7;
-        let fd = |f: &dyn Fn(&[f64], &[f64], &[f64], &mut [f64]), d: usize, jac: &[f64]| {
+        type Map<'a> = &'a dyn Fn(&[f64], &[f64], &[f64], &mut [f64]);
+        let fd = |f: Map<'_>, d: usize, jac: &[f64]| {
             let h = 1e-6;
             for c in 0..nn {
                 let mut v: Vec<f64> = x.iter().chain(&u).chain(&p).copied().collect();
