@@ -64,10 +64,8 @@ struct Real {
     kv: Vec<f64>,
     /// Their sensitivities (`4 x nx x nloc`).
     dk: Vec<f64>,
-    /// The dynamics Jacobian over `[x, u, p]` at the current stage.
+    /// A Jacobian over `[x, u, p]` (dynamics or residual).
     fj: Vec<f64>,
-    /// A residual's Jacobian over `[x, u, p]`.
-    lj: Vec<f64>,
     fv: Vec<f64>,
     grow: Vec<f64>,
     row: Vec<f64>,
@@ -86,7 +84,6 @@ impl Real {
             kv: vec![0.0; 4 * nx],
             dk: vec![0.0; 4 * nx * nloc],
             fj: vec![0.0; nout * nn],
-            lj: vec![0.0; nout * nn],
             fv: vec![0.0; nout],
             grow: vec![0.0; nn],
             row: vec![0.0; nloc],
@@ -877,7 +874,6 @@ impl Transcription {
             kv,
             dk,
             fj,
-            lj: lj_buf,
             fv,
             grow,
             row: rowbuf,
@@ -1007,7 +1003,7 @@ impl Transcription {
                             slot.advance(na);
                         }
                         CostForm::LeastSquares { weights } => {
-                            if !t.f.jacobian(xs, us, p, &mut fv[..d], &mut lj_buf[..d * nn]) {
+                            if !t.f.jacobian(xs, us, p, &mut fv[..d], &mut fj[..d * nn]) {
                                 return Ok(false);
                             }
                             for r in 0..d {
@@ -1020,15 +1016,7 @@ impl Transcription {
                                     // R = sqrt(w q) r: dR = sqrt(w q) dr + r q dw / (2 sqrt(w q)).
                                     let sw = (w * weights[r]).sqrt();
                                     ls_r[ri] = sw * fv[r];
-                                    // A residual row equal to a row of the dynamics Jacobian (the
-                                    // centroidal rates are both) has that row's chained sensitivity.
-                                    let jr = &lj_buf[r * nn..(r + 1) * nn];
-                                    match (0..nx).find(|&j| fj[j * nn..(j + 1) * nn] == *jr) {
-                                        Some(j) => {
-                                            lj.copy_from_slice(&dks[j * nloc..(j + 1) * nloc])
-                                        }
-                                        None => cols.chain(tau, jr, sxs, lj),
-                                    }
+                                    cols.chain(tau, &fj[r * nn..(r + 1) * nn], sxs, lj);
                                     lj.iter_mut().for_each(|v| *v *= sw);
                                     if free {
                                         lj[it] += fv[r] * (weights[r] * dw / (2.0 * sw));
