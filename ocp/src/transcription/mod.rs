@@ -9,9 +9,13 @@
 //! the Lagrangian `f(z) - λᵀ g(z)` have sparsity patterns computed once in [`Transcription::new`];
 //! [`Transcription::evaluate`] refills values in place in a [`Workspace`] and does not allocate.
 //!
-//! Sensitivities come from forward-mode dual numbers propagated through RK4 (no finite differences):
-//! first-order vector duals in chunks of [`W1`](crate::autodiff::W1) directions for Jacobians and
-//! gradients, hyper-duals in `W2 x W2` blocks for second derivatives.
+//! Sensitivities are exact (no finite differences). When the dynamics and every running term of a
+//! phase give analytic Jacobians (`jacobian` hooks of [`crate::problem::Dynamics`] and
+//! [`crate::problem::Function`]), an interval's first-order sensitivities come from RK4 run together
+//! with its variational equations in plain `f64`, in one pass. Otherwise forward-mode dual numbers
+//! are propagated through RK4: first-order vector duals in chunks of [`W1`](crate::autodiff::W1)
+//! directions for Jacobians and gradients, hyper-duals in `W2 x W2` blocks for second derivatives.
+//! Tests hold both paths to the same values (1e-12).
 mod eval;
 mod layout;
 mod sparse;
