@@ -1155,13 +1155,37 @@ fn inf_norm(v: &[f64]) -> f64 {
 
 /// `y = M x` for `M` stored by rows (or `y = Mᵀ x` for `M` stored by columns): one gathered dot
 /// product per output entry.
+///
+/// Each row is summed in order, so the result does not depend on how rows are grouped; two rows run
+/// side by side because one row's sum is a chain of dependent additions, bound by their latency.
 fn gather_mul(ptr: &[usize], idx: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
-    for (w, yo) in ptr.windows(2).zip(y.iter_mut()) {
-        let mut acc = 0.0;
-        for (&j, &v) in idx[w[0]..w[1]].iter().zip(&val[w[0]..w[1]]) {
-            acc += v * x[j];
+    let row = |r: usize| (&idx[ptr[r]..ptr[r + 1]], &val[ptr[r]..ptr[r + 1]]);
+    let tail = |acc: &mut f64, i: &[usize], v: &[f64]| {
+        for (&j, &v) in i.iter().zip(v) {
+            *acc += v * x[j];
         }
-        *yo = acc;
+    };
+    let rows = y.len().min(ptr.len().saturating_sub(1));
+    let mut r = 0;
+    while r + 1 < rows {
+        let ((ia, va), (ib, vb)) = (row(r), row(r + 1));
+        let k = ia.len().min(ib.len());
+        let (mut a, mut b) = (0.0, 0.0);
+        for t in 0..k {
+            a += va[t] * x[ia[t]];
+            b += vb[t] * x[ib[t]];
+        }
+        tail(&mut a, &ia[k..], &va[k..]);
+        tail(&mut b, &ib[k..], &vb[k..]);
+        y[r] = a;
+        y[r + 1] = b;
+        r += 2;
+    }
+    if r < rows {
+        let (ia, va) = row(r);
+        let mut a = 0.0;
+        tail(&mut a, ia, va);
+        y[r] = a;
     }
 }
 
