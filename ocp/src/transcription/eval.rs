@@ -1,10 +1,10 @@
 //! In-place evaluation of the transcription: objective, gradient, constraints, Jacobian and Hessian
 //! blocks. All buffers live in a [`Workspace`] sized once; evaluating does not allocate.
-use super::{BlockKind, HessianMode, Transcription};
+use super::{Block, BlockKind, HessianMode, PhaseLayout, Transcription};
 use crate::autodiff::{D1, D2, Eval, FunctionObject, W1, W2, eps1, eps1_into, eps12, seed1, seed2};
 use crate::error::{OcpError, Result};
 use crate::integrators::{Rk4Scratch, integrate_interval};
-use crate::problem::{CostForm, Placement};
+use crate::problem::{CostForm, Phase, Placement};
 use num_dual::DualNum;
 
 /// What to evaluate.
@@ -291,6 +291,22 @@ impl Workspace {
     }
 }
 
+/// See [`Transcription::interval_at`].
+struct IntervalAt<'a> {
+    ph: &'a Phase,
+    lay: &'a PhaseLayout,
+    nx: usize,
+    nu: usize,
+    np: usize,
+    pwl: bool,
+    t_val: f64,
+    inv_n: f64,
+    gb: &'a Block,
+    iu1: usize,
+    it: usize,
+    ip: usize,
+}
+
 fn nonfinite(tr: &Transcription, k: usize, location: String, term: &str) -> OcpError {
     OcpError::NonFiniteEvaluation {
         phase: k,
@@ -464,6 +480,32 @@ impl Transcription {
             constraints[b.row0 + j] = x[j] - z[next + j];
         }
         Ok(())
+    }
+
+    /// What the three interval passes share: the phase, its layout, the interval's duration and
+    /// continuity rows, and the local positions of `u1`, `T` and `p` in the interval's variables
+    /// (`x, u0, (u1), (T), p`).
+    fn interval_at(&self, k: usize, i: usize, z: &[f64]) -> IntervalAt<'_> {
+        let ph = &self.problem.phases[k];
+        let lay = &self.layout.phases[k];
+        let (nx, nu, np) = (ph.nx, ph.nu, self.layout.np);
+        let pwl = lay.piecewise_linear();
+        let iu1 = nx + nu;
+        let it = iu1 + if pwl { nu } else { 0 };
+        IntervalAt {
+            ph,
+            lay,
+            nx,
+            nu,
+            np,
+            pwl,
+            t_val: self.interval_seeds(k, z).0,
+            inv_n: 1.0 / lay.intervals as f64,
+            gb: &self.blocks[self.gap_block(k, i)],
+            iu1,
+            it,
+            ip: it + usize::from(lay.duration.is_some()),
+        }
     }
 
     pub(crate) fn gap_block(&self, k: usize, i: usize) -> usize {
@@ -671,13 +713,20 @@ impl Transcription {
         ggn: bool,
         nr: usize,
     ) -> Result<()> {
-        let ph = &self.problem.phases[k];
-        let lay = &self.layout.phases[k];
-        let (nx, nu, np) = (ph.nx, ph.nu, self.layout.np);
-        let pwl = lay.piecewise_linear();
-        let (t_val, _) = self.interval_seeds(k, z);
-        let inv_n = 1.0 / lay.intervals as f64;
-        let gb = &self.blocks[self.gap_block(k, i)];
+        let IntervalAt {
+            ph,
+            lay,
+            nx,
+            nu,
+            np,
+            pwl,
+            t_val,
+            inv_n,
+            gb,
+            iu1,
+            it,
+            ip,
+        } = self.interval_at(k, i, z);
         let Workspace {
             b1,
             s1,
@@ -695,10 +744,6 @@ impl Transcription {
             ..
         } = ws;
         let nloc = vars.len();
-        // Local positions: x, u0, (u1), (T), p.
-        let iu1 = nx + nu;
-        let it = iu1 + if pwl { nu } else { 0 };
-        let ip = it + usize::from(lay.duration.is_some());
         let nn = nx + nu + np;
         for c0 in (0..nloc).step_by(W1) {
             let wq = W1.min(nloc - c0);
@@ -827,13 +872,20 @@ impl Transcription {
         ggn: bool,
         nr: usize,
     ) -> Result<bool> {
-        let ph = &self.problem.phases[k];
-        let lay = &self.layout.phases[k];
-        let (nx, nu, np) = (ph.nx, ph.nu, self.layout.np);
-        let pwl = lay.piecewise_linear();
-        let (t_val, _) = self.interval_seeds(k, z);
-        let inv_n = 1.0 / lay.intervals as f64;
-        let gb = &self.blocks[self.gap_block(k, i)];
+        let IntervalAt {
+            ph,
+            lay,
+            nx,
+            nu,
+            np,
+            pwl,
+            t_val,
+            inv_n,
+            gb,
+            iu1,
+            it,
+            ip,
+        } = self.interval_at(k, i, z);
         let Workspace {
             real,
             constraints,
@@ -851,8 +903,6 @@ impl Transcription {
         } = ws;
         let nloc = vars.len();
         let nn = nx + nu + np;
-        let iu1 = nx + nu;
-        let it = iu1 + if pwl { nu } else { 0 };
         let free = lay.duration.is_some();
         let cols = Cols {
             nx,
@@ -860,7 +910,7 @@ impl Transcription {
             np,
             nloc,
             u1: pwl.then_some(iu1),
-            ip: it + usize::from(free),
+            ip,
         };
         let p = &z[self.layout.parameters..self.layout.parameters + np];
         let Real {
@@ -1103,22 +1153,26 @@ impl Transcription {
         ws: &mut Workspace,
         mode: HessianMode,
     ) -> Result<()> {
-        let ph = &self.problem.phases[k];
-        let lay = &self.layout.phases[k];
-        let (nx, nu, np) = (ph.nx, ph.nu, self.layout.np);
-        let pwl = lay.piecewise_linear();
-        let (t_val, _) = self.interval_seeds(k, z);
-        let inv_n = 1.0 / lay.intervals as f64;
-        let gb = &self.blocks[self.gap_block(k, i)];
+        let IntervalAt {
+            ph,
+            lay,
+            nx,
+            nu,
+            np,
+            pwl,
+            t_val,
+            inv_n,
+            gb,
+            iu1,
+            it,
+            ip,
+        } = self.interval_at(k, i, z);
         let exact_ls = mode == HessianMode::Exact;
         let Workspace {
             b2, s2, hblk, vars, ..
         } = ws;
         self.layout.interval_vars(k, i, vars);
         let nloc = vars.len();
-        let iu1 = nx + nu;
-        let it = iu1 + if pwl { nu } else { 0 };
-        let ip = it + usize::from(lay.duration.is_some());
         let hb = &self.hblocks[self.interval_hblock[k][i]];
         let h = &mut hblk[hb.offset..hb.offset + nloc * nloc];
         let nc = nloc.div_ceil(W2);
