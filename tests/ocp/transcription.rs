@@ -326,6 +326,51 @@ fn evaluation_does_not_allocate() {
     }
 }
 
+/// The plain-f64 sensitivity path (taken when the dynamics and every running term have analytic
+/// Jacobians) is a hot path too: on the locomotion OCP (centroidal dynamics, occupancy and
+/// least-squares terms, all with hooks) every interval takes it, and evaluating allocates nothing.
+#[test]
+fn analytic_sensitivity_evaluation_does_not_allocate() {
+    use robotics::centroidal::ControlKind;
+    use robotics::locomotion::{
+        LocomotionSettings, ResolvedProblem, Scenario, mixtures_from_model,
+    };
+    use robotics::occupancy::OccupancyModel;
+    let sc = Scenario::builtin("long-steps", None).unwrap();
+    let mixtures = mixtures_from_model(&OccupancyModel::builtin(&sc.robot.name).unwrap());
+    for control in [ControlKind::Wrench, ControlKind::Forces] {
+        let settings = LocomotionSettings {
+            control,
+            ..LocomotionSettings::default()
+        };
+        let resolved = ResolvedProblem::new(&sc, &settings, Some(&mixtures)).unwrap();
+        let problem = resolved.build().unwrap();
+        let tr = Transcription::new(&problem);
+        let mut ws = Workspace::new(&tr);
+        let z = tr.pack(&resolved.initial_guess()).unwrap();
+        let req = EvalRequest::Derivatives {
+            hessian: HessianMode::GaussNewton,
+            multipliers: None,
+        };
+        tr.evaluate(&z, &mut ws, req).unwrap(); // warm-up
+        let intervals: usize = tr.layout().phases.iter().map(|p| p.intervals).sum();
+        assert_eq!(
+            ws.analytic_intervals(),
+            intervals,
+            "{control:?}: analytic path"
+        );
+        let before = ALLOCS.with(|c| c.get());
+        tr.evaluate(&z, &mut ws, req).unwrap();
+        let after = ALLOCS.with(|c| c.get());
+        assert_eq!(
+            after - before,
+            0,
+            "{control:?}: allocated {} times",
+            after - before
+        );
+    }
+}
+
 #[test]
 fn the_structured_qp_solve_does_not_allocate() {
     // The interior point's buffers are set up with the QP; refilling values and solving again must not
