@@ -34,6 +34,10 @@ pub trait FunctionObject: Eval<f64> + Eval<D1> + Eval<D2> {
     fn inputs(&self) -> Option<&[usize]> {
         None
     }
+    /// Whether the function is affine (zero Hessian; see [`crate::Function::linear`]).
+    fn linear(&self) -> bool {
+        false
+    }
     /// Analytic value, gradient and Hessian over the inputs, if the function provides them
     /// (see [`crate::Function::derivatives`]).
     fn derivatives(

@@ -9,6 +9,9 @@
 //!   `c_ddot = |g| f~ + g`, `l_dot = |g| (tau~ - c x f~)`;
 //! - force control `u_f = (f~_1, ..., f~_K)`, one 3-vector per contact point `p_k` (world frame);
 //!   eq. 4.4 becomes `c_ddot = |g| sum f~_k + g`, `l_dot = |g| sum (p_k - c) x f~_k`.
+//!   [`ForceDynamics`] is that model; the locomotion OCP writes it as [`CentroidalDynamics::Forces`], the
+//!   wrench followed by the point forces and tied to them by linking rows, so that its dynamics read 6
+//!   controls only.
 //!
 //! Both are affine in the control (eq. 4.8) and bilinear in `(c, u)`. Dividing eq. 4.4b by `m` removes
 //! the mass from the model: the same OCP serves every robot up to its contact geometry, and the cones
@@ -222,12 +225,21 @@ impl Dynamics for ForceDynamics {
     }
 }
 
-/// Either dynamics, chosen at run time (so one code path serves both formulations).
+/// Either formulation of the locomotion OCP, chosen at run time (so one code path serves both).
+///
+/// - `Wrench`: `u = (f~, tau~)`, eq. 4.5.
+/// - `Forces(points)`: `u = (f~, tau~, f~_1, ..., f~_K)`, the contact wrench followed by one force per
+///   contact point. The vector field is eq. 4.5 on the wrench part, and the OCP ties the wrench to the
+///   point forces by the node equality `(f~, tau~) = sum_k (f~_k, p_k x f~_k)` ([`Self::linking`]),
+///   which turns it into eq. 4.4 exactly (see [`force_rates`]). The dynamics thus read 6 controls
+///   whatever the number of points ([`Dynamics::inputs`]), so the shooting sensitivities and the QP's
+///   band are those of wrench control, the point forces entering only through their cones and the
+///   6 linking rows.
 #[derive(Debug, Clone, PartialEq)]
 pub enum CentroidalDynamics {
     /// Eq. 4.5.
     Wrench,
-    /// Eq. 4.4 with these contact points.
+    /// Eq. 4.4 with these contact points, through the linked wrench.
     Forces(Vec<[f64; 3]>),
 }
 
@@ -235,42 +247,71 @@ impl CentroidalDynamics {
     /// `(c_ddot, l_dot)` at `(x, u)`.
     #[inline]
     pub fn rates<D: Scalar>(&self, x: &[D], u: &[D]) -> ([D; 3], [D; 3]) {
-        match self {
-            Self::Wrench => wrench_rates(x, u),
-            Self::Forces(p) => force_rates(p, x, u),
-        }
+        wrench_rates(x, u)
     }
 
     /// Writes the Jacobian of [`CentroidalDynamics::rates`] with respect to `[x, u, p]` (`nn` columns,
     /// `nn >= NX + nu`) into rows `row0..row0 + 6` of the row-major `jac`, zeros included.
     pub fn rates_jacobian(&self, x: &[f64], u: &[f64], jac: &mut [f64], nn: usize, row0: usize) {
-        rates_jacobian(self.points(), x, u, jac, nn, row0);
+        rates_jacobian(None, x, u, jac, nn, row0);
     }
 
-    fn points(&self) -> Option<&[[f64; 3]]> {
+    /// The wrench `(f~, tau~)` (body-weight units, torque about the world origin) of a control: its
+    /// first six entries in both formulations.
+    pub fn wrench(&self, u: &[f64]) -> [f64; 6] {
+        [u[0], u[1], u[2], u[3], u[4], u[5]]
+    }
+
+    /// The point forces of a control (`3 K` entries after the wrench; empty under wrench control).
+    pub fn point_forces<'a>(&self, u: &'a [f64]) -> &'a [f64] {
         match self {
-            Self::Wrench => None,
-            Self::Forces(p) => Some(p),
+            Self::Wrench => &[],
+            Self::Forces(_) => &u[6..],
         }
     }
 
-    /// The wrench `(f~, tau~)` (body-weight units, torque about the world origin) of a control.
-    pub fn wrench(&self, u: &[f64]) -> [f64; 6] {
-        match self {
-            Self::Wrench => [u[0], u[1], u[2], u[3], u[4], u[5]],
-            Self::Forces(points) => {
-                let mut w = [0.0; 6];
-                for (k, p) in points.iter().enumerate() {
-                    let f = [u[3 * k], u[3 * k + 1], u[3 * k + 2]];
-                    let t = cross(*p, f);
-                    for j in 0..3 {
-                        w[j] += f[j];
-                        w[3 + j] += t[j];
-                    }
+    /// The wrench of the point forces, `sum_k (f~_k, p_k x f~_k)`, that the wrench part of a force
+    /// control must equal (zero under wrench control).
+    pub fn wrench_of_forces(&self, u: &[f64]) -> [f64; 6] {
+        let mut w = [0.0; 6];
+        if let Self::Forces(points) = self {
+            let f = self.point_forces(u);
+            for (k, p) in points.iter().enumerate() {
+                let fk = [f[3 * k], f[3 * k + 1], f[3 * k + 2]];
+                let t = cross(*p, fk);
+                for j in 0..3 {
+                    w[j] += fk[j];
+                    w[3 + j] += t[j];
                 }
-                w
             }
         }
+        w
+    }
+
+    /// The linking rows of force control as a row-major `6 x (NX + nu)` matrix `A` over `[x, u]`:
+    /// `A [x; u] = (f~, tau~) - sum_k (f~_k, p_k x f~_k)`, to be held at zero at every node. `None`
+    /// under wrench control.
+    pub fn linking(&self) -> Option<Vec<f64>> {
+        let Self::Forces(points) = self else {
+            return None;
+        };
+        let cols = NX + self.nu();
+        let mut a = vec![0.0; 6 * cols];
+        for r in 0..6 {
+            a[r * cols + NX + r] = 1.0;
+        }
+        for (k, p) in points.iter().enumerate() {
+            // d(p x f)/df = [p]x.
+            let (_, dp) = cross_jacobians(*p, [0.0; 3]);
+            for i in 0..3 {
+                let col = NX + 6 + 3 * k;
+                a[i * cols + col + i] = -1.0;
+                for j in 0..3 {
+                    a[(3 + i) * cols + col + j] = -dp[i][j];
+                }
+            }
+        }
+        Some(a)
     }
 }
 
@@ -281,7 +322,7 @@ impl Dynamics for CentroidalDynamics {
     fn nu(&self) -> usize {
         match self {
             Self::Wrench => 6,
-            Self::Forces(p) => 3 * p.len(),
+            Self::Forces(p) => 6 + 3 * p.len(),
         }
     }
     fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
@@ -292,8 +333,15 @@ impl Dynamics for CentroidalDynamics {
     }
     fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], dx: &mut [f64], jac: &mut [f64]) -> bool {
         self.eval(x, u, p, dx);
-        dynamics_jacobian(self.points(), x, u, jac, x.len() + u.len() + p.len());
+        dynamics_jacobian(None, x, u, jac, x.len() + u.len() + p.len());
         true
+    }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        // The state and the wrench: the point forces reach the dynamics only through the linking rows.
+        match self {
+            Self::Wrench => None,
+            Self::Forces(_) => Some((0..NX + 6).collect()),
+        }
     }
 }
 
@@ -361,7 +409,12 @@ mod tests {
             &x,
             &u,
         );
-        fd_check(&CentroidalDynamics::Forces(pts), &x, &u);
+        let uwf: Vec<f64> = [0.1, -0.05, 1.02, 0.2, 0.3, -0.01]
+            .iter()
+            .chain(&u)
+            .copied()
+            .collect();
+        fd_check(&CentroidalDynamics::Forces(pts), &x, &uwf);
     }
 
     /// The analytic Jacobian hook against central differences of `eval`, with one extra parameter
@@ -421,23 +474,44 @@ mod tests {
             &x,
             &u,
         );
-        analytic_check(&CentroidalDynamics::Forces(pts), &x, &u);
+        let uwf: Vec<f64> = uw.iter().chain(&u).copied().collect();
+        analytic_check(&CentroidalDynamics::Forces(pts), &x, &uwf);
     }
 
     #[test]
-    fn forces_and_wrench_agree() {
-        // The forward map u_f -> u_c (eq. 4.7) gives identical dynamics: exact up to rounding.
+    fn linked_wrench_gives_the_point_force_dynamics() {
+        // With the wrench part equal to the wrench of the point forces (eq. 4.7), the force formulation's
+        // vector field is eq. 4.4 on the forces: exact up to rounding (1e-12 on O(1) data).
         let pts = vec![[0.1, 0.1, 0.0], [-0.1, 0.1, 0.0], [0.3, -0.1, 0.1]];
         let x = [0.1, -0.2, 0.8, 0.3, 0.05, -0.1, 0.02, -0.03, 0.01];
-        let u = [0.01, 0.02, 0.3, -0.02, 0.0, 0.35, 0.0, 0.01, 0.33];
-        let d = CentroidalDynamics::Forces(pts);
-        let w = d.wrench(&u);
+        let f = [0.01, 0.02, 0.3, -0.02, 0.0, 0.35, 0.0, 0.01, 0.33];
+        let d = CentroidalDynamics::Forces(pts.clone());
+        let mut u = vec![0.0; 15];
+        u[6..].copy_from_slice(&f);
+        let w = d.wrench_of_forces(&u);
+        u[..6].copy_from_slice(&w);
+        assert_eq!(d.wrench(&u), w);
+        assert_eq!(d.point_forces(&u), &f);
         let (mut a, mut b) = ([0.0; NX], [0.0; NX]);
         d.eval(&x, &u, &[], &mut a);
-        WrenchDynamics.eval(&x, &w, &[], &mut b);
+        ForceDynamics { points: pts }.eval(&x, &f, &[], &mut b);
         for i in 0..NX {
             assert!((a[i] - b[i]).abs() < 1e-12, "{i}: {} vs {}", a[i], b[i]);
         }
+        // The linking rows measure the mismatch of an arbitrary wrench part.
+        let a_link = d.linking().expect("force control has linking rows");
+        let cols = NX + 15;
+        u[..6].copy_from_slice(&[0.3, -0.1, 0.9, 0.05, 0.2, -0.4]);
+        let z: Vec<f64> = x.iter().chain(&u).copied().collect();
+        for r in 0..6 {
+            let v: f64 = (0..cols).map(|c| a_link[r * cols + c] * z[c]).sum();
+            assert!(
+                (v - (u[r] - w[r])).abs() < 1e-12,
+                "row {r}: {v} vs {}",
+                u[r] - w[r]
+            );
+        }
+        assert!(CentroidalDynamics::Wrench.linking().is_none());
     }
 
     #[test]

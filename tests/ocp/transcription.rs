@@ -460,3 +460,215 @@ fn eigenvalue_projection_is_exact_and_does_not_allocate() {
         assert!((x - y).abs() < 1e-12, "{x} vs {y}");
     }
 }
+
+/// A point mass pushed by a total force `u0` that two actuators `u1, u2` must supply (`u0 = u1 + u2`,
+/// each actuator in a cone that shrinks with the position): the dynamics and the running terms read
+/// `(x, u0)` only. With `declared`, they say so ([`ocp::Dynamics::inputs`]), and the actuators leave
+/// the continuity Jacobians and the interval Hessian blocks.
+struct SplitThrust {
+    declared: bool,
+}
+impl ocp::Dynamics for SplitThrust {
+    fn nx(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        3
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        dx[0] = x[1];
+        dx[1] = u[0] - x[0].sin() * 0.2 - x[1] * x[1] * 0.1;
+    }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        self.declared.then(|| vec![0, 1, 2])
+    }
+}
+
+/// Effort on the total force and a nonlinear state term: `(u0, 0.3 x0 x1)`.
+struct ThrustEffort {
+    declared: bool,
+}
+impl Function for ThrustEffort {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], r: &mut [D]) {
+        r[0] = u[0];
+        r[1] = x[0] * x[1] * 0.3;
+    }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        self.declared.then(|| vec![0, 1, 2])
+    }
+}
+
+/// `(1.5 - 0.1 x0^2, u1, u2) ∈ SOC(3)`: nonlinear, over `(x0, u1, u2)`.
+struct ActuatorCone;
+impl Function for ActuatorCone {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], g: &mut [D]) {
+        g[0] = D::from(1.5) - x[0] * x[0] * 0.1;
+        g[1] = u[1];
+        g[2] = u[2];
+    }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        Some(vec![0, 3, 4])
+    }
+}
+
+/// Two phases (the second with piecewise-linear controls), free durations: moves the mass from rest
+/// at 0 to rest at 1. `general` adds a (nonconvex) general running cost.
+fn split_thrust(declared: bool, general: bool) -> Problem {
+    let phase = |name: &str, n: usize| {
+        let p = Phase::new(name, SplitThrust { declared }, n)
+            .substeps(2)
+            .free_duration(0.5, 3.0, 1.2)
+            .running_least_squares("effort", ThrustEffort { declared }, &[1.0, 0.5]);
+        let p = if general {
+            p.running_cost("neglog", super::models::DeclaredNegLog)
+        } else {
+            p
+        };
+        p.path_constraint(
+            "split",
+            ocp::Affine::new(1, 5, vec![0.0, 0.0, 1.0, -1.0, -1.0], vec![0.0]).unwrap(),
+            Cone::Zero(1),
+        )
+        .path_constraint("actuators", ActuatorCone, Cone::SecondOrder(3))
+    };
+    Problem::builder()
+        .phase(phase("first", 3))
+        .phase(
+            phase("second", 4)
+                .piecewise_linear_controls()
+                .terminal_constraint(
+                    "rest at 1",
+                    ocp::Affine::select(5, &[(0, 1.0, -1.0), (1, 1.0, 0.0)]).unwrap(),
+                    Cone::Zero(2),
+                ),
+        )
+        .initial_state(&[0.0, 0.0])
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn declared_dynamics_inputs_drop_structural_zeros_only() {
+    // The same problem with and without declared inputs: the evaluation is the same arithmetic, so
+    // every Jacobian and Hessian entry agrees exactly (to 1e-14 relative, for safety); the declared
+    // patterns are strictly smaller (the actuators leave the continuity rows and interval blocks, the
+    // affine split row has no Hessian block in either).
+    let (full, lean) = (
+        Transcription::new(&split_thrust(false, true)),
+        Transcription::new(&split_thrust(true, true)),
+    );
+    assert!(lean.jacobian_pattern().nnz() < full.jacobian_pattern().nnz());
+    assert!(lean.hessian_pattern().nnz() < full.hessian_pattern().nnz());
+    let mut z = full.pack(&Guess::new(full.problem())).unwrap();
+    for (j, v) in z.iter_mut().enumerate() {
+        *v += 0.3 * (1.3 * j as f64).sin();
+    }
+    let lam: Vec<f64> = (0..full.m()).map(|r| (0.7 * r as f64).cos()).collect();
+    for mode in [
+        HessianMode::GaussNewton,
+        HessianMode::Mixed,
+        HessianMode::Exact,
+    ] {
+        let req = EvalRequest::Derivatives {
+            hessian: mode,
+            multipliers: Some(&lam),
+        };
+        let (mut wf, mut wl) = (Workspace::new(&full), Workspace::new(&lean));
+        full.evaluate(&z, &mut wf, req).unwrap();
+        lean.evaluate(&z, &mut wl, req).unwrap();
+        assert_eq!(wf.objective, wl.objective);
+        assert_eq!(wf.gradient, wl.gradient);
+        assert_eq!(wf.constraints, wl.constraints);
+        for (what, a, b) in [
+            (
+                "jacobian",
+                full.jacobian_pattern().to_dense(&wf.jacobian),
+                lean.jacobian_pattern().to_dense(&wl.jacobian),
+            ),
+            (
+                "hessian",
+                full.hessian_pattern().to_dense(&wf.hessian),
+                lean.hessian_pattern().to_dense(&wl.hessian),
+            ),
+        ] {
+            let scale = a.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+            for (r, (ra, rb)) in a.iter().zip(&b).enumerate() {
+                for (c, (x, y)) in ra.iter().zip(rb).enumerate() {
+                    assert!(
+                        (x - y).abs() <= 1e-14 * scale,
+                        "{mode:?} {what}[{r}, {c}]: {x} vs {y}"
+                    );
+                }
+            }
+        }
+    }
+    // Both solve to the same optimum (1e-7: two converged SQP runs on QPs of different sparsity).
+    let solve = |p: Problem| {
+        let mut sqp = ocp::Sqp::new(&p, ocp::SqpSettings::default());
+        let s = sqp.solve(&Guess::new(&p)).unwrap();
+        assert!(s.status.is_converged(), "{:?}: {}", s.status, s.message);
+        s
+    };
+    let (a, b) = (
+        solve(split_thrust(false, false)),
+        solve(split_thrust(true, false)),
+    );
+    assert!((a.objective - b.objective).abs() <= 1e-7 * (1.0 + a.objective.abs()));
+    for (x, y) in a.z.iter().zip(&b.z) {
+        assert!((x - y).abs() <= 1e-6, "{x} vs {y}");
+    }
+}
+
+/// Dynamics that declare `(x, u0)` but also read the actuator `u1`.
+struct UndeclaredRead;
+impl ocp::Dynamics for UndeclaredRead {
+    fn nx(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        3
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        dx[0] = x[1];
+        dx[1] = u[0] + u[1] * 0.5;
+    }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        Some(vec![0, 1, 2])
+    }
+}
+
+#[cfg(debug_assertions)]
+#[test]
+#[should_panic(expected = "declared inputs")]
+fn a_false_input_declaration_is_caught_in_debug_builds() {
+    // Dropping a nonzero derivative would silently change the QP: debug builds check every entry the
+    // declared inputs leave out.
+    let p = Problem::builder()
+        .phase(
+            Phase::new("lying", UndeclaredRead, 2).running_least_squares(
+                "effort",
+                ThrustEffort { declared: true },
+                &[1.0, 1.0],
+            ),
+        )
+        .initial_state(&[0.0, 0.0])
+        .build()
+        .unwrap();
+    let tr = Transcription::new(&p);
+    let mut ws = Workspace::new(&tr);
+    let z = vec![0.1; tr.n()];
+    let _ = tr.evaluate(
+        &z,
+        &mut ws,
+        EvalRequest::Derivatives {
+            hessian: HessianMode::GaussNewton,
+            multipliers: None,
+        },
+    );
+}

@@ -45,6 +45,16 @@ pub trait Dynamics: Send + Sync + 'static {
         let _ = (x, u, p, xdot, jac);
         false
     }
+    /// The inputs the vector field depends on, as increasing indices into `[x, u, p]`; `None` (the
+    /// default) means all of them. A sparsity contract, like [`Function::inputs`]: when the dynamics
+    /// and every running term of a phase declare their inputs, the controls none of them reads get
+    /// no entry in the interval's continuity Jacobian and Hessian block. Such controls can then be
+    /// tied to the ones the dynamics reads by node constraints (point forces summed into a wrench,
+    /// say), and the QP stays banded with the width of the controls the dynamics reads. The states
+    /// are always kept.
+    fn inputs(&self) -> Option<Vec<usize>> {
+        None
+    }
 }
 
 /// A vector function of one node `(x, u, p)`: a least-squares residual, a general cost (dimension 1),
@@ -66,6 +76,12 @@ pub trait Function: Send + Sync + 'static {
     /// built; the derivative tests check it against finite differences.
     fn inputs(&self) -> Option<Vec<usize>> {
         None
+    }
+    /// Whether `g` is affine in `(x, u, p)`. An affine constraint has a zero Hessian, so it gets no
+    /// Hessian block: the QP then couples its inputs only through its rows (the default `false` is
+    /// always correct, only less sparse).
+    fn linear(&self) -> bool {
+        false
     }
     /// Analytic value, gradient and Hessian of a scalar function (`dim() == 1`) at a plain point, for a
     /// term that is much cheaper this way than with dual numbers (a Gaussian-mixture density, say).
@@ -96,8 +112,8 @@ pub trait Function: Send + Sync + 'static {
     }
 }
 
-/// Object-safe adapter for [`Dynamics`].
-struct DynamicsAdapter<T>(T);
+/// Object-safe adapter for [`Dynamics`] (its declared inputs read once).
+struct DynamicsAdapter<T>(T, Option<Vec<usize>>);
 impl<T: Dynamics, D: Scalar> Eval<D> for DynamicsAdapter<T> {
     #[inline]
     fn eval(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
@@ -107,6 +123,9 @@ impl<T: Dynamics, D: Scalar> Eval<D> for DynamicsAdapter<T> {
 impl<T: Dynamics> FunctionObject for DynamicsAdapter<T> {
     fn dim(&self) -> usize {
         self.0.nx()
+    }
+    fn inputs(&self) -> Option<&[usize]> {
+        self.1.as_deref()
     }
     fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
         self.0.jacobian(x, u, p, out, jac)
@@ -128,6 +147,9 @@ impl<T: Function> FunctionObject for FunctionAdapter<T> {
     fn inputs(&self) -> Option<&[usize]> {
         self.1.as_deref()
     }
+    fn linear(&self) -> bool {
+        self.0.linear()
+    }
     fn derivatives(
         &self,
         x: &[f64],
@@ -144,7 +166,8 @@ impl<T: Function> FunctionObject for FunctionAdapter<T> {
 }
 
 pub(crate) fn dynamics_object<T: Dynamics>(f: T) -> Arc<dyn FunctionObject> {
-    Arc::new(DynamicsAdapter(f))
+    let inputs = f.inputs();
+    Arc::new(DynamicsAdapter(f, inputs))
 }
 
 pub(crate) fn function_object<T: Function>(f: T) -> Arc<dyn FunctionObject> {
@@ -222,6 +245,9 @@ impl Function for Affine {
             let n = self.cols.min(nn);
             jac[r * nn..r * nn + n].copy_from_slice(&self.a[r * self.cols..r * self.cols + n]);
         }
+        true
+    }
+    fn linear(&self) -> bool {
         true
     }
     fn inputs(&self) -> Option<Vec<usize>> {

@@ -408,12 +408,14 @@ impl Phase {
             }
         }
         let nn = self.nx + self.nu + np;
+        let dynamics_name = "dynamics".to_string();
         let declared = self
             .running
             .iter()
             .chain(&self.terminal)
             .map(|t| (&t.name, &t.f))
-            .chain(self.constraints.iter().map(|c| (&c.name, &c.f)));
+            .chain(self.constraints.iter().map(|c| (&c.name, &c.f)))
+            .chain(std::iter::once((&dynamics_name, &self.dynamics)));
         for (name, f) in declared {
             if let Some(ins) = f.inputs() {
                 let bad = ins

@@ -125,9 +125,10 @@ impl EnvelopeSymbolic {
         }
     }
 
-    /// Matrix dimension.
-    pub(crate) fn n(&self) -> usize {
-        self.n
+    /// Multiply-adds of one factorization, roughly: the sum of the squared row widths.
+    #[cfg(test)]
+    pub(crate) fn flops(&self) -> usize {
+        (0..self.n).map(|i| (i - self.first[i] + 1).pow(2)).sum()
     }
 
     /// Length of the value arrays (the envelope with its panel padding).
@@ -391,7 +392,13 @@ impl EnvelopeSymbolic {
             .0
     }
 
+    /// The ordering: the original index of every new position.
+    pub(crate) fn permutation(&self) -> &[usize] {
+        &self.perm
+    }
+
     /// `out[new] = v[perm[new]]`.
+    #[cfg(test)]
     pub(crate) fn permute(&self, v: &[f64], out: &mut [f64]) {
         for (o, &p) in out.iter_mut().zip(&self.perm) {
             *o = v[p];
@@ -399,6 +406,7 @@ impl EnvelopeSymbolic {
     }
 
     /// `out[perm[new]] = v[new]`.
+    #[cfg(test)]
     pub(crate) fn unpermute(&self, v: &[f64], out: &mut [f64]) {
         for (x, &p) in v.iter().zip(&self.perm) {
             out[p] = *x;

@@ -1,5 +1,5 @@
 //! stride's own primal-dual interior point for the conic QP of [`super::ConicQp`], built on the
-//! envelope LDLᵀ of [`super::envelope`]:
+//! envelope LDLᵀ of [`super::envelope`] (with small leaf groups eliminated first, [`super::kkt`]):
 //!
 //! ```text
 //! min ½ xᵀ P x + qᵀ x   s.t.   A x + s = b,   s ∈ K = {0}ⁿᵉ × R₊ⁿⁿ × Q₁ × ... × Q_k
@@ -15,14 +15,15 @@
 //! [ Aₑ      -δI  ] [Δy]
 //! ```
 //!
-//! in envelope storage, with iterative refinement against the unregularized matrix. There is no
+//! in envelope storage (after eliminating the leaves: the point forces of a force-controlled
+//! locomotion OCP, say), with iterative refinement against the unregularized matrix. There is no
 //! homogeneous embedding, hence no infeasibility certificate: a QP that does not converge within the
 //! iteration limit, stalls or breaks down is reported as failed, and [`super::ConicQp`] then solves it
 //! with Clarabel (which does certify infeasibility). This solver is the fast path for feasible,
 //! OCP-structured QPs; Clarabel stays the reference.
 use clarabel::solver::SupportedConeT;
 
-use super::envelope::EnvelopeSymbolic;
+use super::kkt::KktSymbolic;
 
 /// Up to two refinement steps per corrector solve, each skipped when the solve is already accurate
 /// to 1e-12 (the tightest QP tolerance is 1e-10); each step costs three sparse products and a solve.
@@ -107,7 +108,7 @@ pub(crate) struct StructuredIpm {
     degree: f64,
     /// KKT node of each zero-cone row (`n + e`), `usize::MAX` for cone rows.
     eq_node: Vec<usize>,
-    sym: EnvelopeSymbolic,
+    sym: KktSymbolic,
     signs: Vec<f64>,
     /// Envelope position of every `P` entry.
     p_pos: Vec<usize>,
@@ -281,7 +282,8 @@ impl StructuredIpm {
             }
         }
         let nk = n + meq;
-        let sym = EnvelopeSymbolic::new(nk, &edges);
+        let signs: Vec<f64> = (0..nk).map(|i| if i < n { 1.0 } else { -1.0 }).collect();
+        let sym = KktSymbolic::new(nk, n, &edges, &signs);
         let pos = |i: usize, j: usize| sym.position(i, j).expect("pattern entry in the envelope");
         let mut p_pos = Vec::with_capacity(p_colptr[n]);
         for c in 0..n {
@@ -345,7 +347,6 @@ impl StructuredIpm {
                 }
             }
         }
-        let signs: Vec<f64> = (0..nk).map(|i| if i < n { 1.0 } else { -1.0 }).collect();
         let len = sym.len();
         let local = soc
             .iter()
@@ -790,9 +791,7 @@ impl StructuredIpm {
                 g[lc * dim + lr] = 0.0;
             }
         }
-        self.sym
-            .factor(&mut self.fact, &self.signs, 1e-13, 2e-7)
-            .is_some()
+        self.sym.factor(&mut self.fact, 1e-13, 2e-7).is_some()
     }
 
     /// [`Self::solve_kkt`] with iterative refinement on the full system
@@ -912,9 +911,7 @@ impl StructuredIpm {
         for &(r, e) in &self.eq_rows {
             self.rhs[e] = self.br[r];
         }
-        self.sym.permute(&self.rhs, &mut self.sol);
-        self.sym.solve_permuted(&self.fact, &mut self.sol);
-        self.sym.unpermute(&self.sol, &mut self.rhs);
+        self.sym.solve(&self.fact, &mut self.rhs, &mut self.sol);
         self.dx.copy_from_slice(&self.rhs[..n]);
         // Δz = W⁻²(G Δx - bz) on cone rows; Δy on zero rows.
         for &r in &self.cone_rows {

@@ -11,7 +11,7 @@
 //! if Clarabel refuses an update.
 //!
 //! Two interior points read these arrays ([`crate::QpBackend`]): stride's structured one (`ipm.rs`, on
-//! the envelope LDLᵀ of `envelope.rs`), tried first by default, and Clarabel, which solves what the
+//! the envelope LDLᵀ of `envelope.rs`, after the leaf elimination of `kkt.rs`), tried first by default, and Clarabel, which solves what the
 //! first one does not (and alone certifies infeasibility, which sends the SQP to the elastic QP).
 //!
 //! The *elastic* variant (used when the QP is infeasible) relaxes every row with nonnegative slacks
@@ -19,6 +19,7 @@
 //! and each Lorentz cone's first row by `+ t`. It is always feasible.
 mod envelope;
 mod ipm;
+mod kkt;
 
 use std::time::Instant;
 

@@ -174,6 +174,8 @@ pub struct Workspace {
     analytic_count: usize,
     /// `∇²l S` rows of the generalized Gauss-Newton block (`nn x nloc`).
     ggn_t: Vec<f64>,
+    /// The kept part of a Hessian block whose local variables are not all kept.
+    hkept: Vec<f64>,
 }
 
 impl Workspace {
@@ -206,7 +208,14 @@ impl Workspace {
             })
             .max()
             .unwrap_or(0);
-        let jtrip_len = tr.jac_map.len();
+        let jtrip_len = tr.jtrip_len;
+        let kept = tr
+            .hblocks
+            .iter()
+            .filter(|hb| hb.keep.is_some())
+            .map(|hb| hb.vars.len() * hb.vars.len())
+            .max()
+            .unwrap_or(0);
         // Analytic-derivative cache sizes: general running terms, their inputs and Hessians.
         let general = |p: &crate::problem::Phase| {
             p.running
@@ -264,6 +273,7 @@ impl Workspace {
             analytic: true,
             analytic_count: 0,
             ggn_t: vec![0.0; nn * nloc],
+            hkept: vec![0.0; kept],
         };
         // Constant Jacobian entries are written once.
         for b in &tr.blocks {
@@ -371,9 +381,11 @@ impl Transcription {
         }
         if deriv {
             ws.jacobian.fill(0.0);
-            for (t, &slot) in self.jac_map.iter().enumerate() {
+            for &(t, slot) in &self.jac_scatter {
                 ws.jacobian[slot] += ws.jtrip[t];
             }
+            #[cfg(debug_assertions)]
+            self.check_structural_zeros(ws);
             if hessian {
                 self.assemble_hessian(ws, |_, _| 0.0);
             }
@@ -393,8 +405,21 @@ impl Transcription {
         ws.hessian.fill(0.0);
         let mut added: f64 = 0.0;
         for hb in &self.hblocks {
-            let n = hb.vars.len();
-            let blk = &mut ws.hblk[hb.offset..hb.offset + n * n];
+            let (full, n) = (hb.full, hb.vars.len());
+            let blk = match &hb.keep {
+                None => &mut ws.hblk[hb.offset..hb.offset + n * n],
+                Some(keep) => {
+                    // Gather the kept rows and columns; the others are structural zeros.
+                    let src = &ws.hblk[hb.offset..hb.offset + full * full];
+                    let dst = &mut ws.hkept[..n * n];
+                    for (a, &la) in keep.iter().enumerate() {
+                        for (b, &lb) in keep.iter().enumerate() {
+                            dst[a * n + b] = src[la * full + lb];
+                        }
+                    }
+                    dst
+                }
+            };
             added = added.max(transform(blk, n));
             let mut t = 0;
             for a in 0..n {
@@ -409,6 +434,41 @@ impl Transcription {
             }
         }
         added
+    }
+
+    /// Debug builds check the sparsity contract of declared inputs: the Jacobian entries and
+    /// Hessian-block entries left out of the patterns must have evaluated to exactly zero.
+    #[cfg(debug_assertions)]
+    fn check_structural_zeros(&self, ws: &Workspace) {
+        for b in &self.blocks {
+            if let Some(keep) = &b.keep {
+                let nv = b.vars.len();
+                for r in 0..b.rows {
+                    for q in (0..nv).filter(|q| !keep.contains(q)) {
+                        let v = ws.jtrip[b.slot + r * nv + q];
+                        assert!(
+                            v == 0.0,
+                            "{:?}: d(row {r})/d(local variable {q}) = {v}, but the declared inputs of the dynamics and running terms leave that variable out",
+                            b.kind
+                        );
+                    }
+                }
+            }
+        }
+        for hb in &self.hblocks {
+            if let Some(keep) = &hb.keep {
+                let f = hb.full;
+                for a in 0..f {
+                    for c in 0..f {
+                        let v = ws.hblk[hb.offset + a * f + c];
+                        assert!(
+                            v == 0.0 || (keep.contains(&a) && keep.contains(&c)),
+                            "Hessian block entry ({a}, {c}) = {v} outside the declared inputs"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     fn interval_seeds(&self, k: usize, z: &[f64]) -> (f64, f64) {
@@ -1415,7 +1475,7 @@ impl Transcription {
                         && let (Some(l), Some(h)) = (lam, self.transition_hblock[k])
                     {
                         let hb = &self.hblocks[h];
-                        let n = hb.vars.len();
+                        let n = hb.full;
                         let lr = &l[b.row0..b.row0 + b.rows];
                         node_hessian(
                             &**f,
@@ -1446,12 +1506,14 @@ impl Transcription {
                     };
                     nonfinite(self, k, what, &format!("constraint '{}'", c.name))
                 })?;
+                // Affine constraints have no curvature (and no share in the node's block).
                 if deriv
                     && mode != HessianMode::GaussNewton
+                    && !c.f.linear()
                     && let (Some(l), Some(h)) = (lam, self.node_hblock[k][i])
                 {
                     let hb = &self.hblocks[h];
-                    let n = hb.vars.len();
+                    let n = hb.full;
                     let lr = &l[b.row0..b.row0 + b.rows];
                     if lr.iter().any(|v| *v != 0.0) {
                         let (x, u, p) = pt;

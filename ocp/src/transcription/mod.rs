@@ -69,6 +69,10 @@ pub(crate) struct Block {
     pub group: usize,
     /// Columns of the dense part of the Jacobian (row-major slots from `slot`).
     pub vars: Vec<usize>,
+    /// The positions in `vars` that are in the Jacobian pattern, when not all of them are (a
+    /// continuity block whose dynamics do not read every control): the dense part is still
+    /// evaluated in full, and the others are structural zeros left out of the QP.
+    pub keep: Option<Vec<usize>>,
     /// Constant entries `(row offset, column, value)` after the dense part.
     pub linear: Vec<(usize, usize, f64)>,
     /// First Jacobian triplet slot of this block.
@@ -76,13 +80,88 @@ pub(crate) struct Block {
 }
 
 /// A dense Hessian contribution (an interval, a node or a transition) over a list of columns.
+///
+/// The evaluation fills a `full x full` row-major block over all the local variables (an interval's
+/// `[x, u0, (u1), (T), p]`, a node's `[x, u, p]`); only the rows and columns `keep` of it can be
+/// nonzero and enter the Hessian (see [`crate::Dynamics::inputs`] and [`crate::Function::linear`]).
 #[derive(Debug, Clone)]
 pub(crate) struct HessBlock {
+    /// Global columns of the kept local variables, in local order.
     pub vars: Vec<usize>,
+    /// Number of local variables (the stride of the dense block).
+    pub full: usize,
+    /// Kept local variables, when not all of them are.
+    pub keep: Option<Vec<usize>>,
     /// Offset in the workspace's dense block storage.
     pub offset: usize,
-    /// For every local upper-triangle entry `(a, b)`, `a <= b` in local order: its CSC slot.
+    /// For every kept upper-triangle entry `(a, b)`, `a <= b` in kept order: its CSC slot.
     pub slots: Vec<usize>,
+}
+
+/// Local interval variables (`[x, u0, (u1), (T), p]`) that the continuity map and the running costs
+/// may depend on, or `None` when that is all of them: controls that neither the dynamics nor any
+/// running term declares as an input are left out.
+fn interval_keep(ph: &crate::problem::Phase, lay: &PhaseLayout, np: usize) -> Option<Vec<usize>> {
+    let (nx, nu) = (ph.nx, ph.nu);
+    let mut used = vec![false; nu];
+    let declared =
+        std::iter::once(ph.dynamics.inputs()).chain(ph.running.iter().map(|t| t.f.inputs()));
+    for ins in declared {
+        for &j in ins? {
+            if (nx..nx + nu).contains(&j) {
+                used[j - nx] = true;
+            }
+        }
+    }
+    if used.iter().all(|&u| u) {
+        return None;
+    }
+    let mut keep: Vec<usize> = (0..nx).collect();
+    keep.extend((0..nu).filter(|&j| used[j]).map(|j| nx + j));
+    let mut next = nx + nu;
+    if lay.piecewise_linear() {
+        keep.extend((0..nu).filter(|&j| used[j]).map(|j| next + j));
+        next += nu;
+    }
+    keep.extend(next..next + usize::from(lay.duration.is_some()) + np);
+    Some(keep)
+}
+
+/// Local node variables (`[x, u, p]`, `nn` of them) the Hessian of node `i`'s terms can involve: the
+/// declared inputs of its nonlinear constraints and of its terminal costs. `None` when the node has
+/// no such term (affine constraints have no curvature), `Some(None)` when they cover every variable.
+fn node_keep(ph: &crate::problem::Phase, i: usize, nn: usize) -> Option<Option<Vec<usize>>> {
+    let terminal = i == ph.intervals;
+    let mut terms: Vec<Option<&[usize]>> = ph
+        .constraints
+        .iter()
+        .filter(|c| match c.placement {
+            Placement::Path => true,
+            Placement::Initial => i == 0,
+            Placement::Terminal => terminal,
+        })
+        .filter(|c| !c.f.linear())
+        .map(|c| c.f.inputs())
+        .collect();
+    if terminal {
+        terms.extend(ph.terminal.iter().map(|t| t.f.inputs()));
+    }
+    if terms.is_empty() {
+        return None;
+    }
+    let mut used = vec![false; nn];
+    for ins in terms {
+        let Some(ins) = ins else {
+            return Some(None);
+        };
+        for &j in ins {
+            used[j] = true;
+        }
+    }
+    if used.iter().all(|&u| u) {
+        return Some(None);
+    }
+    Some(Some((0..nn).filter(|&j| used[j]).collect()))
 }
 
 /// The transcribed NLP of a [`Problem`]: variable layout, constraint rows and cones, fixed sparsity
@@ -97,7 +176,10 @@ pub struct Transcription {
     pub(crate) m: usize,
     pub(crate) cones: Vec<Cone>,
     pub(crate) jac: CscPattern,
-    pub(crate) jac_map: Vec<usize>,
+    /// Number of Jacobian triplets (the dense parts evaluated in full, then the constant entries).
+    pub(crate) jtrip_len: usize,
+    /// `(triplet, value slot)` for every triplet in the pattern (duplicates add up).
+    pub(crate) jac_scatter: Vec<(usize, usize)>,
     pub(crate) hess: CscPattern,
     pub(crate) hblocks: Vec<HessBlock>,
     pub(crate) hblock_len: usize,
@@ -131,6 +213,7 @@ impl Transcription {
                 cone,
                 group,
                 vars,
+                keep: None,
                 linear,
                 slot: 0,
             })
@@ -188,6 +271,7 @@ impl Transcription {
         for (k, ph) in problem.phases.iter().enumerate() {
             let lay = &layout.phases[k];
             let g = group_of(format!("dynamics continuity (phase {k} '{}')", ph.name));
+            let keep = interval_keep(ph, lay, layout.np);
             for i in 0..ph.intervals {
                 layout.interval_vars(k, i, &mut vars);
                 let next = lay.state(i + 1);
@@ -201,6 +285,9 @@ impl Transcription {
                     vars.clone(),
                     linear,
                 );
+                if let Some(b) = blocks.last_mut() {
+                    b.keep.clone_from(&keep);
+                }
             }
             if k > 0 {
                 let g = group_of(format!("transition into phase {k} '{}'", ph.name));
@@ -309,22 +396,39 @@ impl Transcription {
         let mut row = 0;
         let mut slot = 0;
         let mut entries = Vec::new();
+        let mut triplets = Vec::new();
         for b in &mut blocks {
             b.row0 = row;
             b.slot = slot;
+            let nv = b.vars.len();
             for r in 0..b.rows {
-                for &c in &b.vars {
-                    entries.push((row + r, c));
+                match &b.keep {
+                    None => {
+                        for (q, &c) in b.vars.iter().enumerate() {
+                            entries.push((row + r, c));
+                            triplets.push(slot + r * nv + q);
+                        }
+                    }
+                    Some(keep) => {
+                        for &q in keep {
+                            entries.push((row + r, b.vars[q]));
+                            triplets.push(slot + r * nv + q);
+                        }
+                    }
                 }
             }
-            for &(r, c, _) in &b.linear {
+            let base = slot + b.rows * nv;
+            for (t, &(r, c, _)) in b.linear.iter().enumerate() {
                 entries.push((row + r, c));
+                triplets.push(base + t);
             }
-            slot += b.rows * b.vars.len() + b.linear.len();
+            slot += b.rows * nv + b.linear.len();
             row += b.rows;
         }
         let m = row;
+        let jtrip_len = slot;
         let (jac, jac_map) = CscPattern::from_entries(m, layout.n, &entries);
+        let jac_scatter: Vec<(usize, usize)> = triplets.into_iter().zip(jac_map).collect();
         let mut cones: Vec<Cone> = Vec::new();
         for b in &blocks {
             match (cones.last_mut(), b.cone) {
@@ -339,39 +443,39 @@ impl Transcription {
         let mut interval_hblock = Vec::new();
         let mut node_hblock = Vec::new();
         let mut transition_hblock = vec![None; problem.phases.len()];
-        let mut add = |hblocks: &mut Vec<HessBlock>, vars: &[usize]| -> usize {
+        let mut add = |hblocks: &mut Vec<HessBlock>, vars: &[usize], keep: Option<Vec<usize>>| {
+            let full = vars.len();
             hblocks.push(HessBlock {
-                vars: vars.to_vec(),
+                vars: keep
+                    .as_ref()
+                    .map_or_else(|| vars.to_vec(), |q| q.iter().map(|&a| vars[a]).collect()),
+                full,
+                keep,
                 offset,
                 slots: Vec::new(),
             });
-            offset += vars.len() * vars.len();
+            offset += full * full;
             hblocks.len() - 1
         };
         for (k, ph) in problem.phases.iter().enumerate() {
+            let keep = interval_keep(ph, &layout.phases[k], layout.np);
             let mut iv = Vec::new();
             for i in 0..ph.intervals {
                 layout.interval_vars(k, i, &mut vars);
-                iv.push(add(&mut hblocks, &vars));
+                iv.push(add(&mut hblocks, &vars, keep.clone()));
             }
             interval_hblock.push(iv);
             let mut nv = vec![None; ph.intervals + 1];
             for (i, slot) in nv.iter_mut().enumerate() {
-                let has_cost = i == ph.intervals && !ph.terminal.is_empty();
-                let has_con = ph.constraints.iter().any(|c| match c.placement {
-                    Placement::Path => true,
-                    Placement::Initial => i == 0,
-                    Placement::Terminal => i == ph.intervals,
-                });
-                if has_cost || has_con {
-                    layout.node_vars(k, i, &mut vars);
-                    *slot = Some(add(&mut hblocks, &vars));
+                layout.node_vars(k, i, &mut vars);
+                if let Some(keep) = node_keep(ph, i, vars.len()) {
+                    *slot = Some(add(&mut hblocks, &vars, keep));
                 }
             }
             node_hblock.push(nv);
             if k > 0 && ph.transition.is_some() {
                 layout.node_vars(k - 1, layout.phases[k - 1].intervals, &mut vars);
-                transition_hblock[k] = Some(add(&mut hblocks, &vars));
+                transition_hblock[k] = Some(add(&mut hblocks, &vars, None));
             }
         }
         let mut hentries = Vec::new();
@@ -412,7 +516,8 @@ impl Transcription {
             m,
             cones,
             jac,
-            jac_map,
+            jtrip_len,
+            jac_scatter,
             hess,
             hblocks,
             hblock_len: offset,

@@ -566,8 +566,10 @@ pub fn write_cone_margins_svg(
             for_each_node(sol, |k, _, t, _, u| {
                 let ph = &problem.phases[k];
                 let mut normal: BTreeMap<&str, f64> = BTreeMap::new();
+                let d = problem.dynamics(k);
+                let uf = d.point_forces(u);
                 for (p, pc) in ph.points.iter().enumerate() {
-                    let f = [u[3 * p], u[3 * p + 1], u[3 * p + 2]];
+                    let f = [uf[3 * p], uf[3 * p + 1], uf[3 * p + 2]];
                     let v: [f64; 3] =
                         std::array::from_fn(|r| (0..3).map(|j| pc.cone.rows[r][j] * f[j]).sum());
                     *normal.entry(pc.effector.as_str()).or_default() += v[0] / pc.mu * weight;

@@ -15,6 +15,12 @@
 //! size; phases chain by state continuity. Cones are native second-order cones of the QP: a point force at
 //! the apex of its cone (a foot edge lifting) needs no smoothing.
 //!
+//! Force control carries the contact wrench as six extra controls tied to the point forces by linking
+//! rows (see [`crate::centroidal::CentroidalDynamics`]): the optimum is that of eq. 4.4, and the QP keeps
+//! the band of wrench control, the point forces hanging off it as small blocks the interior point
+//! eliminates first. `solution.json` therefore holds `(f, tau, f_1..f_K)` per control in force mode;
+//! `trajectory.csv` lists the wrench and the per-contact forces in both modes.
+//!
 //! Every constraint is written at every node of a phase, the last included; with piecewise-constant
 //! controls the last node reuses the last interval's control, so the control cones there repeat those of
 //! the last interval (harmless for the interior-point QP) and the terminal rest conditions act on it.
@@ -264,12 +270,15 @@ pub struct ResolvedProblem {
 
 const FORMULATION: &str = "Thesis eq. 4.20. State x = (c, c_dot, l), l = L/m (angular momentum about the CoM per \
 unit mass). Controls in body-weight units (m|g|, |g| = 9.81): wrench u = (f, tau) about the world origin with \
-c_ddot = |g| f + g, l_dot = |g| (tau - c x f); forces u = (f_1..f_K) at the phase's points p_k with \
-c_ddot = |g| sum f_k + g, l_dot = |g| sum (p_k - c) x f_k. Piecewise-constant controls, RK4 with `substeps` \
+c_ddot = |g| f + g, l_dot = |g| (tau - c x f); forces u = (f, tau, f_1..f_K): the wrench followed by one force \
+per contact point p_k of the phase, with the same vector field on (f, tau) and the node equality \
+(f, tau) = sum_k (f_k, p_k x f_k) (the phase's `linking` rows), so that c_ddot = |g| sum f_k + g and \
+l_dot = |g| sum (p_k - c) x f_k (eq. 4.4). Piecewise-constant controls, RK4 with `substeps` \
 steps per interval, running costs integrated by the same RK4. Running cost w_acceleration ||c_ddot||^2 + \
 w_angular ||l_dot||^2 - w_occupancy sum_i log p_i(R_i^T (c - t_i)). Cones at every node: wrench in the \
 phase's `cwc` SOC(6) (rows alpha d^T and L (I - d d^T)); forces: each point's `cone.rows` A with A f in SOC(3) \
-(Clarabel convention s_0 >= ||s_1..||). Kinematic boxes: lower <= R^T (c - t) <= upper at every node. \
+(Clarabel convention s_0 >= ||s_1..||), columns counted in u from its first force (u index 6 + j), and the \
+linking rows in the zero cone. Kinematic boxes: lower <= R^T (c - t) <= upper at every node. \
 x(0) = initial_state; at the last node c = final_com, c_dot = 0, l = 0, c_ddot = 0, l_dot = 0.";
 
 /// Residual `(c_ddot, l_dot)` of the running least-squares cost.
@@ -290,6 +299,14 @@ impl Function for RatesResidual {
             .rates_jacobian(x, u, jac, x.len() + u.len() + p.len(), 0);
         true
     }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        rates_inputs(&self.0)
+    }
+}
+
+/// The rates read the state and the wrench part of the control only.
+fn rates_inputs(d: &CentroidalDynamics) -> Option<Vec<usize>> {
+    ocp::Dynamics::inputs(d)
 }
 
 /// Terminal rest (eq. 4.20e): `(c - c_f, c_dot, l, c_ddot, l_dot) = 0`.
@@ -309,6 +326,9 @@ impl Function for TerminalRest {
         let (a, l) = self.dynamics.rates(x, u);
         g[9..12].copy_from_slice(&a);
         g[12..15].copy_from_slice(&l);
+    }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        rates_inputs(&self.dynamics)
     }
 }
 
@@ -641,11 +661,18 @@ impl ResolvedProblem {
                     );
                 }
                 _ => {
+                    if let Some(a) = dynamics.linking() {
+                        phase = phase.path_constraint(
+                            "linking",
+                            Affine::new(6, cols, a, vec![0.0; 6])?,
+                            Cone::Zero(6),
+                        );
+                    }
                     for (i, pc) in ph.points.iter().enumerate() {
                         let mut a = vec![0.0; 3 * cols];
                         for r in 0..3 {
                             for j in 0..3 {
-                                a[r * cols + NX + 3 * i + j] = pc.cone.rows[r][j];
+                                a[r * cols + NX + 6 + 3 * i + j] = pc.cone.rows[r][j];
                             }
                         }
                         phase = phase.path_constraint(
@@ -718,7 +745,7 @@ impl ResolvedProblem {
     /// gravity at the node's CoM), so states are discontinuous at the nodes.
     ///
     /// In force mode the gravity-compensating forces are the least-norm solution of
-    /// `sum f_k = (0, 0, 1)`, `sum (p_k - c) x f_k = 0`.
+    /// `sum f_k = (0, 0, 1)`, `sum (p_k - c) x f_k = 0`, after the wrench they sum to.
     pub fn initial_guess(&self) -> Guess {
         let total = self.duration();
         let c0 = [
@@ -766,11 +793,10 @@ impl ResolvedProblem {
 
 /// A control holding the system at rest with the CoM at `c` (see [`ResolvedProblem::initial_guess`]).
 pub fn rest_control(dynamics: &CentroidalDynamics, c: &[f64; 3]) -> Vec<f64> {
+    let t = cross(*c, [0.0, 0.0, 1.0]);
+    let wrench = [0.0, 0.0, 1.0, t[0], t[1], t[2]];
     match dynamics {
-        CentroidalDynamics::Wrench => {
-            let t = cross(*c, [0.0, 0.0, 1.0]);
-            vec![0.0, 0.0, 1.0, t[0], t[1], t[2]]
-        }
+        CentroidalDynamics::Wrench => wrench.to_vec(),
         CentroidalDynamics::Forces(points) => {
             let k = points.len();
             let mut a = nalgebra::DMatrix::<f64>::zeros(6, 3 * k);
@@ -792,7 +818,7 @@ pub fn rest_control(dynamics: &CentroidalDynamics, c: &[f64; 3]) -> Vec<f64> {
                 .svd(true, true)
                 .solve(&rhs, 1e-12)
                 .unwrap_or_else(|_| nalgebra::DVector::zeros(3 * k));
-            f.iter().copied().collect()
+            wrench.iter().chain(f.iter()).copied().collect()
         }
     }
 }
@@ -976,7 +1002,10 @@ mod tests {
             ),
             (
                 CentroidalDynamics::Forces(pts),
-                vec![0.01, 0.02, 0.3, -0.02, 0.0, 0.35, 0.0, 0.01, 0.33],
+                vec![
+                    0.1, -0.05, 1.02, 0.2, 0.3, -0.01, 0.01, 0.02, 0.3, -0.02, 0.0, 0.35, 0.0,
+                    0.01, 0.33,
+                ],
             ),
         ] {
             let res = RatesResidual(dy);

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::{
     LocomotionError, LocomotionSolution, Mixtures, ResolvedProblem, TerminalRest, is_foot,
 };
-use crate::centroidal::{ControlKind, G0, NX};
+use crate::centroidal::{CentroidalDynamics, ControlKind, ForceDynamics, G0, NX};
 use crate::cwc::{CwcError, ExactCwc, WrenchRays};
 use crate::occupancy::{GmmCost, RigidTransform};
 use ocp::Function;
@@ -73,15 +73,20 @@ impl Checks {
             let d = problem.dynamics(k);
             let n = ph.controls.len();
             let dt = ph.duration / n as f64;
+            // Force control is re-integrated with eq. 4.4 on its point forces, not through its
+            // wrench part: this checks the linking rows along with the continuity.
+            let point_dynamics = match &d {
+                CentroidalDynamics::Forces(points) => Some(ForceDynamics {
+                    points: points.clone(),
+                }),
+                CentroidalDynamics::Wrench => None,
+            };
             for i in 0..n {
-                let x = ocp::integrators::simulate(
-                    &d,
-                    &ph.states[i],
-                    &ph.controls[i],
-                    &[],
-                    dt,
-                    problem.phases[k].substeps,
-                );
+                let (x0, u, h) = (&ph.states[i], &ph.controls[i], problem.phases[k].substeps);
+                let x = match &point_dynamics {
+                    Some(pd) => ocp::integrators::simulate(pd, x0, d.point_forces(u), &[], dt, h),
+                    None => ocp::integrators::simulate(&d, x0, u, &[], dt, h),
+                };
                 for j in 0..NX {
                     reint = reint.max((x[j] - ph.states[i + 1][j]).abs());
                 }
@@ -127,8 +132,10 @@ impl Checks {
                     }
                 }
                 _ => {
+                    let forces = problem.dynamics(k);
+                    let forces = forces.point_forces(u);
                     for (p, pc) in ph.points.iter().enumerate() {
-                        let f = [u[3 * p], u[3 * p + 1], u[3 * p + 2]];
+                        let f = [forces[3 * p], forces[3 * p + 1], forces[3 * p + 2]];
                         let v: [f64; 3] = std::array::from_fn(|r| {
                             (0..3).map(|j| pc.cone.rows[r][j] * f[j]).sum()
                         });
@@ -538,10 +545,11 @@ pub fn write_csv(
         if forces {
             for e in &effectors {
                 let mut f = [0.0; 3];
+                let uf = d.point_forces(u);
                 for (p, pc) in problem.phases[k].points.iter().enumerate() {
                     if &pc.effector == e {
                         for j in 0..3 {
-                            f[j] += u[3 * p + j] * weight;
+                            f[j] += uf[3 * p + j] * weight;
                         }
                     }
                 }
