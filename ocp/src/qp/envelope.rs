@@ -476,7 +476,8 @@ fn panels(first: &[usize]) -> Vec<Panel> {
     panels
 }
 
-fn adjacency(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<usize>> {
+/// Sorted neighbour lists of the symmetric pattern given by its off-diagonal `edges`.
+pub(crate) fn adjacency(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<usize>> {
     let mut adj = vec![Vec::new(); n];
     for &(i, j) in edges {
         if i != j {

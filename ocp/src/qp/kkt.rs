@@ -16,7 +16,7 @@
 //! after level 1 hang off the wrench as one dense block. Leaves of one level never touch each other,
 //! so they are eliminated independently, level 1 first. Without leaves, the factorization and the
 //! solves are the envelope's own, operation for operation.
-use super::envelope::EnvelopeSymbolic;
+use super::envelope::{EnvelopeSymbolic, adjacency};
 
 /// Largest leaf group.
 const MAX_LEAF: usize = 4;
@@ -63,17 +63,7 @@ impl KktSymbolic {
     /// `primal` indices are variables (candidates for leaves) and the others constraint rows; `signs`
     /// are the expected pivot signs (original indices).
     pub(crate) fn new(n: usize, primal: usize, edges: &[(usize, usize)], signs: &[f64]) -> Self {
-        let mut adj = vec![Vec::new(); n];
-        for &(i, j) in edges {
-            if i != j {
-                adj[i].push(j);
-                adj[j].push(i);
-            }
-        }
-        for a in &mut adj {
-            a.sort_unstable();
-            a.dedup();
-        }
+        let adj = adjacency(n, edges);
         // Level 1: connected components of the primal subgraph, small, bordered by rows only.
         let mut leaf_of = vec![(usize::MAX, 0); n];
         let mut seen = vec![false; n];
