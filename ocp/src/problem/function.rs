@@ -233,9 +233,6 @@ impl Function for Affine {
             *o = acc;
         }
     }
-    /// The columns with a nonzero coefficient: the transcription then keeps the QP rows of an affine
-    /// constraint as sparse as its matrix (a friction cone touches one point's force, not the whole
-    /// node).
     /// The constant matrix (columns beyond `cols` are zero).
     fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], out: &mut [f64], jac: &mut [f64]) -> bool {
         let nn = x.len() + u.len() + p.len();
@@ -250,6 +247,9 @@ impl Function for Affine {
     fn linear(&self) -> bool {
         true
     }
+    /// The columns with a nonzero coefficient: the transcription then keeps the QP rows of an affine
+    /// constraint as sparse as its matrix (a friction cone touches one point's force, not the whole
+    /// node).
     fn inputs(&self) -> Option<Vec<usize>> {
         let used: Vec<usize> = (0..self.cols)
             .filter(|&c| (0..self.rows).any(|r| self.a[r * self.cols + c] != 0.0))

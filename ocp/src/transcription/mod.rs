@@ -194,6 +194,13 @@ impl Transcription {
     /// Transcribes a problem: layout, rows, cones and both sparsity patterns, computed once.
     pub fn new(problem: &Problem) -> Self {
         let layout = Layout::new(problem);
+        // Per phase: the interval variables the continuity rows and interval Hessian blocks keep.
+        let interval_keeps: Vec<Option<Vec<usize>>> = problem
+            .phases
+            .iter()
+            .zip(&layout.phases)
+            .map(|(ph, lay)| interval_keep(ph, lay, layout.np))
+            .collect();
         let mut groups: Vec<String> = Vec::new();
         let mut group_of = |name: String| -> usize {
             if let Some(g) = groups.iter().position(|n| *n == name) {
@@ -271,7 +278,7 @@ impl Transcription {
         for (k, ph) in problem.phases.iter().enumerate() {
             let lay = &layout.phases[k];
             let g = group_of(format!("dynamics continuity (phase {k} '{}')", ph.name));
-            let keep = interval_keep(ph, lay, layout.np);
+            let keep = &interval_keeps[k];
             for i in 0..ph.intervals {
                 layout.interval_vars(k, i, &mut vars);
                 let next = lay.state(i + 1);
@@ -286,7 +293,7 @@ impl Transcription {
                     linear,
                 );
                 if let Some(b) = blocks.last_mut() {
-                    b.keep.clone_from(&keep);
+                    b.keep.clone_from(keep);
                 }
             }
             if k > 0 {
@@ -458,7 +465,7 @@ impl Transcription {
             hblocks.len() - 1
         };
         for (k, ph) in problem.phases.iter().enumerate() {
-            let keep = interval_keep(ph, &layout.phases[k], layout.np);
+            let keep = &interval_keeps[k];
             let mut iv = Vec::new();
             for i in 0..ph.intervals {
                 layout.interval_vars(k, i, &mut vars);

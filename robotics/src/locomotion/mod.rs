@@ -300,13 +300,9 @@ impl Function for RatesResidual {
         true
     }
     fn inputs(&self) -> Option<Vec<usize>> {
-        rates_inputs(&self.0)
+        // The rates read what the dynamics read: the state and the wrench part of the control.
+        ocp::Dynamics::inputs(&self.0)
     }
-}
-
-/// The rates read the state and the wrench part of the control only.
-fn rates_inputs(d: &CentroidalDynamics) -> Option<Vec<usize>> {
-    ocp::Dynamics::inputs(d)
 }
 
 /// Terminal rest (eq. 4.20e): `(c - c_f, c_dot, l, c_ddot, l_dot) = 0`.
@@ -328,7 +324,7 @@ impl Function for TerminalRest {
         g[12..15].copy_from_slice(&l);
     }
     fn inputs(&self) -> Option<Vec<usize>> {
-        rates_inputs(&self.dynamics)
+        ocp::Dynamics::inputs(&self.dynamics)
     }
 }
 
