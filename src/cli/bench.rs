@@ -37,6 +37,9 @@ pub struct BenchArgs {
     /// single runs on a shared machine vary by tens of percent.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub repeat: u32,
+    /// Evaluate the transcriptions on one thread (by default their intervals are split over two).
+    #[arg(long)]
+    pub single_thread: bool,
 }
 
 /// The thesis's Table 4.1 figures (MUSCOD-II, i7 2.2 GHz): scenario, control, motion s, time s, iterations.
@@ -89,10 +92,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .flatten()
             .map(|m| mixtures_from_model(&m));
         for control in [ControlKind::Wrench, ControlKind::Forces] {
+            let defaults = LocomotionSettings::default();
             let settings = LocomotionSettings {
                 control,
                 occupancy: mixtures.is_some(),
-                ..LocomotionSettings::default()
+                sqp: ocp::SqpSettings {
+                    parallel_evaluation: !args.single_thread,
+                    ..defaults.sqp.clone()
+                },
+                ..defaults
             };
             let p = ResolvedProblem::new(&sc, &settings, mixtures.as_ref())?;
             let mut times = Vec::with_capacity(args.repeat as usize);

@@ -76,6 +76,9 @@ pub struct SolveArgs {
     /// Do not print the iteration log.
     #[arg(long)]
     pub quiet: bool,
+    /// Evaluate the transcription on one thread (by default its intervals are split over two).
+    #[arg(long)]
+    pub single_thread: bool,
 }
 
 /// Loads the scenario of the arguments.
@@ -176,6 +179,13 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         kinematic_box: !args.no_kinematic_box,
         alpha: args.alpha,
         ..LocomotionSettings::default()
+    };
+    let settings = LocomotionSettings {
+        sqp: ocp::SqpSettings {
+            parallel_evaluation: !args.single_thread,
+            ..settings.sqp
+        },
+        ..settings
     };
     let problem = ResolvedProblem::new(&scenario, &settings, mixtures.as_ref())?;
     let n_int: usize = problem.phases.iter().map(|p| p.intervals).sum();

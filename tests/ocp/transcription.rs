@@ -520,6 +520,11 @@ impl Function for ActuatorCone {
 /// Two phases (the second with piecewise-linear controls), free durations: moves the mass from rest
 /// at 0 to rest at 1. `general` adds a (nonconvex) general running cost.
 fn split_thrust(declared: bool, general: bool) -> Problem {
+    split_thrust_over(declared, general, 3, 4)
+}
+
+/// [`split_thrust`] with `n1` and `n2` intervals.
+fn split_thrust_over(declared: bool, general: bool, n1: usize, n2: usize) -> Problem {
     let phase = |name: &str, n: usize| {
         let p = Phase::new(name, SplitThrust { declared }, n)
             .substeps(2)
@@ -538,9 +543,9 @@ fn split_thrust(declared: bool, general: bool) -> Problem {
         .path_constraint("actuators", ActuatorCone, Cone::SecondOrder(3))
     };
     Problem::builder()
-        .phase(phase("first", 3))
+        .phase(phase("first", n1))
         .phase(
-            phase("second", 4)
+            phase("second", n2)
                 .piecewise_linear_controls()
                 .terminal_constraint(
                     "rest at 1",
@@ -623,6 +628,111 @@ fn declared_dynamics_inputs_drop_structural_zeros_only() {
     for (x, y) in a.z.iter().zip(&b.z) {
         assert!((x - y).abs() <= 1e-6, "{x} vs {y}");
     }
+}
+
+#[test]
+fn two_thread_evaluation_agrees_with_one_thread() {
+    // 9 + 12 intervals, so the split (half of the RK4 substeps on each side) falls inside the second
+    // phase. Each interval's rows and Hessian block are the same arithmetic on either thread and are
+    // copied, so they agree exactly; the objective and gradient add the helper's partial sums to the
+    // caller's, a different grouping of the same terms (1e-14 relative).
+    let tr = Transcription::new(&split_thrust_over(true, true, 9, 12));
+    let (mut one, mut two) = (Workspace::new(&tr), Workspace::new(&tr));
+    one.set_parallel(&tr, false);
+    two.set_parallel(&tr, true);
+    assert!(!one.parallel());
+    assert!(two.parallel(), "the helper thread did not start");
+    let mut z = tr.pack(&Guess::new(tr.problem())).unwrap();
+    for (j, v) in z.iter_mut().enumerate() {
+        *v += 0.3 * (1.3 * j as f64).sin();
+    }
+    let lam: Vec<f64> = (0..tr.m()).map(|r| (0.7 * r as f64).cos()).collect();
+    let close = |a: f64, b: f64, what: &str| {
+        assert!(
+            (a - b).abs() <= 1e-14 * (1.0 + a.abs()),
+            "{what}: {a} vs {b}"
+        );
+    };
+    let mut reqs = vec![EvalRequest::Values, EvalRequest::FirstOrder];
+    for mode in [
+        HessianMode::GaussNewton,
+        HessianMode::Mixed,
+        HessianMode::Exact,
+    ] {
+        reqs.push(EvalRequest::Derivatives {
+            hessian: mode,
+            multipliers: Some(&lam),
+        });
+    }
+    // Twice over, so that nothing left in either workspace by the previous request leaks in.
+    for req in reqs.iter().chain(&reqs) {
+        tr.evaluate(&z, &mut one, *req).unwrap();
+        tr.evaluate(&z, &mut two, *req).unwrap();
+        close(one.objective, two.objective, "objective");
+        assert_eq!(one.constraints, two.constraints, "{req:?}");
+        if matches!(req, EvalRequest::Values) {
+            continue;
+        }
+        for (a, b) in one.gradient.iter().zip(&two.gradient) {
+            close(*a, *b, "gradient");
+        }
+        assert_eq!(one.jacobian, two.jacobian, "{req:?}");
+        assert_eq!(one.analytic_intervals(), two.analytic_intervals());
+        if !matches!(req, EvalRequest::FirstOrder) {
+            assert_eq!(one.hessian, two.hessian, "{req:?}");
+        }
+    }
+    // A clone gets its own helper and evaluates the same.
+    let mut three = two.clone();
+    assert!(three.parallel());
+    tr.evaluate(&z, &mut three, reqs[2]).unwrap();
+    tr.evaluate(&z, &mut two, reqs[2]).unwrap();
+    assert_eq!(three.jacobian, two.jacobian);
+}
+
+/// `x' = 1 / (1 - x)`: non-finite where a node state is 1.
+struct Pole;
+impl ocp::Dynamics for Pole {
+    fn nx(&self) -> usize {
+        1
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        dx[0] = (D::from(1.0) - x[0]).recip() + u[0];
+    }
+}
+
+#[test]
+fn a_failing_interval_is_named_on_either_thread() {
+    // 40 intervals on two threads: a pole hit in the helper's share (interval 30) or in the caller's
+    // (interval 3) is reported as on one thread, and the earlier one wins when both fail.
+    let p = Problem::builder()
+        .phase(Phase::new("pole", Pole, 40).duration(4.0))
+        .build()
+        .unwrap();
+    let tr = Transcription::new(&p);
+    let mut ws = Workspace::new(&tr);
+    ws.set_parallel(&tr, true);
+    assert!(ws.parallel());
+    let state = |i: usize| tr.layout().phases[0].state(i);
+    let location = |z: &[f64], ws: &mut Workspace| match tr.evaluate(z, ws, EvalRequest::FirstOrder)
+    {
+        Err(OcpError::NonFiniteEvaluation { location, .. }) => location,
+        other => panic!("expected a non-finite evaluation, got {other:?}"),
+    };
+    let mut z = vec![0.0; tr.n()];
+    z[state(30)] = 1.0;
+    assert_eq!(location(&z, &mut ws), "interval 30");
+    z[state(3)] = 1.0;
+    assert_eq!(location(&z, &mut ws), "interval 3");
+    ws.set_parallel(&tr, false);
+    assert_eq!(location(&z, &mut ws), "interval 3");
+    // And the workspace evaluates normally afterwards.
+    ws.set_parallel(&tr, true);
+    tr.evaluate(&vec![0.0; tr.n()], &mut ws, EvalRequest::FirstOrder)
+        .unwrap();
 }
 
 /// Dynamics that declare `(x, u0)` but also read the actuator `u1`.

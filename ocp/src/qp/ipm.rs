@@ -89,12 +89,11 @@ struct SocElimination {
     pairs: Vec<usize>,
 }
 
-/// Borrowed numeric data of one QP (Clarabel's CSC arrays; `P` upper triangle).
+/// Borrowed numeric data of one QP: the value arrays of Clarabel's CSC matrices (`P` upper triangle),
+/// whose structure [`StructuredIpm::new`] analysed.
 pub(crate) struct QpData<'a> {
     pub(crate) p: &'a [f64],
     pub(crate) q: &'a [f64],
-    pub(crate) a_colptr: &'a [usize],
-    pub(crate) a_rowval: &'a [usize],
     pub(crate) a: &'a [f64],
     pub(crate) b: &'a [f64],
 }
@@ -112,20 +111,21 @@ pub(crate) struct StructuredIpm {
     signs: Vec<f64>,
     /// Envelope position of every `P` entry.
     p_pos: Vec<usize>,
-    /// Row-wise `A`: for row r, entries `row_ptr[r]..row_ptr[r+1]` of `row_apos` (positions in `A`).
-    row_ptr: Vec<usize>,
+    /// Row-wise `A`: for row r, entries `arows.ptr[r]..arows.ptr[r+1]` of `row_apos` (positions in
+    /// `A`), their columns in `arows.idx`.
+    arows: Gather,
     row_apos: Vec<usize>,
     /// Column of each row-wise entry, and its value (refreshed from `A` at every solve): products with
     /// `A` gather along rows instead of scattering along columns.
-    row_col: Vec<usize>,
     row_val: Vec<f64>,
     /// Cone (non-zero-cone) rows, for the products of the reduced solves, which need `G` only.
     cone_rows: Vec<usize>,
     /// Zero rows and their KKT node: `(row, node)`.
     eq_rows: Vec<(usize, usize)>,
     /// `P` with both triangles in CSC (`pf_src` points into `P.nzval`), for gathered products.
-    pf_ptr: Vec<usize>,
-    pf_row: Vec<usize>,
+    pf: Gather,
+    /// `A`'s CSC structure, for the gathered `Aᵀ z`.
+    acols: Gather,
     pf_src: Vec<usize>,
     pf_val: Vec<f64>,
     /// Envelope position of each zero-row entry (aligned with the row-wise arrays; unused elsewhere).
@@ -385,15 +385,14 @@ impl StructuredIpm {
             eq_node,
             signs,
             p_pos,
-            row_ptr,
+            arows: Gather::new(row_ptr, row_col, n)?,
+            acols: Gather::new(a_colptr[..=n].to_vec(), a_rowval[..nnz].to_vec(), m)?,
             row_apos,
             row_val: zeros(nnz),
-            row_col,
             cone_rows,
             eq_rows,
             pf_val: zeros(pf_src.len()),
-            pf_ptr,
-            pf_row,
+            pf: Gather::new(pf_ptr, pf_row, n)?,
             pf_src,
             row_env,
             nn_ptr,
@@ -483,25 +482,13 @@ impl StructuredIpm {
         let mut checkpoint = (f64::INFINITY, f64::INFINITY);
         for it in 0..tol.max_iter {
             // Residuals.
-            gather_mul(
-                &self.pf_ptr,
-                &self.pf_row,
-                &self.pf_val,
-                &self.x,
-                &mut self.px,
-            );
-            gather_mul(d.a_colptr, d.a_rowval, d.a, &self.z, &mut self.rx);
+            self.pf.mul(&self.pf_val, &self.x, &mut self.px);
+            self.acols.mul(d.a, &self.z, &mut self.rx);
             let atz = inf_norm(&self.rx);
             for i in 0..n {
                 self.rx[i] += self.px[i] + d.q[i];
             }
-            gather_mul(
-                &self.row_ptr,
-                &self.row_col,
-                &self.row_val,
-                &self.x,
-                &mut self.rr,
-            );
+            self.arows.mul(&self.row_val, &self.x, &mut self.rr);
             for r in 0..m {
                 self.rr[r] += self.s[r] - d.b[r];
             }
@@ -729,7 +716,7 @@ impl StructuredIpm {
         }
         for bl in self.cones.iter().filter(|bl| bl.kind == Kind::Zero) {
             for r in bl.start..bl.start + bl.dim {
-                for k in self.row_ptr[r]..self.row_ptr[r + 1] {
+                for k in self.arows.ptr[r]..self.arows.ptr[r + 1] {
                     base[self.row_env[k]] += d.a[self.row_apos[k]];
                 }
             }
@@ -746,7 +733,7 @@ impl StructuredIpm {
         for bl in self.cones.iter().filter(|bl| bl.kind == Kind::Nonneg) {
             for r in bl.start..bl.start + bl.dim {
                 let winv2 = 1.0 / (self.w[r] * self.w[r]);
-                let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
+                let (lo, hi) = (self.arows.ptr[r], self.arows.ptr[r + 1]);
                 let mut t = self.nn_ptr[r];
                 for i in lo..hi {
                     let vi = winv2 * d.a[self.row_apos[i]];
@@ -811,26 +798,14 @@ impl StructuredIpm {
         let mut last = f64::INFINITY;
         for _ in 0..MAX_REFINEMENT {
             // Residual of the full system at (dx, dz).
-            gather_mul(
-                &self.pf_ptr,
-                &self.pf_row,
-                &self.pf_val,
-                &self.dx,
-                &mut self.px,
-            );
-            gather_mul(d.a_colptr, d.a_rowval, d.a, &self.dz, &mut self.bx);
+            self.pf.mul(&self.pf_val, &self.dx, &mut self.px);
+            self.acols.mul(d.a, &self.dz, &mut self.bx);
             let mut err_x = 0.0f64;
             for i in 0..n {
                 self.bx[i] = self.bx0[i] - self.px[i] - self.bx[i];
                 err_x = err_x.max(self.bx[i].abs());
             }
-            gather_mul(
-                &self.row_ptr,
-                &self.row_col,
-                &self.row_val,
-                &self.dx,
-                &mut self.br,
-            );
+            self.arows.mul(&self.row_val, &self.dx, &mut self.br);
             wmul(
                 &self.cones,
                 &self.w,
@@ -903,8 +878,8 @@ impl StructuredIpm {
         self.rhs[..n].copy_from_slice(&self.bx);
         for &r in &self.cone_rows {
             let tr = t[r];
-            let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
-            for (&c, &v) in self.row_col[lo..hi].iter().zip(&self.row_val[lo..hi]) {
+            let (lo, hi) = (self.arows.ptr[r], self.arows.ptr[r + 1]);
+            for (&c, &v) in self.arows.idx[lo..hi].iter().zip(&self.row_val[lo..hi]) {
                 self.rhs[c] += v * tr;
             }
         }
@@ -915,8 +890,8 @@ impl StructuredIpm {
         self.dx.copy_from_slice(&self.rhs[..n]);
         // Δz = W⁻²(G Δx - bz) on cone rows; Δy on zero rows.
         for &r in &self.cone_rows {
-            let (lo, hi) = (self.row_ptr[r], self.row_ptr[r + 1]);
-            let gdx: f64 = self.row_col[lo..hi]
+            let (lo, hi) = (self.arows.ptr[r], self.arows.ptr[r + 1]);
+            let gdx: f64 = self.arows.idx[lo..hi]
                 .iter()
                 .zip(&self.row_val[lo..hi])
                 .map(|(&c, &v)| v * self.dx[c])
@@ -1150,39 +1125,72 @@ fn inf_norm(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
-/// `y = M x` for `M` stored by rows (or `y = Mᵀ x` for `M` stored by columns): one gathered dot
-/// product per output entry.
-///
-/// Each row is summed in order, so the result does not depend on how rows are grouped; two rows run
-/// side by side because one row's sum is a chain of dependent additions, bound by their latency.
-fn gather_mul(ptr: &[usize], idx: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
-    let row = |r: usize| (&idx[ptr[r]..ptr[r + 1]], &val[ptr[r]..ptr[r + 1]]);
-    let tail = |acc: &mut f64, i: &[usize], v: &[f64]| {
-        for (&j, &v) in i.iter().zip(v) {
-            *acc += v * x[j];
-        }
-    };
-    let rows = y.len().min(ptr.len().saturating_sub(1));
-    let mut r = 0;
-    while r + 1 < rows {
-        let ((ia, va), (ib, vb)) = (row(r), row(r + 1));
-        let k = ia.len().min(ib.len());
-        let (mut a, mut b) = (0.0, 0.0);
-        for t in 0..k {
-            a += va[t] * x[ia[t]];
-            b += vb[t] * x[ib[t]];
-        }
-        tail(&mut a, &ia[k..], &va[k..]);
-        tail(&mut b, &ib[k..], &vb[k..]);
-        y[r] = a;
-        y[r + 1] = b;
-        r += 2;
+/// The structure of a sparse matrix for gathered products: `y = M x` with `M` stored by rows, or
+/// `y = Mᵀ x` with `M` stored by columns (one dot product per output entry). The indices are checked
+/// once, here, so that the products can skip the per-entry bounds checks: these products are the
+/// largest single cost of an interior-point iteration.
+#[derive(Debug, Clone)]
+struct Gather {
+    ptr: Vec<usize>,
+    idx: Vec<usize>,
+    /// The length `x` must have: every index is below it.
+    width: usize,
+}
+
+impl Gather {
+    /// `None` unless `ptr` starts at 0, never decreases and ends within `idx`, and every index used is
+    /// below `width`.
+    fn new(ptr: Vec<usize>, idx: Vec<usize>, width: usize) -> Option<Self> {
+        let (&first, &last) = (ptr.first()?, ptr.last()?);
+        let ok = first == 0
+            && ptr.windows(2).all(|w| w[0] <= w[1])
+            && last <= idx.len()
+            && idx[..last].iter().all(|&j| j < width);
+        ok.then_some(Self { ptr, idx, width })
     }
-    if r < rows {
-        let (ia, va) = row(r);
-        let mut a = 0.0;
-        tail(&mut a, ia, va);
-        y[r] = a;
+
+    /// `y[r] = Σ val[k] x[idx[k]]` over the entries `k` of row `r`, for the first `y.len()` rows.
+    ///
+    /// Each row is summed in order, so the result does not depend on how rows are grouped; two rows
+    /// run side by side because one row's sum is a chain of dependent additions, bound by their
+    /// latency.
+    fn mul(&self, val: &[f64], x: &[f64], y: &mut [f64]) {
+        let rows = y.len().min(self.ptr.len() - 1);
+        let nnz = self.ptr[rows];
+        assert!(
+            val.len() >= nnz && x.len() >= self.width,
+            "gathered product: {} values for {nnz} entries, x of length {} for width {}",
+            val.len(),
+            x.len(),
+            self.width
+        );
+        let (ptr, idx) = (&self.ptr, &self.idx);
+        // SAFETY: for k < ptr[rows] <= idx.len() (checked in `new`) <= val.len() (asserted above),
+        // idx[k] < width <= x.len().
+        let term =
+            |k: usize| unsafe { val.get_unchecked(k) * x.get_unchecked(*idx.get_unchecked(k)) };
+        let mut r = 0;
+        while r + 1 < rows {
+            let (a0, a1, b1) = (ptr[r], ptr[r + 1], ptr[r + 2]);
+            let k = (a1 - a0).min(b1 - a1);
+            let (mut a, mut b) = (0.0, 0.0);
+            for t in 0..k {
+                a += term(a0 + t);
+                b += term(a1 + t);
+            }
+            for t in a0 + k..a1 {
+                a += term(t);
+            }
+            for t in a1 + k..b1 {
+                b += term(t);
+            }
+            y[r] = a;
+            y[r + 1] = b;
+            r += 2;
+        }
+        if r < rows {
+            y[r] = (ptr[r]..ptr[r + 1]).fold(0.0, |acc, t| acc + term(t));
+        }
     }
 }
 
@@ -1410,8 +1418,6 @@ mod tests {
             let data = QpData {
                 p: &c.pv,
                 q,
-                a_colptr: &c.ac,
-                a_rowval: &c.ar,
                 a: &c.av,
                 b,
             };
@@ -2237,8 +2243,6 @@ mod tests {
             let data = QpData {
                 p: &c.pv,
                 q,
-                a_colptr: &c.ac,
-                a_rowval: &c.ar,
                 a: &c.av,
                 b: &qp.b,
             };

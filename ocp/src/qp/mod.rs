@@ -347,8 +347,6 @@ impl ConicQp {
         let data = QpData {
             p: &self.p.nzval,
             q: &self.q,
-            a_colptr: &self.a.colptr,
-            a_rowval: &self.a.rowval,
             a: &self.a.nzval,
             b: &self.b,
         };

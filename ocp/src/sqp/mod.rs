@@ -88,8 +88,11 @@ impl Sqp {
     /// Transcribes the problem and sets up every workspace and the QP structure.
     pub fn new(problem: &Problem, settings: SqpSettings) -> Self {
         let tr = Transcription::new(problem);
-        let ws = Workspace::new(&tr);
-        let trial = Workspace::new(&tr);
+        let (mut ws, mut trial) = (Workspace::new(&tr), Workspace::new(&tr));
+        if !settings.parallel_evaluation {
+            ws.set_parallel(&tr, false);
+            trial.set_parallel(&tr, false);
+        }
         let qp = ConicQp::new(&tr, &settings.qp);
         let (n, m) = (tr.n(), tr.m());
         let row_cones = tr.row_cones();

@@ -127,6 +127,11 @@ pub struct SqpSettings {
     pub penalty_init: f64,
     /// Inner QP settings.
     pub qp: QpSettings,
+    /// Evaluate the transcription's intervals on two threads (see
+    /// [`crate::Workspace::set_parallel`]); read when the solver is built. Results agree with one
+    /// thread's to rounding.
+    #[serde(default = "default_true")]
+    pub parallel_evaluation: bool,
 }
 
 impl Default for SqpSettings {
@@ -146,6 +151,7 @@ impl Default for SqpSettings {
             second_order_correction: true,
             penalty_init: 1.0,
             qp: QpSettings::default(),
+            parallel_evaluation: true,
         }
     }
 }

@@ -1,5 +1,6 @@
 //! In-place evaluation of the transcription: objective, gradient, constraints, Jacobian and Hessian
 //! blocks. All buffers live in a [`Workspace`] sized once; evaluating does not allocate.
+use super::helper::HelperThread;
 use super::{Block, BlockKind, HessianMode, PhaseLayout, Transcription};
 use crate::autodiff::{D1, D2, Eval, FunctionObject, W1, W2, eps1, eps1_into, eps12, seed1, seed2};
 use crate::error::{OcpError, Result};
@@ -23,6 +24,15 @@ pub enum EvalRequest<'a> {
         /// Constraint multipliers, Clarabel's sign convention (`∇f - Jᵀλ = 0` at a KKT point).
         multipliers: Option<&'a [f64]>,
     },
+}
+
+/// What one evaluation computes, as the interval passes need it.
+#[derive(Clone, Copy)]
+struct Pass<'a> {
+    deriv: bool,
+    hessian: bool,
+    mode: HessianMode,
+    lam: Option<&'a [f64]>,
 }
 
 /// Dual-number input/output buffers for one scalar type.
@@ -176,11 +186,50 @@ pub struct Workspace {
     ggn_t: Vec<f64>,
     /// The kept part of a Hessian block whose local variables are not all kept.
     hkept: Vec<f64>,
+    /// The helper that evaluates the later intervals in parallel (see [`Workspace::set_parallel`]).
+    split: SplitSlot,
+}
+
+/// Intervals below which an evaluation stays on one thread: a hand-over costs some 10-50 µs of
+/// wake-up latency, and an interval some 5-50 µs of work.
+const SPLIT_MIN_INTERVALS: usize = 16;
+
+/// The split evaluation: a second workspace, its thread, and the first interval (in phase order,
+/// counted over all phases) it evaluates.
+#[derive(Debug)]
+struct Split {
+    ws: Workspace,
+    thread: HelperThread,
+    from: usize,
+}
+
+/// `None` on one thread. Cloning a workspace starts a new helper thread for the clone.
+#[derive(Debug, Default)]
+struct SplitSlot(Option<Box<Split>>);
+
+impl Clone for SplitSlot {
+    fn clone(&self) -> Self {
+        Self(self.0.as_ref().and_then(|sp| {
+            Some(Box::new(Split {
+                ws: sp.ws.clone(),
+                thread: HelperThread::start()?,
+                from: sp.from,
+            }))
+        }))
+    }
 }
 
 impl Workspace {
-    /// Allocates every buffer an evaluation of `tr` needs.
+    /// Allocates every buffer an evaluation of `tr` needs, and starts the helper thread of
+    /// [`Workspace::set_parallel`] where it pays.
     pub fn new(tr: &Transcription) -> Self {
+        let mut ws = Self::new_serial(tr);
+        ws.set_parallel(tr, true);
+        ws
+    }
+
+    /// The buffers of one thread.
+    fn new_serial(tr: &Transcription) -> Self {
         let ph = &tr.problem.phases;
         let nx = ph.iter().map(|p| p.nx).max().unwrap_or(0);
         let nu = ph.iter().map(|p| p.nu).max().unwrap_or(0);
@@ -274,6 +323,7 @@ impl Workspace {
             analytic_count: 0,
             ggn_t: vec![0.0; nn * nloc],
             hkept: vec![0.0; kept],
+            split: SplitSlot(None),
         };
         // Constant Jacobian entries are written once.
         for b in &tr.blocks {
@@ -285,6 +335,57 @@ impl Workspace {
         ws
     }
 
+    /// Evaluates the intervals on two threads (`true`, the default) or on the calling thread only.
+    /// Two threads are used only for transcriptions of at least 16 intervals on a machine with more
+    /// than one core, and cost a second set of buffers and one parked thread per workspace. The
+    /// results agree with one thread's to rounding (the gradient's sums are grouped differently)
+    /// and are the same from one evaluation to the next. Turning it on starts the thread (and
+    /// allocates); it stays off if the system refuses a thread.
+    pub fn set_parallel(&mut self, tr: &Transcription, on: bool) {
+        let intervals: usize = tr.problem.phases.iter().map(|p| p.intervals).sum();
+        let cores = std::thread::available_parallelism().map_or(1, usize::from);
+        if !on || intervals < SPLIT_MIN_INTERVALS || cores < 2 {
+            self.split = SplitSlot(None);
+            return;
+        }
+        if self.split.0.is_some() {
+            return;
+        }
+        // Split where half of the RK4 substeps lie on either side.
+        let weights: Vec<usize> = tr
+            .problem
+            .phases
+            .iter()
+            .flat_map(|p| std::iter::repeat_n(p.substeps, p.intervals))
+            .collect();
+        let total: usize = weights.iter().sum();
+        let mut acc = 0;
+        let from = weights
+            .iter()
+            .position(|w| {
+                acc += w;
+                2 * acc >= total
+            })
+            .map_or(weights.len(), |p| p + 1);
+        if from == 0 || from >= weights.len() {
+            return;
+        }
+        let mut helper = Workspace::new_serial(tr);
+        helper.analytic = self.analytic;
+        if let Some(thread) = HelperThread::start() {
+            self.split = SplitSlot(Some(Box::new(Split {
+                ws: helper,
+                thread,
+                from,
+            })));
+        }
+    }
+
+    /// Whether evaluations are split over two threads (see [`Workspace::set_parallel`]).
+    pub fn parallel(&self) -> bool {
+        self.split.0.is_some()
+    }
+
     /// Chooses how first-order sensitivities are computed (default `true`): with `true`, an interval
     /// whose dynamics and running terms all provide analytic derivatives
     /// ([`crate::Dynamics::jacobian`], [`crate::Function::jacobian`], [`crate::Function::derivatives`])
@@ -292,6 +393,9 @@ impl Workspace {
     /// agree to rounding; the switch exists to compare both paths and to measure them.
     pub fn set_analytic_sensitivities(&mut self, on: bool) {
         self.analytic = on;
+        if let Some(sp) = &mut self.split.0 {
+            sp.ws.analytic = on;
+        }
     }
 
     /// How many intervals the last [`Transcription::evaluate`] propagated with the analytic path
@@ -363,21 +467,20 @@ impl Transcription {
         if deriv && hessian {
             ws.hblk.fill(0.0);
         }
-        for k in 0..self.problem.phases.len() {
-            for i in 0..self.problem.phases[k].intervals {
-                if deriv {
-                    self.interval_first(k, i, z, ws, mode, hessian)?;
-                    if hessian && mode != HessianMode::GaussNewton {
-                        self.interval_second(k, i, z, lam, ws, mode)?;
-                    }
-                } else {
-                    self.interval_values(k, i, z, ws)?;
-                }
-            }
-            self.terminal_costs(k, z, ws, deriv, mode)?;
-        }
-        for bi in 0..self.blocks.len() {
-            self.eval_block(bi, z, ws, deriv, mode, lam)?;
+        let pass = Pass {
+            deriv,
+            hessian,
+            mode,
+            lam,
+        };
+        if let Some(mut sp) = ws.split.0.take() {
+            let done = self.split_evaluation(&mut sp, z, ws, pass);
+            ws.split.0 = Some(sp);
+            done?;
+        } else {
+            let total = self.problem.phases.iter().map(|p| p.intervals).sum();
+            self.interval_range(0, total, z, ws, pass)?;
+            self.node_terms(z, ws, pass)?;
         }
         if deriv {
             ws.jacobian.fill(0.0);
@@ -388,6 +491,119 @@ impl Transcription {
             self.check_structural_zeros(ws);
             if hessian {
                 self.assemble_hessian(ws, |_, _| 0.0);
+            }
+        }
+        Ok(())
+    }
+
+    /// The terminal costs of every phase, then every node block (constraints and transitions).
+    fn node_terms(&self, z: &[f64], ws: &mut Workspace, pass: Pass<'_>) -> Result<()> {
+        for k in 0..self.problem.phases.len() {
+            self.terminal_costs(k, z, ws, pass.deriv, pass.mode)?;
+        }
+        for bi in 0..self.blocks.len() {
+            self.eval_block(bi, z, ws, pass.deriv, pass.mode, pass.lam)?;
+        }
+        Ok(())
+    }
+
+    /// Evaluates the intervals `lo..hi` (counted over all phases, in phase order) into `ws`.
+    fn interval_range(
+        &self,
+        lo: usize,
+        hi: usize,
+        z: &[f64],
+        ws: &mut Workspace,
+        pass: Pass<'_>,
+    ) -> Result<()> {
+        let mut from = 0;
+        for (k, ph) in self.problem.phases.iter().enumerate() {
+            let (a, b) = (lo.max(from), hi.min(from + ph.intervals));
+            for i in a.saturating_sub(from)..b.saturating_sub(from) {
+                if pass.deriv {
+                    self.interval_first(k, i, z, ws, pass.mode, pass.hessian)?;
+                    if pass.hessian && pass.mode != HessianMode::GaussNewton {
+                        self.interval_second(k, i, z, pass.lam, ws, pass.mode)?;
+                    }
+                } else {
+                    self.interval_values(k, i, z, ws)?;
+                }
+            }
+            from += ph.intervals;
+        }
+        Ok(())
+    }
+
+    /// `(phase, interval)` of every interval from the `from`-th on (counted over all phases).
+    fn intervals_from(&self, from: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.problem
+            .phases
+            .iter()
+            .enumerate()
+            .flat_map(|(k, ph)| (0..ph.intervals).map(move |i| (k, i)))
+            .skip(from)
+    }
+
+    /// The evaluation on two threads: this one evaluates the intervals before `sp.from` and then
+    /// the node terms into `ws`, the helper the other intervals into its own workspace; then the
+    /// helper's objective and gradient are added and its continuity rows, their Jacobian triplets and
+    /// its interval Hessian blocks copied over.
+    fn split_evaluation(
+        &self,
+        sp: &mut Split,
+        z: &[f64],
+        ws: &mut Workspace,
+        pass: Pass<'_>,
+    ) -> Result<()> {
+        let total: usize = self.problem.phases.iter().map(|p| p.intervals).sum();
+        let Split {
+            ws: hw,
+            thread,
+            from,
+        } = sp;
+        let from = *from;
+        hw.objective = 0.0;
+        hw.analytic_count = 0;
+        if pass.deriv {
+            hw.gradient.fill(0.0);
+        }
+        if pass.deriv && pass.hessian {
+            for (k, i) in self.intervals_from(from) {
+                let hb = &self.hblocks[self.interval_hblock[k][i]];
+                hw.hblk[hb.offset..hb.offset + hb.full * hb.full].fill(0.0);
+            }
+        }
+        let mut theirs = Ok(());
+        let (mine, nodes) = thread.run(
+            &mut || theirs = self.interval_range(from, total, z, hw, pass),
+            || match self.interval_range(0, from, z, ws, pass) {
+                Ok(()) => (Ok(()), self.node_terms(z, ws, pass)),
+                failed => (failed, Ok(())),
+            },
+        );
+        // The first failing interval in phase order is the one reported, as on one thread.
+        mine?;
+        theirs?;
+        nodes?;
+        ws.objective += hw.objective;
+        ws.analytic_count += hw.analytic_count;
+        if pass.deriv {
+            for (g, h) in ws.gradient.iter_mut().zip(&hw.gradient) {
+                *g += h;
+            }
+        }
+        for (k, i) in self.intervals_from(from) {
+            let gb = &self.blocks[self.gap_block(k, i)];
+            let rows = gb.row0..gb.row0 + gb.rows;
+            ws.constraints[rows.clone()].copy_from_slice(&hw.constraints[rows]);
+            if pass.deriv {
+                let trip = gb.slot..gb.slot + gb.rows * gb.vars.len();
+                ws.jtrip[trip.clone()].copy_from_slice(&hw.jtrip[trip]);
+            }
+            if pass.deriv && pass.hessian {
+                let hb = &self.hblocks[self.interval_hblock[k][i]];
+                let blk = hb.offset..hb.offset + hb.full * hb.full;
+                ws.hblk[blk.clone()].copy_from_slice(&hw.hblk[blk]);
             }
         }
         Ok(())
