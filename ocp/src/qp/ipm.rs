@@ -87,6 +87,10 @@ struct SocElimination {
     entries: Vec<(usize, usize, usize)>,
     /// Envelope position of local pair `(a, b)`, `b <= a`, row-major lower triangle.
     pairs: Vec<usize>,
+    /// `Gᵀ J G` over the same pairs (`J = diag(1, -1, ...)`), refreshed at every solve: with it the
+    /// scaled block `Gᵀ W⁻² G = (2 v vᵀ - Gᵀ J G) / η²`, `v = Gᵀ J w̄`, costs one pass over the
+    /// cone's entries and three flops per pair.
+    gjg: Vec<f64>,
 }
 
 /// Borrowed numeric data of one QP: the value arrays of Clarabel's CSC matrices (`P` upper triangle),
@@ -333,11 +337,13 @@ impl StructuredIpm {
                             pairs.push(pos(a, b));
                         }
                     }
+                    let gjg = vec![0.0; pairs.len()];
                     soc.push(SocElimination {
                         cone: ci,
                         cols,
                         entries,
                         pairs,
+                        gjg,
                     });
                 }
             }
@@ -450,6 +456,7 @@ impl StructuredIpm {
         for (v, &k) in self.pf_val.iter_mut().zip(&self.pf_src) {
             *v = d.p[k];
         }
+        self.refresh_soc_products(d);
         // Start (CVXOPT): with W = I, solve [P Aᵀ; A -I] for (x, u); s = -u, z = u, both pushed inside
         // their cones.
         self.set_identity_scaling();
@@ -707,6 +714,31 @@ impl StructuredIpm {
         true
     }
 
+    /// `Gᵀ J G` of every second-order cone for this solve's `A` (see [`SocElimination::gjg`]).
+    fn refresh_soc_products(&mut self, d: &QpData<'_>) {
+        for e in &mut self.soc {
+            let dim = self.cones[e.cone].dim;
+            let k = e.cols.len();
+            // The cone's rows densely, column by column (`g` is all zeros between uses).
+            let g = &mut self.local[..dim * k];
+            for &(lr, lc, ap) in &e.entries {
+                g[lc * dim + lr] = d.a[ap];
+            }
+            let mut t = 0;
+            for a in 0..k {
+                let ga = &g[a * dim..(a + 1) * dim];
+                for b in 0..=a {
+                    let gb = &g[b * dim..(b + 1) * dim];
+                    e.gjg[t] = ga[0] * gb[0] - dotp(&ga[1..], &gb[1..]);
+                    t += 1;
+                }
+            }
+            for &(lr, lc, _) in &e.entries {
+                g[lc * dim + lr] = 0.0;
+            }
+        }
+    }
+
     /// Assembles the fixed part `[P + δI, Aₑᵀ; Aₑ, -δI]` into `base`.
     fn assemble_base(&mut self, d: &QpData<'_>, delta: f64) {
         let base = &mut self.base;
@@ -744,38 +776,29 @@ impl StructuredIpm {
                 }
             }
         }
+        // Gᵀ W⁻² G = (2 v vᵀ - Gᵀ J G) / η² with v = Gᵀ J w̄, since W⁻² = J H(w̄)² J / η² and
+        // H(w̄)² = 2 w̄ w̄ᵀ - J. Both terms are O(w̄₀²) near the cone's boundary, as are the rounding
+        // errors of the product form Bᵀ B (B = W⁻¹ G) this replaces; refinement against the full
+        // system removes either.
+        let v = &mut self.local;
         for e in &self.soc {
             let bl = self.cones[e.cone];
-            let (dim, k) = (bl.dim, e.cols.len());
-            let (g, bmat) = self.local.split_at_mut(dim * k);
-            // `g` is all zeros between uses (its entries are cleared below), so only the pattern is
-            // written: the dense fill cost more than the products on these small cones.
-            let g = &mut g[..dim * k];
+            let wb = &self.w[bl.start..bl.start + bl.dim];
+            let k = e.cols.len();
+            let v = &mut v[..k];
+            v.fill(0.0);
             for &(lr, lc, ap) in &e.entries {
-                g[lc * dim + lr] = d.a[ap];
+                let jw = if lr == 0 { wb[0] } else { -wb[lr] };
+                v[lc] += jw * d.a[ap];
             }
-            // B = W⁻¹ G column by column; then Gᵀ W⁻² G = Bᵀ B.
-            let wb = &self.w[bl.start..bl.start + dim];
-            for c in 0..k {
-                soc_w(
-                    self.eta[e.cone],
-                    wb,
-                    &g[c * dim..(c + 1) * dim],
-                    &mut bmat[c * dim..(c + 1) * dim],
-                    true,
-                );
-            }
+            let inv_eta2 = 1.0 / (self.eta[e.cone] * self.eta[e.cone]);
             let mut t = 0;
             for a in 0..k {
-                let ba = &bmat[a * dim..(a + 1) * dim];
+                let va2 = 2.0 * v[a];
                 for b in 0..=a {
-                    let bb = &bmat[b * dim..(b + 1) * dim];
-                    kkt[e.pairs[t]] += dotp(ba, bb);
+                    kkt[e.pairs[t]] += inv_eta2 * (va2 * v[b] - e.gjg[t]);
                     t += 1;
                 }
-            }
-            for &(lr, lc, _) in &e.entries {
-                g[lc * dim + lr] = 0.0;
             }
         }
         self.sym.factor(&mut self.fact, 1e-13, 2e-7).is_some()
