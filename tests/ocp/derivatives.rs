@@ -250,3 +250,76 @@ fn generalized_gauss_newton_is_exact_for_a_general_cost_on_linear_dynamics() {
         assert!(close(*x, *y, 1e-10), "GGN {x} vs exact {y}");
     }
 }
+
+/// The damped pendulum of `models::Pendulum` with its analytic Jacobian, so that an interval can take
+/// the plain-`f64` sensitivity pass.
+struct JacobianPendulum;
+impl ocp::Dynamics for JacobianPendulum {
+    fn nx(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn np(&self) -> usize {
+        1
+    }
+    fn eval<D: ocp::Scalar>(&self, x: &[D], u: &[D], p: &[D], dx: &mut [D]) {
+        dx[0] = x[1];
+        dx[1] = -p[0] * x[0].sin() - x[1] * 0.1 + u[0];
+    }
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], xdot: &mut [f64], jac: &mut [f64]) -> bool {
+        xdot[0] = x[1];
+        xdot[1] = -p[0] * x[0].sin() - 0.1 * x[1] + u[0];
+        // Rows [∂/∂x0, ∂/∂x1, ∂/∂u0, ∂/∂p0].
+        jac.copy_from_slice(&[
+            0.0,
+            1.0,
+            0.0,
+            0.0,
+            -p[0] * x[0].cos(),
+            -0.1,
+            1.0,
+            -x[0].sin(),
+        ]);
+        true
+    }
+}
+
+#[test]
+fn an_analytic_pass_given_up_part_way_counts_no_gradient_twice() {
+    // Analytic dynamics and a general cost with analytic derivatives, then a least-squares residual
+    // without a Jacobian: the plain-f64 pass adds the general cost's gradient before it meets the
+    // residual and hands the interval to the dual numbers. The gradient must equal the dual-number
+    // path's (1e-10 relative: the same derivatives, other rounding).
+    use super::models::{AnalyticNegLog, MixedResidual};
+    use ocp::{Phase, Problem};
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("swing", JacobianPendulum, 4)
+                .substeps(2)
+                .free_duration(0.5, 4.0, 1.3)
+                .running_cost("neglog", AnalyticNegLog)
+                .running_least_squares("mixed", MixedResidual, &[1.0, 0.5]),
+        )
+        .parameters(&[0.5], &[2.0], &[1.2])
+        .build()
+        .unwrap();
+    let tr = Transcription::new(&problem);
+    let (mut on, mut off) = (Workspace::new(&tr), Workspace::new(&tr));
+    off.set_analytic_sensitivities(false);
+    let mut seed = 11;
+    let z = random_point(&tr, &mut seed);
+    let req = EvalRequest::Derivatives {
+        hessian: HessianMode::GaussNewton,
+        multipliers: None,
+    };
+    tr.evaluate(&z, &mut on, req).unwrap();
+    tr.evaluate(&z, &mut off, req).unwrap();
+    assert_eq!(on.analytic_intervals(), 0, "the residual has no Jacobian");
+    let scale = off.gradient.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    for (i, (a, b)) in on.gradient.iter().zip(&off.gradient).enumerate() {
+        assert!((a - b).abs() <= 1e-10 * scale, "gradient[{i}]: {a} vs {b}");
+    }
+    assert!((on.objective - off.objective).abs() <= 1e-12 * (1.0 + off.objective.abs()));
+}

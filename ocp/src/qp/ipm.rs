@@ -780,7 +780,10 @@ impl StructuredIpm {
         // H(w̄)² = 2 w̄ w̄ᵀ - J. Both terms are O(w̄₀²) near the cone's boundary, as are the rounding
         // errors of the product form Bᵀ B (B = W⁻¹ G) this replaces; refinement against the full
         // system removes either.
-        let v = &mut self.local;
+        // `v` lives in the upper half of `local`: the lower half is `refresh_soc_products`'s dense
+        // block, all zeros between uses.
+        let half = self.local.len() / 2;
+        let v = &mut self.local[half..];
         for e in &self.soc {
             let bl = self.cones[e.cone];
             let wb = &self.w[bl.start..bl.start + bl.dim];
@@ -1673,6 +1676,53 @@ mod tests {
         let mut zs = vec![2.0];
         zs.extend(c.iter().map(|v| -2.0 * v / 3.0));
         assert_close("Q7 z", &z, &zs, 1e-7);
+    }
+
+    /// A structure is analysed once and solved many times (once per SQP iteration): a second solve of
+    /// the same data must repeat the first exactly (same iterations, bit-identical solution), so no
+    /// scratch state of one solve leaks into the next. Discs on overlapping variable pairs, some
+    /// active, with a nonnegative row, and a solve of other data in between.
+    #[test]
+    fn a_reused_interior_point_repeats_its_solve() {
+        let n = 8;
+        let q: Vec<f64> = (0..n).map(|i| 1.5 * (1.0 + i as f64).sin()).collect();
+        let mut qp = qp_case(n, 1.0, &q, vec![]);
+        qp.push(
+            SupportedConeT::NonnegativeConeT(1),
+            vec![(vec![(0, 1.0), (3, 1.0)], 0.5)],
+        );
+        for (i, r) in [(0, 0.4), (2, 2.0), (3, 0.3), (5, 0.7)] {
+            push_disc(&mut qp, i, r);
+        }
+        let c = qp.csc();
+        let mut ipm = StructuredIpm::new(qp.n, &c.pc, &c.pr, &c.ac, &c.ar, qp.m(), &qp.cones)
+            .expect("supported cones");
+        let mut run = |q: &[f64]| {
+            let data = QpData {
+                p: &c.pv,
+                q,
+                a: &c.av,
+                b: &qp.b,
+            };
+            let st = ipm.solve(&data, &TOL);
+            (
+                st,
+                ipm.primal().to_vec(),
+                ipm.dual().to_vec(),
+                ipm.iterations,
+            )
+        };
+        let first = run(&qp.q);
+        assert_eq!(first.0, IpmStatus::Solved);
+        let other: Vec<f64> = qp.q.iter().map(|v| -0.5 * v).collect();
+        assert_eq!(run(&other).0, IpmStatus::Solved);
+        let again = run(&qp.q);
+        assert_eq!(first.3, again.3, "iterations");
+        assert_eq!(first.1, again.1, "primal");
+        assert_eq!(first.2, again.2, "dual");
+        // Against Clarabel to 1e-5: both objectives agree to 1e-10, and with P = I a gap of ε leaves
+        // the solution accurate to about √ε.
+        matches_clarabel(&qp, 1e-5, "reused discs");
     }
 
     /// Case 3c: The optimum at the apex: `(t, x) ∈ Q⁴` with `min ½(t² + ||x||²) + 2t - cᵀx`, `||c|| < 2`.

@@ -819,6 +819,9 @@ impl Transcription {
         if ws.analytic && self.interval_real(k, i, z, ws, ggn, nr)? {
             ws.analytic_count += 1;
         } else {
+            // An analytic pass given up part-way (a later term without derivatives) may have added
+            // the earlier terms' gradients already.
+            ws.gloc[..nloc].fill(0.0);
             self.interval_dual(k, i, z, ws, ggn, nr)?;
         }
         let n_stages = 4 * ph.substeps;

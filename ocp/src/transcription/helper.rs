@@ -69,7 +69,13 @@ impl HelperThread {
 
     /// Runs `job` on the helper and `own` on this thread; returns `own`'s result once both are done.
     /// A panic in either is propagated here (the helper's after `own` has finished).
-    pub(crate) fn run<R>(&self, job: &mut (dyn FnMut() + Send + '_), own: impl FnOnce() -> R) -> R {
+    ///
+    /// `&mut self`: one hand-over at a time (a second `run` meanwhile would replace the job).
+    pub(crate) fn run<R>(
+        &mut self,
+        job: &mut (dyn FnMut() + Send + '_),
+        own: impl FnOnce() -> R,
+    ) -> R {
         let ptr: *mut (dyn FnMut() + Send + '_) = job;
         // SAFETY: only the lifetime changes (same fat-pointer layout); see `JobPtr`.
         let ptr = unsafe { std::mem::transmute::<*mut (dyn FnMut() + Send + '_), *mut Job>(ptr) };
@@ -94,7 +100,8 @@ impl HelperThread {
         let finish = Finish(&self.shared);
         let out = own();
         drop(finish);
-        if let Some(payload) = self.shared.lock().panic.take() {
+        let payload = self.shared.lock().panic.take();
+        if let Some(payload) = payload {
             resume_unwind(payload);
         }
         out
@@ -148,7 +155,7 @@ mod tests {
     /// Both shares run, on different threads, and see each other's writes only after `run`.
     #[test]
     fn runs_both_shares_and_waits() {
-        let h = HelperThread::start().expect("a thread");
+        let mut h = HelperThread::start().expect("a thread");
         for round in 0..50u64 {
             let mut theirs = 0u64;
             let main_id = std::thread::current().id();
@@ -169,7 +176,7 @@ mod tests {
     /// A panicking job reaches the caller, and the thread stays usable.
     #[test]
     fn a_panic_in_the_job_reaches_the_caller() {
-        let h = HelperThread::start().expect("a thread");
+        let mut h = HelperThread::start().expect("a thread");
         let caught = catch_unwind(AssertUnwindSafe(|| {
             h.run(&mut || panic!("job failed"), || 1)
         }));
