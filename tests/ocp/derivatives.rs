@@ -292,19 +292,8 @@ fn an_analytic_pass_given_up_part_way_counts_no_gradient_twice() {
     // without a Jacobian: the plain-f64 pass adds the general cost's gradient before it meets the
     // residual and hands the interval to the dual numbers. The gradient must equal the dual-number
     // path's (1e-10 relative: the same derivatives, other rounding).
-    use super::models::{AnalyticNegLog, MixedResidual};
-    use ocp::{Phase, Problem};
-    let problem = Problem::builder()
-        .phase(
-            Phase::new("swing", JacobianPendulum, 4)
-                .substeps(2)
-                .free_duration(0.5, 4.0, 1.3)
-                .running_cost("neglog", AnalyticNegLog)
-                .running_least_squares("mixed", MixedResidual, &[1.0, 0.5]),
-        )
-        .parameters(&[0.5], &[2.0], &[1.2])
-        .build()
-        .unwrap();
+    use super::models::{AnalyticNegLog, analytic_cost_problem_on};
+    let problem = analytic_cost_problem_on(JacobianPendulum, 4, AnalyticNegLog);
     let tr = Transcription::new(&problem);
     let (mut on, mut off) = (Workspace::new(&tr), Workspace::new(&tr));
     off.set_analytic_sensitivities(false);

@@ -305,9 +305,18 @@ pub fn factory() -> Vec<(&'static str, Problem)> {
 /// A pendulum phase whose running cost is `cost` (a [`NegLogMixture`] variant): the same problem with
 /// [`AnalyticNegLog`] and with [`DeclaredNegLog`] must evaluate identically.
 pub fn analytic_cost_problem<F: Function>(cost: F) -> Problem {
+    analytic_cost_problem_on(Pendulum, 3, cost)
+}
+
+/// [`analytic_cost_problem`] with other pendulum dynamics (`np = 1`) and `intervals` intervals.
+pub fn analytic_cost_problem_on<Dy: Dynamics, F: Function>(
+    dynamics: Dy,
+    intervals: usize,
+    cost: F,
+) -> Problem {
     Problem::builder()
         .phase(
-            Phase::new("swing", Pendulum, 3)
+            Phase::new("swing", dynamics, intervals)
                 .substeps(2)
                 .free_duration(0.5, 4.0, 1.3)
                 .running_cost("neglog", cost)

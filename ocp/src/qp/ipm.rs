@@ -1438,22 +1438,12 @@ mod tests {
         }
 
         fn ipm_with(&self, c: &Csc, q: &[f64], b: &[f64]) -> (IpmStatus, Vec<f64>, Vec<f64>, u32) {
-            let mut ipm =
-                StructuredIpm::new(self.n, &c.pc, &c.pr, &c.ac, &c.ar, self.m(), &self.cones)
-                    .expect("supported cones");
-            let data = QpData {
-                p: &c.pv,
-                q,
-                a: &c.av,
-                b,
-            };
-            let st = ipm.solve(&data, &TOL);
-            (
-                st,
-                ipm.primal().to_vec(),
-                ipm.dual().to_vec(),
-                ipm.iterations,
-            )
+            solve_with(&mut self.structure(c), c, q, b)
+        }
+
+        fn structure(&self, c: &Csc) -> StructuredIpm {
+            StructuredIpm::new(self.n, &c.pc, &c.pr, &c.ac, &c.ar, self.m(), &self.cones)
+                .expect("supported cones")
         }
 
         fn clarabel(&self) -> (SolverStatus, Vec<f64>, Vec<f64>) {
@@ -1476,6 +1466,28 @@ mod tests {
                 cl.solution.z.clone(),
             )
         }
+    }
+
+    /// One solve of `(c, q, b)` with an analysed structure: status, x, z, iterations.
+    fn solve_with(
+        ipm: &mut StructuredIpm,
+        c: &Csc,
+        q: &[f64],
+        b: &[f64],
+    ) -> (IpmStatus, Vec<f64>, Vec<f64>, u32) {
+        let data = QpData {
+            p: &c.pv,
+            q,
+            a: &c.av,
+            b,
+        };
+        let st = ipm.solve(&data, &TOL);
+        (
+            st,
+            ipm.primal().to_vec(),
+            ipm.dual().to_vec(),
+            ipm.iterations,
+        )
     }
 
     /// `||(x[i], x[i + 1])|| <= radius` as a 3-dimensional second-order cone.
@@ -1695,23 +1707,8 @@ mod tests {
             push_disc(&mut qp, i, r);
         }
         let c = qp.csc();
-        let mut ipm = StructuredIpm::new(qp.n, &c.pc, &c.pr, &c.ac, &c.ar, qp.m(), &qp.cones)
-            .expect("supported cones");
-        let mut run = |q: &[f64]| {
-            let data = QpData {
-                p: &c.pv,
-                q,
-                a: &c.av,
-                b: &qp.b,
-            };
-            let st = ipm.solve(&data, &TOL);
-            (
-                st,
-                ipm.primal().to_vec(),
-                ipm.dual().to_vec(),
-                ipm.iterations,
-            )
-        };
+        let mut ipm = qp.structure(&c);
+        let mut run = |q: &[f64]| solve_with(&mut ipm, &c, q, &qp.b);
         let first = run(&qp.q);
         assert_eq!(first.0, IpmStatus::Solved);
         let other: Vec<f64> = qp.q.iter().map(|v| -0.5 * v).collect();
