@@ -190,8 +190,8 @@ pub struct Workspace {
     split: SplitSlot,
 }
 
-/// Intervals below which an evaluation stays on one thread: a hand-over costs some 10-50 µs of
-/// wake-up latency, and an interval some 5-50 µs of work.
+/// Intervals below which an evaluation stays on one thread: waking the helper costs some 20-100 µs
+/// (measured on a 2-core virtual machine), and an interval some 5-50 µs of work.
 const SPLIT_MIN_INTERVALS: usize = 16;
 
 /// The split evaluation: a second workspace, its thread, and the first interval (in phase order,
@@ -342,7 +342,7 @@ impl Workspace {
     /// and are the same from one evaluation to the next. Turning it on starts the thread (and
     /// allocates); it stays off if the system refuses a thread.
     pub fn set_parallel(&mut self, tr: &Transcription, on: bool) {
-        let intervals: usize = tr.problem.phases.iter().map(|p| p.intervals).sum();
+        let intervals = tr.interval_count();
         let cores = std::thread::available_parallelism().map_or(1, usize::from);
         if !on || intervals < SPLIT_MIN_INTERVALS || cores < 2 {
             self.split = SplitSlot(None);
@@ -478,8 +478,7 @@ impl Transcription {
             ws.split.0 = Some(sp);
             done?;
         } else {
-            let total = self.problem.phases.iter().map(|p| p.intervals).sum();
-            self.interval_range(0, total, z, ws, pass)?;
+            self.interval_range(0, self.interval_count(), z, ws, pass)?;
             self.node_terms(z, ws, pass)?;
         }
         if deriv {
@@ -555,7 +554,7 @@ impl Transcription {
         ws: &mut Workspace,
         pass: Pass<'_>,
     ) -> Result<()> {
-        let total: usize = self.problem.phases.iter().map(|p| p.intervals).sum();
+        let total = self.interval_count();
         let Split {
             ws: hw,
             thread,

@@ -537,6 +537,11 @@ impl Transcription {
         }
     }
 
+    /// Shooting intervals over all phases.
+    pub(crate) fn interval_count(&self) -> usize {
+        self.problem.phases.iter().map(|p| p.intervals).sum()
+    }
+
     /// The transcribed problem.
     pub fn problem(&self) -> &Problem {
         &self.problem
