@@ -490,12 +490,12 @@ impl StructuredIpm {
         for it in 0..tol.max_iter {
             // Residuals.
             self.pf.mul(&self.pf_val, &self.x, &mut self.px);
-            self.acols.mul(d.a, &self.z, &mut self.rx);
+            self.acols
+                .mul_both(d.a, &self.z, &mut self.rx, &self.x, &mut self.rr);
             let atz = inf_norm(&self.rx);
             for i in 0..n {
                 self.rx[i] += self.px[i] + d.q[i];
             }
-            self.arows.mul(&self.row_val, &self.x, &mut self.rr);
             for r in 0..m {
                 self.rr[r] += self.s[r] - d.b[r];
             }
@@ -561,8 +561,7 @@ impl StructuredIpm {
             }
             let (cones, w, eta) = (&self.cones, &self.w, &self.eta);
             // Δs_a = -s - W² Δz_a.
-            wmul(cones, w, eta, &self.dz, Dir::Forward, &mut self.t1);
-            wmul(cones, w, eta, &self.t1, Dir::Forward, &mut self.ds);
+            wsq(cones, w, eta, &self.dz, Dir::Forward, &mut self.ds);
             for r in 0..m {
                 self.ds[r] = if self.eq_node[r] == usize::MAX {
                     -self.s[r] - self.ds[r]
@@ -825,26 +824,18 @@ impl StructuredIpm {
         for _ in 0..MAX_REFINEMENT {
             // Residual of the full system at (dx, dz).
             self.pf.mul(&self.pf_val, &self.dx, &mut self.px);
-            self.acols.mul(d.a, &self.dz, &mut self.bx);
+            self.acols
+                .mul_both(d.a, &self.dz, &mut self.bx, &self.dx, &mut self.br);
             let mut err_x = 0.0f64;
             for i in 0..n {
                 self.bx[i] = self.bx0[i] - self.px[i] - self.bx[i];
                 err_x = err_x.max(self.bx[i].abs());
             }
-            self.arows.mul(&self.row_val, &self.dx, &mut self.br);
-            wmul(
+            wsq(
                 &self.cones,
                 &self.w,
                 &self.eta,
                 &self.dz,
-                Dir::Forward,
-                &mut self.t1,
-            );
-            wmul(
-                &self.cones,
-                &self.w,
-                &self.eta,
-                &self.t1,
                 Dir::Forward,
                 &mut self.t3,
             );
@@ -892,15 +883,14 @@ impl StructuredIpm {
         // rhs_x = bx + Gᵀ W⁻² bz; rhs_y = by.
         let mut t = std::mem::take(&mut self.t3);
         let mut u = std::mem::take(&mut self.ds);
-        wmul(
+        wsq(
             &self.cones,
             &self.w,
             &self.eta,
             &self.br,
             Dir::Inverse,
-            &mut u,
+            &mut t,
         );
-        wmul(&self.cones, &self.w, &self.eta, &u, Dir::Inverse, &mut t);
         self.rhs[..n].copy_from_slice(&self.bx);
         for &r in &self.cone_rows {
             let tr = t[r];
@@ -924,12 +914,11 @@ impl StructuredIpm {
                 .sum();
             u[r] = gdx - self.br[r];
         }
-        wmul(&self.cones, &self.w, &self.eta, &u, Dir::Inverse, &mut t);
-        wmul(
+        wsq(
             &self.cones,
             &self.w,
             &self.eta,
-            &t,
+            &u,
             Dir::Inverse,
             &mut self.dz,
         );
@@ -967,6 +956,61 @@ fn wmul(cones: &[ConeBlock], w: &[f64], eta: &[f64], v: &[f64], dir: Dir, out: &
     }
 }
 
+/// `out = W² v` (Forward) or `W⁻² v` (Inverse) on the cone rows in one pass; zero rows untouched.
+///
+/// On a second-order cone `W² = η² (2 w̄ w̄ᵀ - J)` and `W⁻² = (2 J w̄ w̄ᵀ J - J) / η²`, since
+/// `H(w̄)² = 2 w̄ w̄ᵀ - J`: one dot product and one update instead of two hyperbolic rotations. The
+/// rounding error is of the same order as two rotations' (both O(w̄₀²) near the cone's boundary),
+/// and the reduced matrix's cone blocks use the same form.
+fn wsq(cones: &[ConeBlock], w: &[f64], eta: &[f64], v: &[f64], dir: Dir, out: &mut [f64]) {
+    for (ci, bl) in cones.iter().enumerate() {
+        let rg = bl.start..bl.start + bl.dim;
+        match bl.kind {
+            Kind::Zero => {}
+            Kind::Nonneg => {
+                for r in rg {
+                    let w2 = w[r] * w[r];
+                    out[r] = match dir {
+                        Dir::Forward => w2 * v[r],
+                        Dir::Inverse => v[r] / w2,
+                    };
+                }
+            }
+            Kind::Soc => {
+                let e2 = eta[ci] * eta[ci];
+                let (sign, scale) = match dir {
+                    Dir::Forward => (1.0, e2),
+                    Dir::Inverse => (-1.0, 1.0 / e2),
+                };
+                soc_wsq(sign, scale, &w[rg.clone()], &v[rg.clone()], &mut out[rg]);
+            }
+        }
+    }
+}
+
+/// One cone of [`wsq`]: with `u = (w̄₀, sign w̄₁)` (`w̄`, or `J w̄` for the inverse),
+/// `out = scale (2 u (uᵀ v) - J v)`.
+fn soc_wsq(sign: f64, scale: f64, wb: &[f64], v: &[f64], out: &mut [f64]) {
+    if let (Ok(wb), Ok(v), Ok(out)) = (
+        <&[f64; 3]>::try_from(wb),
+        <&[f64; 3]>::try_from(v),
+        <&mut [f64; 3]>::try_from(&mut *out),
+    ) {
+        // The point-force friction cones: fixed size, no loop.
+        let d = 2.0 * (wb[0] * v[0] + sign * (wb[1] * v[1] + wb[2] * v[2]));
+        out[0] = scale * (d * wb[0] - v[0]);
+        out[1] = scale * (sign * d * wb[1] + v[1]);
+        out[2] = scale * (sign * d * wb[2] + v[2]);
+        return;
+    }
+    let w1v1: f64 = wb[1..].iter().zip(&v[1..]).map(|(a, b)| a * b).sum();
+    let d = 2.0 * (wb[0] * v[0] + sign * w1v1);
+    out[0] = scale * (d * wb[0] - v[0]);
+    for ((o, &wi), &vi) in out[1..].iter_mut().zip(&wb[1..]).zip(&v[1..]) {
+        *o = scale * (sign * d * wi + vi);
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Dir {
     Forward,
@@ -981,12 +1025,25 @@ fn soc_det(s: &[f64]) -> f64 {
 /// `W v = η H(w̄) v` or `W⁻¹ v = J H(w̄) J v / η`, with `H(w̄) = [w̄₀ w̄₁ᵀ; w̄₁ I + w̄₁w̄₁ᵀ/(1 + w̄₀)]` the
 /// hyperbolic rotation of the Nesterov-Todd point (`w̄ᵀ J w̄ = 1`, `J = diag(1, -1, ...)`).
 fn soc_w(eta: f64, wb: &[f64], v: &[f64], out: &mut [f64], inverse: bool) {
-    let w1v1: f64 = wb[1..].iter().zip(&v[1..]).map(|(a, b)| a * b).sum();
     let (sign, scale) = if inverse {
         (-1.0, 1.0 / eta)
     } else {
         (1.0, eta)
     };
+    if let (Ok(wb), Ok(v), Ok(out)) = (
+        <&[f64; 3]>::try_from(wb),
+        <&[f64; 3]>::try_from(v),
+        <&mut [f64; 3]>::try_from(&mut *out),
+    ) {
+        // The point-force friction cones: fixed size, no loop.
+        let w1v1 = wb[1] * v[1] + wb[2] * v[2];
+        let c = sign * v[0] + w1v1 / (1.0 + wb[0]);
+        out[0] = scale * (wb[0] * v[0] + sign * w1v1);
+        out[1] = scale * (v[1] + c * wb[1]);
+        out[2] = scale * (v[2] + c * wb[2]);
+        return;
+    }
+    let w1v1: f64 = wb[1..].iter().zip(&v[1..]).map(|(a, b)| a * b).sum();
     let c = sign * v[0] + w1v1 / (1.0 + wb[0]);
     out[0] = scale * (wb[0] * v[0] + sign * w1v1);
     for i in 1..wb.len() {
@@ -1175,6 +1232,45 @@ impl Gather {
         ok.then_some(Self { ptr, idx, width })
     }
 
+    /// For a column-wise matrix `A` (this structure's rows are `A`'s columns): `aty = Aᵀ z` (the
+    /// gathered product of [`Self::mul`], over the first `aty.len()` columns) and `ax = A x` in the
+    /// same pass over `A`, which then is read once for both.
+    ///
+    /// Each `ax[r]` is summed over its entries in column order, starting from zero: the same sum, in
+    /// the same order, as a row-wise gather over `A` sorted by column (so the result is bit for bit
+    /// that of [`Self::mul`] on the transposed structure).
+    fn mul_both(&self, val: &[f64], z: &[f64], aty: &mut [f64], x: &[f64], ax: &mut [f64]) {
+        let cols = aty.len().min(self.ptr.len() - 1);
+        let nnz = self.ptr[cols];
+        assert!(
+            val.len() >= nnz && z.len() >= self.width && ax.len() >= self.width && x.len() >= cols,
+            "fused product: {} values for {nnz} entries, z of length {}, Ax of length {} for width {}, \
+             x of length {} for {cols} columns",
+            val.len(),
+            z.len(),
+            ax.len(),
+            self.width,
+            x.len()
+        );
+        ax[..self.width].fill(0.0);
+        let (ptr, idx) = (&self.ptr, &self.idx);
+        for j in 0..cols {
+            let xj = x[j];
+            let mut acc = 0.0;
+            for k in ptr[j]..ptr[j + 1] {
+                // SAFETY: k < ptr[cols] <= idx.len() (checked in `new`) and <= val.len() (asserted
+                // above); idx[k] < width <= z.len(), ax.len() (asserted above).
+                unsafe {
+                    let r = *idx.get_unchecked(k);
+                    let v = *val.get_unchecked(k);
+                    acc += v * z.get_unchecked(r);
+                    *ax.get_unchecked_mut(r) += v * xj;
+                }
+            }
+            aty[j] = acc;
+        }
+    }
+
     /// `y[r] = Σ val[k] x[idx[k]]` over the entries `k` of row `r`, for the first `y.len()` rows.
     ///
     /// Each row is summed in order, so the result does not depend on how rows are grouped; two rows
@@ -1266,6 +1362,126 @@ mod tests {
     /// construction, solved by this interior point and by Clarabel (the reference). Both run at 1e-10,
     /// so primal solutions and multipliers agree to 1e-6 (strictly convex: the solution is unique;
     /// strict complementarity of the random instance keeps the multipliers unique too).
+    #[test]
+    fn fused_products_equal_the_gathered_ones_bit_for_bit() {
+        // A 4 x 3 matrix by columns (rows 0..4), with an empty column and an empty row (row 2).
+        let colptr = vec![0, 3, 3, 6];
+        let rowval = vec![0, 1, 3, 0, 1, 3];
+        let val = [0.3, -1.7, 2.9, 1e-3, 4.1, -0.6];
+        let cols = Gather::new(colptr.clone(), rowval.clone(), 4).expect("valid structure");
+        // The same matrix by rows, entries in column order, for the row-wise gather.
+        let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); 4];
+        for j in 0..3 {
+            for k in colptr[j]..colptr[j + 1] {
+                rows[rowval[k]].push((j, val[k]));
+            }
+        }
+        let mut ptr = vec![0];
+        let (mut idx, mut rval) = (Vec::new(), Vec::new());
+        for r in &rows {
+            idx.extend(r.iter().map(|e| e.0));
+            rval.extend(r.iter().map(|e| e.1));
+            ptr.push(idx.len());
+        }
+        let by_rows = Gather::new(ptr, idx, 3).expect("valid structure");
+        let z = [0.7, -0.2, 5.0, 1.0 / 3.0];
+        let x = [1.0 / 7.0, 9.0, -2.5];
+        let (mut aty, mut ax) = ([0.0; 3], [f64::NAN; 4]);
+        cols.mul_both(&val, &z, &mut aty, &x, &mut ax);
+        let (mut aty_ref, mut ax_ref) = ([0.0; 3], [0.0; 4]);
+        cols.mul(&val, &z, &mut aty_ref);
+        by_rows.mul(&rval, &x, &mut ax_ref);
+        assert_eq!(aty.map(f64::to_bits), aty_ref.map(f64::to_bits));
+        assert_eq!(ax.map(f64::to_bits), ax_ref.map(f64::to_bits));
+        assert_eq!(ax[2], 0.0, "an empty row is cleared");
+    }
+
+    #[test]
+    fn squared_scaling_equals_two_scalings() {
+        // Cones of the sizes the OCPs produce (3: a point force; 7: a CWC) and others, with the
+        // Nesterov-Todd point of interior (s, z) built by update_scaling itself. W z = W⁻¹ s checks
+        // each size's rotation (the fixed-size path and the loop); W² and W⁻² in one pass must equal two
+        // rotations. Tolerance 1e-12 relative: the data are O(1) and both forms lose a few ulps.
+        let dims = [2usize, 3, 4, 7];
+        let mut cones = vec![ConeBlock {
+            kind: Kind::Nonneg,
+            start: 0,
+            dim: 2,
+        }];
+        let mut m = 2;
+        for &dim in &dims {
+            cones.push(ConeBlock {
+                kind: Kind::Soc,
+                start: m,
+                dim,
+            });
+            m += dim;
+        }
+        let mut seed = 0.41_f64;
+        let mut rnd = || {
+            seed = (seed * 9301.0 + 49297.0) % 233280.0;
+            seed / 233280.0 - 0.5
+        };
+        let mut interior = |v: &mut [f64]| {
+            for bl in &cones {
+                for r in bl.start..bl.start + bl.dim {
+                    v[r] = rnd();
+                }
+                if bl.kind == Kind::Soc {
+                    let tail: f64 = v[bl.start + 1..bl.start + bl.dim]
+                        .iter()
+                        .map(|x| x * x)
+                        .sum();
+                    v[bl.start] = tail.sqrt() + 0.2;
+                } else {
+                    for r in bl.start..bl.start + bl.dim {
+                        v[r] = v[r].abs() + 0.1;
+                    }
+                }
+            }
+        };
+        let (mut s, mut z) = (vec![0.0; m], vec![0.0; m]);
+        interior(&mut s);
+        interior(&mut z);
+        let probe: Vec<f64> = (0..m)
+            .map(|i| 0.3 + 0.1 * i as f64 - 0.05 * (i % 3) as f64)
+            .collect();
+        let data = vec![(vec![(0, 1.0)], 0.0); m];
+        let mut qp = TestQp::new(1);
+        for bl in &cones {
+            let rows = data[bl.start..bl.start + bl.dim].to_vec();
+            match bl.kind {
+                Kind::Nonneg => qp.push(SupportedConeT::NonnegativeConeT(bl.dim), rows),
+                _ => qp.push(SupportedConeT::SecondOrderConeT(bl.dim), rows),
+            }
+        }
+        let c = qp.csc();
+        let mut ipm = qp.structure(&c);
+        ipm.s.copy_from_slice(&s);
+        ipm.z.copy_from_slice(&z);
+        assert!(ipm.update_scaling(), "interior iterates");
+        let (w, eta) = (&ipm.w, &ipm.eta);
+        let close = |a: &[f64], b: &[f64], what: &str| {
+            for (x, y) in a.iter().zip(b) {
+                assert!(
+                    (x - y).abs() <= 1e-12 * (1.0 + y.abs()),
+                    "{what}: {a:?} vs {b:?}"
+                );
+            }
+        };
+        let (mut wz, mut winv_s) = (vec![0.0; m], vec![0.0; m]);
+        wmul(&ipm.cones, w, eta, &z, Dir::Forward, &mut wz);
+        wmul(&ipm.cones, w, eta, &s, Dir::Inverse, &mut winv_s);
+        close(&wz, &winv_s, "W z = W⁻¹ s");
+        for dir in [Dir::Forward, Dir::Inverse] {
+            let (mut once, mut twice, mut sq) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+            wmul(&ipm.cones, w, eta, &probe, dir, &mut once);
+            wmul(&ipm.cones, w, eta, &once, dir, &mut twice);
+            wsq(&ipm.cones, w, eta, &probe, dir, &mut sq);
+            close(&sq, &twice, &format!("{dir:?}"));
+        }
+    }
+
     #[test]
     fn structured_ipm_matches_clarabel_on_random_chain_qps() {
         let mut seed = 11u64;
