@@ -18,6 +18,8 @@ use serde::{Deserialize, Serialize};
 pub struct RegularizationScratch {
     cap: usize,
     chol: Vec<f64>,
+    /// Rows of the block that hold a nonzero (the eigendecomposition's indices).
+    active: Vec<usize>,
     a: Mat<f64>,
     u: Mat<f64>,
     s: Mat<f64>,
@@ -29,6 +31,7 @@ impl Default for RegularizationScratch {
         Self {
             cap: 0,
             chol: Vec::new(),
+            active: Vec::new(),
             a: Mat::zeros(0, 0),
             u: Mat::zeros(0, 0),
             s: Mat::zeros(0, 1),
@@ -53,6 +56,7 @@ impl RegularizationScratch {
         self.cap = n.max(self.cap);
         let n = self.cap;
         self.chol = vec![0.0; n * n];
+        self.active = Vec::with_capacity(n);
         self.a = Mat::zeros(n, n);
         self.u = Mat::zeros(n, n);
         self.s = Mat::zeros(n, 1);
@@ -146,15 +150,31 @@ impl Regularization {
             return 0.0;
         }
         // Symmetrize, decompose, clip eigenvalues, rebuild. Only indefinite blocks get here.
-        let RegularizationScratch { a, u, s, stack, .. } = scratch;
-        let mut a = a.as_mut().submatrix_mut(0, 0, n, n);
-        for i in 0..n {
-            for j in 0..n {
-                a[(i, j)] = 0.5 * (block[i * n + j] + block[j * n + i]);
+        // Rows and columns that are all zero span eigenvectors of eigenvalue 0 by themselves: only the
+        // others go through the eigendecomposition (a cost on a few states and the controls leaves
+        // most of an interval's block empty), and each empty row gets its clipped eigenvalue on the
+        // diagonal, exactly as the full decomposition would give it.
+        let RegularizationScratch {
+            a,
+            u,
+            s,
+            stack,
+            active,
+            ..
+        } = scratch;
+        active.clear();
+        active.extend(
+            (0..n).filter(|&i| (0..n).any(|j| block[i * n + j] != 0.0 || block[j * n + i] != 0.0)),
+        );
+        let k = active.len();
+        let mut a = a.as_mut().submatrix_mut(0, 0, k, k);
+        for (ai, &i) in active.iter().enumerate() {
+            for (aj, &j) in active.iter().enumerate() {
+                a[(ai, aj)] = 0.5 * (block[i * n + j] + block[j * n + i]);
             }
         }
-        let mut u = u.as_mut().submatrix_mut(0, 0, n, n);
-        let s = s.as_mut().col_mut(0).subrows_mut(0, n);
+        let mut u = u.as_mut().submatrix_mut(0, 0, k, k);
+        let s = s.as_mut().col_mut(0).subrows_mut(0, k);
         let stack = MemStack::new(stack.as_mut().expect("scratch grown above"));
         if self_adjoint_evd(
             a.rb(),
@@ -180,28 +200,98 @@ impl Regularization {
                 block[j * n + i] = m;
             }
         }
-        let mut shift: f64 = 0.0;
-        let (u, vals) = (scratch.u.as_ref(), scratch.s.as_ref());
-        for k in 0..n {
-            let l = vals[(k, 0)];
-            let target = if mirror {
+        let clip = |l: f64| {
+            if mirror {
                 l.abs().max(min_eigenvalue)
             } else {
                 l.max(min_eigenvalue)
-            };
-            let d = target - l;
+            }
+        };
+        let mut shift: f64 = 0.0;
+        let empty = clip(0.0);
+        if k < n && empty != 0.0 {
+            let mut next = active.iter().peekable();
+            for i in 0..n {
+                if next.peek() == Some(&&i) {
+                    next.next();
+                } else {
+                    block[i * n + i] += empty;
+                    shift = shift.max(empty);
+                }
+            }
+        }
+        let (u, vals) = (scratch.u.as_ref(), scratch.s.as_ref());
+        let active = &scratch.active;
+        for e in 0..k {
+            let l = vals[(e, 0)];
+            let d = clip(l) - l;
             if d == 0.0 {
                 continue;
             }
             shift = shift.max(d);
-            let uk = u.col(k);
-            for i in 0..n {
-                let di = d * uk[i];
-                for j in 0..n {
-                    block[i * n + j] += di * uk[j];
+            let ue = u.col(e);
+            for (ai, &i) in active.iter().enumerate() {
+                let di = d * ue[ai];
+                for (aj, &j) in active.iter().enumerate() {
+                    block[i * n + j] += di * ue[aj];
                 }
             }
         }
         shift
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 5 x 5 block whose rows 1 and 3 are empty and whose other rows hold
+    /// `[[1, 2, 0], [2, 1, 0], [0, 0, 3]]` (eigenvalues 3, 3 and -1, the last along (1, -1, 0)/√2).
+    fn block_with_empty_rows() -> Vec<f64> {
+        let active = [0usize, 2, 4];
+        let sub = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 3.0]];
+        let mut b = vec![0.0; 25];
+        for (a, &i) in active.iter().enumerate() {
+            for (c, &j) in active.iter().enumerate() {
+                b[i * 5 + j] = sub[a][c];
+            }
+        }
+        b
+    }
+
+    #[test]
+    fn empty_rows_are_clipped_like_the_full_decomposition() {
+        // Closed forms: projecting -1 to δ adds (1 + δ) u uᵀ with u = (1, -1)/√2 on rows 0 and 2;
+        // mirroring adds 2 u uᵀ; the empty rows' eigenvalue 0 becomes δ on their diagonal in both.
+        // Tolerance 1e-12: a 3 x 3 eigendecomposition is accurate to a few ulps of its norm (3).
+        let delta = 1e-8;
+        let mut scratch = RegularizationScratch::default();
+        for (reg, add) in [
+            (
+                Regularization::EigenProjection {
+                    min_eigenvalue: delta,
+                },
+                1.0 + delta,
+            ),
+            (
+                Regularization::Mirror {
+                    min_eigenvalue: delta,
+                },
+                2.0,
+            ),
+        ] {
+            let mut b = block_with_empty_rows();
+            let mut expected = b.clone();
+            for (i, j, sign) in [(0, 0, 1.0), (2, 2, 1.0), (0, 2, -1.0), (2, 0, -1.0)] {
+                expected[i * 5 + j] += sign * 0.5 * add;
+            }
+            expected[5 + 1] = delta;
+            expected[3 * 5 + 3] = delta;
+            let shift = reg.apply(&mut b, 5, &mut scratch);
+            assert!((shift - add).abs() < 1e-12, "{reg:?}: shift {shift}");
+            for (k, (x, y)) in b.iter().zip(&expected).enumerate() {
+                assert!((x - y).abs() < 1e-12, "{reg:?}: entry {k}: {x} vs {y}");
+            }
+        }
     }
 }
