@@ -35,7 +35,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 
 use ocp::{Affine, Cone, Function, Guess, HessianMode, Phase, PhaseGuess, Problem, Scalar};
-use ocp::{Sqp, SqpSettings, SqpSolution};
+use ocp::{QpSettings, Sqp, SqpSettings, SqpSolution};
 use serde::{Deserialize, Serialize};
 
 use crate::centroidal::{CentroidalDynamics, ControlKind, G0, NX, cross};
@@ -156,6 +156,14 @@ impl Default for LocomotionSettings {
         let sqp = SqpSettings {
             hessian: HessianMode::GaussNewton,
             max_iter: 100,
+            // Early QPs solved to 1e-2 of the outer residual up to 1e-4 (not the general 1e-7): on
+            // the bundled scenarios this takes 8-16 % fewer interior-point iterations with the same
+            // SQP iteration counts (walk with forces: one more), and the late QPs, which decide the
+            // final accuracy, are solved exactly as tightly as before.
+            qp: QpSettings {
+                loose_tol: 1e-4,
+                ..QpSettings::default()
+            },
             ..SqpSettings::default()
         };
         Self {
