@@ -42,7 +42,9 @@ const REFINEMENT_TOL: f64 = 1e-12;
 /// is meant to remove (floored at a tenth of the termination tolerance): a step of length α then leaves
 /// a residual of about `(1 - α) r + α ε`, so a smaller error could not make the next iterate better.
 /// Early iterations, whose residuals are large, so skip refinement steps that only later ones need.
-const REFINEMENT_FRACTION: f64 = 1e-2;
+/// A tenth, not a hundredth: on the bundled locomotion QPs both take the same interior-point
+/// iterations, and a tenth needs 38 refinement solves instead of 76 on `long-steps` with forces.
+const REFINEMENT_FRACTION: f64 = 1e-1;
 
 /// Tolerances of one solve (Clarabel's meaning).
 #[derive(Debug, Clone, Copy)]
