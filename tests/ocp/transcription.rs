@@ -735,6 +735,61 @@ fn a_failing_interval_is_named_on_either_thread() {
         .unwrap();
 }
 
+/// Dynamics whose evaluation panics (a bug in user code) once the state passes 100.
+struct Tripwire;
+impl ocp::Dynamics for Tripwire {
+    fn nx(&self) -> usize {
+        1
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        assert!(x[0].re() <= 100.0, "tripwire");
+        dx[0] = u[0] - x[0];
+    }
+}
+
+#[test]
+fn a_panic_on_either_thread_leaves_both_threads_in_place() {
+    // The panic reaches the caller, and the workspace then evaluates on two threads exactly as a
+    // fresh one does (rows bit for bit: the split and the order of every sum are the same).
+    let p = Problem::builder()
+        .phase(Phase::new("trip", Tripwire, 40).duration(4.0))
+        .build()
+        .unwrap();
+    let tr = Transcription::new(&p);
+    let state = |i: usize| tr.layout().phases[0].state(i);
+    let mut ws = Workspace::new(&tr);
+    ws.set_parallel(&tr, true);
+    assert!(ws.parallel());
+    let z: Vec<f64> = (0..tr.n()).map(|i| 0.01 * i as f64).collect();
+    for tripped in [30, 3] {
+        let mut bad = z.clone();
+        bad[state(tripped)] = 1e3;
+        let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            tr.evaluate(&bad, &mut ws, EvalRequest::FirstOrder)
+        }));
+        assert!(
+            caught.is_err(),
+            "interval {tripped}: the panic must reach the caller"
+        );
+        assert!(
+            ws.parallel(),
+            "interval {tripped}: the split must be back in place"
+        );
+    }
+    let mut fresh = Workspace::new(&tr);
+    fresh.set_parallel(&tr, true);
+    tr.evaluate(&z, &mut ws, EvalRequest::FirstOrder).unwrap();
+    tr.evaluate(&z, &mut fresh, EvalRequest::FirstOrder)
+        .unwrap();
+    assert_eq!(ws.constraints, fresh.constraints);
+    assert_eq!(ws.jacobian, fresh.jacobian);
+    assert_eq!(ws.gradient, fresh.gradient);
+    assert_eq!(ws.objective.to_bits(), fresh.objective.to_bits());
+}
+
 /// Dynamics that declare `(x, u0)` but also read the actuator `u1`.
 struct UndeclaredRead;
 impl ocp::Dynamics for UndeclaredRead {

@@ -7,6 +7,7 @@ use crate::error::{OcpError, Result};
 use crate::integrators::{Rk4Scratch, integrate_interval};
 use crate::problem::{CostForm, Phase, Placement};
 use num_dual::DualNum;
+use std::panic::{self, AssertUnwindSafe};
 
 /// What to evaluate.
 #[derive(Debug, Clone, Copy)]
@@ -474,9 +475,17 @@ impl Transcription {
             lam,
         };
         if let Some(mut sp) = ws.split.0.take() {
-            let done = self.split_evaluation(&mut sp, z, ws, pass);
+            // A panic in a user function, on either thread, is re-raised once the split is back in
+            // place, so the workspace keeps its two threads. Every evaluation rewrites what it reads
+            // of the helper's workspace, so nothing a half-done evaluation left there is used.
+            let done = panic::catch_unwind(AssertUnwindSafe(|| {
+                self.split_evaluation(&mut sp, z, ws, pass)
+            }));
             ws.split.0 = Some(sp);
-            done?;
+            match done {
+                Ok(result) => result?,
+                Err(payload) => panic::resume_unwind(payload),
+            }
         } else {
             self.interval_range(0, self.interval_count(), z, ws, pass)?;
             self.node_terms(z, ws, pass)?;
