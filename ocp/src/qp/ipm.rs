@@ -43,7 +43,7 @@ const REFINEMENT_TOL: f64 = 1e-12;
 /// a residual of about `(1 - α) r + α ε`, so a smaller error could not make the next iterate better.
 /// Early iterations, whose residuals are large, so skip refinement steps that only later ones need.
 /// A tenth, not a hundredth: on the bundled locomotion QPs both take the same interior-point
-/// iterations, and a tenth needs 38 refinement solves instead of 76 on `long-steps` with forces.
+/// iterations, and a tenth needs 38 refinement solves instead of 60 on `long-steps` with forces.
 const REFINEMENT_FRACTION: f64 = 1e-1;
 
 /// Tolerances of one solve (Clarabel's meaning).
