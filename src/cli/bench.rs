@@ -85,6 +85,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         )?;
     }
     let mut long_steps = Vec::new();
+    let mut results = Vec::new();
     for name in BUILTIN_SCENARIOS {
         let sc = Scenario::builtin(name, robot.clone())?;
         let mixtures = (!args.no_occupancy && robot.is_none())
@@ -143,6 +144,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 c.terminal_rest,
                 range.unwrap_or_default()
             )?;
+            results.push(Measured {
+                scenario: name,
+                control,
+                converged: s.converged(),
+                time: m.computation_time,
+                ms_per_iteration_per_second: m.ms_per_iteration_per_second,
+            });
             if name == "long-steps" {
                 long_steps.push((tag, s));
             }
@@ -168,7 +176,81 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         std::fs::write(&p, svg).with_context(|| format!("writing `{}`", p.display()))?;
         writeln!(out, "wrote {}", p.display())?;
     }
+    writeln!(
+        out,
+        "performance targets of the locomotion issue (this run, this machine):"
+    )?;
+    for line in target_lines(&results) {
+        writeln!(out, "  {line}")?;
+    }
     Ok(())
+}
+
+/// One solve's figures for the targets.
+#[derive(Debug, Clone, Copy)]
+struct Measured {
+    scenario: &'static str,
+    control: ControlKind,
+    converged: bool,
+    /// Computation time (the median when repeated), s.
+    time: f64,
+    ms_per_iteration_per_second: f64,
+}
+
+/// The issue's performance targets against the measured solves: one line each, with the figures and
+/// whether they are met (a solve that did not converge meets none).
+fn target_lines(results: &[Measured]) -> Vec<String> {
+    let verdict = |ok: bool| if ok { "met" } else { "NOT met" };
+    let mut lines = Vec::new();
+    let limits = [
+        ("long-steps", Some(ControlKind::Wrench), 0.1),
+        ("long-steps", Some(ControlKind::Forces), 0.4),
+        ("stairs-handrail-15cm", None, 1.0),
+    ];
+    for (scenario, control, limit) in limits {
+        let cases: Vec<&Measured> = results
+            .iter()
+            .filter(|m| m.scenario == scenario && control.is_none_or(|c| m.control == c))
+            .collect();
+        if cases.is_empty() {
+            continue;
+        }
+        let times: Vec<String> = cases.iter().map(|m| format!("{:.3} s", m.time)).collect();
+        let ok = cases.iter().all(|m| m.converged && m.time < limit);
+        let what = match control {
+            Some(ControlKind::Wrench) => "wrench control",
+            Some(ControlKind::Forces) => "forces",
+            None => "both formulations",
+        };
+        lines.push(format!(
+            "{scenario}, {what}, under {limit} s: {} ({})",
+            times.join(" / "),
+            verdict(ok)
+        ));
+    }
+    for (control, what) in [
+        (ControlKind::Wrench, "wrench control"),
+        (ControlKind::Forces, "forces"),
+    ] {
+        let cases: Vec<&Measured> = results.iter().filter(|m| m.control == control).collect();
+        if cases.is_empty() {
+            continue;
+        }
+        let (lo, hi) = cases.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), m| {
+            (
+                lo.min(m.ms_per_iteration_per_second),
+                hi.max(m.ms_per_iteration_per_second),
+            )
+        });
+        let ok = cases
+            .iter()
+            .all(|m| m.converged && m.ms_per_iteration_per_second < 1.0);
+        lines.push(format!(
+            "time per SQP iteration per second of motion under 1 ms, {what}: {lo:.3}-{hi:.3} ms ({})",
+            verdict(ok)
+        ));
+    }
+    lines
 }
 
 /// Median, minimum and maximum of several timings (`None` for a single one, which needs no range).
@@ -188,7 +270,43 @@ fn median_of(times: &mut [f64]) -> Option<(f64, f64, f64)> {
 
 #[cfg(test)]
 mod tests {
-    use super::median_of;
+    use super::{Measured, median_of, target_lines};
+    use robotics::centroidal::ControlKind;
+
+    #[test]
+    fn targets_are_judged_on_every_matching_solve() {
+        let m = |scenario, control, time, per| Measured {
+            scenario,
+            control,
+            converged: true,
+            time,
+            ms_per_iteration_per_second: per,
+        };
+        let mut results = vec![
+            m("long-steps", ControlKind::Wrench, 0.035, 0.7),
+            m("long-steps", ControlKind::Forces, 0.5, 1.4),
+            m("stairs-handrail-15cm", ControlKind::Wrench, 0.3, 0.9),
+            m("stairs-handrail-15cm", ControlKind::Forces, 0.7, 1.9),
+        ];
+        let lines = target_lines(&results);
+        assert_eq!(lines.len(), 5, "{lines:?}");
+        assert!(lines[0].ends_with("0.035 s (met)"), "{}", lines[0]);
+        assert!(lines[1].ends_with("0.500 s (NOT met)"), "{}", lines[1]);
+        assert!(
+            lines[2].ends_with("0.300 s / 0.700 s (met)"),
+            "{}",
+            lines[2]
+        );
+        assert!(lines[3].ends_with("0.700-0.900 ms (met)"), "{}", lines[3]);
+        assert!(
+            lines[4].ends_with("1.400-1.900 ms (NOT met)"),
+            "{}",
+            lines[4]
+        );
+        // A fast solve that did not converge meets nothing.
+        results[0].converged = false;
+        assert!(target_lines(&results)[0].ends_with("(NOT met)"));
+    }
 
     #[test]
     fn median_and_range_of_timings() {
