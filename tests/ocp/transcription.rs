@@ -762,7 +762,10 @@ fn a_panic_on_either_thread_leaves_both_threads_in_place() {
     let state = |i: usize| tr.layout().phases[0].state(i);
     let mut ws = Workspace::new(&tr);
     ws.set_parallel(&tr, true);
-    assert!(ws.parallel());
+    if !ws.parallel() {
+        eprintln!("skipped: one core, so no second thread to keep");
+        return;
+    }
     let z: Vec<f64> = (0..tr.n()).map(|i| 0.01 * i as f64).collect();
     for tripped in [30, 3] {
         let mut bad = z.clone();

@@ -1235,19 +1235,24 @@ impl Gather {
     }
 
     /// For a column-wise matrix `A` (this structure's rows are `A`'s columns): `aty = Aᵀ z` (the
-    /// gathered product of [`Self::mul`], over the first `aty.len()` columns) and `ax = A x` in the
-    /// same pass over `A`, which then is read once for both.
+    /// gathered product of [`Self::mul`], over all columns) and `ax = A x` in the same pass over `A`,
+    /// which then is read once for both.
     ///
     /// Each `ax[r]` is summed over its entries in column order, starting from zero: the same sum, in
     /// the same order, as a row-wise gather over `A` sorted by column (so the result is bit for bit
     /// that of [`Self::mul`] on the transposed structure).
     fn mul_both(&self, val: &[f64], z: &[f64], aty: &mut [f64], x: &[f64], ax: &mut [f64]) {
-        let cols = aty.len().min(self.ptr.len() - 1);
+        let cols = self.ptr.len() - 1;
         let nnz = self.ptr[cols];
         assert!(
-            val.len() >= nnz && z.len() >= self.width && ax.len() >= self.width && x.len() >= cols,
-            "fused product: {} values for {nnz} entries, z of length {}, Ax of length {} for width {}, \
-             x of length {} for {cols} columns",
+            aty.len() == cols
+                && val.len() >= nnz
+                && z.len() >= self.width
+                && ax.len() >= self.width
+                && x.len() >= cols,
+            "fused product: Aᵀz of length {} for {cols} columns, {} values for {nnz} entries, z of \
+             length {}, Ax of length {} for width {}, x of length {}",
+            aty.len(),
             val.len(),
             z.len(),
             ax.len(),
@@ -1359,11 +1364,6 @@ mod tests {
         let _ = cones;
     }
 
-    /// A random chain-structured conic QP (stage variables coupled to the next stage by equalities,
-    /// nonnegative and second-order cone rows per stage, PSD banded `P`), made feasible and bounded by
-    /// construction, solved by this interior point and by Clarabel (the reference). Both run at 1e-10,
-    /// so primal solutions and multipliers agree to 1e-6 (strictly convex: the solution is unique;
-    /// strict complementarity of the random instance keeps the multipliers unique too).
     #[test]
     fn fused_products_equal_the_gathered_ones_bit_for_bit() {
         // A 4 x 3 matrix by columns (rows 0..4), with an empty column and an empty row (row 2).
@@ -1484,6 +1484,11 @@ mod tests {
         }
     }
 
+    /// A random chain-structured conic QP (stage variables coupled to the next stage by equalities,
+    /// nonnegative and second-order cone rows per stage, PSD banded `P`), made feasible and bounded by
+    /// construction, solved by this interior point and by Clarabel (the reference). Both run at 1e-10,
+    /// so primal solutions and multipliers agree to 1e-6 (strictly convex: the solution is unique;
+    /// strict complementarity of the random instance keeps the multipliers unique too).
     #[test]
     fn structured_ipm_matches_clarabel_on_random_chain_qps() {
         let mut seed = 11u64;

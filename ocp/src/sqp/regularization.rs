@@ -121,7 +121,8 @@ fn is_psd(a: &[f64], n: usize, scratch: &mut [f64]) -> bool {
             }
             if i == j {
                 let d = s + shift;
-                if d <= 0.0 {
+                // `!(d > 0)`: a NaN pivot fails the test too.
+                if !(d > 0.0) {
                     return false;
                 }
                 l[i * n + i] = d.sqrt();
@@ -144,6 +145,12 @@ impl Regularization {
         };
         if block.iter().all(|v| *v == 0.0) {
             return 0.0;
+        }
+        // A shift large enough for any eigenvalue of a non-finite block would be meaningless (and
+        // the eigendecomposition does not reliably fail on NaN): leave the block, report an infinite
+        // shift.
+        if !block.iter().all(|v| v.is_finite()) {
+            return f64::INFINITY;
         }
         scratch.ensure(n);
         if is_psd(block, n, &mut scratch.chol) {
@@ -257,6 +264,35 @@ mod tests {
             }
         }
         b
+    }
+
+    #[test]
+    fn a_non_finite_block_is_left_alone_with_an_infinite_shift() {
+        // NaN in a row the decomposition would skip as well as in one it would use: the block is not
+        // touched and the log shows an infinite shift, for both kinds of clipping.
+        let mut scratch = RegularizationScratch::default();
+        for bad in [f64::NAN, f64::INFINITY] {
+            for at in [0usize, 5 + 1] {
+                let mut b = block_with_empty_rows();
+                b[at] = bad;
+                let before = b.clone();
+                for reg in [
+                    Regularization::EigenProjection {
+                        min_eigenvalue: 1e-8,
+                    },
+                    Regularization::Mirror {
+                        min_eigenvalue: 1e-8,
+                    },
+                ] {
+                    assert_eq!(reg.apply(&mut b, 5, &mut scratch), f64::INFINITY);
+                    let same = b
+                        .iter()
+                        .zip(&before)
+                        .all(|(x, y)| x.to_bits() == y.to_bits());
+                    assert!(same, "{reg:?}: the block must stay as it was");
+                }
+            }
+        }
     }
 
     #[test]
