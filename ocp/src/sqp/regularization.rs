@@ -121,8 +121,8 @@ fn is_psd(a: &[f64], n: usize, scratch: &mut [f64]) -> bool {
             }
             if i == j {
                 let d = s + shift;
-                // `!(d > 0)`: a NaN pivot fails the test too.
-                if !(d > 0.0) {
+                // A NaN pivot fails the test too.
+                if d.is_nan() || d <= 0.0 {
                     return false;
                 }
                 l[i * n + i] = d.sqrt();
