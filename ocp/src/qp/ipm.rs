@@ -933,29 +933,38 @@ impl StructuredIpm {
     }
 }
 
-/// `out = W v` (Forward) or `W⁻¹ v` (Inverse) on the cone rows; zero rows untouched.
-fn wmul(cones: &[ConeBlock], w: &[f64], eta: &[f64], v: &[f64], dir: Dir, out: &mut [f64]) {
+/// `out[r] = nonneg(r)` on the nonnegative rows and `soc(cone, rows, out[rows])` on each
+/// second-order cone; zero rows untouched. The walk over the cones shared by [`wmul`] and [`wsq`].
+#[inline(always)]
+fn per_cone(
+    cones: &[ConeBlock],
+    out: &mut [f64],
+    nonneg: impl Fn(usize) -> f64,
+    mut soc: impl FnMut(usize, std::ops::Range<usize>, &mut [f64]),
+) {
     for (ci, bl) in cones.iter().enumerate() {
         let rg = bl.start..bl.start + bl.dim;
         match bl.kind {
             Kind::Zero => {}
             Kind::Nonneg => {
                 for r in rg {
-                    out[r] = match dir {
-                        Dir::Forward => w[r] * v[r],
-                        Dir::Inverse => v[r] / w[r],
-                    };
+                    out[r] = nonneg(r);
                 }
             }
-            Kind::Soc => soc_w(
-                eta[ci],
-                &w[rg.clone()],
-                &v[rg.clone()],
-                &mut out[rg],
-                dir == Dir::Inverse,
-            ),
+            Kind::Soc => soc(ci, rg.clone(), &mut out[rg]),
         }
     }
+}
+
+/// `out = W v` (Forward) or `W⁻¹ v` (Inverse) on the cone rows; zero rows untouched.
+fn wmul(cones: &[ConeBlock], w: &[f64], eta: &[f64], v: &[f64], dir: Dir, out: &mut [f64]) {
+    let inverse = dir == Dir::Inverse;
+    per_cone(
+        cones,
+        out,
+        |r| if inverse { v[r] / w[r] } else { w[r] * v[r] },
+        |ci, rg, o| soc_w(eta[ci], &w[rg.clone()], &v[rg], o, inverse),
+    );
 }
 
 /// `out = W² v` (Forward) or `W⁻² v` (Inverse) on the cone rows in one pass; zero rows untouched.
@@ -965,29 +974,20 @@ fn wmul(cones: &[ConeBlock], w: &[f64], eta: &[f64], v: &[f64], dir: Dir, out: &
 /// rounding error is of the same order as two rotations' (both O(w̄₀²) near the cone's boundary),
 /// and the reduced matrix's cone blocks use the same form.
 fn wsq(cones: &[ConeBlock], w: &[f64], eta: &[f64], v: &[f64], dir: Dir, out: &mut [f64]) {
-    for (ci, bl) in cones.iter().enumerate() {
-        let rg = bl.start..bl.start + bl.dim;
-        match bl.kind {
-            Kind::Zero => {}
-            Kind::Nonneg => {
-                for r in rg {
-                    let w2 = w[r] * w[r];
-                    out[r] = match dir {
-                        Dir::Forward => w2 * v[r],
-                        Dir::Inverse => v[r] / w2,
-                    };
-                }
-            }
-            Kind::Soc => {
-                let e2 = eta[ci] * eta[ci];
-                let (sign, scale) = match dir {
-                    Dir::Forward => (1.0, e2),
-                    Dir::Inverse => (-1.0, 1.0 / e2),
-                };
-                soc_wsq(sign, scale, &w[rg.clone()], &v[rg.clone()], &mut out[rg]);
-            }
-        }
-    }
+    let inverse = dir == Dir::Inverse;
+    per_cone(
+        cones,
+        out,
+        |r| {
+            let w2 = w[r] * w[r];
+            if inverse { v[r] / w2 } else { w2 * v[r] }
+        },
+        |ci, rg, o| {
+            let e2 = eta[ci] * eta[ci];
+            let (sign, scale) = if inverse { (-1.0, 1.0 / e2) } else { (1.0, e2) };
+            soc_wsq(sign, scale, &w[rg.clone()], &v[rg], o);
+        },
+    );
 }
 
 /// One cone of [`wsq`]: with `u = (w̄₀, sign w̄₁)` (`w̄`, or `J w̄` for the inverse),
