@@ -197,6 +197,14 @@ struct Measured {
     ms_per_iteration_per_second: f64,
 }
 
+/// How the verdict lines name a control formulation.
+fn control_label(control: ControlKind) -> &'static str {
+    match control {
+        ControlKind::Wrench => "wrench control",
+        ControlKind::Forces => "forces",
+    }
+}
+
 /// The performance targets against the measured solves: one line each, with the figures and
 /// whether they are met (a solve that did not converge meets none).
 fn target_lines(results: &[Measured]) -> Vec<String> {
@@ -217,21 +225,15 @@ fn target_lines(results: &[Measured]) -> Vec<String> {
         }
         let times: Vec<String> = cases.iter().map(|m| format!("{:.3} s", m.time)).collect();
         let ok = cases.iter().all(|m| m.converged && m.time < limit);
-        let what = match control {
-            Some(ControlKind::Wrench) => "wrench control",
-            Some(ControlKind::Forces) => "forces",
-            None => "both formulations",
-        };
+        let what = control.map_or("both formulations", control_label);
         lines.push(format!(
             "{scenario}, {what}, under {limit} s: {} ({})",
             times.join(" / "),
             verdict(ok)
         ));
     }
-    for (control, what) in [
-        (ControlKind::Wrench, "wrench control"),
-        (ControlKind::Forces, "forces"),
-    ] {
+    for control in [ControlKind::Wrench, ControlKind::Forces] {
+        let what = control_label(control);
         let cases: Vec<&Measured> = results.iter().filter(|m| m.control == control).collect();
         if cases.is_empty() {
             continue;

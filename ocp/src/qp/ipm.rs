@@ -1448,10 +1448,9 @@ mod tests {
         let probe: Vec<f64> = (0..m)
             .map(|i| 0.3 + 0.1 * i as f64 - 0.05 * (i % 3) as f64)
             .collect();
-        let data = vec![(vec![(0, 1.0)], 0.0); m];
         let mut qp = TestQp::new(1);
         for bl in &cones {
-            let rows = data[bl.start..bl.start + bl.dim].to_vec();
+            let rows = vec![(vec![(0, 1.0)], 0.0); bl.dim];
             match bl.kind {
                 Kind::Nonneg => qp.push(SupportedConeT::NonnegativeConeT(bl.dim), rows),
                 _ => qp.push(SupportedConeT::SecondOrderConeT(bl.dim), rows),
