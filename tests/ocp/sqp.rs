@@ -593,7 +593,9 @@ fn qp_fallback_solves_the_same_qp_and_restores_the_settings() {
     // solve runs with the configured settings again: same data, same settings, so Clarabel repeats
     // the first solve bit for bit.
     let (_, problem) = minimum_time_soc_problem();
-    let settings = SqpSettings::default();
+    // Cold starts throughout: a warm start from the first solve would not repeat it bit for bit.
+    let mut settings = SqpSettings::default();
+    settings.qp.warm_start = false;
     let tr = ocp::Transcription::new(&problem);
     let mut ws = ocp::Workspace::new(&tr);
     let z = tr.pack(&Guess::new(&problem)).unwrap();

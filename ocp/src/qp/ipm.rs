@@ -45,6 +45,11 @@ const REFINEMENT_TOL: f64 = 1e-12;
 /// A tenth, not a hundredth: on the bundled locomotion QPs both take the same interior-point
 /// iterations, and a tenth needs 38 refinement solves instead of 60 on `long-steps` with forces.
 const REFINEMENT_FRACTION: f64 = 1e-1;
+/// How far a warm start moves the last solution towards the cones' centres ([`StructuredIpm::warm_start`]).
+/// On the eight bundled locomotion solves, the total interior-point iterations, cold start: 666; with
+/// 1e-2: 430; 1e-3: 367; 1e-4: 352. A smaller shift starts closer to the boundary, where a changed QP
+/// has its optimum elsewhere, and gains nothing more.
+const WARM_SHIFT: f64 = 1e-4;
 
 /// Tolerances of one solve (Clarabel's meaning).
 #[derive(Debug, Clone, Copy)]
@@ -174,6 +179,10 @@ pub(crate) struct StructuredIpm {
     local: Vec<f64>,
     /// Interior-point iterations of the last solve.
     pub(crate) iterations: u32,
+    /// The last solve converged: `(x, s, z)` hold its solution, a warm start for the next.
+    solved: bool,
+    /// The last solve started warm.
+    pub(crate) warm_started: bool,
 }
 
 impl StructuredIpm {
@@ -433,9 +442,16 @@ impl StructuredIpm {
             sol: zeros(nk),
             local: zeros(2 * local),
             iterations: 0,
+            solved: false,
+            warm_started: false,
             cones: blocks,
             sym,
         })
+    }
+
+    /// The next solve starts cold.
+    pub(crate) fn forget_solution(&mut self) {
+        self.solved = false;
     }
 
     /// Primal solution of the last successful solve.
@@ -448,9 +464,12 @@ impl StructuredIpm {
         &self.z
     }
 
-    /// Solves one QP from scratch (no warm start: interior points do not profit from one).
-    pub(crate) fn solve(&mut self, d: &QpData<'_>, tol: &IpmTolerances) -> IpmStatus {
+    /// Solves one QP: from the last solve's solution when `warm` allows and there is one (see
+    /// [`Self::warm_start`]), else from CVXOPT's cold start.
+    pub(crate) fn solve(&mut self, d: &QpData<'_>, tol: &IpmTolerances, warm: bool) -> IpmStatus {
         self.iterations = 0;
+        self.warm_started = warm && self.solved;
+        self.solved = false;
         let (n, m) = (self.n, self.m);
         for (v, &k) in self.row_val.iter_mut().zip(&self.row_apos) {
             *v = d.a[k];
@@ -459,32 +478,12 @@ impl StructuredIpm {
             *v = d.p[k];
         }
         self.refresh_soc_products(d);
-        // Start (CVXOPT): with W = I, solve [P Aᵀ; A -I] for (x, u); s = -u, z = u, both pushed inside
-        // their cones.
-        self.set_identity_scaling();
         self.assemble_base(d, tol.static_regularization);
-        if !self.assemble_and_factor(d) {
+        if self.warm_started {
+            self.warm_start();
+        } else if !self.cold_start(d) {
             return IpmStatus::Failed;
         }
-        for i in 0..n {
-            self.bx[i] = -d.q[i];
-        }
-        self.br.copy_from_slice(d.b);
-        if !self.solve_refined(d, (0.0, 0.0)) {
-            return IpmStatus::Failed;
-        }
-        self.x.copy_from_slice(&self.dx);
-        for r in 0..m {
-            let u = self.dz[r];
-            self.z[r] = u;
-            self.s[r] = if self.eq_node[r] == usize::MAX {
-                -u
-            } else {
-                0.0
-            };
-        }
-        shift_into_cones(&self.cones, &mut self.s);
-        shift_into_cones(&self.cones, &mut self.z);
 
         let b_norm = inf_norm(d.b);
         let q_norm = inf_norm(d.q);
@@ -539,6 +538,7 @@ impl StructuredIpm {
                 && gap.max((pcost - dcost).abs()) <= gap_tol
             {
                 self.iterations = it;
+                self.solved = true;
                 return IpmStatus::Solved;
             }
             if !self.update_scaling() {
@@ -647,6 +647,57 @@ impl StructuredIpm {
         }
         self.iterations = tol.max_iter;
         IpmStatus::Failed
+    }
+
+    /// CVXOPT's start: with `W = I`, solve `[P Aᵀ; A -I]` for `(x, u)`; `s = -u`, `z = u`, both pushed
+    /// inside their cones. False if the solve breaks down.
+    fn cold_start(&mut self, d: &QpData<'_>) -> bool {
+        let (n, m) = (self.n, self.m);
+        self.set_identity_scaling();
+        if !self.assemble_and_factor(d) {
+            return false;
+        }
+        for i in 0..n {
+            self.bx[i] = -d.q[i];
+        }
+        self.br.copy_from_slice(d.b);
+        if !self.solve_refined(d, (0.0, 0.0)) {
+            return false;
+        }
+        self.x.copy_from_slice(&self.dx);
+        for r in 0..m {
+            let u = self.dz[r];
+            self.z[r] = u;
+            self.s[r] = if self.eq_node[r] == usize::MAX {
+                -u
+            } else {
+                0.0
+            };
+        }
+        shift_into_cones(&self.cones, &mut self.s);
+        shift_into_cones(&self.cones, &mut self.z);
+        true
+    }
+
+    /// The start from the last solution `(x, s, z)`, of a QP with the same structure: `x = 0` (an SQP
+    /// step shrinks from one iteration to the next) and `s`, `z` moved the fraction [`WARM_SHIFT`]
+    /// of the way to `(1 + ‖·‖∞) e`, a point deep inside their cones. The last solution sits on the
+    /// cones' boundaries where constraints are active, so this keeps every pair strictly interior,
+    /// with a complementarity of about `WARM_SHIFT` times the multipliers' size: the solve then starts
+    /// near the central path, close to where a small change of data moves the optimum. Skips the cold
+    /// start's KKT solve.
+    fn warm_start(&mut self) {
+        self.x.fill(0.0);
+        let theta = WARM_SHIFT;
+        let (ns, nz) = (inf_norm(&self.s), inf_norm(&self.z));
+        for r in 0..self.m {
+            if self.eq_node[r] == usize::MAX {
+                self.s[r] *= 1.0 - theta;
+                self.z[r] *= 1.0 - theta;
+            }
+        }
+        add_identity(&self.cones, theta * (1.0 + ns), &mut self.s);
+        add_identity(&self.cones, theta * (1.0 + nz), &mut self.z);
     }
 
     fn set_identity_scaling(&mut self) {
@@ -1703,7 +1754,7 @@ mod tests {
             a: &c.av,
             b,
         };
-        let st = ipm.solve(&data, &TOL);
+        let st = ipm.solve(&data, &TOL, false);
         (
             st,
             ipm.primal().to_vec(),
@@ -1942,6 +1993,52 @@ mod tests {
         // Against Clarabel to 1e-5: both objectives agree to 1e-10, and with P = I a gap of ε leaves
         // the solution accurate to about √ε.
         matches_clarabel(&qp, 1e-5, "reused discs");
+    }
+
+    /// A warm start from the solution of a nearby QP (the linear term moved by 2 %, as between two late
+    /// SQP iterations) reaches the cold start's solution, in fewer iterations. 1e-5: both solves stop
+    /// at a gap of 1e-10 with P = I, which leaves each solution accurate to about √1e-10 = 1e-5 (the
+    /// same bound as against Clarabel in `a_reused_interior_point_repeats_its_solve`).
+    #[test]
+    fn a_warm_start_from_a_nearby_qp_solves_it_in_fewer_iterations() {
+        let n = 8;
+        let q: Vec<f64> = (0..n).map(|i| 1.5 * (1.0 + i as f64).sin()).collect();
+        let mut qp = qp_case(n, 1.0, &q, vec![]);
+        qp.push(
+            SupportedConeT::NonnegativeConeT(1),
+            vec![(vec![(0, 1.0), (3, 1.0)], 0.5)],
+        );
+        for (i, r) in [(0, 0.4), (2, 2.0), (3, 0.3), (5, 0.7)] {
+            push_disc(&mut qp, i, r);
+        }
+        let c = qp.csc();
+        let moved: Vec<f64> =
+            qp.q.iter()
+                .enumerate()
+                .map(|(i, v)| v + 0.02 * (2.0 + i as f64).cos())
+                .collect();
+        let mut warm = qp.structure(&c);
+        assert_eq!(solve_with(&mut warm, &c, &qp.q, &qp.b).0, IpmStatus::Solved);
+        let data = QpData {
+            p: &c.pv,
+            q: &moved,
+            a: &c.av,
+            b: &qp.b,
+        };
+        assert_eq!(warm.solve(&data, &TOL, true), IpmStatus::Solved);
+        assert!(warm.warm_started);
+        let mut cold = qp.structure(&c);
+        let reference = solve_with(&mut cold, &c, &moved, &qp.b);
+        assert_eq!(reference.0, IpmStatus::Solved);
+        assert!(!cold.warm_started);
+        assert_close("warm primal", warm.primal(), &reference.1, 1e-5);
+        assert_close("warm dual", warm.dual(), &reference.2, 1e-5);
+        assert!(
+            warm.iterations < reference.3,
+            "warm {} iterations, cold {}",
+            warm.iterations,
+            reference.3
+        );
     }
 
     /// Case 3c: The optimum at the apex: `(t, x) ∈ Q⁴` with `min ½(t² + ||x||²) + 2t - cᵀx`, `||c|| < 2`.
@@ -2531,7 +2628,12 @@ mod tests {
         assert!(ALLOCS.with(std::cell::Cell::get) > before);
         let mut q_nan = qp.q.clone();
         q_nan[3] = f64::NAN;
-        for (q, expect) in [(&qp.q, IpmStatus::Solved), (&q_nan, IpmStatus::Failed)] {
+        // Cold, then warm from that solution, then a failure (warm-started).
+        for (q, expect) in [
+            (&qp.q, IpmStatus::Solved),
+            (&qp.q, IpmStatus::Solved),
+            (&q_nan, IpmStatus::Failed),
+        ] {
             let data = QpData {
                 p: &c.pv,
                 q,
@@ -2539,7 +2641,7 @@ mod tests {
                 b: &qp.b,
             };
             let before = ALLOCS.with(std::cell::Cell::get);
-            let st = ipm.solve(&data, &TOL);
+            let st = ipm.solve(&data, &TOL, true);
             let after = ALLOCS.with(std::cell::Cell::get);
             assert_eq!(st, expect);
             assert_eq!(

@@ -75,6 +75,8 @@ pub struct ConicQp {
     /// The live solver still runs with the fallback settings of [`ConicQp::retry_safe`].
     restore_settings: bool,
     backend: QpBackend,
+    /// Warm-start the structured interior point from its last solution ([`QpSettings::warm_start`]).
+    warm_start: bool,
     /// stride's structured interior point (built at the first solve; `None` inside if unsupported).
     ipm: Option<Option<Box<StructuredIpm>>>,
     /// The last solution came from the structured interior point (else from Clarabel).
@@ -145,6 +147,7 @@ impl ConicQp {
             builds: 0,
             restore_settings: false,
             backend: settings.backend,
+            warm_start: settings.warm_start,
             ipm: None,
             last_ipm: false,
             handed_to_clarabel: 0,
@@ -229,6 +232,7 @@ impl ConicQp {
             builds: 0,
             restore_settings: false,
             backend: settings.backend,
+            warm_start: settings.warm_start,
             ipm: None,
             last_ipm: false,
             handed_to_clarabel: 0,
@@ -310,6 +314,7 @@ impl ConicQp {
     pub fn set_settings(&mut self, settings: &QpSettings) {
         self.settings = clarabel_settings(settings);
         self.backend = settings.backend;
+        self.warm_start = settings.warm_start;
         self.solver = None;
     }
 
@@ -360,7 +365,12 @@ impl ConicQp {
                 .static_regularization_constant
                 .max(STRUCTURED_STATIC_REGULARIZATION),
         };
-        match ipm.solve(&data, &tol) {
+        let mut status = ipm.solve(&data, &tol, self.warm_start);
+        if status == IpmStatus::Failed && ipm.warm_started {
+            // A start near the last QP's boundary can stall where the cold start does not.
+            status = ipm.solve(&data, &tol, false);
+        }
+        match status {
             IpmStatus::Solved => {
                 self.last_ipm = true;
                 Some(QpOutcome {
@@ -423,6 +433,14 @@ impl ConicQp {
             status: s.solution.status,
             iterations: s.solution.iterations,
             time: t0.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// Makes the next structured solve start cold ([`QpSettings::warm_start`]): for a QP whose rows
+    /// no longer mean what they meant at the last solve.
+    pub fn forget_warm_start(&mut self) {
+        if let Some(Some(ipm)) = &mut self.ipm {
+            ipm.forget_solution();
         }
     }
 

@@ -48,6 +48,12 @@ pub struct QpSettings {
     /// Which interior point solves the QPs.
     #[serde(default)]
     pub backend: QpBackend,
+    /// Start each structured interior-point solve from the previous QP's solution, pulled a little
+    /// into the cones' interiors, instead of from the cold start (one extra KKT solve). Successive SQP
+    /// subproblems differ little, so this roughly halves the interior-point iterations of the bundled
+    /// locomotion solves. A warm-started solve that fails is retried cold before Clarabel gets it.
+    #[serde(default = "default_true")]
+    pub warm_start: bool,
 }
 
 /// The QP solver.
@@ -92,6 +98,7 @@ impl Default for QpSettings {
             retry_on_failure: true,
             retry_static_regularization: default_retry_static_regularization(),
             backend: QpBackend::default(),
+            warm_start: true,
         }
     }
 }
