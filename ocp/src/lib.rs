@@ -61,6 +61,7 @@
 pub mod autodiff;
 pub mod benchmarks;
 mod error;
+mod helper_thread;
 pub mod integrators;
 pub mod problem;
 pub mod qp;

@@ -99,6 +99,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 occupancy: mixtures.is_some(),
                 sqp: ocp::SqpSettings {
                     parallel_evaluation: !args.single_thread,
+                    qp: ocp::QpSettings {
+                        parallel: !args.single_thread,
+                        ..defaults.sqp.qp.clone()
+                    },
                     ..defaults.sqp.clone()
                 },
                 ..defaults

@@ -183,6 +183,10 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let settings = LocomotionSettings {
         sqp: ocp::SqpSettings {
             parallel_evaluation: !args.single_thread,
+            qp: ocp::QpSettings {
+                parallel: !args.single_thread,
+                ..settings.sqp.qp
+            },
             ..settings.sqp
         },
         ..settings

@@ -24,6 +24,7 @@
 use clarabel::solver::SupportedConeT;
 
 use super::kkt::KktSymbolic;
+use crate::helper_thread::HelperThread;
 
 /// Up to two refinement steps per corrector solve, each skipped when the solve is already accurate
 /// to 1e-12 (the tightest QP tolerance is 1e-10); each step costs three sparse products and a solve.
@@ -50,6 +51,11 @@ const REFINEMENT_FRACTION: f64 = 1e-1;
 /// 1e-2: 430; 1e-3: 367; 1e-4: 352. A smaller shift starts closer to the boundary, where a changed QP
 /// has its optimum elsewhere, and gains nothing more.
 const WARM_SHIFT: f64 = 1e-4;
+/// How long the helper thread of a split elimination polls for its next share before it parks: longer
+/// than the sequential work between two shares (the envelope factorization, about a millisecond on
+/// the largest bundled QP), so that a hand-over within a solve costs no system call. The helper is
+/// sent to rest at the end of each solve.
+const HELPER_SPIN: std::time::Duration = std::time::Duration::from_millis(2);
 
 /// Tolerances of one solve (Clarabel's meaning).
 #[derive(Debug, Clone, Copy)]
@@ -183,11 +189,17 @@ pub(crate) struct StructuredIpm {
     solved: bool,
     /// The last solve started warm.
     pub(crate) warm_started: bool,
+    /// The second thread of the leaf eliminations, when they split (see [`KktSymbolic::factor`]).
+    helper: Option<HelperThread>,
 }
 
 impl StructuredIpm {
     /// Symbolic analysis of a QP structure; `None` if it holds a cone this solver does not handle.
+    /// With `parallel`, on a machine with more than one core, the leaf eliminations of the
+    /// factorizations and solves run on two threads when they split (bit for bit the same results).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
+        parallel: bool,
         n: usize,
         p_colptr: &[usize],
         p_rowval: &[usize],
@@ -365,6 +377,10 @@ impl StructuredIpm {
             }
         }
         let len = sym.len();
+        let cores = std::thread::available_parallelism().map_or(1, usize::from);
+        let helper = (parallel && cores > 1 && sym.splits())
+            .then(|| HelperThread::start_spinning(HELPER_SPIN))
+            .flatten();
         let local = soc
             .iter()
             .map(|e| blocks[e.cone].dim * e.cols.len())
@@ -444,6 +460,7 @@ impl StructuredIpm {
             iterations: 0,
             solved: false,
             warm_started: false,
+            helper,
             cones: blocks,
             sym,
         })
@@ -467,6 +484,16 @@ impl StructuredIpm {
     /// Solves one QP: from the last solve's solution when `warm` allows and there is one (see
     /// [`Self::warm_start`]), else from CVXOPT's cold start.
     pub(crate) fn solve(&mut self, d: &QpData<'_>, tol: &IpmTolerances, warm: bool) -> IpmStatus {
+        let status = self.interior_point(d, tol, warm);
+        // The next hand-over is a QP away: free the second core for the evaluation meanwhile.
+        if let Some(h) = &self.helper {
+            h.rest();
+        }
+        status
+    }
+
+    /// [`Self::solve`]'s iterations.
+    fn interior_point(&mut self, d: &QpData<'_>, tol: &IpmTolerances, warm: bool) -> IpmStatus {
         self.iterations = 0;
         self.warm_started = warm && self.solved;
         self.solved = false;
@@ -856,7 +883,9 @@ impl StructuredIpm {
                 }
             }
         }
-        self.sym.factor(&mut self.fact, 1e-13, 2e-7).is_some()
+        self.sym
+            .factor(&mut self.fact, 1e-13, 2e-7, self.helper.as_mut())
+            .is_some()
     }
 
     /// [`Self::solve_kkt`] with iterative refinement on the full system
@@ -955,7 +984,12 @@ impl StructuredIpm {
         for &(r, e) in &self.eq_rows {
             self.rhs[e] = self.br[r];
         }
-        self.sym.solve(&self.fact, &mut self.rhs, &mut self.sol);
+        self.sym.solve(
+            &self.fact,
+            &mut self.rhs,
+            &mut self.sol,
+            self.helper.as_mut(),
+        );
         self.dx.copy_from_slice(&self.rhs[..n]);
         // Δz = W⁻²(G Δx - bz) on cone rows; Δy on zero rows.
         for &r in &self.cone_rows {
@@ -1715,8 +1749,17 @@ mod tests {
         }
 
         fn structure(&self, c: &Csc) -> StructuredIpm {
-            StructuredIpm::new(self.n, &c.pc, &c.pr, &c.ac, &c.ar, self.m(), &self.cones)
-                .expect("supported cones")
+            StructuredIpm::new(
+                false,
+                self.n,
+                &c.pc,
+                &c.pr,
+                &c.ac,
+                &c.ar,
+                self.m(),
+                &self.cones,
+            )
+            .expect("supported cones")
         }
 
         fn clarabel(&self) -> (SolverStatus, Vec<f64>, Vec<f64>) {
@@ -2622,7 +2665,7 @@ mod tests {
         }
         let c = qp.csc();
         let before = ALLOCS.with(std::cell::Cell::get);
-        let mut ipm = StructuredIpm::new(n, &c.pc, &c.pr, &c.ac, &c.ar, qp.m(), &qp.cones)
+        let mut ipm = StructuredIpm::new(false, n, &c.pc, &c.pr, &c.ac, &c.ar, qp.m(), &qp.cones)
             .expect("supported");
         // The counter works: the symbolic analysis does allocate.
         assert!(ALLOCS.with(std::cell::Cell::get) > before);

@@ -17,6 +17,7 @@
 //! so they are eliminated independently, level 1 first. Without leaves, the factorization and the
 //! solves are the envelope's own, operation for operation.
 use super::envelope::{EnvelopeSymbolic, adjacency};
+use crate::helper_thread::HelperThread;
 
 /// Largest leaf group.
 const MAX_LEAF: usize = 4;
@@ -24,6 +25,46 @@ const MAX_LEAF: usize = 4;
 const MAX_BORDER: usize = 16;
 /// Largest level-2 leaf (a set of rows bordering level-1 leaves).
 const MAX_LEAF_ROWS: usize = 8;
+/// Fewer leaves than this are eliminated on one thread: a hand-over costs about a microsecond, a leaf
+/// a fraction of one.
+const MIN_SPLIT_LEAVES: usize = 256;
+/// How far from the middle the split between the two threads' leaves is searched for.
+const SPLIT_SEARCH: usize = 64;
+
+/// A value array shared by the two threads of a split elimination. Each thread reads and writes only
+/// entries no leaf of the other thread touches ([`KktSymbolic::split_leaves`] checks this for the
+/// factor's positions and the solve's indices), and creates `&mut` slices only of its own leaves'
+/// blocks; `run` waits for both threads before the array is used again.
+#[derive(Clone, Copy)]
+struct Shared(*mut f64, usize);
+
+// SAFETY: see the type's invariant; the pointer is only used while the borrow it came from is held.
+unsafe impl Send for Shared {}
+unsafe impl Sync for Shared {}
+
+impl Shared {
+    fn new(v: &mut [f64]) -> Self {
+        Self(v.as_mut_ptr(), v.len())
+    }
+    /// # Safety
+    /// `at..at + len` lies in the array and no other live reference covers it.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn slice(&self, at: usize, len: usize) -> &mut [f64] {
+        assert!(at + len <= self.1);
+        // SAFETY: in bounds (checked), unaliased by the caller's contract.
+        unsafe { std::slice::from_raw_parts_mut(self.0.add(at), len) }
+    }
+    fn get(&self, i: usize) -> f64 {
+        assert!(i < self.1);
+        // SAFETY: in bounds; no `&mut` to entry `i` is live (type invariant).
+        unsafe { self.0.add(i).read() }
+    }
+    fn set(&self, i: usize, v: f64) {
+        assert!(i < self.1);
+        // SAFETY: as in `get`.
+        unsafe { self.0.add(i).write(v) }
+    }
+}
 
 /// One eliminated group: its variables and border (original indices, the border sorted) and where its
 /// values live after the envelope's in the value array.
@@ -56,6 +97,9 @@ pub(crate) struct KktSymbolic {
     env_signs: Vec<f64>,
     signs: Vec<f64>,
     len: usize,
+    /// The leaves of each of two threads, in elimination order, when they can be split (see
+    /// [`Self::split_leaves`]).
+    halves: Option<[Vec<usize>; 2]>,
 }
 
 impl KktSymbolic {
@@ -140,6 +184,7 @@ impl KktSymbolic {
                 second.push((rows.clone(), outside));
             }
         }
+        let level1 = groups.len();
         for (vars, border) in second {
             for (a, &v) in vars.iter().enumerate() {
                 leaf_of[v] = (groups.len(), a);
@@ -199,6 +244,7 @@ impl KktSymbolic {
             env_signs,
             signs: signs.to_vec(),
             len,
+            halves: None,
         };
         let schur: Vec<Vec<usize>> = sym
             .leaves
@@ -214,7 +260,79 @@ impl KktSymbolic {
         for (l, s) in sym.leaves.iter_mut().zip(schur) {
             l.schur = s;
         }
+        sym.halves = sym.split_leaves(level1);
         sym
+    }
+
+    /// Two lists of leaves that two threads can eliminate at once, with the same arithmetic as one
+    /// thread: the level-1 leaves before and after a split index near the middle, and each level-2
+    /// leaf with the level-1 leaves it borders. Valid when no value position (of the factor) and no
+    /// index (of the solves) is touched by leaves of both lists; then every entry sees the same
+    /// updates in the same order as in the sequential elimination, and the results agree bit for bit.
+    /// `None` for few leaves or when no split index near the middle is valid.
+    fn split_leaves(&self, level1: usize) -> Option<[Vec<usize>; 2]> {
+        if self.leaves.len() < MIN_SPLIT_LEAVES || level1 < 2 {
+            return None;
+        }
+        let mid = level1 / 2;
+        (0..SPLIT_SEARCH.min(mid))
+            .flat_map(|d| [mid + d, mid - d])
+            .filter(|&k| k > 0 && k < level1)
+            .find_map(|k| self.try_split(level1, k))
+    }
+
+    /// [`Self::split_leaves`] at level-1 index `k`.
+    fn try_split(&self, level1: usize, k: usize) -> Option<[Vec<usize>; 2]> {
+        // Owner bits (1, 2) of every value position and every index touched so far, 0 for none.
+        let mut pos_owner = vec![0u8; self.len];
+        let mut idx_owner = vec![0u8; self.n];
+        // Marks what `leaf` touches (its block and coupling, its Schur targets; its variables and
+        // border) as `side`'s; false if the other side touched any of it.
+        fn claim(leaf: &Leaf, side: u8, pos_owner: &mut [u8], idx_owner: &mut [u8]) -> bool {
+            let (g, s) = (leaf.vars.len(), leaf.border.len());
+            let own = leaf.block..leaf.block + g * g + g * s;
+            for p in own.chain(leaf.schur.iter().copied()) {
+                if pos_owner[p] & !side != 0 {
+                    return false;
+                }
+                pos_owner[p] |= side;
+            }
+            for &i in leaf.vars.iter().chain(&leaf.border) {
+                if idx_owner[i] & !side != 0 {
+                    return false;
+                }
+                idx_owner[i] |= side;
+            }
+            true
+        }
+        let mut halves = [Vec::new(), Vec::new()];
+        for (l, leaf) in self.leaves[..level1].iter().enumerate() {
+            let side = if l < k { 1 } else { 2 };
+            if !claim(leaf, side, &mut pos_owner, &mut idx_owner) {
+                return None;
+            }
+            halves[usize::from(side - 1)].push(l);
+        }
+        for (l, leaf) in self.leaves.iter().enumerate().skip(level1) {
+            // The side of the level-1 leaves it borders (their Schur complements land in its block).
+            let own = leaf.block..leaf.block + leaf.vars.len() * leaf.vars.len();
+            let seen = own.fold(0u8, |acc, p| acc | pos_owner[p]);
+            let side = match seen {
+                0 | 1 => 1,
+                2 => 2,
+                _ => return None,
+            };
+            if !claim(leaf, side, &mut pos_owner, &mut idx_owner) {
+                return None;
+            }
+            halves[usize::from(side - 1)].push(l);
+        }
+        Some(halves)
+    }
+
+    /// Whether the leaves are eliminated on two threads when a helper is given.
+    pub(crate) fn splits(&self) -> bool {
+        self.halves.is_some()
     }
 
     /// Matrix dimension.
@@ -283,15 +401,50 @@ impl KktSymbolic {
 
     /// Factorizes in place (see [`EnvelopeSymbolic::factor`] for the pivot rule, applied to the leaves'
     /// pivots too): each leaf's LDLᵀ, its Schur complement into the envelope, then the envelope.
-    /// Returns the number of replaced pivots, or `None` if a pivot is not finite.
-    pub(crate) fn factor(&self, values: &mut [f64], eps: f64, delta: f64) -> Option<usize> {
+    /// With a `helper` and a split ([`Self::splits`]) the leaves are eliminated on two threads, with the
+    /// same results. Returns the number of replaced pivots, or `None` if a pivot is not finite.
+    pub(crate) fn factor(
+        &self,
+        values: &mut [f64],
+        eps: f64,
+        delta: f64,
+        helper: Option<&mut HelperThread>,
+    ) -> Option<usize> {
+        let shared = Shared::new(values);
+        let replaced = match (helper, &self.halves) {
+            (Some(h), Some([a, b])) => {
+                let mut theirs = None;
+                let mine = h.run(
+                    &mut || theirs = self.factor_leaves(b, shared, eps, delta),
+                    || self.factor_leaves(a, shared, eps, delta),
+                );
+                mine? + theirs?
+            }
+            _ => self.factor_leaves(0..self.leaves.len(), shared, eps, delta)?,
+        };
+        let env_len = self.env.len();
+        Some(
+            replaced
+                + self
+                    .env
+                    .factor(&mut values[..env_len], &self.env_signs, eps, delta)?,
+        )
+    }
+
+    /// Eliminates the `leaves` in order (see [`Shared`] for the sharing of `values`).
+    fn factor_leaves(
+        &self,
+        leaves: impl IntoIterator<Item = impl std::borrow::Borrow<usize>>,
+        values: Shared,
+        eps: f64,
+        delta: f64,
+    ) -> Option<usize> {
         let mut replaced = 0;
-        for leaf in &self.leaves {
+        for l in leaves {
+            let leaf = &self.leaves[*l.borrow()];
             let (g, s) = (leaf.vars.len(), leaf.border.len());
-            // The Schur complement lands before this leaf (the envelope) or after it (a level-2 leaf).
-            let (head, tail) = values.split_at_mut(leaf.block);
-            let (cur, after) = tail.split_at_mut(g * g + g * s);
-            let end = leaf.block + g * g + g * s;
+            // SAFETY: the leaf's own block and coupling: no other leaf's, and no Schur target.
+            let cur = unsafe { values.slice(leaf.block, g * g + g * s) };
             let (blk, y) = cur.split_at_mut(g * g);
             // Dense LDLᵀ of the block (lower triangle), row by row.
             for j in 0..g {
@@ -331,7 +484,8 @@ impl KktSymbolic {
             for a in 0..g {
                 blk[a * g + a] = 1.0 / blk[a * g + a];
             }
-            // The border block loses Yᵀ D⁻¹ Y, accumulated locally then scattered.
+            // The border block loses Yᵀ D⁻¹ Y, accumulated locally then scattered (into the envelope
+            // or a later level-2 leaf's block).
             let mut acc = [0.0f64; MAX_BORDER * (MAX_BORDER + 1) / 2];
             for a in 0..g {
                 let ya = &y[a * s..(a + 1) * s];
@@ -346,11 +500,7 @@ impl KktSymbolic {
                 }
             }
             for (&at, &v) in leaf.schur.iter().zip(&acc) {
-                if at < leaf.block {
-                    head[at] -= v;
-                } else {
-                    after[at - end] -= v;
-                }
+                values.set(at, values.get(at) - v);
             }
             for a in 0..g {
                 let di = blk[a * g + a];
@@ -359,36 +509,29 @@ impl KktSymbolic {
                 }
             }
         }
-        let env_len = self.env.len();
-        Some(
-            replaced
-                + self
-                    .env
-                    .factor(&mut values[..env_len], &self.env_signs, eps, delta)?,
-        )
+        Some(replaced)
     }
 
     /// Solves with the factor of [`Self::factor`]: `x` holds the right-hand side (original indices) on
-    /// entry and the solution on exit; `scratch` has at least `n` entries.
-    pub(crate) fn solve(&self, factor: &[f64], x: &mut [f64], scratch: &mut [f64]) {
+    /// entry and the solution on exit; `scratch` has at least `n` entries. With a `helper` and a
+    /// split, the leaves' passes run on two threads, with the same results.
+    pub(crate) fn solve(
+        &self,
+        factor: &[f64],
+        x: &mut [f64],
+        scratch: &mut [f64],
+        mut helper: Option<&mut HelperThread>,
+    ) {
         let (env_vals, _) = factor.split_at(self.env.len());
-        // Leaves forward: z = L⁻¹ r_E, then r_S -= Ydᵀ z (the coupling holds Yd = D⁻¹ Y).
-        for leaf in &self.leaves {
-            let (g, s) = (leaf.vars.len(), leaf.border.len());
-            let blk = &factor[leaf.block..leaf.block + g * g];
-            let y = &factor[leaf.coupling..leaf.coupling + g * s];
-            for a in 0..g {
-                let mut v = x[leaf.vars[a]];
-                for k in 0..a {
-                    v -= blk[a * g + k] * x[leaf.vars[k]];
-                }
-                x[leaf.vars[a]] = v;
-            }
-            for a in 0..g {
-                let za = x[leaf.vars[a]];
-                for (&b, &yd) in leaf.border.iter().zip(&y[a * s..(a + 1) * s]) {
-                    x[b] -= yd * za;
-                }
+        let halves = self.halves.as_ref().filter(|_| helper.is_some());
+        {
+            let xs = Shared::new(x);
+            match (helper.as_deref_mut(), halves) {
+                (Some(h), Some([a, b])) => h
+                    .run(&mut || self.leaves_forward(b, factor, xs), || {
+                        self.leaves_forward(a, factor, xs)
+                    }),
+                _ => self.leaves_forward(0..self.leaves.len(), factor, xs),
             }
         }
         let sol = &mut scratch[..self.rest_perm.len()];
@@ -399,24 +542,69 @@ impl KktSymbolic {
         for (v, &i) in sol.iter().zip(&self.rest_perm) {
             x[i] = *v;
         }
-        // Leaves backward, in reverse order: x_E = L⁻ᵀ (D⁻¹ z - Yd x_S).
-        for leaf in self.leaves.iter().rev() {
+        let xs = Shared::new(x);
+        match (helper, halves) {
+            (Some(h), Some([a, b])) => h.run(
+                &mut || self.leaves_backward(b.iter().rev(), factor, xs),
+                || self.leaves_backward(a.iter().rev(), factor, xs),
+            ),
+            _ => self.leaves_backward((0..self.leaves.len()).rev(), factor, xs),
+        }
+    }
+
+    /// Leaves forward, in order: z = L⁻¹ r_E, then r_S -= Ydᵀ z (the coupling holds Yd = D⁻¹ Y).
+    fn leaves_forward(
+        &self,
+        leaves: impl IntoIterator<Item = impl std::borrow::Borrow<usize>>,
+        factor: &[f64],
+        x: Shared,
+    ) {
+        for l in leaves {
+            let leaf = &self.leaves[*l.borrow()];
             let (g, s) = (leaf.vars.len(), leaf.border.len());
             let blk = &factor[leaf.block..leaf.block + g * g];
             let y = &factor[leaf.coupling..leaf.coupling + g * s];
             for a in 0..g {
-                let mut v = x[leaf.vars[a]] * blk[a * g + a];
-                for (&b, &yd) in leaf.border.iter().zip(&y[a * s..(a + 1) * s]) {
-                    v -= yd * x[b];
+                let mut v = x.get(leaf.vars[a]);
+                for k in 0..a {
+                    v -= blk[a * g + k] * x.get(leaf.vars[k]);
                 }
-                x[leaf.vars[a]] = v;
+                x.set(leaf.vars[a], v);
+            }
+            for a in 0..g {
+                let za = x.get(leaf.vars[a]);
+                for (&b, &yd) in leaf.border.iter().zip(&y[a * s..(a + 1) * s]) {
+                    x.set(b, x.get(b) - yd * za);
+                }
+            }
+        }
+    }
+
+    /// Leaves backward, in reverse order: x_E = L⁻ᵀ (D⁻¹ z - Yd x_S).
+    fn leaves_backward(
+        &self,
+        leaves: impl IntoIterator<Item = impl std::borrow::Borrow<usize>>,
+        factor: &[f64],
+        x: Shared,
+    ) {
+        for l in leaves {
+            let leaf = &self.leaves[*l.borrow()];
+            let (g, s) = (leaf.vars.len(), leaf.border.len());
+            let blk = &factor[leaf.block..leaf.block + g * g];
+            let y = &factor[leaf.coupling..leaf.coupling + g * s];
+            for a in 0..g {
+                let mut v = x.get(leaf.vars[a]) * blk[a * g + a];
+                for (&b, &yd) in leaf.border.iter().zip(&y[a * s..(a + 1) * s]) {
+                    v -= yd * x.get(b);
+                }
+                x.set(leaf.vars[a], v);
             }
             for a in (0..g).rev() {
-                let mut v = x[leaf.vars[a]];
+                let mut v = x.get(leaf.vars[a]);
                 for k in a + 1..g {
-                    v -= blk[k * g + a] * x[leaf.vars[k]];
+                    v -= blk[k * g + a] * x.get(leaf.vars[k]);
                 }
-                x[leaf.vars[a]] = v;
+                x.set(leaf.vars[a], v);
             }
         }
     }
@@ -513,14 +701,53 @@ mod tests {
             sym.flops(),
             whole.flops()
         );
-        assert_eq!(sym.factor(&mut values, 1e-13, 2e-7), Some(0));
+        assert_eq!(sym.factor(&mut values, 1e-13, 2e-7, None), Some(0));
         let b: Vec<f64> = (0..n).map(|i| (0.37 * i as f64).sin()).collect();
         let mut x = b.clone();
         let mut scratch = vec![0.0; n];
-        sym.solve(&values, &mut x, &mut scratch);
+        sym.solve(&values, &mut x, &mut scratch, None);
         for i in 0..n {
             let r: f64 = (0..n).map(|j| a[i][j] * x[j]).sum::<f64>() - b[i];
             assert!(r.abs() < 1e-11, "row {i}: residual {r}");
         }
+    }
+
+    /// On two threads the leaves see the same updates in the same order: the factor and the solution
+    /// equal one thread's bit for bit (exact equality, no tolerance).
+    #[test]
+    fn two_threads_eliminate_the_leaves_bit_for_bit_like_one() {
+        let (n, primal, a, edges) = chain_with_leaves(200);
+        let signs: Vec<f64> = (0..n)
+            .map(|i| if i < primal { 1.0 } else { -1.0 })
+            .collect();
+        let sym = KktSymbolic::new(n, primal, &edges, &signs);
+        assert!(
+            sym.splits(),
+            "{} leaves split over two threads",
+            sym.leaves()
+        );
+        let mut one = vec![0.0; sym.len()];
+        for i in 0..n {
+            for j in 0..=i {
+                if a[i][j] != 0.0 {
+                    one[sym.position(i, j).expect("pattern entry")] += a[i][j];
+                }
+            }
+        }
+        let mut two = one.clone();
+        let mut helper =
+            HelperThread::start_spinning(std::time::Duration::from_micros(100)).expect("a thread");
+        let r1 = sym.factor(&mut one, 1e-13, 2e-7, None);
+        let r2 = sym.factor(&mut two, 1e-13, 2e-7, Some(&mut helper));
+        assert_eq!(r1, Some(0));
+        assert_eq!(r1, r2);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&one), bits(&two), "factors");
+        let b: Vec<f64> = (0..n).map(|i| (0.37 * i as f64).sin()).collect();
+        let (mut x1, mut x2) = (b.clone(), b);
+        let mut scratch = vec![0.0; n];
+        sym.solve(&one, &mut x1, &mut scratch, None);
+        sym.solve(&two, &mut x2, &mut scratch, Some(&mut helper));
+        assert_eq!(bits(&x1), bits(&x2), "solutions");
     }
 }

@@ -77,6 +77,8 @@ pub struct ConicQp {
     backend: QpBackend,
     /// Warm-start the structured interior point from its last solution ([`QpSettings::warm_start`]).
     warm_start: bool,
+    /// Two threads for the structured interior point's leaf eliminations ([`QpSettings::parallel`]).
+    parallel: bool,
     /// stride's structured interior point (built at the first solve; `None` inside if unsupported).
     ipm: Option<Option<Box<StructuredIpm>>>,
     /// The last solution came from the structured interior point (else from Clarabel).
@@ -148,6 +150,7 @@ impl ConicQp {
             restore_settings: false,
             backend: settings.backend,
             warm_start: settings.warm_start,
+            parallel: settings.parallel,
             ipm: None,
             last_ipm: false,
             handed_to_clarabel: 0,
@@ -233,6 +236,7 @@ impl ConicQp {
             restore_settings: false,
             backend: settings.backend,
             warm_start: settings.warm_start,
+            parallel: settings.parallel,
             ipm: None,
             last_ipm: false,
             handed_to_clarabel: 0,
@@ -315,6 +319,10 @@ impl ConicQp {
         self.settings = clarabel_settings(settings);
         self.backend = settings.backend;
         self.warm_start = settings.warm_start;
+        if self.parallel != settings.parallel {
+            self.parallel = settings.parallel;
+            self.ipm = None;
+        }
         self.solver = None;
     }
 
@@ -333,11 +341,12 @@ impl ConicQp {
             return None;
         }
         let t0 = Instant::now();
-        let (n, m) = (self.n, self.m);
+        let (n, m, parallel) = (self.n, self.m, self.parallel);
         let ipm = self
             .ipm
             .get_or_insert_with(|| {
                 StructuredIpm::new(
+                    parallel,
                     n,
                     &self.p.colptr,
                     &self.p.rowval,

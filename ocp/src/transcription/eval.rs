@@ -1,9 +1,9 @@
 //! In-place evaluation of the transcription: objective, gradient, constraints, Jacobian and Hessian
 //! blocks. All buffers live in a [`Workspace`] sized once; evaluating does not allocate.
-use super::helper::HelperThread;
 use super::{Block, BlockKind, HessianMode, PhaseLayout, Transcription};
 use crate::autodiff::{D1, D2, Eval, FunctionObject, W1, W2, eps1, eps1_into, eps12, seed1, seed2};
 use crate::error::{OcpError, Result};
+use crate::helper_thread::HelperThread;
 use crate::integrators::{Rk4Scratch, integrate_interval};
 use crate::problem::{CostForm, Phase, Placement};
 use num_dual::DualNum;

@@ -17,7 +17,6 @@
 //! directions for Jacobians and gradients, hyper-duals in `W2 x W2` blocks for second derivatives.
 //! Tests hold both paths to the same values (1e-12).
 mod eval;
-mod helper;
 mod layout;
 mod sparse;
 

@@ -1,15 +1,19 @@
-//! A persistent helper thread for the split evaluation of [`super::Transcription::evaluate`]: while
-//! the calling thread evaluates the first intervals, the helper evaluates the others into its own
-//! workspace.
+//! A persistent helper thread: while the calling thread runs its share of a job, the helper runs
+//! the other share. Used by the split evaluation of [`crate::transcription::Transcription::evaluate`]
+//! (one hand-over per evaluation) and by the structured interior point (several per iteration).
 //!
 //! Why not rayon: a `join` from outside a rayon pool pushes onto the pool's injector queue, which
-//! allocates a block every few dozen pushes, and the evaluation promises not to allocate. This
-//! thread is started once per workspace and parks on a condition variable between evaluations, so a
-//! hand-over costs two futex calls and no allocation.
+//! allocates a block every few dozen pushes, and both users promise not to allocate. This thread is
+//! started once per owner and parks on a condition variable between jobs, so a hand-over costs two
+//! futex calls and no allocation. With a spin window ([`HelperThread::start_spinning`]) the helper
+//! first polls for the next job for that long, and the caller polls for the helper's end: a hand-over
+//! between closely spaced jobs then costs no system call (about a microsecond instead of 20-100).
 use std::any::Any;
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 type Job = dyn FnMut() + Send;
 
@@ -32,6 +36,44 @@ struct State {
 struct Shared {
     state: Mutex<State>,
     cv: Condvar,
+    /// Mirrors `state.job.is_some()` (set by the caller after the job, cleared by the helper when it
+    /// takes it), for the helper's polling.
+    pending: AtomicBool,
+    /// Mirrors `state.busy`, for the caller's polling.
+    busy: AtomicBool,
+    /// How long either side polls before it waits on the condition variable.
+    spin: Duration,
+    /// Set by [`HelperThread::rest`]: the helper stops polling and parks.
+    rest: AtomicBool,
+}
+
+/// Polls `ready` for up to `spin`, or until `rest` is set; true once `ready` holds.
+fn poll(ready: &AtomicBool, rest: &AtomicBool, spin: Duration) -> bool {
+    if spin.is_zero() {
+        return ready.load(Ordering::Acquire);
+    }
+    let start = Instant::now();
+    loop {
+        for _ in 0..64 {
+            if ready.load(Ordering::Acquire) {
+                return true;
+            }
+            std::hint::spin_loop();
+        }
+        if rest.load(Ordering::Relaxed) || start.elapsed() >= spin {
+            return ready.load(Ordering::Acquire);
+        }
+    }
+}
+
+/// Polls until `busy` is false, for up to `spin`.
+fn poll_idle(busy: &AtomicBool, spin: Duration) {
+    let start = Instant::now();
+    while !spin.is_zero() && busy.load(Ordering::Acquire) && start.elapsed() < spin {
+        for _ in 0..64 {
+            std::hint::spin_loop();
+        }
+    }
 }
 
 impl Shared {
@@ -55,7 +97,17 @@ pub(crate) struct HelperThread {
 impl HelperThread {
     /// Starts the thread; `None` if the system refuses one (the caller then evaluates serially).
     pub(crate) fn start() -> Option<Self> {
-        let shared = Arc::new(Shared::default());
+        Self::start_spinning(Duration::ZERO)
+    }
+
+    /// [`Self::start`] with a spin window: after each job the helper polls for the next one for
+    /// `spin` before it parks, and [`Self::run`] polls for the helper's end as long before it waits.
+    /// For jobs handed over in quick succession; an idle helper costs nothing once parked.
+    pub(crate) fn start_spinning(spin: Duration) -> Option<Self> {
+        let shared = Arc::new(Shared {
+            spin,
+            ..Shared::default()
+        });
         let theirs = Arc::clone(&shared);
         let handle = std::thread::Builder::new()
             .name("stride-eval".into())
@@ -84,6 +136,9 @@ impl HelperThread {
             st.panic = None;
             st.job = Some(JobPtr(ptr));
             st.busy = true;
+            self.shared.busy.store(true, Ordering::Release);
+            self.shared.rest.store(false, Ordering::Relaxed);
+            self.shared.pending.store(true, Ordering::Release);
         }
         self.shared.cv.notify_all();
         // Waits for the helper in `drop`, so that even an unwinding `own` cannot end the borrow of
@@ -91,6 +146,7 @@ impl HelperThread {
         struct Finish<'a>(&'a Shared);
         impl Drop for Finish<'_> {
             fn drop(&mut self) {
+                poll_idle(&self.0.busy, self.0.spin);
                 let mut st = self.0.lock();
                 while st.busy {
                     st = self.0.wait(st);
@@ -108,8 +164,18 @@ impl HelperThread {
     }
 }
 
+impl HelperThread {
+    /// Ends the helper's polling at once (it parks until the next [`Self::run`]): for a caller whose
+    /// next job is far off, so that the core is free meanwhile.
+    pub(crate) fn rest(&self) {
+        self.shared.rest.store(true, Ordering::Relaxed);
+    }
+}
+
 fn worker(shared: &Shared) {
     loop {
+        // The next job usually follows within the spin window: poll for it before parking.
+        poll(&shared.pending, &shared.rest, shared.spin);
         let job = {
             let mut st = shared.lock();
             loop {
@@ -117,6 +183,7 @@ fn worker(shared: &Shared) {
                     return;
                 }
                 if let Some(job) = st.job.take() {
+                    shared.pending.store(false, Ordering::Release);
                     break job;
                 }
                 st = shared.wait(st);
@@ -127,6 +194,7 @@ fn worker(shared: &Shared) {
         let mut st = shared.lock();
         st.panic = result.err();
         st.busy = false;
+        shared.busy.store(false, Ordering::Release);
         drop(st);
         shared.cv.notify_all();
     }
@@ -171,6 +239,24 @@ mod tests {
             assert_eq!(mine, 499_500 + 1000 * round);
             assert_ne!(other_id, Some(main_id));
         }
+    }
+
+    /// The same with a spin window: both shares run, and `run` returns only after the helper's.
+    #[test]
+    fn a_spinning_helper_runs_both_shares_and_waits() {
+        let mut h = HelperThread::start_spinning(Duration::from_micros(200)).expect("a thread");
+        let mut total = 0u64;
+        for round in 0..2000u64 {
+            let mut theirs = 0u64;
+            let mine = h.run(&mut || theirs = round * 3, || round * 2);
+            total += theirs + mine;
+        }
+        assert_eq!(total, 5 * (0..2000u64).sum::<u64>());
+        // After a pause longer than the window the helper has parked: a job still reaches it.
+        std::thread::sleep(Duration::from_millis(5));
+        let mut late = 0;
+        assert_eq!(h.run(&mut || late = 9, || 1), 1);
+        assert_eq!(late, 9);
     }
 
     /// A panicking job reaches the caller, and the thread stays usable.
