@@ -518,18 +518,21 @@ impl Function for ActuatorCone {
 }
 
 /// Two phases (the second with piecewise-linear controls), free durations: moves the mass from rest
-/// at 0 to rest at 1. `general` adds a (nonconvex) general running cost.
-fn split_thrust(declared: bool, general: bool) -> Problem {
-    split_thrust_over(declared, general, 3, 4)
+/// at 0 to rest at 1, in `n1` and `n2` intervals. `general` adds a (nonconvex) general running cost.
+fn split_thrust_over(declared: bool, general: bool, n1: usize, n2: usize) -> Problem {
+    split_thrust_with(declared, general, n1, n2, true)
 }
 
-/// [`split_thrust`] with `n1` and `n2` intervals.
-fn split_thrust_over(declared: bool, general: bool, n1: usize, n2: usize) -> Problem {
+/// [`split_thrust_over`], with free durations or fixed ones (1.2 s each).
+fn split_thrust_with(declared: bool, general: bool, n1: usize, n2: usize, free: bool) -> Problem {
     let phase = |name: &str, n: usize| {
-        let p = Phase::new(name, SplitThrust { declared }, n)
-            .substeps(2)
-            .free_duration(0.5, 3.0, 1.2)
-            .running_least_squares("effort", ThrustEffort { declared }, &[1.0, 0.5]);
+        let p = Phase::new(name, SplitThrust { declared }, n).substeps(2);
+        let p = if free {
+            p.free_duration(0.5, 3.0, 1.2)
+        } else {
+            p.duration(1.2)
+        };
+        let p = p.running_least_squares("effort", ThrustEffort { declared }, &[1.0, 0.5]);
         let p = if general {
             p.running_cost("neglog", super::models::DeclaredNegLog)
         } else {
@@ -563,10 +566,18 @@ fn declared_dynamics_inputs_drop_structural_zeros_only() {
     // The same problem with and without declared inputs: the evaluation is the same arithmetic, so
     // every Jacobian and Hessian entry agrees exactly (to 1e-14 relative, for safety); the declared
     // patterns are strictly smaller (the actuators leave the continuity rows and interval blocks, the
-    // affine split row has no Hessian block in either).
+    // affine split row has no Hessian block in either). With fixed durations the actuators are the
+    // interval's trailing variables (after `x, u0` in the first phase; interleaved between `u0` and
+    // `u1`, and trailing `u1`, in the second), which the interval passes then skip altogether.
+    for free in [true, false] {
+        declared_inputs_agree(free);
+    }
+}
+
+fn declared_inputs_agree(free: bool) {
     let (full, lean) = (
-        Transcription::new(&split_thrust(false, true)),
-        Transcription::new(&split_thrust(true, true)),
+        Transcription::new(&split_thrust_with(false, true, 3, 4, free)),
+        Transcription::new(&split_thrust_with(true, true, 3, 4, free)),
     );
     assert!(lean.jacobian_pattern().nnz() < full.jacobian_pattern().nnz());
     assert!(lean.hessian_pattern().nnz() < full.hessian_pattern().nnz());
@@ -587,7 +598,7 @@ fn declared_dynamics_inputs_drop_structural_zeros_only() {
         let (mut wf, mut wl) = (Workspace::new(&full), Workspace::new(&lean));
         full.evaluate(&z, &mut wf, req).unwrap();
         lean.evaluate(&z, &mut wl, req).unwrap();
-        assert_eq!(wf.objective, wl.objective);
+        assert_eq!(wf.objective, wl.objective, "free durations: {free}");
         assert_eq!(wf.gradient, wl.gradient);
         assert_eq!(wf.constraints, wl.constraints);
         for (what, a, b) in [
@@ -621,8 +632,8 @@ fn declared_dynamics_inputs_drop_structural_zeros_only() {
         s
     };
     let (a, b) = (
-        solve(split_thrust(false, false)),
-        solve(split_thrust(true, false)),
+        solve(split_thrust_with(false, false, 3, 4, free)),
+        solve(split_thrust_with(true, false, 3, 4, free)),
     );
     assert!((a.objective - b.objective).abs() <= 1e-7 * (1.0 + a.objective.abs()));
     for (x, y) in a.z.iter().zip(&b.z) {

@@ -695,6 +695,48 @@ impl Transcription {
         }
     }
 
+    /// Debug builds: the interval passes leave out the controls that neither the dynamics nor a
+    /// running term declares (`Transcription::interval_active`), so [`Self::check_structural_zeros`]
+    /// cannot see their derivatives. Check instead, at the interval's first point, that those
+    /// functions do not depend on them.
+    #[cfg(debug_assertions)]
+    fn check_undeclared_controls(&self, k: usize, i: usize, z: &[f64], ws: &mut Workspace) {
+        let ph = &self.problem.phases[k];
+        let hb = &self.hblocks[self.interval_hblock[k][i]];
+        let Some(keep) = &hb.keep else {
+            return;
+        };
+        let lay = &self.layout.phases[k];
+        let (nx, nu, np) = (ph.nx, ph.nu, self.layout.np);
+        let nn = nx + nu + np;
+        let x = &z[lay.state(i)..lay.state(i) + nx];
+        let u = &z[lay.control(i)..lay.control(i) + nu];
+        let p = &z[self.layout.parameters..self.layout.parameters + np];
+        let functions = std::iter::once(("dynamics", &*ph.dynamics))
+            .chain(ph.running.iter().map(|t| ("running term", &*t.f)));
+        for (what, f) in functions {
+            let d = f.dim();
+            node_jacobian(
+                f,
+                x,
+                u,
+                p,
+                &mut ws.b1,
+                &mut ws.nval[..d],
+                &mut ws.njac[..d * nn],
+            );
+            for j in (0..nu).filter(|j| !keep.contains(&(nx + j))) {
+                for r in 0..d {
+                    let v = ws.njac[r * nn + nx + j];
+                    assert!(
+                        v == 0.0,
+                        "phase {k}, interval {i}: d({what} row {r})/d(control {j}) = {v}, but the declared inputs of the dynamics and running terms leave that control out"
+                    );
+                }
+            }
+        }
+    }
+
     fn interval_seeds(&self, k: usize, z: &[f64]) -> (f64, f64) {
         let lay = &self.layout.phases[k];
         let t = lay
@@ -809,6 +851,13 @@ impl Transcription {
         let (nx, nu, np) = (ph.nx, ph.nu, self.layout.np);
         self.layout.interval_vars(k, i, &mut ws.vars);
         let nloc = ws.vars.len();
+        // The sensitivities span the active columns (`Transcription::interval_active`); the Hessian
+        // block is stored `nloc` wide.
+        let nact = self.interval_active[k];
+        #[cfg(debug_assertions)]
+        if nact < nloc {
+            self.check_undeclared_controls(k, i, z, ws);
+        }
         let nn = nx + nu + np;
         let nr: usize = ph
             .running
@@ -855,19 +904,19 @@ impl Transcription {
         // Least squares: value, exact gradient and (in GN/Mixed) the Gauss-Newton Hessian.
         for s in 0..n_stages * nr {
             let r = ls_r[s];
-            let jr = &ls_j[s * nloc..(s + 1) * nloc];
+            let jr = &ls_j[s * nact..(s + 1) * nact];
             *objective += r * r;
-            for a in 0..nloc {
+            for a in 0..nact {
                 gloc[a] += 2.0 * r * jr[a];
             }
             if gn_ls {
                 // Upper triangle only (mirrored below); rows of structurally zero sensitivities skipped.
-                for a in 0..nloc {
+                for a in 0..nact {
                     let ja = 2.0 * jr[a];
                     if ja == 0.0 {
                         continue;
                     }
-                    let row = &mut h[a * nloc + a..(a + 1) * nloc];
+                    let row = &mut h[a * nloc + a..a * nloc + nact];
                     for (hv, jb) in row.iter_mut().zip(&jr[a..]) {
                         *hv += ja * jb;
                     }
@@ -875,7 +924,7 @@ impl Transcription {
             }
         }
         if gn_ls && n_stages * nr > 0 {
-            for a in 0..nloc {
+            for a in 0..nact {
                 for b in 0..a {
                     h[a * nloc + b] = h[b * nloc + a];
                 }
@@ -889,14 +938,14 @@ impl Transcription {
                 "least-squares running cost",
             ));
         }
-        for a in 0..nloc {
+        for a in 0..nact {
             gradient[vars[a]] += gloc[a];
         }
         if ggn {
             // Generalized Gauss-Newton for general running terms: w Sᵀ ∇²l S at each stage point.
             for s in 0..n_stages {
                 let pt = &st_pt[s * nn..(s + 1) * nn];
-                let sm = &st_s[s * nn * nloc..(s + 1) * nn * nloc];
+                let sm = &st_s[s * nn * nact..(s + 1) * nn * nact];
                 let w = st_w[s];
                 let mut dense = false;
                 let mut slot = cache.start(s);
@@ -913,23 +962,23 @@ impl Transcription {
                         let hh = &cache.h[slot.h..slot.h + na * na];
                         let act = |i: usize| declared.map_or(i, |v| v[i]);
                         for a in 0..na {
-                            let trow = &mut tmat[a * nloc..(a + 1) * nloc];
+                            let trow = &mut tmat[a * nact..(a + 1) * nact];
                             trow.fill(0.0);
                             for c in 0..na {
                                 let hv = hh[a * na + c];
                                 if hv != 0.0 {
                                     let hw = w * hv;
-                                    let srow = &sm[act(c) * nloc..(act(c) + 1) * nloc];
+                                    let srow = &sm[act(c) * nact..(act(c) + 1) * nact];
                                     for (t, sv) in trow.iter_mut().zip(srow) {
                                         *t += hw * sv;
                                     }
                                 }
                             }
-                            let arow = &sm[act(a) * nloc..(act(a) + 1) * nloc];
+                            let arow = &sm[act(a) * nact..(act(a) + 1) * nact];
                             for (c, &sac) in arow.iter().enumerate() {
                                 if sac != 0.0 {
                                     for (hv, t) in
-                                        h[c * nloc..(c + 1) * nloc].iter_mut().zip(trow.iter())
+                                        h[c * nloc..c * nloc + nact].iter_mut().zip(trow.iter())
                                     {
                                         *hv += sac * t;
                                     }
@@ -963,20 +1012,21 @@ impl Transcription {
                     if hrow.iter().all(|v| *v == 0.0) {
                         continue;
                     }
-                    let trow = &mut tmat[a * nloc..(a + 1) * nloc];
+                    let trow = &mut tmat[a * nact..(a + 1) * nact];
                     trow.fill(0.0);
                     for (b, &hab) in hrow.iter().enumerate() {
                         if hab != 0.0 {
                             let hw = w * hab;
-                            for (t, sv) in trow.iter_mut().zip(&sm[b * nloc..(b + 1) * nloc]) {
+                            for (t, sv) in trow.iter_mut().zip(&sm[b * nact..(b + 1) * nact]) {
                                 *t += hw * sv;
                             }
                         }
                     }
-                    for c in 0..nloc {
-                        let sac = sm[a * nloc + c];
+                    for c in 0..nact {
+                        let sac = sm[a * nact + c];
                         if sac != 0.0 {
-                            for (hv, t) in h[c * nloc..(c + 1) * nloc].iter_mut().zip(trow.iter()) {
+                            for (hv, t) in h[c * nloc..c * nloc + nact].iter_mut().zip(trow.iter())
+                            {
                                 *hv += sac * t;
                             }
                         }
@@ -1030,10 +1080,13 @@ impl Transcription {
             cache,
             ..
         } = ws;
+        // Directions over the active columns only (see `Transcription::interval_active`); the gap
+        // rows are stored `nloc` wide.
         let nloc = vars.len();
+        let nact = self.interval_active[k];
         let nn = nx + nu + np;
-        for c0 in (0..nloc).step_by(W1) {
-            let wq = W1.min(nloc - c0);
+        for c0 in (0..nact).step_by(W1) {
+            let wq = W1.min(nact - c0);
             let sd = |j: usize| in_chunk(j, c0, W1);
             let Bufs { x, u0, u1, p, out } = b1;
             for j in 0..nx {
@@ -1084,7 +1137,7 @@ impl Transcription {
                             CostForm::General => acc += w * out[0],
                             CostForm::LeastSquares { weights } => {
                                 for r in 0..d {
-                                    let rr = (sidx * nr + row) * nloc + c0;
+                                    let rr = (sidx * nr + row) * nact + c0;
                                     if weights[r] == 0.0 {
                                         ls_r[sidx * nr + row] = 0.0;
                                         ls_j[rr..rr + wq].fill(0.0);
@@ -1103,7 +1156,7 @@ impl Transcription {
                         st_w[sidx] = w.re;
                         for (a, v) in xs.iter().chain(us.iter()).chain(p.iter()).enumerate() {
                             pt[a] = v.re;
-                            let base = (sidx * nn + a) * nloc + c0;
+                            let base = (sidx * nn + a) * nact + c0;
                             eps1_into(v, &mut st_s[base..base + wq]);
                         }
                     }
@@ -1188,14 +1241,17 @@ impl Transcription {
             cache,
             ..
         } = ws;
+        // Sensitivities are kept over the active columns only (see `Transcription::interval_active`):
+        // the gap rows are stored `nloc` wide, the rest of them stays zero.
         let nloc = vars.len();
+        let nact = self.interval_active[k];
         let nn = nx + nu + np;
         let free = lay.duration.is_some();
         let cols = Cols {
             nx,
             nu,
             np,
-            nloc,
+            nloc: nact,
             u1: pwl.then_some(iu1),
             ip,
         };
@@ -1224,10 +1280,10 @@ impl Transcription {
                 u1[j] = z[vars[iu1 + j]];
             }
         }
-        let s = &mut s[..nx * nloc];
+        let s = &mut s[..nx * nact];
         s.fill(0.0);
         for j in 0..nx {
-            s[j * nloc + j] = 1.0;
+            s[j * nact + j] = 1.0;
         }
         let dynf = &*ph.dynamics;
         let substeps = ph.substeps;
@@ -1263,18 +1319,18 @@ impl Transcription {
                 // Stage point and its sensitivity: x + c k_prev, S + c dk_prev (+ dc k_prev on T).
                 if stage == 0 {
                     xs[..nx].copy_from_slice(&x[..nx]);
-                    sxs[..nx * nloc].copy_from_slice(s);
+                    sxs[..nx * nact].copy_from_slice(s);
                 } else {
                     let (c, dc) = if stage == 3 { (h, dh) } else { (half, dhalf) };
                     let kp = &kv[(stage - 1) * nx..stage * nx];
-                    let dkp = &dk[(stage - 1) * nx * nloc..stage * nx * nloc];
+                    let dkp = &dk[(stage - 1) * nx * nact..stage * nx * nact];
                     for j in 0..nx {
                         xs[j] = x[j] + c * kp[j];
                         let (sr, dr) = (
-                            &mut sxs[j * nloc..(j + 1) * nloc],
-                            &dkp[j * nloc..(j + 1) * nloc],
+                            &mut sxs[j * nact..(j + 1) * nact],
+                            &dkp[j * nact..(j + 1) * nact],
                         );
-                        for ((o, a), b) in sr.iter_mut().zip(&s[j * nloc..(j + 1) * nloc]).zip(dr) {
+                        for ((o, a), b) in sr.iter_mut().zip(&s[j * nact..(j + 1) * nact]).zip(dr) {
                             *o = a + c * b;
                         }
                         if free {
@@ -1290,18 +1346,18 @@ impl Transcription {
                     };
                 }
                 let (xs, us) = (&xs[..nx], &us[..nu]);
-                let sxs = &sxs[..nx * nloc];
+                let sxs = &sxs[..nx * nact];
                 let ks = &mut kv[stage * nx..(stage + 1) * nx];
                 if !dynf.jacobian(xs, us, p, ks, &mut fj[..nx * nn]) {
                     return Ok(false);
                 }
-                let dks = &mut dk[stage * nx * nloc..(stage + 1) * nx * nloc];
+                let dks = &mut dk[stage * nx * nact..(stage + 1) * nx * nact];
                 for j in 0..nx {
                     cols.chain(
                         tau,
                         &fj[j * nn..(j + 1) * nn],
                         sxs,
-                        &mut dks[j * nloc..(j + 1) * nloc],
+                        &mut dks[j * nact..(j + 1) * nact],
                     );
                 }
                 // The running terms at the stage point.
@@ -1330,8 +1386,8 @@ impl Transcription {
                             for (a, ga) in g.iter().enumerate() {
                                 grow[declared.map_or(a, |v| v[a])] = *ga;
                             }
-                            cols.chain(tau, &grow[..nn], sxs, &mut rowbuf[..nloc]);
-                            for (o, r) in gloc[..nloc].iter_mut().zip(&rowbuf[..nloc]) {
+                            cols.chain(tau, &grow[..nn], sxs, &mut rowbuf[..nact]);
+                            for (o, r) in gloc[..nact].iter_mut().zip(&rowbuf[..nact]) {
                                 *o += w * r;
                             }
                             if free {
@@ -1345,7 +1401,7 @@ impl Transcription {
                             }
                             for r in 0..d {
                                 let ri = sidx * nr + row;
-                                let lj = &mut ls_j[ri * nloc..(ri + 1) * nloc];
+                                let lj = &mut ls_j[ri * nact..(ri + 1) * nact];
                                 if weights[r] == 0.0 {
                                     ls_r[ri] = 0.0;
                                     lj.fill(0.0);
@@ -1370,16 +1426,16 @@ impl Transcription {
                     pt[..nx].copy_from_slice(xs);
                     pt[nx..nx + nu].copy_from_slice(us);
                     pt[nx + nu..].copy_from_slice(p);
-                    let sm = &mut st_s[sidx * nn * nloc..(sidx + 1) * nn * nloc];
-                    sm[..nx * nloc].copy_from_slice(sxs);
+                    let sm = &mut st_s[sidx * nn * nact..(sidx + 1) * nn * nact];
+                    sm[..nx * nact].copy_from_slice(sxs);
                     // Only the rows of the terms' inputs are read (every term is analytic here).
                     if need_up {
-                        sm[nx * nloc..].fill(0.0);
+                        sm[nx * nact..].fill(0.0);
                         for m in 0..nu {
-                            cols.control_row(tau, m, &mut sm[(nx + m) * nloc..(nx + m + 1) * nloc]);
+                            cols.control_row(tau, m, &mut sm[(nx + m) * nact..(nx + m + 1) * nact]);
                         }
                         for q in 0..np {
-                            sm[(nx + nu + q) * nloc + cols.ip + q] = 1.0;
+                            sm[(nx + nu + q) * nact + cols.ip + q] = 1.0;
                         }
                     }
                 }
@@ -1389,17 +1445,17 @@ impl Transcription {
             let (k0, rest) = kv.split_at(nx);
             let (k1, rest) = rest.split_at(nx);
             let (k2, k3) = rest.split_at(nx);
-            let nb = nx * nloc;
+            let nb = nx * nact;
             for j in 0..nx {
                 x[j] += w_end * (k0[j] + k3[j]) + w_mid * (k1[j] + k2[j]);
-                let r = j * nloc..(j + 1) * nloc;
+                let r = j * nact..(j + 1) * nact;
                 let sr = &mut s[r.clone()];
                 let (d0, d1) = (&dk[r.start..r.end], &dk[nb + r.start..nb + r.end]);
                 let (d2, d3) = (
                     &dk[2 * nb + r.start..2 * nb + r.end],
                     &dk[3 * nb + r.start..3 * nb + r.end],
                 );
-                for c in 0..nloc {
+                for c in 0..nact {
                     sr[c] += w_end * (d0[c] + d3[c]) + w_mid * (d1[c] + d2[c]);
                 }
                 if free {
@@ -1417,7 +1473,7 @@ impl Transcription {
                 return Err(nonfinite(self, k, format!("interval {i}"), "dynamics"));
             }
             constraints[gb.row0 + j] = x[j] - z[next + j];
-            let row = &s[j * nloc..(j + 1) * nloc];
+            let row = &s[j * nact..(j + 1) * nact];
             if row.iter().any(|v| !v.is_finite()) {
                 return Err(nonfinite(
                     self,
@@ -1426,7 +1482,7 @@ impl Transcription {
                     "dynamics derivative",
                 ));
             }
-            jtrip[gb.slot + j * nloc..gb.slot + (j + 1) * nloc].copy_from_slice(row);
+            jtrip[gb.slot + j * nloc..gb.slot + j * nloc + nact].copy_from_slice(row);
         }
         Ok(true)
     }
@@ -1854,7 +1910,8 @@ fn node_jacobian(
 }
 
 /// Where the local directions of an interval sit (`x`, `u0`, `u1` when piecewise linear, `T` when
-/// free, `p`), for chaining a stage Jacobian through the stage sensitivity.
+/// free, `p`), for chaining a stage Jacobian through the stage sensitivity; `nloc` is the active
+/// width (`Transcription::interval_active`), past which controls have no direction.
 #[derive(Debug, Clone, Copy)]
 struct Cols {
     nx: usize,
@@ -1881,17 +1938,20 @@ impl Cols {
                 }
             }
         }
+        // Controls beyond the active width are read by nothing (their entries of `jrow` are zero).
         let ju = &jrow[nx..nx + self.nu];
         match self.u1 {
             None => {
-                for (o, f) in out[nx..nx + self.nu].iter_mut().zip(ju) {
+                for (o, f) in out[nx..nloc.min(nx + self.nu)].iter_mut().zip(ju) {
                     *o += f;
                 }
             }
             Some(i1) => {
                 for (m, &f) in ju.iter().enumerate() {
                     out[nx + m] += f * (1.0 - tau);
-                    out[i1 + m] += f * tau;
+                    if i1 + m < nloc {
+                        out[i1 + m] += f * tau;
+                    }
                 }
             }
         }
@@ -1903,11 +1963,16 @@ impl Cols {
     /// Sets the nonzero entries of the sensitivity of stage control `m` (a zeroed row of `nloc`).
     #[inline]
     fn control_row(&self, tau: f64, m: usize, out: &mut [f64]) {
+        if self.nx + m >= self.nloc {
+            return;
+        }
         match self.u1 {
             None => out[self.nx + m] = 1.0,
             Some(i1) => {
                 out[self.nx + m] = 1.0 - tau;
-                out[i1 + m] = tau;
+                if i1 + m < self.nloc {
+                    out[i1 + m] = tau;
+                }
             }
         }
     }

@@ -186,6 +186,11 @@ pub struct Transcription {
     pub(crate) x0: Vec<f64>,
     pub(crate) node_hblock: Vec<Vec<Option<usize>>>,
     pub(crate) interval_hblock: Vec<Vec<usize>>,
+    /// Per phase: the interval's leading local variables that can have nonzero sensitivities (all
+    /// of them unless trailing controls are read by no dynamics and no running term, as the point
+    /// forces of a force-controlled locomotion OCP). The interval passes work on these columns only;
+    /// the others keep the zeros they were allocated with.
+    pub(crate) interval_active: Vec<usize>,
     pub(crate) transition_hblock: Vec<Option<usize>>,
     pub(crate) gap_index: Vec<Vec<usize>>,
 }
@@ -200,6 +205,19 @@ impl Transcription {
             .iter()
             .zip(&layout.phases)
             .map(|(ph, lay)| interval_keep(ph, lay, layout.np))
+            .collect();
+        let interval_active: Vec<usize> = interval_keeps
+            .iter()
+            .zip(&layout.phases)
+            .map(|(keep, lay)| {
+                let full = lay.nx
+                    + lay.nu * (1 + usize::from(lay.piecewise_linear()))
+                    + usize::from(lay.duration.is_some())
+                    + layout.np;
+                keep.as_ref()
+                    .and_then(|k| k.last())
+                    .map_or(full, |&last| last + 1)
+            })
             .collect();
         let mut groups: Vec<String> = Vec::new();
         let mut group_of = |name: String| -> usize {
@@ -531,6 +549,7 @@ impl Transcription {
             x0,
             node_hblock,
             interval_hblock,
+            interval_active,
             transition_hblock,
             gap_index,
         }
