@@ -183,6 +183,9 @@ pub struct Workspace {
     cache: StageCache,
     analytic: bool,
     analytic_count: usize,
+    /// The Jacobians of the affine node functions ([`crate::Function::linear`]) are in `jtrip`: a
+    /// derivative evaluation completed, and they are constant.
+    affine_jacobians: bool,
     /// `∇²l S` rows of the generalized Gauss-Newton block (`nn x nloc`).
     ggn_t: Vec<f64>,
     /// The kept part of a Hessian block whose local variables are not all kept.
@@ -322,6 +325,7 @@ impl Workspace {
             },
             analytic: true,
             analytic_count: 0,
+            affine_jacobians: false,
             ggn_t: vec![0.0; nn * nloc],
             hkept: vec![0.0; kept],
             split: SplitSlot(None),
@@ -466,7 +470,12 @@ impl Transcription {
             ws.gradient.fill(0.0);
         }
         if deriv && hessian {
-            ws.hblk.fill(0.0);
+            // Only what an evaluation writes (see `HessBlock::active_ranges`).
+            for hb in &self.hblocks {
+                for r in hb.active_ranges() {
+                    ws.hblk[r].fill(0.0);
+                }
+            }
         }
         let pass = Pass {
             deriv,
@@ -491,6 +500,7 @@ impl Transcription {
             self.node_terms(z, ws, pass)?;
         }
         if deriv {
+            ws.affine_jacobians = true;
             ws.jacobian.fill(0.0);
             for &(t, slot) in &self.jac_scatter {
                 ws.jacobian[slot] += ws.jtrip[t];
@@ -577,8 +587,9 @@ impl Transcription {
         }
         if pass.deriv && pass.hessian {
             for (k, i) in self.intervals_from(from) {
-                let hb = &self.hblocks[self.interval_hblock[k][i]];
-                hw.hblk[hb.offset..hb.offset + hb.full * hb.full].fill(0.0);
+                for r in self.hblocks[self.interval_hblock[k][i]].active_ranges() {
+                    hw.hblk[r].fill(0.0);
+                }
             }
         }
         let mut theirs = Ok(());
@@ -609,9 +620,9 @@ impl Transcription {
                 ws.jtrip[trip.clone()].copy_from_slice(&hw.jtrip[trip]);
             }
             if pass.deriv && pass.hessian {
-                let hb = &self.hblocks[self.interval_hblock[k][i]];
-                let blk = hb.offset..hb.offset + hb.full * hb.full;
-                ws.hblk[blk.clone()].copy_from_slice(&hw.hblk[blk]);
+                for r in self.hblocks[self.interval_hblock[k][i]].active_ranges() {
+                    ws.hblk[r.clone()].copy_from_slice(&hw.hblk[r]);
+                }
             }
         }
         Ok(())
@@ -1833,7 +1844,34 @@ impl Transcription {
     ) -> std::result::Result<(), ()> {
         let d = b.rows;
         let nn = x.len() + u.len() + p.len();
-        if deriv {
+        // An affine function's Jacobian is constant: written at the first derivative evaluation,
+        // kept in `jtrip` after that (debug builds check that it did not change).
+        let constant = deriv && f.linear() && ws.affine_jacobians;
+        #[cfg(debug_assertions)]
+        if constant {
+            node_jacobian(
+                f,
+                x,
+                u,
+                p,
+                &mut ws.b1,
+                &mut ws.nval[..d],
+                &mut ws.njac[..d * nn],
+            );
+            let nd = f.inputs().map_or(nn, <[usize]>::len);
+            for r in 0..d {
+                for q in 0..nd {
+                    let j = f.inputs().map_or(q, |v| v[q]);
+                    let stored = ws.jtrip[b.slot + r * nd + q];
+                    assert!(
+                        stored == ws.njac[r * nn + j],
+                        "a function declared linear has a Jacobian that changed: d(row {r})/d(input {j}) = {} after {stored}",
+                        ws.njac[r * nn + j]
+                    );
+                }
+            }
+        }
+        if deriv && !constant {
             node_jacobian(
                 f,
                 x,

@@ -96,6 +96,20 @@ pub(crate) struct HessBlock {
     pub offset: usize,
     /// For every kept upper-triangle entry `(a, b)`, `a <= b` in kept order: its CSC slot.
     pub slots: Vec<usize>,
+    /// Leading local variables whose entries an evaluation can make nonzero (`full`, except for
+    /// intervals that skip trailing controls: [`Transcription::interval_active`]).
+    pub active: usize,
+}
+
+impl HessBlock {
+    /// The ranges of the dense block storage an evaluation writes: the whole block, or the leading
+    /// `active x active` corner row by row (the rest stays zero).
+    pub fn active_ranges(&self) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+        let (f, w) = (self.full, self.active);
+        let rows = if w == f { 1 } else { w };
+        let width = if w == f { f * f } else { w };
+        (0..rows).map(move |a| self.offset + a * f..self.offset + a * f + width)
+    }
 }
 
 /// Local interval variables (`[x, u0, (u1), (T), p]`) that the continuity map and the running costs
@@ -468,9 +482,13 @@ impl Transcription {
         let mut interval_hblock = Vec::new();
         let mut node_hblock = Vec::new();
         let mut transition_hblock = vec![None; problem.phases.len()];
-        let mut add = |hblocks: &mut Vec<HessBlock>, vars: &[usize], keep: Option<Vec<usize>>| {
+        let mut add = |hblocks: &mut Vec<HessBlock>,
+                       vars: &[usize],
+                       keep: Option<Vec<usize>>,
+                       active: Option<usize>| {
             let full = vars.len();
             hblocks.push(HessBlock {
+                active: active.unwrap_or(full),
                 vars: keep
                     .as_ref()
                     .map_or_else(|| vars.to_vec(), |q| q.iter().map(|&a| vars[a]).collect()),
@@ -487,20 +505,25 @@ impl Transcription {
             let mut iv = Vec::new();
             for i in 0..ph.intervals {
                 layout.interval_vars(k, i, &mut vars);
-                iv.push(add(&mut hblocks, &vars, keep.clone()));
+                iv.push(add(
+                    &mut hblocks,
+                    &vars,
+                    keep.clone(),
+                    Some(interval_active[k]),
+                ));
             }
             interval_hblock.push(iv);
             let mut nv = vec![None; ph.intervals + 1];
             for (i, slot) in nv.iter_mut().enumerate() {
                 layout.node_vars(k, i, &mut vars);
                 if let Some(keep) = node_keep(ph, i, vars.len()) {
-                    *slot = Some(add(&mut hblocks, &vars, keep));
+                    *slot = Some(add(&mut hblocks, &vars, keep, None));
                 }
             }
             node_hblock.push(nv);
             if k > 0 && ph.transition.is_some() {
                 layout.node_vars(k - 1, layout.phases[k - 1].intervals, &mut vars);
-                transition_hblock[k] = Some(add(&mut hblocks, &vars, None));
+                transition_hblock[k] = Some(add(&mut hblocks, &vars, None, None));
             }
         }
         let mut hentries = Vec::new();
