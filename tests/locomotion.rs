@@ -114,28 +114,34 @@ fn walk_converges_in_both_formulations() {
     converges_in_both_formulations("walk", "talos");
 }
 
-/// The structured interior point's leaf eliminations on two threads (the default) give the same
-/// solve as on one, bit for bit: same iterates, same iteration counts (exact equality). On `walk`
-/// with forces every QP has 8-12 point-force leaves per node, enough to split. On a one-core machine
-/// both runs are sequential and the test only checks determinism.
+/// The structured interior point on two threads (the default: the point-force leaves and the cone
+/// work split between them) gives the same solve as on one, bit for bit: same iterates, same
+/// iteration counts (exact equality). `walk` with forces has enough leaves and cones to split both;
+/// `stairs-handrail-15cm` with wrench control has no leaves and splits its cones. On a one-core
+/// machine both runs are sequential and the test only checks determinism.
 #[test]
 fn two_qp_threads_solve_exactly_like_one() {
-    let sc = Scenario::builtin("walk", None).unwrap();
-    let mut one = settings(ControlKind::Forces);
-    one.sqp.qp.parallel = false;
-    let two = settings(ControlKind::Forces);
-    assert!(two.sqp.qp.parallel);
-    let (_, a) = run(&sc, &one);
-    let (_, b) = run(&sc, &two);
-    assert!(a.converged() && b.converged());
-    assert_eq!(a.sqp.iterations, b.sqp.iterations);
-    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    assert_eq!(bits(&a.sqp.z), bits(&b.sqp.z), "primal solutions");
-    assert_eq!(
-        bits(&a.sqp.multipliers),
-        bits(&b.sqp.multipliers),
-        "multipliers"
-    );
+    for (name, control) in [
+        ("walk", ControlKind::Forces),
+        ("stairs-handrail-15cm", ControlKind::Wrench),
+    ] {
+        let sc = Scenario::builtin(name, None).unwrap();
+        let mut one = settings(control);
+        one.sqp.qp.parallel = false;
+        let two = settings(control);
+        assert!(two.sqp.qp.parallel);
+        let (_, a) = run(&sc, &one);
+        let (_, b) = run(&sc, &two);
+        assert!(a.converged() && b.converged(), "{name}");
+        assert_eq!(a.sqp.iterations, b.sqp.iterations, "{name}");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a.sqp.z), bits(&b.sqp.z), "{name}: primal solutions");
+        assert_eq!(
+            bits(&a.sqp.multipliers),
+            bits(&b.sqp.multipliers),
+            "{name}: multipliers"
+        );
+    }
 }
 
 #[test]

@@ -24,6 +24,42 @@ struct JobPtr(*mut Job);
 // SAFETY: the pointee is `Send`; the pointer is dereferenced only while `run` keeps it alive.
 unsafe impl Send for JobPtr {}
 
+/// An array shared by the two threads of a split job (the helper's share and the caller's). Each
+/// thread reads and writes only entries the other one does not touch while the job runs (the users
+/// check this when they plan the split), and creates `&mut` slices only of ranges no other access
+/// covers; [`HelperThread::run`] returns only after both shares, so the borrow the array came from
+/// outlives every access.
+#[derive(Clone, Copy)]
+pub(crate) struct SharedSlice(*mut f64, usize);
+
+// SAFETY: see the type's invariant; the pointer is only used while the borrow it came from is held.
+unsafe impl Send for SharedSlice {}
+unsafe impl Sync for SharedSlice {}
+
+impl SharedSlice {
+    pub(crate) fn new(v: &mut [f64]) -> Self {
+        Self(v.as_mut_ptr(), v.len())
+    }
+    /// # Safety
+    /// `at..at + len` lies in the array and no other live reference or access covers it.
+    #[allow(clippy::mut_from_ref)]
+    pub(crate) unsafe fn slice(&self, at: usize, len: usize) -> &mut [f64] {
+        assert!(at + len <= self.1);
+        // SAFETY: in bounds (checked), unaliased by the caller's contract.
+        unsafe { std::slice::from_raw_parts_mut(self.0.add(at), len) }
+    }
+    pub(crate) fn get(&self, i: usize) -> f64 {
+        assert!(i < self.1);
+        // SAFETY: in bounds; no `&mut` to entry `i` is live (type invariant).
+        unsafe { self.0.add(i).read() }
+    }
+    pub(crate) fn set(&self, i: usize, v: f64) {
+        assert!(i < self.1);
+        // SAFETY: as in `get`.
+        unsafe { self.0.add(i).write(v) }
+    }
+}
+
 #[derive(Default)]
 struct State {
     job: Option<JobPtr>,

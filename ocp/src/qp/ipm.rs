@@ -24,7 +24,7 @@
 use clarabel::solver::SupportedConeT;
 
 use super::kkt::KktSymbolic;
-use crate::helper_thread::HelperThread;
+use crate::helper_thread::{HelperThread, SharedSlice};
 
 /// Up to two refinement steps per corrector solve, each skipped when the solve is already accurate
 /// to 1e-12 (the tightest QP tolerance is 1e-10); each step costs three sparse products and a solve.
@@ -104,6 +104,99 @@ struct SocElimination {
     /// scaled block `Gᵀ W⁻² G = (2 v vᵀ - Gᵀ J G) / η²`, `v = Gᵀ J w̄`, costs one pass over the
     /// cone's entries and three flops per pair.
     gjg: Vec<f64>,
+}
+
+/// The cone rows split between two threads: the first thread takes the cones before `cone` (rows
+/// before `row`), the second the others, about half of the cone rows each. Valid when the two halves' cone blocks of the reduced
+/// matrix land on disjoint positions and their rows on disjoint columns ([`cone_split`]): the
+/// assembly and the cone parts of the solves then give the sequential results bit for bit.
+#[derive(Debug, Clone, Copy)]
+struct ConeSplit {
+    cone: usize,
+    row: usize,
+    /// First second-order-cone elimination (`soc`) of the second half.
+    soc: usize,
+    /// First entry of `cone_rows` of the second half.
+    cone_row: usize,
+}
+
+/// Fewer cones than this stay on one thread (a hand-over costs about a microsecond).
+const MIN_SPLIT_CONES: usize = 256;
+
+/// A split of the cones near the middle row (see [`ConeSplit`]), or `None`.
+fn cone_split(
+    cones: &[ConeBlock],
+    soc: &[SocElimination],
+    arows: &Gather,
+    nn: (&[usize], &[usize]),
+    cone_rows: &[usize],
+    len: usize,
+    n: usize,
+) -> Option<ConeSplit> {
+    if cones.len() < MIN_SPLIT_CONES {
+        return None;
+    }
+    // Cone rows before each cone (zero rows have no cone work): split near half of them. The cones
+    // come grouped by kind (all zero rows, then the nonnegative ones, then the second-order
+    // cones), so the split falls inside the second-order cones.
+    let mut before = Vec::with_capacity(cones.len());
+    let mut count = 0;
+    for c in cones {
+        before.push(count);
+        if c.kind != Kind::Zero {
+            count += c.dim;
+        }
+    }
+    let mut order: Vec<usize> = (1..cones.len()).collect();
+    order.sort_by_key(|&c| before[c].abs_diff(count / 2));
+    // Stamp of the candidate that last marked a position (first half) or a column.
+    let mut pos_mark = vec![usize::MAX; len];
+    let mut col_mark = vec![usize::MAX; n];
+    let (nn_ptr, nn_pos) = nn;
+    let positions = |c: usize, rows: std::ops::Range<usize>| {
+        rows.filter(move |_| cones[c].kind == Kind::Nonneg)
+            .flat_map(move |r| nn_pos[nn_ptr[r]..nn_ptr[r + 1]].iter().copied())
+    };
+    for (stamp, &c) in order.iter().take(64).enumerate() {
+        let row = cones[c].start;
+        let first_soc = soc.partition_point(|e| e.cone < c);
+        let first_row = cone_rows.partition_point(|&r| r < row);
+        for (ci, bl) in cones[..c].iter().enumerate() {
+            for p in positions(ci, bl.start..bl.start + bl.dim) {
+                pos_mark[p] = stamp;
+            }
+        }
+        for e in &soc[..first_soc] {
+            for &p in &e.pairs {
+                pos_mark[p] = stamp;
+            }
+        }
+        for &r in &cone_rows[..first_row] {
+            for &col in &arows.idx[arows.ptr[r]..arows.ptr[r + 1]] {
+                col_mark[col] = stamp;
+            }
+        }
+        let clash_nn = cones[c..].iter().enumerate().any(|(i, bl)| {
+            positions(c + i, bl.start..bl.start + bl.dim).any(|p| pos_mark[p] == stamp)
+        });
+        let clash_soc = soc[first_soc..]
+            .iter()
+            .any(|e| e.pairs.iter().any(|&p| pos_mark[p] == stamp));
+        let clash_cols = cone_rows[first_row..].iter().any(|&r| {
+            arows.idx[arows.ptr[r]..arows.ptr[r + 1]]
+                .iter()
+                .any(|&col| col_mark[col] == stamp)
+        });
+        if !(clash_nn || clash_soc || clash_cols) {
+            return Some(ConeSplit {
+                cone: c,
+                row,
+                soc: first_soc,
+                cone_row: first_row,
+            });
+        }
+    }
+    None
 }
 
 /// Borrowed numeric data of one QP: the value arrays of Clarabel's CSC matrices (`P` upper triangle),
@@ -189,8 +282,12 @@ pub(crate) struct StructuredIpm {
     solved: bool,
     /// The last solve started warm.
     pub(crate) warm_started: bool,
-    /// The second thread of the leaf eliminations, when they split (see [`KktSymbolic::factor`]).
+    /// The second thread of the leaf eliminations and of the cone work, when they split (see
+    /// [`KktSymbolic::factor`] and [`ConeSplit`]).
     helper: Option<HelperThread>,
+    split: Option<ConeSplit>,
+    /// The second thread's `local`.
+    local_b: Vec<f64>,
 }
 
 impl StructuredIpm {
@@ -378,7 +475,18 @@ impl StructuredIpm {
         }
         let len = sym.len();
         let cores = std::thread::available_parallelism().map_or(1, usize::from);
-        let helper = (parallel && cores > 1 && sym.splits())
+        let cone_rows: Vec<usize> = (0..m).filter(|&r| eq_node[r] == usize::MAX).collect();
+        let arows = Gather::new(row_ptr, row_col, n)?;
+        let split = cone_split(
+            &blocks,
+            &soc,
+            &arows,
+            (&nn_ptr, &nn_pos),
+            &cone_rows,
+            len,
+            n,
+        );
+        let helper = (parallel && cores > 1 && (sym.splits() || split.is_some()))
             .then(|| HelperThread::start_spinning(HELPER_SPIN))
             .flatten();
         let local = soc
@@ -386,7 +494,6 @@ impl StructuredIpm {
             .map(|e| blocks[e.cone].dim * e.cols.len())
             .max()
             .unwrap_or(0);
-        let cone_rows: Vec<usize> = (0..m).filter(|&r| eq_node[r] == usize::MAX).collect();
         let eq_rows: Vec<(usize, usize)> = (0..m)
             .filter(|&r| eq_node[r] != usize::MAX)
             .map(|r| (r, eq_node[r]))
@@ -418,7 +525,7 @@ impl StructuredIpm {
             eq_node,
             signs,
             p_pos,
-            arows: Gather::new(row_ptr, row_col, n)?,
+            arows,
             acols: Gather::new(a_colptr[..=n].to_vec(), a_rowval[..nnz].to_vec(), m)?,
             row_apos,
             row_val: zeros(nnz),
@@ -461,6 +568,8 @@ impl StructuredIpm {
             solved: false,
             warm_started: false,
             helper,
+            split,
+            local_b: zeros(2 * local),
             cones: blocks,
             sym,
         })
@@ -839,9 +948,49 @@ impl StructuredIpm {
 
     /// Assembles `[P + Gᵀ W⁻² G + δI, Aₑᵀ; Aₑ, -δI]` (the fixed part copied from `base`) and factors it.
     fn assemble_and_factor(&mut self, d: &QpData<'_>) -> bool {
-        let kkt = &mut self.fact;
-        kkt.copy_from_slice(&self.base);
-        for bl in self.cones.iter().filter(|bl| bl.kind == Kind::Nonneg) {
+        self.fact.copy_from_slice(&self.base);
+        let mut fact = std::mem::take(&mut self.fact);
+        let (mut la, mut lb) = (
+            std::mem::take(&mut self.local),
+            std::mem::take(&mut self.local_b),
+        );
+        let mut helper = self.helper.take();
+        {
+            let kkt = SharedSlice::new(&mut fact);
+            let this = &*self;
+            let (nc, ns) = (this.cones.len(), this.soc.len());
+            match (helper.as_mut(), this.split) {
+                (Some(h), Some(sp)) => h.run(
+                    &mut || this.assemble_cones(sp.cone..nc, sp.soc..ns, d, kkt, &mut lb),
+                    || this.assemble_cones(0..sp.cone, 0..sp.soc, d, kkt, &mut la),
+                ),
+                _ => this.assemble_cones(0..nc, 0..ns, d, kkt, &mut la),
+            }
+        }
+        self.fact = fact;
+        self.local = la;
+        self.local_b = lb;
+        self.helper = helper;
+        self.sym
+            .factor(&mut self.fact, 1e-13, 2e-7, self.helper.as_mut())
+            .is_some()
+    }
+
+    /// Adds the scaled rows of the nonnegative `cones` and of the second-order-cone eliminations
+    /// `socs` to the reduced matrix `kkt` (positions no other thread touches, see [`ConeSplit`]);
+    /// `local` is this thread's scratch.
+    fn assemble_cones(
+        &self,
+        cones: std::ops::Range<usize>,
+        socs: std::ops::Range<usize>,
+        d: &QpData<'_>,
+        kkt: SharedSlice,
+        local: &mut [f64],
+    ) {
+        for bl in self.cones[cones]
+            .iter()
+            .filter(|bl| bl.kind == Kind::Nonneg)
+        {
             for r in bl.start..bl.start + bl.dim {
                 let winv2 = 1.0 / (self.w[r] * self.w[r]);
                 let (lo, hi) = (self.arows.ptr[r], self.arows.ptr[r + 1]);
@@ -849,7 +998,8 @@ impl StructuredIpm {
                 for i in lo..hi {
                     let vi = winv2 * d.a[self.row_apos[i]];
                     for j in lo..=i {
-                        kkt[self.nn_pos[t]] += vi * d.a[self.row_apos[j]];
+                        let at = self.nn_pos[t];
+                        kkt.set(at, kkt.get(at) + vi * d.a[self.row_apos[j]]);
                         t += 1;
                     }
                 }
@@ -861,9 +1011,9 @@ impl StructuredIpm {
         // system removes either.
         // `v` lives in the upper half of `local`: the lower half is `refresh_soc_products`'s dense
         // block, all zeros between uses.
-        let half = self.local.len() / 2;
-        let v = &mut self.local[half..];
-        for e in &self.soc {
+        let half = local.len() / 2;
+        let v = &mut local[half..];
+        for e in &self.soc[socs] {
             let bl = self.cones[e.cone];
             let wb = &self.w[bl.start..bl.start + bl.dim];
             let k = e.cols.len();
@@ -878,14 +1028,12 @@ impl StructuredIpm {
             for a in 0..k {
                 let va2 = 2.0 * v[a];
                 for b in 0..=a {
-                    kkt[e.pairs[t]] += inv_eta2 * (va2 * v[b] - e.gjg[t]);
+                    let at = e.pairs[t];
+                    kkt.set(at, kkt.get(at) + inv_eta2 * (va2 * v[b] - e.gjg[t]));
                     t += 1;
                 }
             }
         }
-        self.sym
-            .factor(&mut self.fact, 1e-13, 2e-7, self.helper.as_mut())
-            .is_some()
     }
 
     /// [`Self::solve_kkt`] with iterative refinement on the full system
@@ -959,62 +1107,122 @@ impl StructuredIpm {
     }
 
     /// Solves the scaled KKT system for right-hand sides `bx` (n) and `br` (m: `by` on zero rows, `bz`
-    /// on cone rows) into `dx`, `dz` (`Δy` on zero rows). False if the solve is not finite.
+    /// on cone rows) into `dx`, `dz` (`Δy` on zero rows). False if the solve is not finite. The cone
+    /// parts run on two threads when the cones split ([`ConeSplit`]), with the same results.
     fn solve_kkt(&mut self) -> bool {
         let n = self.n;
         // rhs_x = bx + Gᵀ W⁻² bz; rhs_y = by.
         let mut t = std::mem::take(&mut self.t3);
         let mut u = std::mem::take(&mut self.ds);
-        wsq(
-            &self.cones,
-            &self.w,
-            &self.eta,
-            &self.br,
-            Dir::Inverse,
-            &mut t,
-        );
-        self.rhs[..n].copy_from_slice(&self.bx);
-        for &r in &self.cone_rows {
-            let tr = t[r];
-            let (lo, hi) = (self.arows.ptr[r], self.arows.ptr[r + 1]);
-            for (&c, &v) in self.arows.idx[lo..hi].iter().zip(&self.row_val[lo..hi]) {
-                self.rhs[c] += v * tr;
+        let mut rhs = std::mem::take(&mut self.rhs);
+        let mut dz = std::mem::take(&mut self.dz);
+        let mut helper = self.helper.take();
+        rhs[..n].copy_from_slice(&self.bx);
+        {
+            let shared = SharedSlice::new(&mut rhs);
+            let this = &*self;
+            let (nc, nr) = (this.cones.len(), this.cone_rows.len());
+            match (helper.as_mut(), this.split) {
+                (Some(h), Some(sp)) => {
+                    let (ta, tb) = t.split_at_mut(sp.row);
+                    h.run(
+                        &mut || this.cone_rhs(sp.cone..nc, sp.cone_row..nr, (tb, sp.row), shared),
+                        || this.cone_rhs(0..sp.cone, 0..sp.cone_row, (ta, 0), shared),
+                    );
+                }
+                _ => this.cone_rhs(0..nc, 0..nr, (&mut t, 0), shared),
             }
         }
         for &(r, e) in &self.eq_rows {
-            self.rhs[e] = self.br[r];
+            rhs[e] = self.br[r];
         }
-        self.sym.solve(
-            &self.fact,
-            &mut self.rhs,
-            &mut self.sol,
-            self.helper.as_mut(),
-        );
-        self.dx.copy_from_slice(&self.rhs[..n]);
+        self.sym
+            .solve(&self.fact, &mut rhs, &mut self.sol, helper.as_mut());
+        self.dx.copy_from_slice(&rhs[..n]);
         // Δz = W⁻²(G Δx - bz) on cone rows; Δy on zero rows.
-        for &r in &self.cone_rows {
+        {
+            let this = &*self;
+            let (nc, nr) = (this.cones.len(), this.cone_rows.len());
+            match (helper.as_mut(), this.split) {
+                (Some(h), Some(sp)) => {
+                    let (ua, ub) = u.split_at_mut(sp.row);
+                    let (za, zb) = dz.split_at_mut(sp.row);
+                    h.run(
+                        &mut || this.cone_dz(sp.cone..nc, sp.cone_row..nr, (ub, zb), sp.row),
+                        || this.cone_dz(0..sp.cone, 0..sp.cone_row, (ua, za), 0),
+                    );
+                }
+                _ => this.cone_dz(0..nc, 0..nr, (&mut u, &mut dz), 0),
+            }
+        }
+        for &(r, e) in &self.eq_rows {
+            dz[r] = rhs[e];
+        }
+        self.t3 = t;
+        self.ds = u;
+        self.rhs = rhs;
+        self.dz = dz;
+        self.helper = helper;
+        self.dx.iter().all(|v| v.is_finite()) && self.dz.iter().all(|v| v.is_finite())
+    }
+
+    /// One thread's cones of [`Self::solve_kkt`]'s right-hand side: `t = W⁻² bz` on their rows (`t`
+    /// holds the rows from its offset on), then `rhs += Gᵀ t` over the `rows` of `cone_rows`, whose
+    /// columns no other thread touches.
+    fn cone_rhs(
+        &self,
+        cones: std::ops::Range<usize>,
+        rows: std::ops::Range<usize>,
+        (t, off): (&mut [f64], usize),
+        rhs: SharedSlice,
+    ) {
+        let c0 = cones.start;
+        wsq_at(
+            &self.cones[cones],
+            c0,
+            &self.w,
+            &self.eta,
+            (&self.br, 0),
+            Dir::Inverse,
+            (&mut *t, off),
+        );
+        for &r in &self.cone_rows[rows] {
+            let tr = t[r - off];
+            let (lo, hi) = (self.arows.ptr[r], self.arows.ptr[r + 1]);
+            for (&c, &v) in self.arows.idx[lo..hi].iter().zip(&self.row_val[lo..hi]) {
+                rhs.set(c, rhs.get(c) + v * tr);
+            }
+        }
+    }
+
+    /// One thread's cones of [`Self::solve_kkt`]'s `Δz = W⁻²(G Δx - bz)`; `u` and `dz` hold the rows
+    /// from `off` on.
+    fn cone_dz(
+        &self,
+        cones: std::ops::Range<usize>,
+        rows: std::ops::Range<usize>,
+        (u, dz): (&mut [f64], &mut [f64]),
+        off: usize,
+    ) {
+        for &r in &self.cone_rows[rows] {
             let (lo, hi) = (self.arows.ptr[r], self.arows.ptr[r + 1]);
             let gdx: f64 = self.arows.idx[lo..hi]
                 .iter()
                 .zip(&self.row_val[lo..hi])
                 .map(|(&c, &v)| v * self.dx[c])
                 .sum();
-            u[r] = gdx - self.br[r];
+            u[r - off] = gdx - self.br[r];
         }
-        wsq(
-            &self.cones,
+        let c0 = cones.start;
+        wsq_at(
+            &self.cones[cones],
+            c0,
             &self.w,
             &self.eta,
-            &u,
+            (&*u, off),
             Dir::Inverse,
-            &mut self.dz,
+            (dz, off),
         );
-        for &(r, e) in &self.eq_rows {
-            self.dz[r] = self.rhs[e];
-        }
-        self.t3 = t;
-        self.ds = u;
-        self.dx.iter().all(|v| v.is_finite()) && self.dz.iter().all(|v| v.is_finite())
     }
 }
 
@@ -1025,18 +1233,32 @@ fn per_cone(
     cones: &[ConeBlock],
     out: &mut [f64],
     nonneg: impl Fn(usize) -> f64,
+    soc: impl FnMut(usize, std::ops::Range<usize>, &mut [f64]),
+) {
+    per_cone_at(cones, 0, out, 0, nonneg, soc);
+}
+
+/// [`per_cone`] over `cones` numbered from `c0`, into `out` holding the rows from `off` on (one
+/// thread's half of a [`ConeSplit`]).
+#[inline(always)]
+fn per_cone_at(
+    cones: &[ConeBlock],
+    c0: usize,
+    out: &mut [f64],
+    off: usize,
+    nonneg: impl Fn(usize) -> f64,
     mut soc: impl FnMut(usize, std::ops::Range<usize>, &mut [f64]),
 ) {
-    for (ci, bl) in cones.iter().enumerate() {
+    for (i, bl) in cones.iter().enumerate() {
         let rg = bl.start..bl.start + bl.dim;
         match bl.kind {
             Kind::Zero => {}
             Kind::Nonneg => {
                 for r in rg {
-                    out[r] = nonneg(r);
+                    out[r - off] = nonneg(r);
                 }
             }
-            Kind::Soc => soc(ci, rg.clone(), &mut out[rg]),
+            Kind::Soc => soc(c0 + i, rg.clone(), &mut out[rg.start - off..rg.end - off]),
         }
     }
 }
@@ -1059,18 +1281,44 @@ fn wmul(cones: &[ConeBlock], w: &[f64], eta: &[f64], v: &[f64], dir: Dir, out: &
 /// rounding error is of the same order as two rotations' (both O(w̄₀²) near the cone's boundary),
 /// and the reduced matrix's cone blocks use the same form.
 fn wsq(cones: &[ConeBlock], w: &[f64], eta: &[f64], v: &[f64], dir: Dir, out: &mut [f64]) {
+    wsq_at(cones, 0, w, eta, (v, 0), dir, (out, 0));
+}
+
+/// [`wsq`] over `cones` numbered from `c0`, with `v` and `out` holding the rows from their offsets
+/// on (one thread's half of a [`ConeSplit`]).
+fn wsq_at(
+    cones: &[ConeBlock],
+    c0: usize,
+    w: &[f64],
+    eta: &[f64],
+    (v, voff): (&[f64], usize),
+    dir: Dir,
+    (out, off): (&mut [f64], usize),
+) {
     let inverse = dir == Dir::Inverse;
-    per_cone(
+    per_cone_at(
         cones,
+        c0,
         out,
+        off,
         |r| {
             let w2 = w[r] * w[r];
-            if inverse { v[r] / w2 } else { w2 * v[r] }
+            if inverse {
+                v[r - voff] / w2
+            } else {
+                w2 * v[r - voff]
+            }
         },
         |ci, rg, o| {
             let e2 = eta[ci] * eta[ci];
             let (sign, scale) = if inverse { (-1.0, 1.0 / e2) } else { (1.0, e2) };
-            soc_wsq(sign, scale, &w[rg.clone()], &v[rg], o);
+            soc_wsq(
+                sign,
+                scale,
+                &w[rg.clone()],
+                &v[rg.start - voff..rg.end - voff],
+                o,
+            );
         },
     );
 }

@@ -17,7 +17,7 @@
 //! so they are eliminated independently, level 1 first. Without leaves, the factorization and the
 //! solves are the envelope's own, operation for operation.
 use super::envelope::{EnvelopeSymbolic, adjacency};
-use crate::helper_thread::HelperThread;
+use crate::helper_thread::{HelperThread, SharedSlice as Shared};
 
 /// Largest leaf group.
 const MAX_LEAF: usize = 4;
@@ -30,41 +30,6 @@ const MAX_LEAF_ROWS: usize = 8;
 const MIN_SPLIT_LEAVES: usize = 256;
 /// How far from the middle the split between the two threads' leaves is searched for.
 const SPLIT_SEARCH: usize = 64;
-
-/// A value array shared by the two threads of a split elimination. Each thread reads and writes only
-/// entries no leaf of the other thread touches ([`KktSymbolic::split_leaves`] checks this for the
-/// factor's positions and the solve's indices), and creates `&mut` slices only of its own leaves'
-/// blocks; `run` waits for both threads before the array is used again.
-#[derive(Clone, Copy)]
-struct Shared(*mut f64, usize);
-
-// SAFETY: see the type's invariant; the pointer is only used while the borrow it came from is held.
-unsafe impl Send for Shared {}
-unsafe impl Sync for Shared {}
-
-impl Shared {
-    fn new(v: &mut [f64]) -> Self {
-        Self(v.as_mut_ptr(), v.len())
-    }
-    /// # Safety
-    /// `at..at + len` lies in the array and no other live reference covers it.
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn slice(&self, at: usize, len: usize) -> &mut [f64] {
-        assert!(at + len <= self.1);
-        // SAFETY: in bounds (checked), unaliased by the caller's contract.
-        unsafe { std::slice::from_raw_parts_mut(self.0.add(at), len) }
-    }
-    fn get(&self, i: usize) -> f64 {
-        assert!(i < self.1);
-        // SAFETY: in bounds; no `&mut` to entry `i` is live (type invariant).
-        unsafe { self.0.add(i).read() }
-    }
-    fn set(&self, i: usize, v: f64) {
-        assert!(i < self.1);
-        // SAFETY: as in `get`.
-        unsafe { self.0.add(i).write(v) }
-    }
-}
 
 /// One eliminated group: its variables and border (original indices, the border sorted) and where its
 /// values live after the envelope's in the value array.
