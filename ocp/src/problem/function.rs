@@ -184,6 +184,10 @@ pub struct Affine {
     cols: usize,
     a: Vec<f64>,
     b: Vec<f64>,
+    /// The nonzero coefficients `(column, value)`, row by row from `row_ptr`: what `eval` sums (a
+    /// friction cone's rows read 3 of a node's 50 variables).
+    nonzeros: Vec<(usize, f64)>,
+    row_ptr: Vec<usize>,
 }
 
 impl Affine {
@@ -194,7 +198,25 @@ impl Affine {
     pub fn new(rows: usize, cols: usize, a: Vec<f64>, b: Vec<f64>) -> crate::Result<Self> {
         crate::error::check_vector("Affine matrix", &a, rows * cols)?;
         crate::error::check_vector("Affine offset", &b, rows)?;
-        Ok(Self { rows, cols, a, b })
+        let mut nonzeros = Vec::new();
+        let mut row_ptr = vec![0];
+        for r in 0..rows {
+            for c in 0..cols {
+                let v = a[r * cols + c];
+                if v != 0.0 {
+                    nonzeros.push((c, v));
+                }
+            }
+            row_ptr.push(nonzeros.len());
+        }
+        Ok(Self {
+            rows,
+            cols,
+            a,
+            b,
+            nonzeros,
+            row_ptr,
+        })
     }
 
     /// Selects entries of the stacked node vector `[x; u; p]`, scaled: `out_k = scale_k * z[index_k] + offset_k`.
@@ -222,13 +244,21 @@ impl Function for Affine {
         self.rows
     }
     fn eval<D: Scalar>(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
+        let (nx, nxu) = (x.len(), x.len() + u.len());
         for (r, o) in out.iter_mut().enumerate().take(self.rows) {
-            let row = &self.a[r * self.cols..(r + 1) * self.cols];
             let mut acc = D::from(self.b[r]);
-            for (c, v) in x.iter().chain(u).chain(p).enumerate().take(self.cols) {
-                if row[c] != 0.0 {
-                    acc += *v * row[c];
-                }
+            // Columns in increasing order, as a dense sum skipping zeros.
+            for &(c, a) in &self.nonzeros[self.row_ptr[r]..self.row_ptr[r + 1]] {
+                let v = if c < nx {
+                    x[c]
+                } else if c < nxu {
+                    u[c - nx]
+                } else if c - nxu < p.len() {
+                    p[c - nxu]
+                } else {
+                    continue;
+                };
+                acc += v * a;
             }
             *o = acc;
         }
