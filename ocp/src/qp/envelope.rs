@@ -476,29 +476,87 @@ fn panels(first: &[usize]) -> Vec<Panel> {
     panels
 }
 
+/// A symmetric pattern's neighbour lists (sorted, without duplicates or the diagonal), stored in
+/// one array: built in two passes over the edges, with no allocation per node.
+pub(crate) struct Adjacency {
+    ptr: Vec<usize>,
+    idx: Vec<usize>,
+}
+
+impl Adjacency {
+    /// Number of nodes.
+    pub(crate) fn len(&self) -> usize {
+        self.ptr.len() - 1
+    }
+
+    /// The neighbour lists in node order.
+    pub(crate) fn iter(&self) -> impl Iterator<Item = &[usize]> {
+        self.ptr.windows(2).map(|w| &self.idx[w[0]..w[1]])
+    }
+}
+
+impl std::ops::Index<usize> for Adjacency {
+    type Output = [usize];
+    fn index(&self, v: usize) -> &[usize] {
+        &self.idx[self.ptr[v]..self.ptr[v + 1]]
+    }
+}
+
 /// Sorted neighbour lists of the symmetric pattern given by its off-diagonal `edges`.
-pub(crate) fn adjacency(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<usize>> {
-    let mut adj = vec![Vec::new(); n];
+pub(crate) fn adjacency(n: usize, edges: &[(usize, usize)]) -> Adjacency {
+    let mut count = vec![0usize; n + 1];
     for &(i, j) in edges {
         if i != j {
-            adj[i].push(j);
-            adj[j].push(i);
+            count[i + 1] += 1;
+            count[j + 1] += 1;
         }
     }
-    for a in &mut adj {
-        a.sort_unstable();
-        a.dedup();
+    for v in 0..n {
+        count[v + 1] += count[v];
     }
-    adj
+    let mut fill = count.clone();
+    let mut idx = vec![0; count[n]];
+    for &(i, j) in edges {
+        if i != j {
+            idx[fill[i]] = j;
+            fill[i] += 1;
+            idx[fill[j]] = i;
+            fill[j] += 1;
+        }
+    }
+    // Sort and deduplicate each list, compacting in place.
+    let mut ptr = vec![0; n + 1];
+    let mut out = 0;
+    for v in 0..n {
+        let (lo, hi) = (count[v], count[v + 1]);
+        idx[lo..hi].sort_unstable();
+        let mut last = usize::MAX;
+        for k in lo..hi {
+            let w = idx[k];
+            if w != last {
+                idx[out] = w;
+                out += 1;
+                last = w;
+            }
+        }
+        ptr[v + 1] = out;
+    }
+    idx.truncate(out);
+    Adjacency { ptr, idx }
 }
 
 /// Reverse Cuthill-McKee: breadth-first from a pseudo-peripheral node of each component, neighbours in
 /// increasing degree, the whole order reversed; dense nodes last.
-fn reverse_cuthill_mckee(adj: &[Vec<usize>]) -> Vec<usize> {
+fn reverse_cuthill_mckee(adj: &Adjacency) -> Vec<usize> {
     let n = adj.len();
     let dense_limit = DENSE_DEGREE.max(n / 16);
     let dense: Vec<bool> = adj.iter().map(|a| a.len() > dense_limit).collect();
-    let degree = |v: usize| adj[v].iter().filter(|&&u| !dense[u]).count();
+    // Degrees among the nodes that are not dense, computed once (the sorts below query them often).
+    let degrees: Vec<usize> = adj
+        .iter()
+        .map(|a| a.iter().filter(|&&u| !dense[u]).count())
+        .collect();
+    let degree = |v: usize| degrees[v];
     let mut visited = dense.clone();
     let mut order = Vec::with_capacity(n);
     let mut level = vec![usize::MAX; n];
@@ -550,7 +608,7 @@ fn reverse_cuthill_mckee(adj: &[Vec<usize>]) -> Vec<usize> {
 /// Breadth-first search over the unvisited component of `start`; returns the lowest-degree node of the
 /// deepest level and that depth. `level` is scratch (reset for the nodes it touches).
 fn bfs_last_level(
-    adj: &[Vec<usize>],
+    adj: &Adjacency,
     dense: &[bool],
     visited: &[bool],
     start: usize,
