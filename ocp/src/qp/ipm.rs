@@ -2254,12 +2254,8 @@ mod tests {
         assert_close("Q7 z", &z, &zs, 1e-7);
     }
 
-    /// A structure is analysed once and solved many times (once per SQP iteration): a second solve of
-    /// the same data must repeat the first exactly (same iterations, bit-identical solution), so no
-    /// scratch state of one solve leaks into the next. Discs on overlapping variable pairs, some
-    /// active, with a nonnegative row, and a solve of other data in between.
-    #[test]
-    fn a_reused_interior_point_repeats_its_solve() {
+    /// Discs on overlapping variable pairs of 8 variables (`P = I`), some active, and a nonnegative row.
+    fn discs_qp() -> TestQp {
         let n = 8;
         let q: Vec<f64> = (0..n).map(|i| 1.5 * (1.0 + i as f64).sin()).collect();
         let mut qp = qp_case(n, 1.0, &q, vec![]);
@@ -2270,6 +2266,16 @@ mod tests {
         for (i, r) in [(0, 0.4), (2, 2.0), (3, 0.3), (5, 0.7)] {
             push_disc(&mut qp, i, r);
         }
+        qp
+    }
+
+    /// A structure is analysed once and solved many times (once per SQP iteration): a second solve of
+    /// the same data must repeat the first exactly (same iterations, bit-identical solution), so no
+    /// scratch state of one solve leaks into the next. Discs on overlapping variable pairs, some
+    /// active, with a nonnegative row, and a solve of other data in between.
+    #[test]
+    fn a_reused_interior_point_repeats_its_solve() {
+        let qp = discs_qp();
         let c = qp.csc();
         let mut ipm = qp.structure(&c);
         let mut run = |q: &[f64]| solve_with(&mut ipm, &c, q, &qp.b);
@@ -2292,16 +2298,7 @@ mod tests {
     /// same bound as against Clarabel in `a_reused_interior_point_repeats_its_solve`).
     #[test]
     fn a_warm_start_from_a_nearby_qp_solves_it_in_fewer_iterations() {
-        let n = 8;
-        let q: Vec<f64> = (0..n).map(|i| 1.5 * (1.0 + i as f64).sin()).collect();
-        let mut qp = qp_case(n, 1.0, &q, vec![]);
-        qp.push(
-            SupportedConeT::NonnegativeConeT(1),
-            vec![(vec![(0, 1.0), (3, 1.0)], 0.5)],
-        );
-        for (i, r) in [(0, 0.4), (2, 2.0), (3, 0.3), (5, 0.7)] {
-            push_disc(&mut qp, i, r);
-        }
+        let qp = discs_qp();
         let c = qp.csc();
         let moved: Vec<f64> =
             qp.q.iter()

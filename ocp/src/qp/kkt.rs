@@ -493,10 +493,10 @@ impl KktSymbolic {
             let xs = Shared::new(x);
             match (helper.as_deref_mut(), halves) {
                 (Some(h), Some([a, b])) => h
-                    .run(&mut || self.leaves_forward(b, factor, xs), || {
-                        self.leaves_forward(a, factor, xs)
+                    .run(&mut || self.leaf_pass(b, factor, xs, false), || {
+                        self.leaf_pass(a, factor, xs, false)
                     }),
-                _ => self.leaves_forward(0..self.leaves.len(), factor, xs),
+                _ => self.leaf_pass(0..self.leaves.len(), factor, xs, false),
             }
         }
         let sol = &mut scratch[..self.rest_perm.len()];
@@ -510,53 +510,43 @@ impl KktSymbolic {
         let xs = Shared::new(x);
         match (helper, halves) {
             (Some(h), Some([a, b])) => h.run(
-                &mut || self.leaves_backward(b.iter().rev(), factor, xs),
-                || self.leaves_backward(a.iter().rev(), factor, xs),
+                &mut || self.leaf_pass(b.iter().rev(), factor, xs, true),
+                || self.leaf_pass(a.iter().rev(), factor, xs, true),
             ),
-            _ => self.leaves_backward((0..self.leaves.len()).rev(), factor, xs),
+            _ => self.leaf_pass((0..self.leaves.len()).rev(), factor, xs, true),
         }
     }
 
-    /// Leaves forward, in order: z = L⁻¹ r_E, then r_S -= Ydᵀ z (the coupling holds Yd = D⁻¹ Y).
-    fn leaves_forward(
+    /// One pass of the solves over the `leaves`, in the order given: forward, z = L⁻¹ r_E, then
+    /// r_S -= Ydᵀ z (the coupling holds Yd = D⁻¹ Y); backward, x_E = L⁻ᵀ (D⁻¹ z - Yd x_S).
+    fn leaf_pass(
         &self,
         leaves: impl IntoIterator<Item = impl std::borrow::Borrow<usize>>,
         factor: &[f64],
         x: Shared,
+        backward: bool,
     ) {
         for l in leaves {
             let leaf = &self.leaves[*l.borrow()];
             let (g, s) = (leaf.vars.len(), leaf.border.len());
             let blk = &factor[leaf.block..leaf.block + g * g];
             let y = &factor[leaf.coupling..leaf.coupling + g * s];
-            for a in 0..g {
-                let mut v = x.get(leaf.vars[a]);
-                for k in 0..a {
-                    v -= blk[a * g + k] * x.get(leaf.vars[k]);
+            if !backward {
+                for a in 0..g {
+                    let mut v = x.get(leaf.vars[a]);
+                    for k in 0..a {
+                        v -= blk[a * g + k] * x.get(leaf.vars[k]);
+                    }
+                    x.set(leaf.vars[a], v);
                 }
-                x.set(leaf.vars[a], v);
-            }
-            for a in 0..g {
-                let za = x.get(leaf.vars[a]);
-                for (&b, &yd) in leaf.border.iter().zip(&y[a * s..(a + 1) * s]) {
-                    x.set(b, x.get(b) - yd * za);
+                for a in 0..g {
+                    let za = x.get(leaf.vars[a]);
+                    for (&b, &yd) in leaf.border.iter().zip(&y[a * s..(a + 1) * s]) {
+                        x.set(b, x.get(b) - yd * za);
+                    }
                 }
+                continue;
             }
-        }
-    }
-
-    /// Leaves backward, in reverse order: x_E = L⁻ᵀ (D⁻¹ z - Yd x_S).
-    fn leaves_backward(
-        &self,
-        leaves: impl IntoIterator<Item = impl std::borrow::Borrow<usize>>,
-        factor: &[f64],
-        x: Shared,
-    ) {
-        for l in leaves {
-            let leaf = &self.leaves[*l.borrow()];
-            let (g, s) = (leaf.vars.len(), leaf.border.len());
-            let blk = &factor[leaf.block..leaf.block + g * g];
-            let y = &factor[leaf.coupling..leaf.coupling + g * s];
             for a in 0..g {
                 let mut v = x.get(leaf.vars[a]) * blk[a * g + a];
                 for (&b, &yd) in leaf.border.iter().zip(&y[a * s..(a + 1) * s]) {
