@@ -37,7 +37,7 @@ pub struct BenchArgs {
     /// single runs on a shared machine vary by tens of percent.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub repeat: u32,
-    /// Evaluate the transcriptions on one thread (by default their intervals are split over two).
+    /// Run on one thread: the evaluations and the QP solves (by default both are split over two).
     #[arg(long)]
     pub single_thread: bool,
 }

@@ -76,7 +76,7 @@ pub struct SolveArgs {
     /// Do not print the iteration log.
     #[arg(long)]
     pub quiet: bool,
-    /// Evaluate the transcription on one thread (by default its intervals are split over two).
+    /// Run on one thread: the transcription's evaluation and the QP solves (by default both are split over two).
     #[arg(long)]
     pub single_thread: bool,
 }

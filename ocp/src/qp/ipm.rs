@@ -107,9 +107,10 @@ struct SocElimination {
 }
 
 /// The cone rows split between two threads: the first thread takes the cones before `cone` (rows
-/// before `row`), the second the others, about half of the cone rows each. Valid when the two halves' cone blocks of the reduced
-/// matrix land on disjoint positions and their rows on disjoint columns ([`cone_split`]): the
-/// assembly and the cone parts of the solves then give the sequential results bit for bit.
+/// before `row`), the second the others, about half of the cone rows each. Valid when the two
+/// halves' cone blocks of the reduced matrix land on disjoint positions and their rows on disjoint
+/// columns ([`cone_split`]): the assembly and the cone parts of the solves then give the sequential
+/// results bit for bit.
 #[derive(Debug, Clone, Copy)]
 struct ConeSplit {
     cone: usize,
@@ -123,7 +124,7 @@ struct ConeSplit {
 /// Fewer cones than this stay on one thread (a hand-over costs about a microsecond).
 const MIN_SPLIT_CONES: usize = 256;
 
-/// A split of the cones near the middle row (see [`ConeSplit`]), or `None`.
+/// A valid split of the cones near half of the cone rows (see [`ConeSplit`]), or `None`.
 fn cone_split(
     cones: &[ConeBlock],
     soc: &[SocElimination],
@@ -292,8 +293,9 @@ pub(crate) struct StructuredIpm {
 
 impl StructuredIpm {
     /// Symbolic analysis of a QP structure; `None` if it holds a cone this solver does not handle.
-    /// With `parallel`, on a machine with more than one core, the leaf eliminations of the
-    /// factorizations and solves run on two threads when they split (bit for bit the same results).
+    /// With `parallel`, on a machine with more than one core, the leaf eliminations and the cone work
+    /// of the factorizations and solves run on two threads when they split (bit for bit the same
+    /// results).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
         parallel: bool,
@@ -477,16 +479,21 @@ impl StructuredIpm {
         let cores = std::thread::available_parallelism().map_or(1, usize::from);
         let cone_rows: Vec<usize> = (0..m).filter(|&r| eq_node[r] == usize::MAX).collect();
         let arows = Gather::new(row_ptr, row_col, n)?;
-        let split = cone_split(
-            &blocks,
-            &soc,
-            &arows,
-            (&nn_ptr, &nn_pos),
-            &cone_rows,
-            len,
-            n,
-        );
-        let helper = (parallel && cores > 1 && (sym.splits() || split.is_some()))
+        let two = parallel && cores > 1;
+        let split = two
+            .then(|| {
+                cone_split(
+                    &blocks,
+                    &soc,
+                    &arows,
+                    (&nn_ptr, &nn_pos),
+                    &cone_rows,
+                    len,
+                    n,
+                )
+            })
+            .flatten();
+        let helper = (two && (sym.splits() || split.is_some()))
             .then(|| HelperThread::start_spinning(HELPER_SPIN))
             .flatten();
         let local = soc
@@ -569,7 +576,11 @@ impl StructuredIpm {
             warm_started: false,
             helper,
             split,
-            local_b: zeros(2 * local),
+            local_b: if split.is_some() {
+                zeros(2 * local)
+            } else {
+                Vec::new()
+            },
             cones: blocks,
             sym,
         })

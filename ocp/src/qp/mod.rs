@@ -77,7 +77,7 @@ pub struct ConicQp {
     backend: QpBackend,
     /// Warm-start the structured interior point from its last solution ([`QpSettings::warm_start`]).
     warm_start: bool,
-    /// Two threads for the structured interior point's leaf eliminations ([`QpSettings::parallel`]).
+    /// Two threads for the structured interior point's leaves and cones ([`QpSettings::parallel`]).
     parallel: bool,
     /// stride's structured interior point (built at the first solve; `None` inside if unsupported).
     ipm: Option<Option<Box<StructuredIpm>>>,

@@ -54,9 +54,9 @@ pub struct QpSettings {
     /// locomotion solves. A warm-started solve that fails is retried cold before Clarabel gets it.
     #[serde(default = "default_true")]
     pub warm_start: bool,
-    /// Eliminate the structured interior point's leaves (the point forces of the locomotion OCP) on
-    /// two threads, where the machine has two cores and the QP has enough of them. The results are
-    /// bit for bit those of one thread.
+    /// Run the structured interior point's leaf eliminations (the point forces of the locomotion OCP)
+    /// and its cone work on two threads, where the machine has two cores and the QP has enough of
+    /// them. The results are bit for bit those of one thread.
     #[serde(default = "default_true")]
     pub parallel: bool,
 }
