@@ -38,8 +38,29 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub repeat: u32,
     /// Run on one thread: the evaluations and the QP solves (by default both are split over two).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "compare_threads")]
     pub single_thread: bool,
+    /// Compare the default threads against `--single-thread` instead: each case is solved `--repeat`
+    /// times (at least 5) in each setting, alternately, and the table gives both medians and their
+    /// ratio, with a verdict on the default never being more than 5 % slower.
+    #[arg(long)]
+    pub compare_threads: bool,
+    /// Run beside busy processes (one spinning loop each, started by the bench and stopped at its
+    /// end): one per core, or N. Implies `--compare-threads`.
+    #[arg(long, value_name = "N", num_args = 0..=1, default_missing_value = "0")]
+    pub busy: Option<usize>,
+    /// Only these bundled scenarios (repeatable; default: all of them).
+    #[arg(long = "scenario", value_name = "NAME", value_parser = clap::builder::PossibleValuesParser::new(BUILTIN_SCENARIOS))]
+    pub scenarios: Vec<String>,
+}
+
+impl BenchArgs {
+    /// The bundled scenarios to run.
+    fn scenarios(&self) -> impl Iterator<Item = &'static str> + '_ {
+        BUILTIN_SCENARIOS
+            .into_iter()
+            .filter(|n| self.scenarios.is_empty() || self.scenarios.iter().any(|s| s == n))
+    }
 }
 
 /// The thesis's Table 4.1 figures (MUSCOD-II, i7 2.2 GHz): scenario, control, motion s, time s, iterations.
@@ -56,6 +77,9 @@ const THESIS: [(&str, ControlKind, &str); 4] = [
 
 /// Runs the subcommand.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    if args.compare_threads || args.busy.is_some() {
+        return compare_threads(&args);
+    }
     let mut out = std::io::stdout().lock();
     writeln!(
         out,
@@ -86,27 +110,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     let mut long_steps = Vec::new();
     let mut results = Vec::new();
-    for name in BUILTIN_SCENARIOS {
+    for name in args.scenarios() {
         let sc = Scenario::builtin(name, robot.clone())?;
         let mixtures = (!args.no_occupancy && robot.is_none())
             .then(|| OccupancyModel::builtin(&sc.robot.name).ok())
             .flatten()
             .map(|m| mixtures_from_model(&m));
         for control in [ControlKind::Wrench, ControlKind::Forces] {
-            let defaults = LocomotionSettings::default();
-            let settings = LocomotionSettings {
-                control,
-                occupancy: mixtures.is_some(),
-                sqp: ocp::SqpSettings {
-                    parallel_evaluation: !args.single_thread,
-                    qp: ocp::QpSettings {
-                        parallel: !args.single_thread,
-                        ..defaults.sqp.qp.clone()
-                    },
-                    ..defaults.sqp.clone()
-                },
-                ..defaults
-            };
+            let settings = settings_for(control, mixtures.is_some(), args.single_thread);
             let p = ResolvedProblem::new(&sc, &settings, mixtures.as_ref())?;
             let mut times = Vec::with_capacity(args.repeat as usize);
             let mut s = solve(&p, None)?;
@@ -121,10 +132,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 format!(" [{lo:.3}-{hi:.3} s over {} runs]", times.len())
             });
             let c = Checks::compute(&p, &s)?;
-            let tag = match control {
-                ControlKind::Wrench => "wrench",
-                ControlKind::Forces => "forces",
-            };
+            let tag = control_tag(control);
             let thesis = THESIS
                 .iter()
                 .find(|(n, k, _)| *n == name && *k == control)
@@ -186,6 +194,168 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     )?;
     for line in target_lines(&results) {
         writeln!(out, "  {line}")?;
+    }
+    Ok(())
+}
+
+/// The largest ratio of the default's median time to `--single-thread`'s that the threads comparison
+/// accepts (the internals issue: the default must never be slower than one thread, whatever the load).
+const THREADS_RATIO_LIMIT: f64 = 1.05;
+
+/// `stride bench --compare-threads` / `--busy`: every case in both thread settings, alternately.
+fn compare_threads(args: &BenchArgs) -> anyhow::Result<()> {
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
+    let busy = match args.busy {
+        Some(0) => cores,
+        Some(n) => n,
+        None => 0,
+    };
+    let _burners = Burners::start(busy)?;
+    let repeat = args.repeat.max(5) as usize;
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
+        "default threads against --single-thread, {repeat} alternating solves each, {busy} busy process(es) on {cores} core(s)"
+    )?;
+    writeln!(
+        out,
+        "{:<22} {:<7} {:>12} {:>12} {:>7}  (ratio: median of the ratios of back-to-back pairs)",
+        "scenario", "control", "default [s]", "single [s]", "ratio"
+    )?;
+    let robot = super::solve::robot_of(
+        None,
+        args.urdf.as_ref(),
+        args.srdf.as_ref(),
+        &args.package_roots,
+    )?;
+    let mut worst: f64 = 0.0;
+    let mut all_converged = true;
+    for name in args.scenarios() {
+        let sc = Scenario::builtin(name, robot.clone())?;
+        let mixtures = (!args.no_occupancy && robot.is_none())
+            .then(|| OccupancyModel::builtin(&sc.robot.name).ok())
+            .flatten()
+            .map(|m| mixtures_from_model(&m));
+        for control in [ControlKind::Wrench, ControlKind::Forces] {
+            let problems = [false, true].map(|single| {
+                let settings = settings_for(control, mixtures.is_some(), single);
+                ResolvedProblem::new(&sc, &settings, mixtures.as_ref())
+            });
+            let [default, single] = problems;
+            let (default, single) = (default?, single?);
+            let (mut td, mut ts, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+            for k in 0..repeat {
+                // Alternate which setting goes first, so that neither always follows the other.
+                let order = if k % 2 == 0 {
+                    [(&default, &mut td), (&single, &mut ts)]
+                } else {
+                    [(&single, &mut ts), (&default, &mut td)]
+                };
+                for (p, times) in order {
+                    let s = solve(p, None)?;
+                    all_converged &= s.converged();
+                    times.push(s.sqp.timing.total);
+                }
+                ratios.push(td[k] / ts[k]);
+            }
+            let ratio = median(&mut ratios);
+            worst = worst.max(ratio);
+            writeln!(
+                out,
+                "{:<22} {:<7} {:>12.4} {:>12.4} {:>7.3}",
+                name,
+                control_tag(control),
+                median(&mut td),
+                median(&mut ts),
+                ratio
+            )?;
+        }
+    }
+    let met = worst <= THREADS_RATIO_LIMIT && all_converged;
+    writeln!(
+        out,
+        "default / --single-thread at most {THREADS_RATIO_LIMIT} on every case: largest ratio {worst:.3} ({})",
+        if met { "met" } else { "NOT met" }
+    )?;
+    Ok(())
+}
+
+/// The locomotion settings of a bench case.
+fn settings_for(control: ControlKind, occupancy: bool, single_thread: bool) -> LocomotionSettings {
+    let defaults = LocomotionSettings::default();
+    LocomotionSettings {
+        control,
+        occupancy,
+        sqp: ocp::SqpSettings {
+            parallel_evaluation: !single_thread,
+            qp: ocp::QpSettings {
+                parallel: !single_thread,
+                ..defaults.sqp.qp.clone()
+            },
+            ..defaults.sqp.clone()
+        },
+        ..defaults
+    }
+}
+
+/// How the tables name a control formulation.
+fn control_tag(control: ControlKind) -> &'static str {
+    match control {
+        ControlKind::Wrench => "wrench",
+        ControlKind::Forces => "forces",
+    }
+}
+
+/// The median of some timings (sorted in place; not empty).
+fn median(times: &mut [f64]) -> f64 {
+    median_of(times).map_or(times[0], |m| m.0)
+}
+
+/// Busy processes for the busy-machine comparison: copies of this program spinning in
+/// `stride busy-loop`, which end when their standard input closes (this process exits or drops them).
+struct Burners(Vec<std::process::Child>);
+
+impl Burners {
+    fn start(n: usize) -> anyhow::Result<Self> {
+        let exe = std::env::current_exe().context("locating the stride executable")?;
+        let mut children = Self(Vec::with_capacity(n));
+        for _ in 0..n {
+            let child = std::process::Command::new(&exe)
+                .arg("busy-loop")
+                .stdin(std::process::Stdio::piped())
+                .stdout(std::process::Stdio::null())
+                .spawn()
+                .with_context(|| format!("starting a busy process `{} busy-loop`", exe.display()))?;
+            children.0.push(child);
+        }
+        // Let them reach their loops before the first solve.
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        Ok(children)
+    }
+}
+
+impl Drop for Burners {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// `stride busy-loop` (hidden): spins on one core until standard input closes.
+pub fn busy_loop() -> anyhow::Result<()> {
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = std::sync::Arc::clone(&done);
+    std::thread::spawn(move || {
+        let _ = std::io::Read::read_to_end(&mut std::io::stdin(), &mut Vec::new());
+        flag.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
+    let mut x = 0u64;
+    while !done.load(std::sync::atomic::Ordering::Relaxed) {
+        for k in 0..100_000u64 {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(k));
+        }
     }
     Ok(())
 }

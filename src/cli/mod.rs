@@ -39,6 +39,9 @@ pub enum Command {
     Mpc(mpc::MpcArgs),
     /// Solve the multi-contact centroidal OCP (thesis eq. 4.20) on a scenario.
     Solve(solve::SolveArgs),
+    /// Spin on one core until standard input closes (the busy processes of `stride bench --busy`).
+    #[command(hide = true)]
+    BusyLoop,
 }
 
 /// Dispatches a parsed command line.
@@ -60,5 +63,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Learn(a) => learn::run(a),
         Command::Mpc(a) => mpc::run(a),
         Command::Solve(a) => solve::run(a),
+        Command::BusyLoop => bench::busy_loop(),
     }
 }

@@ -24,7 +24,7 @@
 use clarabel::solver::SupportedConeT;
 
 use super::kkt::KktSymbolic;
-use crate::helper_thread::{HelperThread, SharedSlice};
+use crate::helper_thread::{HelperThread, SharedSlice, machine_is_busy};
 
 /// Up to two refinement steps per corrector solve, each skipped when the solve is already accurate
 /// to 1e-12 (the tightest QP tolerance is 1e-10); each step costs three sparse products and a solve.
@@ -966,11 +966,13 @@ impl StructuredIpm {
             std::mem::take(&mut self.local_b),
         );
         let mut helper = self.helper.take();
+        // On a busy machine the sequential path, which gives the same bits (see `helper_thread`).
+        let split = helper.is_some() && !machine_is_busy();
         {
             let kkt = SharedSlice::new(&mut fact);
             let this = &*self;
             let (nc, ns) = (this.cones.len(), this.soc.len());
-            match (helper.as_mut(), this.split) {
+            match (helper.as_mut().filter(|_| split), this.split) {
                 (Some(h), Some(sp)) => h.run(
                     &mut || this.assemble_cones(sp.cone..nc, sp.soc..ns, d, kkt, &mut lb),
                     || this.assemble_cones(0..sp.cone, 0..sp.soc, d, kkt, &mut la),
@@ -981,10 +983,14 @@ impl StructuredIpm {
         self.fact = fact;
         self.local = la;
         self.local_b = lb;
+        let replaced = self.sym.factor(
+            &mut self.fact,
+            1e-13,
+            2e-7,
+            helper.as_mut().filter(|_| split),
+        );
         self.helper = helper;
-        self.sym
-            .factor(&mut self.fact, 1e-13, 2e-7, self.helper.as_mut())
-            .is_some()
+        replaced.is_some()
     }
 
     /// Adds the scaled rows of the nonnegative `cones` and of the second-order-cone eliminations
@@ -1128,12 +1134,13 @@ impl StructuredIpm {
         let mut rhs = std::mem::take(&mut self.rhs);
         let mut dz = std::mem::take(&mut self.dz);
         let mut helper = self.helper.take();
+        let split = helper.is_some() && !machine_is_busy();
         rhs[..n].copy_from_slice(&self.bx);
         {
             let shared = SharedSlice::new(&mut rhs);
             let this = &*self;
             let (nc, nr) = (this.cones.len(), this.cone_rows.len());
-            match (helper.as_mut(), this.split) {
+            match (helper.as_mut().filter(|_| split), this.split) {
                 (Some(h), Some(sp)) => {
                     let (ta, tb) = t.split_at_mut(sp.row);
                     h.run(
@@ -1147,14 +1154,18 @@ impl StructuredIpm {
         for &(r, e) in &self.eq_rows {
             rhs[e] = self.br[r];
         }
-        self.sym
-            .solve(&self.fact, &mut rhs, &mut self.sol, helper.as_mut());
+        self.sym.solve(
+            &self.fact,
+            &mut rhs,
+            &mut self.sol,
+            helper.as_mut().filter(|_| split),
+        );
         self.dx.copy_from_slice(&rhs[..n]);
         // Δz = W⁻²(G Δx - bz) on cone rows; Δy on zero rows.
         {
             let this = &*self;
             let (nc, nr) = (this.cones.len(), this.cone_rows.len());
-            match (helper.as_mut(), this.split) {
+            match (helper.as_mut().filter(|_| split), this.split) {
                 (Some(h), Some(sp)) => {
                     let (ua, ub) = u.split_at_mut(sp.row);
                     let (za, zb) = dz.split_at_mut(sp.row);

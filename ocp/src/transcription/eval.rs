@@ -3,7 +3,7 @@
 use super::{Block, BlockKind, HessianMode, PhaseLayout, Transcription};
 use crate::autodiff::{D1, D2, Eval, FunctionObject, W1, W2, eps1, eps1_into, eps12, seed1, seed2};
 use crate::error::{OcpError, Result};
-use crate::helper_thread::HelperThread;
+use crate::helper_thread::{HelperThread, machine_is_busy};
 use crate::integrators::{Rk4Scratch, integrate_interval};
 use crate::problem::{CostForm, Phase, Placement};
 use num_dual::DualNum;
@@ -190,6 +190,14 @@ pub struct Workspace {
     ggn_t: Vec<f64>,
     /// The kept part of a Hessian block whose local variables are not all kept.
     hkept: Vec<f64>,
+    /// The first interval (in phase order, counted over all phases) of the second group of
+    /// intervals, whose objective and gradient are summed apart and added at the end: where half of
+    /// the RK4 substeps lie on either side, for transcriptions of [`SPLIT_MIN_INTERVALS`] or more.
+    /// The helper thread of [`Workspace::set_parallel`] evaluates that group; one thread sums the
+    /// same groups, so that the results are the same bits on one thread or two.
+    group_from: Option<usize>,
+    /// The second group's gradient when one thread evaluates it.
+    gradient_b: Vec<f64>,
     /// The helper that evaluates the later intervals in parallel (see [`Workspace::set_parallel`]).
     split: SplitSlot,
 }
@@ -198,13 +206,36 @@ pub struct Workspace {
 /// (measured on a 2-core virtual machine), and an interval some 5-50 µs of work.
 const SPLIT_MIN_INTERVALS: usize = 16;
 
-/// The split evaluation: a second workspace, its thread, and the first interval (in phase order,
-/// counted over all phases) it evaluates.
+/// [`Workspace::group_from`] of a transcription: the interval after which half of the RK4 substeps
+/// lie, or `None` below [`SPLIT_MIN_INTERVALS`] intervals (or where one group would be empty).
+fn second_group(tr: &Transcription) -> Option<usize> {
+    if tr.interval_count() < SPLIT_MIN_INTERVALS {
+        return None;
+    }
+    let weights: Vec<usize> = tr
+        .problem
+        .phases
+        .iter()
+        .flat_map(|p| std::iter::repeat_n(p.substeps, p.intervals))
+        .collect();
+    let total: usize = weights.iter().sum();
+    let mut acc = 0;
+    let from = weights
+        .iter()
+        .position(|w| {
+            acc += w;
+            2 * acc >= total
+        })
+        .map_or(weights.len(), |p| p + 1);
+    (from > 0 && from < weights.len()).then_some(from)
+}
+
+/// The split evaluation: a second workspace and its thread, for the intervals from
+/// `Workspace::group_from` on.
 #[derive(Debug)]
 struct Split {
     ws: Workspace,
     thread: HelperThread,
-    from: usize,
 }
 
 /// `None` on one thread. Cloning a workspace starts a new helper thread for the clone.
@@ -217,7 +248,6 @@ impl Clone for SplitSlot {
             Some(Box::new(Split {
                 ws: sp.ws.clone(),
                 thread: HelperThread::start()?,
-                from: sp.from,
             }))
         }))
     }
@@ -328,8 +358,13 @@ impl Workspace {
             affine_jacobians: false,
             ggn_t: vec![0.0; nn * nloc],
             hkept: vec![0.0; kept],
+            group_from: second_group(tr),
+            gradient_b: Vec::new(),
             split: SplitSlot(None),
         };
+        if ws.group_from.is_some() {
+            ws.gradient_b = vec![0.0; tr.layout.n];
+        }
         // Constant Jacobian entries are written once.
         for b in &tr.blocks {
             let base = b.slot + b.rows * b.vars.len();
@@ -342,47 +377,23 @@ impl Workspace {
 
     /// Evaluates the intervals on two threads (`true`, the default) or on the calling thread only.
     /// Two threads are used only for transcriptions of at least 16 intervals on a machine with more
-    /// than one core, and cost a second set of buffers and one parked thread per workspace. The
-    /// results agree with one thread's to rounding (the gradient's sums are grouped differently)
-    /// and are the same from one evaluation to the next. Turning it on starts the thread (and
-    /// allocates); it stays off if the system refuses a thread.
+    /// than one core, and cost a second set of buffers and one parked thread per workspace; while the
+    /// machine is busy with other work the calling thread evaluates alone (see `helper_thread`). The
+    /// results are the same bits either way. Turning it on starts the thread (and allocates); it
+    /// stays off if the system refuses a thread.
     pub fn set_parallel(&mut self, tr: &Transcription, on: bool) {
-        let intervals = tr.interval_count();
         let cores = std::thread::available_parallelism().map_or(1, usize::from);
-        if !on || intervals < SPLIT_MIN_INTERVALS || cores < 2 {
+        if !on || self.group_from.is_none() || cores < 2 {
             self.split = SplitSlot(None);
             return;
         }
         if self.split.0.is_some() {
             return;
         }
-        // Split where half of the RK4 substeps lie on either side.
-        let weights: Vec<usize> = tr
-            .problem
-            .phases
-            .iter()
-            .flat_map(|p| std::iter::repeat_n(p.substeps, p.intervals))
-            .collect();
-        let total: usize = weights.iter().sum();
-        let mut acc = 0;
-        let from = weights
-            .iter()
-            .position(|w| {
-                acc += w;
-                2 * acc >= total
-            })
-            .map_or(weights.len(), |p| p + 1);
-        if from == 0 || from >= weights.len() {
-            return;
-        }
         let mut helper = Workspace::new_serial(tr);
         helper.analytic = self.analytic;
         if let Some(thread) = HelperThread::start() {
-            self.split = SplitSlot(Some(Box::new(Split {
-                ws: helper,
-                thread,
-                from,
-            })));
+            self.split = SplitSlot(Some(Box::new(Split { ws: helper, thread })));
         }
     }
 
@@ -483,21 +494,31 @@ impl Transcription {
             mode,
             lam,
         };
-        if let Some(mut sp) = ws.split.0.take() {
-            // A panic in a user function, on either thread, is re-raised once the split is back in
-            // place, so the workspace keeps its two threads. Every evaluation rewrites what it reads
-            // of the helper's workspace, so nothing a half-done evaluation left there is used.
-            let done = panic::catch_unwind(AssertUnwindSafe(|| {
-                self.split_evaluation(&mut sp, z, ws, pass)
-            }));
-            ws.split.0 = Some(sp);
-            match done {
-                Ok(result) => result?,
-                Err(payload) => panic::resume_unwind(payload),
+        let split = ws.split.0.take();
+        match (split, ws.group_from) {
+            (Some(mut sp), Some(from)) if !machine_is_busy() => {
+                // A panic in a user function, on either thread, is re-raised once the split is back
+                // in place, so the workspace keeps its two threads. Every evaluation rewrites what
+                // it reads of the helper's workspace, so nothing a half-done evaluation left there
+                // is used.
+                let done = panic::catch_unwind(AssertUnwindSafe(|| {
+                    self.split_evaluation(&mut sp, from, z, ws, pass)
+                }));
+                ws.split.0 = Some(sp);
+                match done {
+                    Ok(result) => result?,
+                    Err(payload) => panic::resume_unwind(payload),
+                }
             }
-        } else {
-            self.interval_range(0, self.interval_count(), z, ws, pass)?;
-            self.node_terms(z, ws, pass)?;
+            (split, Some(from)) => {
+                ws.split.0 = split;
+                self.grouped_evaluation(from, z, ws, pass)?;
+            }
+            (split, None) => {
+                ws.split.0 = split;
+                self.interval_range(0, self.interval_count(), z, ws, pass)?;
+                self.node_terms(z, ws, pass)?;
+            }
         }
         if deriv {
             ws.affine_jacobians = true;
@@ -569,17 +590,13 @@ impl Transcription {
     fn split_evaluation(
         &self,
         sp: &mut Split,
+        from: usize,
         z: &[f64],
         ws: &mut Workspace,
         pass: Pass<'_>,
     ) -> Result<()> {
         let total = self.interval_count();
-        let Split {
-            ws: hw,
-            thread,
-            from,
-        } = sp;
-        let from = *from;
+        let Split { ws: hw, thread } = sp;
         hw.objective = 0.0;
         hw.analytic_count = 0;
         if pass.deriv {
@@ -623,6 +640,39 @@ impl Transcription {
                 for r in self.hblocks[self.interval_hblock[k][i]].active_ranges() {
                     ws.hblk[r.clone()].copy_from_slice(&hw.hblk[r]);
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// [`Self::split_evaluation`] on this thread alone: the same sums in the same groups (the
+    /// intervals before `from` and the node terms, then the intervals from `from` on, summed apart
+    /// and added), so the same bits, without a second workspace to copy from.
+    fn grouped_evaluation(
+        &self,
+        from: usize,
+        z: &[f64],
+        ws: &mut Workspace,
+        pass: Pass<'_>,
+    ) -> Result<()> {
+        self.interval_range(0, from, z, ws, pass)?;
+        let nodes = self.node_terms(z, ws, pass);
+        let objective = std::mem::replace(&mut ws.objective, 0.0);
+        if pass.deriv {
+            ws.gradient_b.fill(0.0);
+            std::mem::swap(&mut ws.gradient, &mut ws.gradient_b);
+        }
+        let theirs = self.interval_range(from, self.interval_count(), z, ws, pass);
+        if pass.deriv {
+            std::mem::swap(&mut ws.gradient, &mut ws.gradient_b);
+        }
+        theirs?;
+        nodes?;
+        // (Addition commutes: the same bits as the split's `ws.objective += hw.objective`.)
+        ws.objective += objective;
+        if pass.deriv {
+            for (g, h) in ws.gradient.iter_mut().zip(&ws.gradient_b) {
+                *g += h;
             }
         }
         Ok(())
