@@ -74,8 +74,9 @@ pub use problem::{
     Affine, Cone, ControlParametrization, Duration, Dynamics, Function, Guess, Phase, PhaseGuess,
     Problem, ProblemBuilder,
 };
+pub use qp::{QpBackend, QpSettings};
 pub use sqp::{
-    QpBackend, QpSettings, Regularization, RegularizationScratch, Sqp, SqpInfo, SqpSettings,
-    SqpSolution, SqpStatus, SqpTiming,
+    Regularization, RegularizationScratch, Sqp, SqpInfo, SqpSettings, SqpSolution, SqpStatus,
+    SqpTiming,
 };
 pub use transcription::{EvalRequest, HessianMode, Layout, Transcription, Workspace};

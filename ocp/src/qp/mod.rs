@@ -20,6 +20,7 @@
 mod envelope;
 mod ipm;
 mod kkt;
+mod settings;
 
 use std::time::Instant;
 
@@ -29,8 +30,9 @@ use clarabel::solver::{
 };
 
 use crate::problem::Cone;
-use crate::sqp::{QpBackend, QpSettings};
 use crate::transcription::{CscPattern, Transcription, Workspace};
+pub use settings::{QpBackend, QpSettings};
+
 use ipm::{IpmStatus, IpmTolerances, QpData, StructuredIpm};
 
 /// The outcome of one QP solve.

@@ -26,7 +26,7 @@ use std::time::Instant;
 use clarabel::solver::SolverStatus;
 
 pub use regularization::{Regularization, RegularizationScratch};
-pub use settings::{QpBackend, QpSettings, SqpSettings};
+pub use settings::SqpSettings;
 pub use solution::{KktResiduals, SqpInfo, SqpSolution, SqpStatus, SqpTiming};
 
 use crate::problem::Cone;
