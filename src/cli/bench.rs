@@ -2,7 +2,6 @@
 //! shipped mixtures unless `--no-occupancy`), the columns of thesis Table 4.1 beside the thesis's own
 //! figures, and the Fig. 4.8 overlay (wrench vs forces on `long-steps`).
 use std::io::Write;
-use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
@@ -13,22 +12,18 @@ use robotics::locomotion::{
 };
 use robotics::occupancy::OccupancyModel;
 
+use super::options::{OutArgs, RobotArgs, ThreadArgs};
+
 /// Arguments of `stride bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     /// Where to write the Fig. 4.8 overlay (`long-steps-state.svg`).
-    #[arg(long, default_value = "out")]
-    pub out: PathBuf,
-    /// Run every scenario on a robot built from this URDF (mass and CoM height from the model; sole size
-    /// and height-scaled kinematic box of the TALOS class) instead of each scenario's built-in class.
-    #[arg(long)]
-    pub urdf: Option<PathBuf>,
-    /// SRDF of the `--urdf` robot (reference postures).
-    #[arg(long, requires = "urdf")]
-    pub srdf: Option<PathBuf>,
-    /// Package root for `package://` URIs of the URDF (repeatable).
-    #[arg(long = "package-root", requires = "urdf")]
-    pub package_roots: Vec<PathBuf>,
+    #[command(flatten)]
+    pub out: OutArgs,
+    /// Run every scenario on this robot (a URDF: mass and CoM height from the model) instead of each
+    /// scenario's built-in class.
+    #[command(flatten)]
+    pub robot: RobotArgs,
     /// Solve without the occupancy term (by default the built-in robots use their shipped mixtures, as
     /// `stride solve` does; a `--urdf` robot has none and always runs without).
     #[arg(long)]
@@ -37,9 +32,9 @@ pub struct BenchArgs {
     /// single runs on a shared machine vary by tens of percent.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100))]
     pub repeat: u32,
-    /// Run on one thread: the evaluations and the QP solves (by default both are split over two).
-    #[arg(long, conflicts_with = "compare_threads")]
-    pub single_thread: bool,
+    /// Threads (not with `--compare-threads`, which runs both settings).
+    #[command(flatten)]
+    pub threads: ThreadArgs,
     /// Compare the default threads against `--single-thread` instead: each case is solved `--repeat`
     /// times (at least 5) in each setting, alternately, and the table gives both medians and their
     /// ratio, with a verdict on the default never being more than 5 % slower.
@@ -78,6 +73,9 @@ const THESIS: [(&str, ControlKind, &str); 4] = [
 /// Runs the subcommand.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if args.compare_threads || args.busy.is_some() {
+        if args.threads.single_thread {
+            anyhow::bail!("--single-thread and --compare-threads/--busy: the comparison runs both");
+        }
         return compare_threads(&args);
     }
     let mut out = std::io::stdout().lock();
@@ -95,12 +93,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         "sens",
         "status"
     )?;
-    let robot = super::solve::robot_of(
-        None,
-        args.urdf.as_ref(),
-        args.srdf.as_ref(),
-        &args.package_roots,
-    )?;
+    let robot = args.robot.spec()?;
     if let Some(r) = &robot {
         writeln!(
             out,
@@ -117,7 +110,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             .flatten()
             .map(|m| mixtures_from_model(&m));
         for control in [ControlKind::Wrench, ControlKind::Forces] {
-            let settings = settings_for(control, mixtures.is_some(), args.single_thread);
+            let settings = settings_for(control, mixtures.is_some(), args.threads);
             let p = ResolvedProblem::new(&sc, &settings, mixtures.as_ref())?;
             let mut times = Vec::with_capacity(args.repeat as usize);
             let mut s = solve(&p, None)?;
@@ -182,9 +175,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let series: Vec<(&str, &_)> = long_steps.iter().map(|(t, s)| (*t, s)).collect();
         let mut svg = Vec::new();
         robotics::locomotion::figures::write_state_svg(&series, mass, &mut svg)?;
-        std::fs::create_dir_all(&args.out)
-            .with_context(|| format!("creating `{}`", args.out.display()))?;
-        let p = args.out.join("long-steps-state.svg");
+        let p = args.out.create()?.join("long-steps-state.svg");
         std::fs::write(&p, svg).with_context(|| format!("writing `{}`", p.display()))?;
         writeln!(out, "wrote {}", p.display())?;
     }
@@ -215,19 +206,14 @@ fn compare_threads(args: &BenchArgs) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
     writeln!(
         out,
-        "default threads against --single-thread, {repeat} alternating solves each, {busy} busy process(es) on {cores} core(s)"
+        "default threads against --single-thread, {busy} busy process(es) on {cores} core(s): back-to-back pairs of solves (which goes first alternates), at least {repeat} pairs and {COMPARE_SECONDS} s of solving per case"
     )?;
     writeln!(
         out,
-        "{:<22} {:<7} {:>12} {:>12} {:>7}  (ratio: median of the ratios of back-to-back pairs)",
-        "scenario", "control", "default [s]", "single [s]", "ratio"
+        "{:<22} {:<7} {:>6} {:>12} {:>12} {:>7}  {:<13}",
+        "scenario", "control", "pairs", "default [s]", "single [s]", "ratio", "95 % interval"
     )?;
-    let robot = super::solve::robot_of(
-        None,
-        args.urdf.as_ref(),
-        args.srdf.as_ref(),
-        &args.package_roots,
-    )?;
+    let robot = args.robot.spec()?;
     let mut worst: f64 = 0.0;
     let mut all_converged = true;
     for name in args.scenarios() {
@@ -238,13 +224,20 @@ fn compare_threads(args: &BenchArgs) -> anyhow::Result<()> {
             .map(|m| mixtures_from_model(&m));
         for control in [ControlKind::Wrench, ControlKind::Forces] {
             let problems = [false, true].map(|single| {
-                let settings = settings_for(control, mixtures.is_some(), single);
+                let threads = ThreadArgs {
+                    single_thread: single,
+                };
+                let settings = settings_for(control, mixtures.is_some(), threads);
                 ResolvedProblem::new(&sc, &settings, mixtures.as_ref())
             });
             let [default, single] = problems;
             let (default, single) = (default?, single?);
             let (mut td, mut ts, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
-            for k in 0..repeat {
+            let clock = std::time::Instant::now();
+            let mut k = 0;
+            while k < repeat
+                || (clock.elapsed().as_secs_f64() < COMPARE_SECONDS && k < COMPARE_MAX_PAIRS)
+            {
                 // Alternate which setting goes first, so that neither always follows the other.
                 let order = if k % 2 == 0 {
                     [(&default, &mut td), (&single, &mut ts)]
@@ -257,45 +250,62 @@ fn compare_threads(args: &BenchArgs) -> anyhow::Result<()> {
                     times.push(s.sqp.timing.total);
                 }
                 ratios.push(td[k] / ts[k]);
+                k += 1;
             }
             let ratio = median(&mut ratios);
+            let (lo, hi) = median_interval(&ratios);
             worst = worst.max(ratio);
             writeln!(
                 out,
-                "{:<22} {:<7} {:>12.4} {:>12.4} {:>7.3}",
+                "{:<22} {:<7} {:>6} {:>12.4} {:>12.4} {:>7.3}  {:.3}-{:.3}",
                 name,
                 control_tag(control),
+                k,
                 median(&mut td),
                 median(&mut ts),
-                ratio
+                ratio,
+                lo,
+                hi
             )?;
         }
     }
     let met = worst <= THREADS_RATIO_LIMIT && all_converged;
     writeln!(
         out,
-        "default / --single-thread at most {THREADS_RATIO_LIMIT} on every case: largest ratio {worst:.3} ({})",
+        "default / --single-thread at most {THREADS_RATIO_LIMIT} on every case (median of the pairs' ratios): largest {worst:.3} ({})",
         if met { "met" } else { "NOT met" }
     )?;
     Ok(())
 }
 
+/// Solving time per case of the threads comparison before it stops adding pairs (a busy machine's
+/// timings vary two-fold from one solve to the next, as a thread gets a core to itself or shares
+/// one, so small cases need many pairs for a median within a few percent).
+const COMPARE_SECONDS: f64 = 10.0;
+
+/// The most pairs of one case.
+const COMPARE_MAX_PAIRS: usize = 400;
+
+/// The 95 % confidence interval of the median of sorted `values` from their order statistics
+/// (the binomial count of values below the median, in its normal approximation).
+fn median_interval(sorted: &[f64]) -> (f64, f64) {
+    let n = sorted.len();
+    let spread = 0.98 * (n as f64).sqrt();
+    // 1-based ranks floor(n/2 - 0.98 √n) and ceil(1 + n/2 + 0.98 √n).
+    let lo = ((0.5 * n as f64 - spread).floor() as usize).clamp(1, n);
+    let hi = ((1.0 + 0.5 * n as f64 + spread).ceil() as usize).clamp(1, n);
+    (sorted[lo - 1], sorted[hi - 1])
+}
+
 /// The locomotion settings of a bench case.
-fn settings_for(control: ControlKind, occupancy: bool, single_thread: bool) -> LocomotionSettings {
-    let defaults = LocomotionSettings::default();
-    LocomotionSettings {
+fn settings_for(control: ControlKind, occupancy: bool, threads: ThreadArgs) -> LocomotionSettings {
+    let mut settings = LocomotionSettings {
         control,
         occupancy,
-        sqp: ocp::SqpSettings {
-            parallel_evaluation: !single_thread,
-            qp: ocp::QpSettings {
-                parallel: !single_thread,
-                ..defaults.sqp.qp.clone()
-            },
-            ..defaults.sqp.clone()
-        },
-        ..defaults
-    }
+        ..LocomotionSettings::default()
+    };
+    threads.apply(&mut settings.sqp);
+    settings
 }
 
 /// How the tables name a control formulation.
@@ -325,7 +335,9 @@ impl Burners {
                 .stdin(std::process::Stdio::piped())
                 .stdout(std::process::Stdio::null())
                 .spawn()
-                .with_context(|| format!("starting a busy process `{} busy-loop`", exe.display()))?;
+                .with_context(|| {
+                    format!("starting a busy process `{} busy-loop`", exe.display())
+                })?;
             children.0.push(child);
         }
         // Let them reach their loops before the first solve.
@@ -482,6 +494,14 @@ mod tests {
         // A fast solve that did not converge meets nothing.
         results[0].converged = false;
         assert!(target_lines(&results)[0].ends_with("(NOT met)"));
+    }
+
+    #[test]
+    fn the_median_interval_brackets_the_median() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        // n = 100: the 40th and 61st values (ranks 50 - 9.8 and 51 + 9.8).
+        assert_eq!(super::median_interval(&v), (40.0, 61.0));
+        assert_eq!(super::median_interval(&[2.0]), (2.0, 2.0));
     }
 
     #[test]

@@ -5,35 +5,27 @@
 //! `--config`, `half_sitting` when the model has it, else the neutral configuration. The SRDF's
 //! `root_joint` entry places the free-floating base (TALOS' `half_sitting` puts it at
 //! (0, 0, 1.01927), identity rotation); `--base x,y,z` overrides the base translation.
-use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::Args;
+
+use super::options::RobotArgs;
 use robotics::kinematics::{center_of_mass, frame_placement};
-use robotics::model::{HumanoidPreset, PackageResolver, RobotData, RobotModel, RootJoint, Srdf};
+use robotics::model::{RobotData, RootJoint};
 use serde::Serialize;
 
 /// Arguments of `stride inspect`.
 #[derive(Debug, Args)]
 pub struct InspectArgs {
-    /// URDF file.
-    #[arg(long, conflicts_with = "robot")]
-    pub urdf: Option<PathBuf>,
-    /// SRDF file (reference configurations, disabled collision pairs).
-    #[arg(long, requires = "urdf")]
-    pub srdf: Option<PathBuf>,
+    /// The robot: `--robot hrp2|talos` or `--urdf FILE [--srdf FILE]`.
+    #[command(flatten)]
+    pub robot: RobotArgs,
     /// Reference configuration to use.
     #[arg(long)]
     pub config: Option<String>,
-    /// Package root for `package://` URIs (repeatable).
-    #[arg(long = "package-root")]
-    pub package_roots: Vec<PathBuf>,
     /// Frames to report, comma separated (default: left_foot,right_foot,left_hand,right_hand).
     #[arg(long, value_delimiter = ',')]
     pub frames: Vec<String>,
-    /// Built-in robot: hrp2 or talos.
-    #[arg(long)]
-    pub robot: Option<String>,
     /// Base translation `x,y,z` (overrides the configuration's).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub base: Option<Vec<f64>>,
@@ -68,19 +60,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     } else {
         RootJoint::FreeFlyer
     };
-    let mut model = match (&args.urdf, &args.robot) {
-        (Some(urdf), _) => {
-            let resolver = PackageResolver::new(args.package_roots.iter().cloned());
-            let mut m = RobotModel::from_urdf_file(urdf, &resolver, root)?;
-            if let Some(srdf) = &args.srdf {
-                m.apply_srdf(&Srdf::from_file(srdf)?)?;
-            }
-            m
-        }
-        (None, Some(name)) => RobotModel::builtin(name.parse::<HumanoidPreset>()?)?,
-        (None, None) => bail!("give --urdf FILE or --robot hrp2|talos"),
-    };
-    model.add_standard_frame_aliases();
+    let model = args.robot.model(root)?;
     let (name, mut q) = match &args.config {
         Some(c) => (c.clone(), model.reference_configuration(c)?.to_vec()),
         None => match model.reference_configuration("half_sitting") {

@@ -16,9 +16,11 @@ use std::sync::Mutex;
 
 use anyhow::{Context, bail};
 use clap::Args;
+
+use super::options::RobotArgs;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use robotics::collision::{CollisionModel, CollisionSettings};
-use robotics::model::{HumanoidPreset, PackageResolver, RobotModel, RootJoint, Srdf};
+use robotics::model::{RobotModel, RootJoint};
 use robotics::occupancy::{
     ComponentSearch, Kde, LearnProgress, LearnSettings, STANDARD_END_EFFECTORS, SamplingSettings,
     SelectionSettings, learn_robot, summary_table,
@@ -30,18 +32,9 @@ use robotics::plot::densities::{
 /// Arguments of `stride learn`.
 #[derive(Debug, Args)]
 pub struct LearnArgs {
-    /// Built-in robot: hrp2 or talos.
-    #[arg(long, conflicts_with = "urdf", required_unless_present = "urdf")]
-    pub robot: Option<String>,
-    /// URDF file.
-    #[arg(long)]
-    pub urdf: Option<PathBuf>,
-    /// SRDF file (disabled collision pairs).
-    #[arg(long, requires = "urdf")]
-    pub srdf: Option<PathBuf>,
-    /// Package root for `package://` URIs (repeatable).
-    #[arg(long = "package-root")]
-    pub package_roots: Vec<PathBuf>,
+    /// The robot: `--robot hrp2|talos` or `--urdf FILE [--srdf FILE]`.
+    #[command(flatten)]
+    pub robot: RobotArgs,
     /// End-effector frames, comma separated (default: left_foot,right_foot,left_hand,right_hand).
     #[arg(long, value_delimiter = ',')]
     pub end_effectors: Vec<String>,
@@ -72,24 +65,9 @@ pub struct LearnArgs {
 }
 
 fn load(args: &LearnArgs) -> anyhow::Result<(String, RobotModel)> {
-    let mut model = match (&args.urdf, &args.robot) {
-        (Some(urdf), _) => {
-            let resolver = PackageResolver::new(args.package_roots.iter().cloned());
-            let mut m = RobotModel::from_urdf_file(urdf, &resolver, RootJoint::FreeFlyer)?;
-            if let Some(srdf) = &args.srdf {
-                m.apply_srdf(&Srdf::from_file(srdf)?)?;
-            }
-            m
-        }
-        (None, Some(name)) => RobotModel::builtin(
-            name.parse::<HumanoidPreset>()
-                .with_context(|| format!("--robot {name}: not a built-in robot"))?,
-        )?,
-        (None, None) => bail!("give --urdf FILE or --robot hrp2|talos"),
-    };
-    model.add_standard_frame_aliases();
+    let model = args.robot.model(RootJoint::FreeFlyer)?;
     // Built-ins are keyed by their preset name (as `OccupancyModel::builtin` looks them up).
-    let name = match &args.robot {
+    let name = match &args.robot.robot {
         Some(r) => r.to_ascii_lowercase(),
         None => model.name.clone(),
     };

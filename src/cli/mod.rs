@@ -6,6 +6,7 @@ pub mod cwc;
 pub mod inspect;
 pub mod learn;
 pub mod mpc;
+pub mod options;
 pub mod solve;
 
 /// stride: multi-contact locomotion by optimal control.

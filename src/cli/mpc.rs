@@ -2,7 +2,6 @@
 //! scenario, the centroidal model as the plant, an optional lateral push. Prints the median and worst time
 //! per control step and the balance verdict with its criteria; writes `mpc.csv` and `mpc.json` to `--out`.
 use std::io::Write;
-use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
@@ -10,7 +9,7 @@ use robotics::locomotion::mixtures_from_model;
 use robotics::locomotion::mpc::{Mpc, MpcSettings, Push};
 use robotics::occupancy::OccupancyModel;
 
-use super::solve::{load_scenario, robot_of};
+use super::options::{OutArgs, RobotArgs, ScenarioArgs, ThreadArgs};
 
 /// Arguments of `stride mpc`.
 ///
@@ -20,12 +19,19 @@ use super::solve::{load_scenario, robot_of};
 /// (the plan has it only with `--plan-occupancy`).
 #[derive(Debug, Args)]
 pub struct MpcArgs {
-    /// A bundled scenario (walk, long-steps, stairs-10cm, stairs-handrail-15cm) or a scenario JSON file.
-    #[arg(long, default_value = "walk")]
-    pub scenario: String,
-    /// Robot class: hrp2 or talos (default: the scenario's own).
-    #[arg(long)]
-    pub robot: Option<String>,
+    /// The scenario (default: walk).
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// The scenario, as a named option (the same as the positional argument).
+    #[arg(
+        long = "scenario",
+        value_name = "SCENARIO",
+        conflicts_with = "scenario"
+    )]
+    pub scenario_option: Option<String>,
+    /// The robot.
+    #[command(flatten)]
+    pub robot: RobotArgs,
     /// Window length (s), rounded to whole control periods (one shooting interval each).
     #[arg(long, default_value_t = 2.5)]
     pub horizon: f64,
@@ -41,9 +47,6 @@ pub struct MpcArgs {
     /// Control steps to run (default: the scenario's duration plus 1 s at rest).
     #[arg(long)]
     pub steps: Option<usize>,
-    /// Shooting intervals per second (sets the control period).
-    #[arg(long)]
-    pub intervals_per_second: Option<f64>,
     /// Enforce the kinematic boxes of the CoM over the stance feet in the window too (the plan always has
     /// them and the balance verdict checks them; in the window they cost ~1.5-2x per step).
     #[arg(long)]
@@ -51,18 +54,22 @@ pub struct MpcArgs {
     /// Plan with the occupancy term of the robot's shipped mixtures (the window never has it).
     #[arg(long)]
     pub plan_occupancy: bool,
-    /// Output directory for `mpc.csv` (closed-loop trajectory and step times) and `mpc.json` (report).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
+    /// Where `mpc.csv` (closed-loop trajectory and step times) and `mpc.json` (report) go.
+    #[command(flatten)]
+    pub out: OutArgs,
+    /// Threads of the plan's solve (the window's real-time iterations run on one).
+    #[command(flatten)]
+    pub threads: ThreadArgs,
 }
 
 /// Runs the subcommand.
 pub fn run(args: MpcArgs) -> anyhow::Result<()> {
-    let robot = robot_of(args.robot.as_deref(), None, None, &[])?;
-    let mut scenario = load_scenario(&args.scenario, robot, None)?;
-    if let Some(n) = args.intervals_per_second {
-        scenario.intervals_per_second = n;
+    let robot = args.robot.spec()?;
+    let mut which = args.scenario.clone();
+    if let Some(s) = &args.scenario_option {
+        which.scenario = Some(s.clone());
     }
+    let scenario = which.load("walk", robot)?;
     let mixtures = if args.plan_occupancy {
         let model = OccupancyModel::builtin(&scenario.robot.name).with_context(|| {
             format!(
@@ -83,6 +90,7 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
         ..MpcSettings::default()
     };
     settings.plan.occupancy = mixtures.is_some();
+    args.threads.apply(&mut settings.plan.sqp);
     let mut mpc = Mpc::new(&scenario, &settings, mixtures.as_ref())?;
     let report = mpc.run()?;
     let mut out = std::io::stdout().lock();
@@ -146,8 +154,8 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
         "balance {}",
         if report.balance.kept { "kept" } else { "LOST" }
     )?;
-    if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating `{}`", dir.display()))?;
+    {
+        let dir = args.out.create()?;
         let mut csv = Vec::new();
         report.write_csv(&mut csv)?;
         let p = dir.join("mpc.csv");

@@ -15,32 +15,21 @@ use robotics::centroidal::ControlKind;
 use robotics::locomotion::figures::{self, OccupancyFigure};
 use robotics::locomotion::report::{self, Checks, RegionSettings, Summary, occupancy_report};
 use robotics::locomotion::{
-    BUILTIN_SCENARIOS, LocomotionSettings, LocomotionSolution, Mixtures, ResolvedProblem,
-    RobotSpec, Scenario, mixtures_from_model, solve,
+    LocomotionSettings, LocomotionSolution, Mixtures, ResolvedProblem, mixtures_from_model, solve,
 };
 use robotics::occupancy::OccupancyModel;
+
+use super::options::{OutArgs, RobotArgs, ScenarioArgs, ThreadArgs};
 
 /// Arguments of `stride solve`.
 #[derive(Debug, Args)]
 pub struct SolveArgs {
-    /// A bundled scenario (walk, long-steps, stairs-10cm, stairs-handrail-15cm) or a scenario JSON file.
-    #[arg(default_value = "stairs-handrail-15cm")]
-    pub scenario: String,
-    /// Robot class: hrp2 or talos (default: the scenario's own; stairs-handrail-15cm uses talos). With
-    /// `--urdf`, the class whose sole size and (height-scaled) kinematic box the URDF robot takes.
-    #[arg(long)]
-    pub robot: Option<String>,
-    /// Build the robot from a URDF: mass and CoM height above the soles at the reference posture
-    /// (SRDF `half_sitting`, else the neutral configuration) come from the model.
-    #[arg(long)]
-    pub urdf: Option<PathBuf>,
-    /// SRDF of the `--urdf` robot (reference postures).
-    #[arg(long, requires = "urdf")]
-    pub srdf: Option<PathBuf>,
-    /// Package root for `package://` URIs of the URDF (repeatable; the URDF's ancestor folders are
-    /// tried after these).
-    #[arg(long = "package-root", requires = "urdf")]
-    pub package_roots: Vec<PathBuf>,
+    /// The scenario (default: stairs-handrail-15cm).
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// The robot.
+    #[command(flatten)]
+    pub robot: RobotArgs,
     /// Control formulation: wrench (u_c, inner CWC) or forces (u_f, exact friction cones).
     #[arg(long, default_value = "wrench")]
     pub control: String,
@@ -58,72 +47,21 @@ pub struct SolveArgs {
     /// Phase durations become decision variables within their bounds (default ±30 %).
     #[arg(long)]
     pub optimize_durations: bool,
-    /// Shooting intervals per second of motion.
-    #[arg(long)]
-    pub intervals_per_second: Option<f64>,
     /// Drop the kinematic boxes of the CoM over the stance feet.
     #[arg(long)]
     pub no_kinematic_box: bool,
     /// Inner CWC factor alpha.
     #[arg(long, default_value_t = 0.3)]
     pub alpha: f64,
-    /// Friction coefficient of the floor and treads (bundled scenarios only).
-    #[arg(long)]
-    pub mu: Option<f64>,
-    /// Output directory.
-    #[arg(long, default_value = "out")]
-    pub out: PathBuf,
+    /// Where the results go.
+    #[command(flatten)]
+    pub out: OutArgs,
     /// Do not print the iteration log.
     #[arg(long)]
     pub quiet: bool,
-    /// Run on one thread: the transcription's evaluation and the QP solves (by default both are split over two).
-    #[arg(long)]
-    pub single_thread: bool,
-}
-
-/// Loads the scenario of the arguments.
-pub fn load_scenario(
-    name: &str,
-    robot: Option<RobotSpec>,
-    mu: Option<f64>,
-) -> anyhow::Result<Scenario> {
-    if BUILTIN_SCENARIOS.contains(&name) {
-        let robot_or = |r: Option<RobotSpec>, d: fn() -> RobotSpec| r.unwrap_or_else(d);
-        let mu = mu.unwrap_or(0.7);
-        return Ok(match name {
-            "stairs-10cm" => Scenario::stairs_10cm(robot_or(robot, RobotSpec::hrp2), mu)?,
-            "stairs-handrail-15cm" => {
-                Scenario::stairs_handrail_15cm(robot_or(robot, RobotSpec::talos), mu)?
-            }
-            _ => Scenario::builtin(name, robot)?,
-        });
-    }
-    let text = std::fs::read_to_string(name)
-        .with_context(|| format!("reading scenario `{name}` (not a bundled name either)"))?;
-    let mut s = Scenario::from_json(&text)?;
-    if let Some(r) = robot {
-        s.robot = r;
-    }
-    Ok(s)
-}
-
-/// The robot of the arguments: the URDF's (class `--robot`, default talos) or a built-in class.
-pub fn robot_of(
-    robot: Option<&str>,
-    urdf: Option<&PathBuf>,
-    srdf: Option<&PathBuf>,
-    package_roots: &[PathBuf],
-) -> anyhow::Result<Option<RobotSpec>> {
-    let class = robot.map(RobotSpec::builtin).transpose()?;
-    Ok(match urdf {
-        Some(path) => Some(RobotSpec::from_urdf_file(
-            path,
-            srdf.map(PathBuf::as_path),
-            package_roots,
-            &class.unwrap_or_else(RobotSpec::talos),
-        )?),
-        None => class,
-    })
+    /// Threads.
+    #[command(flatten)]
+    pub threads: ThreadArgs,
 }
 
 /// Whether the occupancy term was on, in words.
@@ -138,16 +76,8 @@ fn label_of(problem: &ResolvedProblem) -> &'static str {
 /// Runs the subcommand.
 pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let control: ControlKind = args.control.parse().map_err(anyhow::Error::msg)?;
-    let robot = robot_of(
-        args.robot.as_deref(),
-        args.urdf.as_ref(),
-        args.srdf.as_ref(),
-        &args.package_roots,
-    )?;
-    let mut scenario = load_scenario(&args.scenario, robot, args.mu)?;
-    if let Some(n) = args.intervals_per_second {
-        scenario.intervals_per_second = n;
-    }
+    let robot = args.robot.spec()?;
+    let scenario = args.scenario.load("stairs-handrail-15cm", robot)?;
     // The mixtures are loaded even with --no-occupancy: the report and Fig. 4.9 evaluate against them.
     let mixtures: Option<Mixtures> = match &args.occupancy {
         Some(path) => {
@@ -159,7 +89,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         }
         // Built-in robots ship their learned mixtures (robotics/data/occupancy, `stride learn`); a URDF
         // robot is not the built-in of the same name, so it needs --occupancy.
-        None if args.urdf.is_none() => OccupancyModel::builtin(&scenario.robot.name)
+        None if args.robot.urdf.is_none() => OccupancyModel::builtin(&scenario.robot.name)
             .ok()
             .map(|m| mixtures_from_model(&m)),
         None => None,
@@ -172,7 +102,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             scenario.robot.name
         )?;
     }
-    let settings = LocomotionSettings {
+    let mut settings = LocomotionSettings {
         control,
         occupancy: mixtures.is_some() && !args.no_occupancy,
         optimize_durations: args.optimize_durations,
@@ -180,17 +110,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         alpha: args.alpha,
         ..LocomotionSettings::default()
     };
-    let settings = LocomotionSettings {
-        sqp: ocp::SqpSettings {
-            parallel_evaluation: !args.single_thread,
-            qp: ocp::QpSettings {
-                parallel: !args.single_thread,
-                ..settings.sqp.qp
-            },
-            ..settings.sqp
-        },
-        ..settings
-    };
+    args.threads.apply(&mut settings.sqp);
     let problem = ResolvedProblem::new(&scenario, &settings, mixtures.as_ref())?;
     let n_int: usize = problem.phases.iter().map(|p| p.intervals).sum();
     writeln!(
@@ -200,7 +120,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         scenario.robot.name,
         scenario.robot.mass,
         scenario.robot.com_height,
-        match &args.urdf {
+        match &args.robot.urdf {
             Some(p) => format!(", from {}", p.display()),
             None => String::new(),
         },
@@ -267,10 +187,9 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         .iter()
         .find(|(p, _)| p.settings.occupancy == settings.occupancy)
         .context("the main run is missing")?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating `{}`", args.out.display()))?;
+    let dir = args.out.create()?;
     let write = |name: &str, text: String| -> anyhow::Result<()> {
-        let p = args.out.join(name);
+        let p = dir.join(name);
         std::fs::write(&p, text).with_context(|| format!("writing `{}`", p.display()))
     };
     write("solution.json", serde_json::to_string_pretty(sol)?)?;
@@ -318,12 +237,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         write("occupancy.svg", String::from_utf8(svg)?)?;
         written.push("occupancy.svg");
     }
-    writeln!(
-        out,
-        "wrote {} to {}",
-        written.join(", "),
-        args.out.display()
-    )?;
+    writeln!(out, "wrote {} to {}", written.join(", "), dir.display())?;
     if !sol.converged() {
         bail!(
             "the OCP did not converge ({:?}): {}",
