@@ -17,7 +17,9 @@
 //! The *elastic* variant (used when the QP is infeasible) relaxes every row with nonnegative slacks
 //! `t` penalized by `ρ Σ t`: zero rows as `g + JΔ = t⁺ - t⁻`, nonnegative rows as `g + JΔ + t >= 0`,
 //! and each Lorentz cone's first row by `+ t`. It is always feasible.
+mod cones;
 mod envelope;
+mod gather;
 mod ipm;
 mod kkt;
 mod settings;
