@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 
 use std::path::PathBuf;
+use stride::ocp::SqpStatus;
 use stride::robotics::centroidal::ControlKind;
 
 use stride::robotics::locomotion::figures::OccupancyFigure;
@@ -170,7 +171,11 @@ fn initial_guess_is_at_rest_on_every_interval() {
 #[test]
 fn infeasible_stride_is_reported() {
     // A 1.5 m stride for the HRP-2 class: the stance feet are 0.75 m apart in double support, farther than
-    // the kinematic boxes (±0.30 m) allow, so no CoM position serves both feet.
+    // the kinematic boxes allow, so no CoM position serves both feet. The SQP must end in
+    // `LocallyInfeasible` (its elastic steps, then the phase-1 steps where the elastic QP is unbounded,
+    // stop reducing the violation), and at that point the l1 violation of a double-support node is
+    // the boxes' gap along x: whatever the CoM's x, the two boxes' violations sum to at least the gap,
+    // and a minimizer of the l1 violation reaches it.
     let sc = Scenario::long_steps(RobotSpec::hrp2(), 1.5).unwrap();
     for control in [ControlKind::Wrench, ControlKind::Forces] {
         let (_, s) = run(&sc, &settings(control));
@@ -178,14 +183,42 @@ fn infeasible_stride_is_reported() {
             "1.5 m stride {control:?}: {:?}: {}",
             s.sqp.status, s.sqp.message
         );
-        assert!(!s.converged());
-        // The message names the cause: the feet's kinematic boxes do not intersect along x.
-        assert!(
-            s.sqp.message.contains("kinematic boxes"),
+        assert_eq!(
+            s.sqp.status,
+            SqpStatus::LocallyInfeasible,
             "{}",
             s.sqp.message
         );
-        assert!(s.sqp.message.contains("along x"), "{}", s.sqp.message);
+        // The geometric pre-check names the cause: the feet's kinematic boxes do not intersect along x,
+        // on intervals [lo, hi] with lo > hi.
+        let msg = &s.sqp.message;
+        assert!(
+            msg.contains("kinematic boxes") && msg.contains("along x"),
+            "{msg}"
+        );
+        let gaps: Vec<f64> = msg
+            .match_indices("overlap on [")
+            .map(|(i, m)| {
+                let rest = &msg[i + m.len()..];
+                let (lo, rest) = rest.split_once(", ").unwrap();
+                let hi = rest.split_once(']').unwrap().0;
+                lo.parse::<f64>().unwrap() - hi.parse::<f64>().unwrap()
+            })
+            .collect();
+        assert!(
+            !gaps.is_empty() && gaps.iter().all(|g| *g > 0.0),
+            "{gaps:?}"
+        );
+        // The SQP's own diagnosis: the most violated group is a box, violated by the gap (the message
+        // prints 4 digits: 1e-3 relative).
+        let (_, worst) = msg
+            .split_once("most violated: ")
+            .expect("the worst group is named");
+        assert!(worst.contains("box"), "{worst}");
+        let by = worst.split_once("(by ").unwrap().1;
+        let v: f64 = by.split_once(')').unwrap().0.parse().unwrap();
+        let gap = gaps.iter().fold(0.0f64, |a, b| a.max(*b));
+        assert!((v - gap).abs() <= 1e-3 * gap, "violation {v} vs gap {gap}");
     }
 }
 
@@ -762,9 +795,10 @@ fn forces_with_occupancy_survives_a_clarabel_breakdown() {
     // ended in `QpFailure { NumericalError }` at SQP iteration 4, almost at the optimum: the KKT
     // factorization of the QP broke down with friction cones at their apex. The fallback
     // (`QpSettings::retry_on_failure`: the same QP once more with iterative refinement and static
-    // regularization 1e-7) must carry the solve to convergence, and the solution must pass the
-    // same must-show checks (tolerances in `assert_solution`). The default structured interior point
-    // does not break down here, so the QPs go to Clarabel directly to keep this path covered.
+    // regularization 1e-7) must carry the solve to convergence, and the solution must pass the same
+    // must-show checks (tolerances in `assert_solution`). Clarabel no longer breaks down on this QP, so
+    // the breakdown is made on purpose (`ocp::fault`, test builds only): the first Clarabel solve ends
+    // in `NumericalError`, is retried once, and the retry solves it.
     let sc = Scenario::builtin("walk", None).unwrap();
     let mix = mixtures_from_model(&OccupancyModel::builtin(&sc.robot.name).unwrap());
     let mut on = LocomotionSettings {
@@ -774,7 +808,114 @@ fn forces_with_occupancy_survives_a_clarabel_breakdown() {
     on.sqp.qp.backend = ocp::QpBackend::Clarabel;
     assert!(on.occupancy && on.sqp.qp.retry_on_failure);
     let p = ResolvedProblem::new(&sc, &on, Some(&mix)).unwrap();
+    // The first QP breaks down; its retry solves it.
+    ocp::fault::break_next_clarabel_solves(1);
     let s = solve(&p, None).unwrap();
     eprintln!("walk forces + occupancy: {}", s.sqp.message);
+    assert_eq!(
+        ocp::fault::pending_clarabel_breakdowns(),
+        0,
+        "the breakdown was used"
+    );
+    assert_eq!(s.sqp.qp_retries, 1, "the breakdown is retried once");
+    assert!(s.sqp.message.contains("retried"), "{}", s.sqp.message);
     assert_solution("walk forces + occupancy", &p, &s);
+    // Without the fallback the same breakdown ends the solve, and says so.
+    let mut off = on.clone();
+    off.sqp.qp.retry_on_failure = false;
+    let p = ResolvedProblem::new(&sc, &off, Some(&mix)).unwrap();
+    ocp::fault::break_next_clarabel_solves(1);
+    let s = solve(&p, None).unwrap();
+    assert_eq!(
+        s.sqp.status,
+        ocp::SqpStatus::QpFailure {
+            qp_status: "NumericalError".into()
+        },
+        "{}",
+        s.sqp.message
+    );
+    assert_eq!(s.sqp.qp_retries, 0);
+}
+
+/// `Checks::compute`, the checker every must-show rests on, sees each kind of violation: each
+/// perturbation of a converged walk is reported by the check that owns it, by its size where the size
+/// is known in closed form.
+#[test]
+fn the_checker_reports_each_kind_of_violation() {
+    let sc = Scenario::builtin("walk", None).unwrap();
+    for control in [ControlKind::Wrench, ControlKind::Forces] {
+        let (p, s) = run(&sc, &settings(control));
+        assert!(s.converged(), "{}", s.sqp.message);
+        let base = Checks::compute(&p, &s).unwrap();
+        // The clean solution: the tolerances of `assert_solution`.
+        assert!(
+            base.reintegration < 1e-8 && base.terminal_rest < 1e-8,
+            "{base:?}"
+        );
+        assert!(
+            base.cone_violation < 1e-8 && base.box_violation < 1e-8,
+            "{base:?}"
+        );
+        assert_eq!(base.exact_cwc_outside, 0);
+        // A single-support phase (one kinematic box) and an interior node of it.
+        let k = (0..p.phases.len())
+            .find(|&k| p.phases[k].boxes.len() == 1)
+            .expect("the walk has single-support phases");
+        let i = 2;
+        // 1. Broken continuity: the CoM height of one node moved by 1 mm. The interval arriving there
+        //    then misses it by exactly that much (the one leaving it may miss by more, through l).
+        let mut bad = s.clone();
+        bad.sqp.trajectory.phases[k].states[i][2] += 1e-3;
+        let c = Checks::compute(&p, &bad).unwrap();
+        assert!(c.reintegration >= 1e-3 * (1.0 - 1e-9), "{c:?}");
+        // 2. The CoM 10 cm above the corner of its box (along z in the foot frame; on the box's
+        //    x and y faces): a box violation of 0.1 m.
+        let bx = &p.phases[k].boxes[0];
+        let (r, t) = (bx.frame.rotation(), bx.frame.translation());
+        let local = [
+            bx.bounds.upper[0],
+            bx.bounds.upper[1],
+            bx.bounds.upper[2] + 0.1,
+        ];
+        let world: [f64; 3] =
+            std::array::from_fn(|a| t[a] + (0..3).map(|b| r[a][b] * local[b]).sum::<f64>());
+        let mut bad = s.clone();
+        bad.sqp.trajectory.phases[k].states[i][..3].copy_from_slice(&world);
+        let c = Checks::compute(&p, &bad).unwrap();
+        assert!((c.box_violation - 0.1).abs() < 1e-9, "{c:?}");
+        // 3. Terminal rest: 1 cm/s of final CoM velocity.
+        let mut bad = s.clone();
+        let last = bad.sqp.trajectory.phases.last_mut().unwrap();
+        last.states.last_mut().unwrap()[3] += 0.01;
+        let c = Checks::compute(&p, &bad).unwrap();
+        assert!((c.terminal_rest - 0.01).abs() < 1e-9, "{c:?}");
+        // 4. The cones, at one interior node's control (used by that node only).
+        let mut bad = s.clone();
+        let u = &mut bad.sqp.trajectory.phases[k].controls[i];
+        match control {
+            ControlKind::Wrench => {
+                // A pulling force: outside every friction cone, so outside the exact CWC at that
+                // node only, and outside the inner approximation.
+                u.copy_from_slice(&[0.0, 0.0, -1.0, 0.0, 0.0, 0.0]);
+                let c = Checks::compute(&p, &bad).unwrap();
+                assert_eq!(c.exact_cwc_outside, 1, "{c:?}");
+                assert!(c.cone_violation > 0.0, "{c:?}");
+            }
+            ControlKind::Forces => {
+                // The first point's force along its surface's first tangent, unit length: no normal
+                // force, so the cone (mu f_n, f_t) is violated by |f_t| = 1.
+                let pc = &p.phases[k].points[0];
+                let t1 = pc.cone.rows[1];
+                let norm = t1.iter().map(|v| v * v).sum::<f64>().sqrt();
+                for a in 0..3 {
+                    u[6 + a] = t1[a] / norm;
+                }
+                let c = Checks::compute(&p, &bad).unwrap();
+                assert!((c.cone_violation - 1.0).abs() < 1e-9, "{c:?}");
+                // The applied force changed but not the wrench part tied to it: the re-integration,
+                // which uses the point forces, sees the broken linking rows.
+                assert!(c.reintegration > 1e-3, "{c:?}");
+            }
+        }
+    }
 }

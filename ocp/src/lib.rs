@@ -61,6 +61,8 @@
 pub mod autodiff;
 pub mod benchmarks;
 mod error;
+#[cfg(feature = "fault-injection")]
+pub mod fault;
 mod helper_thread;
 pub mod integrators;
 pub mod problem;

@@ -674,3 +674,89 @@ fn qp_backends_reach_the_same_optimum() {
         assert!((ta.duration - tb.duration).abs() < 1e-6, "{name}: duration");
     }
 }
+
+/// The cart-pole swing-up (nonlinear, many iterations from the trivial guess) with `settings`.
+fn cart_pole_with(settings: SqpSettings) -> ocp::SqpSolution {
+    let problem = super::examples::cartpole_problem(40);
+    let mut sqp = diagnostic_solver_with(&problem, settings);
+    sqp.solve(&Guess::new(&problem)).unwrap()
+}
+
+#[test]
+fn the_iteration_limit_is_a_status_with_the_residuals() {
+    // The swing-up needs tens of iterations from the trivial guess: three are not enough.
+    let sol = cart_pole_with(SqpSettings {
+        max_iter: 3,
+        ..SqpSettings::default()
+    });
+    assert_eq!(sol.status, SqpStatus::MaxIterations, "{}", sol.message);
+    assert_eq!(sol.iterations, 3);
+    assert!(
+        sol.message.starts_with("3 iterations without convergence"),
+        "{}",
+        sol.message
+    );
+    assert_eq!(sol.info.len(), 4, "iterations 0..=3 in the table");
+}
+
+#[test]
+fn a_zero_time_limit_stops_before_the_first_step() {
+    // `time_limit: 0.0` is reached at the first check, after the first linearization: no timing needed.
+    let sol = cart_pole_with(SqpSettings {
+        time_limit: 0.0,
+        ..SqpSettings::default()
+    });
+    assert_eq!(sol.status, SqpStatus::TimeLimit, "{}", sol.message);
+    assert_eq!(sol.iterations, 0);
+    assert!(sol.message.contains("time limit of 0 s"), "{}", sol.message);
+}
+
+#[test]
+fn a_qp_clarabel_cannot_solve_is_a_qp_failure_with_its_status() {
+    // Clarabel alone, one interior-point iteration per QP: the first QP ends in Clarabel's
+    // `MaxIterations`, which the SQP reports as it is (no retry: that is for breakdowns).
+    let mut settings = SqpSettings::default();
+    settings.qp.backend = ocp::QpBackend::Clarabel;
+    settings.qp.max_iter = 1;
+    let sol = cart_pole_with(settings);
+    assert_eq!(
+        sol.status,
+        SqpStatus::QpFailure {
+            qp_status: "MaxIterations".into()
+        },
+        "{}",
+        sol.message
+    );
+    assert!(
+        sol.message
+            .contains("Clarabel could not solve the QP: MaxIterations"),
+        "{}",
+        sol.message
+    );
+    assert_eq!(sol.qp_retries, 0);
+}
+
+#[test]
+fn a_line_search_without_an_acceptable_step_is_a_numerical_error() {
+    // Only full steps allowed (`min_step` 0.9, no second-order correction): on the swing-up, far from
+    // the solution, some full step does not decrease the merit function enough, and the line search
+    // gives up rather than take a step it cannot justify.
+    let sol = cart_pole_with(SqpSettings {
+        min_step: 0.9,
+        second_order_correction: false,
+        max_iter: 150,
+        ..SqpSettings::default()
+    });
+    assert_eq!(sol.status, SqpStatus::NumericalError, "{}", sol.message);
+    assert!(
+        sol.message.starts_with("line search failed"),
+        "{}",
+        sol.message
+    );
+    // Every step taken before was a full one.
+    assert!(
+        sol.info.iter().all(|r| r.step == 0.0 || r.step == 1.0),
+        "{:?}",
+        sol.info.iter().map(|r| r.step).collect::<Vec<_>>()
+    );
+}

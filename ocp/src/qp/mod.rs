@@ -16,7 +16,10 @@
 //!
 //! The *elastic* variant (used when the QP is infeasible) relaxes every row with nonnegative slacks
 //! `t` penalized by `ρ Σ t`: zero rows as `g + JΔ = t⁺ - t⁻`, nonnegative rows as `g + JΔ + t >= 0`,
-//! and each Lorentz cone's first row by `+ t`. It is always feasible.
+//! and each Lorentz cone's first row by `+ t`. It is always feasible; it can be unbounded where the
+//! Hessian has no curvature along a direction the gradient descends, and then its phase-1 form
+//! ([`ConicQp::load_phase_one`]: the violation alone, plus a proximal term) is solved instead, which
+//! cannot be.
 mod cones;
 mod envelope;
 mod gather;
@@ -282,6 +285,28 @@ impl ConicQp {
         self.b[mg..].fill(0.0);
     }
 
+    /// Turns the loaded elastic QP into its feasibility (phase-1) problem: `min Σ t + ½ δ ‖Δ‖²` over the
+    /// same rows, which is bounded below by zero whatever the Hessian and gradient are, so it never comes
+    /// back unbounded; `δ` picks the shortest of the steps that reduce the linearized violation most.
+    /// The fallback for an elastic QP with an objective that is unbounded along a direction of zero
+    /// curvature (a Lagrangian Hessian whose constraint curvature cancels the cost's).
+    ///
+    /// # Panics
+    /// On the plain QP (no slacks).
+    pub fn load_phase_one(&mut self, delta: f64) {
+        assert!(
+            self.slacks > 0,
+            "the phase-1 problem is a variant of the elastic QP"
+        );
+        let n = self.n - self.slacks;
+        self.p.nzval.fill(0.0);
+        for &d in &self.diag {
+            self.p.nzval[d] = delta;
+        }
+        self.q[..n].fill(0.0);
+        self.q[n..].fill(1.0);
+    }
+
     /// Sets the QP tolerances for the next solves (gap and feasibility), with iterative refinement on
     /// only when `tol` is tighter than `refine_below`. Cheap: Clarabel updates its settings in place.
     pub fn set_tolerance(&mut self, tol: f64, refine_below: f64) {
@@ -403,6 +428,14 @@ impl ConicQp {
     fn solve_clarabel(&mut self) -> QpOutcome {
         self.last_ipm = false;
         let t0 = Instant::now();
+        #[cfg(feature = "fault-injection")]
+        if crate::fault::take_clarabel_breakdown() {
+            return QpOutcome {
+                status: SolverStatus::NumericalError,
+                iterations: 0,
+                time: t0.elapsed().as_secs_f64(),
+            };
+        }
         if std::mem::take(&mut self.restore_settings)
             && let Some(s) = self.solver.as_mut()
             && s.update_settings(self.settings.clone()).is_err()

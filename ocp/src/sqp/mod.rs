@@ -61,8 +61,14 @@ pub struct Sqp {
     convexified: bool,
     /// QP solves of the current run that needed the safe-settings retry ([`QpSettings::retry_on_failure`]).
     qp_retries: usize,
+    /// Steps of the current run taken from the phase-1 problem ([`ConicQp::load_phase_one`]).
+    phase_one_steps: usize,
     log: Option<Box<dyn Write + Send>>,
 }
+
+/// The proximal weight `δ` of the phase-1 problem: small beside the violation's unit weight, so the
+/// step is the shortest of those that reduce the linearized violation most, not a compromise.
+const PHASE_ONE_PROXIMAL: f64 = 1e-6;
 
 impl std::fmt::Debug for Sqp {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -121,6 +127,7 @@ impl Sqp {
             row_cones,
             row_groups,
             qp_retries: 0,
+            phase_one_steps: 0,
             log: None,
         }
     }
@@ -586,20 +593,33 @@ impl Sqp {
             if let Some(first) = el_retry {
                 self.note_retry("elastic QP", first, o.status);
             }
-            let el = self.elastic.as_ref().expect("elastic QP set up above");
-            if !matches!(o.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-                return Step::Stop(
-                    SqpStatus::QpFailure {
-                        qp_status: format!("{:?}", o.status),
-                    },
-                    format!(
-                        "the QP was infeasible and the elastic QP failed ({:?})",
-                        o.status
-                    ),
-                    o.iterations,
-                    reg,
-                );
+            let el_solved = |st| matches!(st, SolverStatus::Solved | SolverStatus::AlmostSolved);
+            if !el_solved(o.status) {
+                // The elastic QP's objective is unbounded (or it broke down): the phase-1 problem, the
+                // linearized violation alone, is bounded by construction.
+                let first = o.status;
+                let el = self.elastic.as_mut().expect("elastic QP set up above");
+                el.load_phase_one(PHASE_ONE_PROXIMAL);
+                let p1 = el.solve();
+                timing.qp += p1.time;
+                o.iterations += p1.iterations;
+                o.status = p1.status;
+                self.phase_one_steps += 1;
+                if !el_solved(o.status) {
+                    return Step::Stop(
+                        SqpStatus::QpFailure {
+                            qp_status: format!("{:?}", o.status),
+                        },
+                        format!(
+                            "the QP was infeasible, the elastic QP failed ({first:?}) and so did its phase-1 problem ({:?})",
+                            o.status
+                        ),
+                        o.iterations,
+                        reg,
+                    );
+                }
             }
+            let el = self.elastic.as_ref().expect("elastic QP set up above");
             self.dz.copy_from_slice(&el.primal()[..n]);
             self.lam_qp.copy_from_slice(&el.dual()[..m]);
             viol_lin = el.primal()[n..].iter().sum();
@@ -748,6 +768,7 @@ impl Sqp {
         let mut stall = 0usize;
         let mut last_viol = f64::INFINITY;
         self.qp_retries = 0;
+        self.phase_one_steps = 0;
         let handoffs0 = self.handoffs();
         loop {
             if let Err(e) = self.linearize(&mut timing) {
@@ -852,6 +873,12 @@ impl Sqp {
                 self.qp_retries, self.settings.qp.retry_static_regularization
             ));
         }
+        if self.phase_one_steps > 0 {
+            message.push_str(&format!(
+                " ({} step(s) from the phase-1 problem, the linearized violation alone, after the elastic QP was unbounded)",
+                self.phase_one_steps
+            ));
+        }
         let qp_handoffs = self.handoffs() - handoffs0;
         if qp_handoffs > 0 {
             message.push_str(&format!(
@@ -874,6 +901,8 @@ impl Sqp {
             timing,
             info,
             qp_handoffs,
+            qp_retries: self.qp_retries,
+            phase_one_steps: self.phase_one_steps,
         }
     }
 

@@ -110,4 +110,12 @@ pub struct SqpSolution {
     /// QPs of this run that the structured interior point handed to Clarabel ([`crate::QpBackend`]).
     #[serde(default)]
     pub qp_handoffs: usize,
+    /// Clarabel solves of this run that broke down and were solved again with the safe settings
+    /// ([`crate::QpSettings::retry_on_failure`]).
+    #[serde(default)]
+    pub qp_retries: usize,
+    /// Steps of this run from the phase-1 problem, after an elastic QP came back unbounded
+    /// ([`crate::qp::ConicQp::load_phase_one`]).
+    #[serde(default)]
+    pub phase_one_steps: usize,
 }

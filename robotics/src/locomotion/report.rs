@@ -19,13 +19,10 @@ use std::io::Write;
 
 use serde::{Deserialize, Serialize};
 
-use super::{
-    LocomotionError, LocomotionSolution, Mixtures, ResolvedProblem, TerminalRest, is_foot,
-};
-use crate::centroidal::{CentroidalDynamics, ControlKind, ForceDynamics, G0, NX};
+use super::{LocomotionError, LocomotionSolution, Mixtures, ResolvedProblem, is_foot};
+use crate::centroidal::{CentroidalDynamics, ControlKind, G0, NX};
 use crate::cwc::{CwcError, ExactCwc, WrenchRays};
 use crate::occupancy::{GmmCost, RigidTransform};
-use ocp::Function;
 
 /// Independent checks of a solution (each recomputed here from the returned trajectory).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -68,25 +65,17 @@ impl Checks {
     /// [`CwcError`] if the exact-CWC membership program fails.
     pub fn compute(problem: &ResolvedProblem, sol: &LocomotionSolution) -> Result<Self, CwcError> {
         let traj = &sol.sqp.trajectory;
+        // Re-integration in closed form (not the OCP's RK4 or its dynamics code): under a control held
+        // over an interval, eq. 4.5 gives a constant CoM acceleration and an angular-momentum rate
+        // linear in the CoM, so c is quadratic and l cubic in time. RK4 is exact on such motions, so
+        // what is left is the transcription's continuity error plus rounding.
         let mut reint = 0.0_f64;
         for (k, ph) in traj.phases.iter().enumerate() {
-            let d = problem.dynamics(k);
             let n = ph.controls.len();
             let dt = ph.duration / n as f64;
-            // Force control is re-integrated with eq. 4.4 on its point forces, not through its
-            // wrench part: this checks the linking rows along with the continuity.
-            let point_dynamics = match &d {
-                CentroidalDynamics::Forces(points) => Some(ForceDynamics {
-                    points: points.clone(),
-                }),
-                CentroidalDynamics::Wrench => None,
-            };
             for i in 0..n {
-                let (x0, u, h) = (&ph.states[i], &ph.controls[i], problem.phases[k].substeps);
-                let x = match &point_dynamics {
-                    Some(pd) => ocp::integrators::simulate(pd, x0, d.point_forces(u), &[], dt, h),
-                    None => ocp::integrators::simulate(&d, x0, u, &[], dt, h),
-                };
+                let w = applied_wrench(problem, k, &ph.controls[i]);
+                let x = exact_motion(&ph.states[i], w, dt);
                 for j in 0..NX {
                     reint = reint.max((x[j] - ph.states[i + 1][j]).abs());
                 }
@@ -156,19 +145,21 @@ impl Checks {
         if let Some(e) = err {
             return Err(e);
         }
+        // Terminal rest: at the final CoM, at rest, and held there by the last control.
         let last = traj.phases.len() - 1;
         let lp = &traj.phases[last];
-        let rest = TerminalRest {
-            dynamics: problem.dynamics(last),
-            target: problem.final_com,
-        };
-        let mut g = [0.0; 15];
-        rest.eval(
-            &lp.states[lp.states.len() - 1],
-            &lp.controls[lp.controls.len() - 1],
-            &[],
-            &mut g,
+        let xf = &lp.states[lp.states.len() - 1];
+        let (acc, ldot) = rates(
+            xf,
+            applied_wrench(problem, last, &lp.controls[lp.controls.len() - 1]),
         );
+        let mut g = [0.0; 15];
+        for i in 0..3 {
+            g[i] = xf[i] - problem.final_com[i];
+        }
+        g[3..9].copy_from_slice(&xf[3..9]);
+        g[9..12].copy_from_slice(&acc);
+        g[12..15].copy_from_slice(&ldot);
         let terminal_rest = g.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
         Ok(Self {
             reintegration: reint,
@@ -179,6 +170,64 @@ impl Checks {
             box_violation: box_violation.max(0.0),
         })
     }
+}
+
+/// The net force and the torque about the world origin (body-weight units) that control `u` of phase
+/// `k` applies: the wrench itself under wrench control; under force control the point forces summed
+/// (not the wrench part that the OCP ties to them, so that the linking rows are checked too).
+fn applied_wrench(problem: &ResolvedProblem, k: usize, u: &[f64]) -> ([f64; 3], [f64; 3]) {
+    let d = problem.dynamics(k);
+    let CentroidalDynamics::Forces(points) = &d else {
+        return ([u[0], u[1], u[2]], [u[3], u[4], u[5]]);
+    };
+    let (mut f, mut tau) = ([0.0; 3], [0.0; 3]);
+    for (p, fk) in points.iter().zip(d.point_forces(u).chunks_exact(3)) {
+        let fk = [fk[0], fk[1], fk[2]];
+        let m = cross(*p, fk);
+        for j in 0..3 {
+            f[j] += fk[j];
+            tau[j] += m[j];
+        }
+    }
+    (f, tau)
+}
+
+/// `a x b`.
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// The rates of eq. 4.5 at state `x` under the applied wrench `(f, τ_o)`: `c_ddot = |g| f + g` and
+/// `l_dot = |g| (τ_o - c x f)`.
+fn rates(x: &[f64], (f, tau): ([f64; 3], [f64; 3])) -> ([f64; 3], [f64; 3]) {
+    let c = [x[0], x[1], x[2]];
+    let cf = cross(c, f);
+    let acc = [G0 * f[0], G0 * f[1], G0 * f[2] - G0];
+    (acc, std::array::from_fn(|j| G0 * (tau[j] - cf[j])))
+}
+
+/// The state `dt` after `x0` under the applied wrench `(f, τ_o)` held constant, in closed form:
+/// `c(t) = c0 + v0 t + a t²/2`, `v(t) = v0 + a t`, and `l(t) = l0 + |g| (τ_o t - C(t) x f)` with
+/// `C(t) = ∫ c = c0 t + v0 t²/2 + a t³/6`.
+fn exact_motion(x0: &[f64], (f, tau): ([f64; 3], [f64; 3]), dt: f64) -> [f64; NX] {
+    let (acc, _) = rates(x0, (f, tau));
+    let mut x = [0.0; NX];
+    let mut integral = [0.0; 3];
+    for j in 0..3 {
+        let (c0, v0, a) = (x0[j], x0[3 + j], acc[j]);
+        x[j] = c0 + v0 * dt + 0.5 * a * dt * dt;
+        x[3 + j] = v0 + a * dt;
+        integral[j] = c0 * dt + 0.5 * v0 * dt * dt + a * dt * dt * dt / 6.0;
+    }
+    let cf = cross(integral, f);
+    for j in 0..3 {
+        x[6 + j] = x0[6 + j] + G0 * (tau[j] * dt - cf[j]);
+    }
+    x
 }
 
 /// Occupancy statistics of a CoM trajectory against mixtures (whether or not the OCP used them).
