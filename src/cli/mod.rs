@@ -9,7 +9,34 @@ pub mod mpc;
 pub mod options;
 pub mod solve;
 
+/// A command that ran to its end with a result that is a failure (a solve that did not converge, an
+/// MPC run that lost balance): exit code 1. Every other error (invalid command line or input, an
+/// output that could not be written) is exit code 2, as clap's own usage errors are.
+#[derive(Debug)]
+pub struct Failure(pub String);
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Failure {}
+
+/// The exit code of an error from [`run`]: 1 for a [`Failure`], 2 for anything else.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if e.downcast_ref::<Failure>().is_some() {
+        1
+    } else {
+        2
+    }
+}
+
 /// stride: multi-contact locomotion by optimal control.
+///
+/// Exit codes: 0 success; 1 the command ran and its result is a failure (a solve that did not
+/// converge, an MPC run that lost balance); 2 the command could not run (invalid command line or
+/// input, an output that could not be written).
 #[derive(Debug, Parser)]
 #[command(name = "stride", version, about)]
 pub struct Cli {

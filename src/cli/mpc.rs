@@ -165,5 +165,15 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
             .with_context(|| format!("writing `{}`", p.display()))?;
         writeln!(out, "wrote mpc.csv, mpc.json to {}", dir.display())?;
     }
+    if !report.balance.kept {
+        let failed: Vec<&str> = report
+            .balance
+            .criteria
+            .iter()
+            .filter(|c| !c.ok)
+            .map(|c| c.name.as_str())
+            .collect();
+        return Err(super::Failure(format!("balance lost: {}", failed.join("; "))).into());
+    }
     Ok(())
 }

@@ -9,7 +9,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::Args;
 use robotics::centroidal::ControlKind;
 use robotics::locomotion::figures::{self, OccupancyFigure};
@@ -239,11 +239,11 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     }
     writeln!(out, "wrote {} to {}", written.join(", "), dir.display())?;
     if !sol.converged() {
-        bail!(
+        return Err(super::Failure(format!(
             "the OCP did not converge ({:?}): {}",
-            sol.sqp.status,
-            sol.sqp.message
-        );
+            sol.sqp.status, sol.sqp.message
+        ))
+        .into());
     }
     Ok(())
 }
