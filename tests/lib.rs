@@ -7,3 +7,4 @@ mod model;
 mod mpc;
 mod occupancy;
 mod ocp;
+mod shared;

@@ -711,15 +711,15 @@ fn robot_spec_from_the_builtin_models_matches_the_constants() {
 }
 
 fn shared_talos() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/robots/example-robot-data/robots/talos_data");
-    p.join("robots/talos_reduced.urdf").is_file().then_some(p)
+    crate::shared::shared_dir(
+        "robots/example-robot-data/robots/talos_data",
+        "robots/talos_reduced.urdf",
+    )
 }
 
 #[test]
 fn robot_spec_from_the_talos_urdf() {
     let Some(dir) = shared_talos() else {
-        eprintln!("skipped: ../shared/robots (TALOS URDF) is absent");
         return;
     };
     let class = RobotSpec::talos();

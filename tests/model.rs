@@ -21,17 +21,14 @@ use robotics::model::{
 use robotics::sampling::{SamplingSettings, collision_free_rate, sample_collision_free};
 
 fn shared_robots() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/robots");
-    p.join("example-robot-data/robots/talos_data/robots/talos_reduced.urdf")
-        .is_file()
-        .then_some(p)
+    crate::shared::shared_dir(
+        "robots",
+        "example-robot-data/robots/talos_data/robots/talos_reduced.urdf",
+    )
 }
 
 fn talos(with_srdf: bool) -> Option<RobotModel> {
-    let Some(root) = shared_robots() else {
-        eprintln!("skipped: ../shared/robots (TALOS files) is absent");
-        return None;
-    };
+    let root = shared_robots()?;
     let dir = root.join("example-robot-data/robots/talos_data");
     let mut m = RobotModel::from_urdf_file(
         dir.join("robots/talos_reduced.urdf"),
@@ -923,7 +920,6 @@ fn cli_inspect_builtin_and_talos() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown frame `nope`"));
 
     let Some(root) = shared_robots() else {
-        eprintln!("skipped TALOS part: ../shared/robots is absent");
         return;
     };
     let dir = root.join("example-robot-data/robots/talos_data");

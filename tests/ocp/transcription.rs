@@ -1,5 +1,5 @@
 //! RK4 order, variable layout, bad input and the no-allocation promise of the transcription.
-use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use ocp::integrators::simulate;
 use ocp::{
@@ -271,30 +271,59 @@ fn bad_input_is_a_typed_error_naming_the_item() {
     ));
 }
 
-// A counting allocator: counts allocations made by the current thread only, so tests running in
-// parallel do not disturb each other.
+// A counting allocator: counts the allocations of every thread of the process (the evaluation runs
+// part of its intervals on a helper thread). Other tests allocate at the same time, so the tests that
+// read the count run alone, in a child process of this test binary (`alone`).
 struct Counting;
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 unsafe impl std::alloc::GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: std::alloc::Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
         unsafe { std::alloc::System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: std::alloc::Layout) {
         unsafe { std::alloc::System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: std::alloc::Layout, n: usize) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
         unsafe { std::alloc::System.realloc(p, l, n) }
     }
 }
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+fn allocations() -> usize {
+    ALLOCS.load(Ordering::SeqCst)
+}
+
+/// True in the child process that runs test `name` alone (one test thread, nothing else allocating
+/// but the test and its helper threads); in the parent, runs that child, asserts it passed and
+/// returns false.
+fn alone(name: &str) -> bool {
+    const CHILD: &str = "STRIDE_ALLOCATION_TEST";
+    if std::env::var(CHILD).as_deref() == Ok(name) {
+        return true;
+    }
+    let out = std::process::Command::new(std::env::current_exe().expect("test binary"))
+        .args([name, "--exact", "--test-threads=1", "--nocapture"])
+        .env(CHILD, name)
+        .output()
+        .expect("the test binary runs");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("1 passed"),
+        "{name} alone: {}\n{text}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    false
+}
+
 #[test]
 fn evaluation_does_not_allocate() {
+    if !alone("ocp::transcription::evaluation_does_not_allocate") {
+        return;
+    }
     for (name, problem) in factory() {
         let tr = Transcription::new(&problem);
         let mut ws = Workspace::new(&tr);
@@ -313,9 +342,9 @@ fn evaluation_does_not_allocate() {
             },
         ] {
             tr.evaluate(&z, &mut ws, req).unwrap(); // warm-up
-            let before = ALLOCS.with(|c| c.get());
+            let before = allocations();
             tr.evaluate(&z, &mut ws, req).unwrap();
-            let after = ALLOCS.with(|c| c.get());
+            let after = allocations();
             assert_eq!(
                 after - before,
                 0,
@@ -331,6 +360,9 @@ fn evaluation_does_not_allocate() {
 /// least-squares terms, all with hooks) every interval takes it, and evaluating allocates nothing.
 #[test]
 fn analytic_sensitivity_evaluation_does_not_allocate() {
+    if !alone("ocp::transcription::analytic_sensitivity_evaluation_does_not_allocate") {
+        return;
+    }
     use robotics::centroidal::ControlKind;
     use robotics::locomotion::{
         LocomotionSettings, ResolvedProblem, Scenario, mixtures_from_model,
@@ -359,9 +391,9 @@ fn analytic_sensitivity_evaluation_does_not_allocate() {
             intervals,
             "{control:?}: analytic path"
         );
-        let before = ALLOCS.with(|c| c.get());
+        let before = allocations();
         tr.evaluate(&z, &mut ws, req).unwrap();
-        let after = ALLOCS.with(|c| c.get());
+        let after = allocations();
         assert_eq!(
             after - before,
             0,
@@ -373,6 +405,9 @@ fn analytic_sensitivity_evaluation_does_not_allocate() {
 
 #[test]
 fn the_structured_qp_solve_does_not_allocate() {
+    if !alone("ocp::transcription::the_structured_qp_solve_does_not_allocate") {
+        return;
+    }
     // The interior point's buffers are set up with the QP; refilling values and solving again must not
     // touch the heap (Clarabel is not involved: the structured backend solves these QPs itself).
     let mut checked = 0;
@@ -390,9 +425,9 @@ fn the_structured_qp_solve_does_not_allocate() {
         qp.load(&ws, 1e-3, 0.0);
         let first = qp.solve(); // builds the symbolic analysis
         qp.load(&ws, 1e-3, 0.0);
-        let before = ALLOCS.with(|c| c.get());
+        let before = allocations();
         let again = qp.solve();
-        let after = ALLOCS.with(|c| c.get());
+        let after = allocations();
         if qp.handed_to_clarabel > 0 {
             // A factory QP the structured solver leaves to Clarabel (say, an infeasible linearization)
             // is outside this test's claim.
@@ -419,6 +454,9 @@ fn the_structured_qp_solve_does_not_allocate() {
 
 #[test]
 fn eigenvalue_projection_is_exact_and_does_not_allocate() {
+    if !alone("ocp::transcription::eigenvalue_projection_is_exact_and_does_not_allocate") {
+        return;
+    }
     // An indefinite 6x6 block with known eigenpairs: A = Q diag(l) Qᵀ, Q a Householder reflection.
     // Projection must give Q diag(max(l, floor)) Qᵀ (faer's eigendecomposition: 1e-12 on entries of
     // size 1) and report the largest shift; once the scratch has grown, it must not allocate.
@@ -446,9 +484,9 @@ fn eigenvalue_projection_is_exact_and_does_not_allocate() {
     let mut warm = block.clone();
     reg.apply(&mut warm, n, &mut scratch);
     let mut b = block.clone();
-    let before = ALLOCS.with(|c| c.get());
+    let before = allocations();
     let shift = reg.apply(&mut b, n, &mut scratch);
-    let after = ALLOCS.with(|c| c.get());
+    let after = allocations();
     assert_eq!(
         after - before,
         0,
@@ -641,6 +679,11 @@ fn declared_inputs_agree(free: bool) {
     }
 }
 
+/// Whether this machine offers a second core (else workspaces evaluate on one thread).
+fn two_cores() -> bool {
+    std::thread::available_parallelism().map_or(1, usize::from) >= 2
+}
+
 #[test]
 fn two_thread_evaluation_agrees_with_one_thread() {
     // 9 + 12 intervals, so the split (half of the RK4 substeps on each side) falls inside the second
@@ -652,7 +695,13 @@ fn two_thread_evaluation_agrees_with_one_thread() {
     one.set_parallel(&tr, false);
     two.set_parallel(&tr, true);
     assert!(!one.parallel());
-    assert!(two.parallel(), "the helper thread did not start");
+    // On one core there is no helper: both workspaces then run the same sequential pass, and the
+    // comparison below still checks that the two-group sums give one thread's bits.
+    assert_eq!(
+        two.parallel(),
+        two_cores(),
+        "a helper thread starts exactly when there are two cores"
+    );
     let mut z = tr.pack(&Guess::new(tr.problem())).unwrap();
     for (j, v) in z.iter_mut().enumerate() {
         *v += 0.3 * (1.3 * j as f64).sin();
@@ -695,7 +744,7 @@ fn two_thread_evaluation_agrees_with_one_thread() {
     }
     // A clone gets its own helper and evaluates the same.
     let mut three = two.clone();
-    assert!(three.parallel());
+    assert_eq!(three.parallel(), two.parallel());
     tr.evaluate(&z, &mut three, reqs[2]).unwrap();
     tr.evaluate(&z, &mut two, reqs[2]).unwrap();
     assert_eq!(three.jacobian, two.jacobian);
@@ -726,7 +775,8 @@ fn a_failing_interval_is_named_on_either_thread() {
     let tr = Transcription::new(&p);
     let mut ws = Workspace::new(&tr);
     ws.set_parallel(&tr, true);
-    assert!(ws.parallel());
+    // On one core both failures are found by the sequential pass, which this also checks.
+    assert_eq!(ws.parallel(), two_cores());
     let state = |i: usize| tr.layout().phases[0].state(i);
     let location = |z: &[f64], ws: &mut Workspace| match tr.evaluate(z, ws, EvalRequest::FirstOrder)
     {
@@ -773,7 +823,9 @@ fn a_panic_on_either_thread_leaves_both_threads_in_place() {
     let state = |i: usize| tr.layout().phases[0].state(i);
     let mut ws = Workspace::new(&tr);
     ws.set_parallel(&tr, true);
+    assert_eq!(ws.parallel(), two_cores());
     if !ws.parallel() {
+        // One core: no second thread whose survival of a panic could be checked.
         eprintln!("skipped: one core, so no second thread to keep");
         return;
     }

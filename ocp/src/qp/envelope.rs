@@ -1125,6 +1125,10 @@ mod panel_tests {
     /// The AVX and baseline builds of the kernels give bit-identical factors and solutions (same IEEE
     /// operations in the same order, no FMA). Skips on CPUs without AVX.
     #[test]
+    #[cfg_attr(
+        not(target_arch = "x86_64"),
+        ignore = "the AVX kernels exist on x86_64 only"
+    )]
     fn avx_and_baseline_kernels_agree_bitwise() {
         #[cfg(target_arch = "x86_64")]
         {

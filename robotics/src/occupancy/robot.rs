@@ -395,6 +395,12 @@ mod tests {
         let dir = root.join("example-robot-data/robots/talos_data");
         let urdf = dir.join("robots/talos_reduced.urdf");
         if !urdf.is_file() {
+            // CI expects ../shared (tests/shared.rs): a skip there is a failure.
+            assert!(
+                std::env::var_os("STRIDE_REQUIRE_SHARED").is_none_or(|v| v.is_empty() || v == "0"),
+                "{} is absent, but STRIDE_REQUIRE_SHARED is set",
+                urdf.display()
+            );
             eprintln!("skipped: {} is absent", urdf.display());
             return;
         }
