@@ -26,8 +26,10 @@ fn random_points(d: usize, n: usize, seed: u64) -> DMatrix<f64> {
 #[test]
 fn mvee_matches_the_log_det_conic_program() {
     // Independent formulation: Cholesky-parametrised log-det program with exponential cones in Clarabel.
-    // Tolerance 1e-4 on the volume ratio (the bar); the MVEE algorithm stops at a duality gap that
-    // bounds the log-volume error by n log(1 + 1e-6) ~ 5e-6, Clarabel at 1e-11 gaps.
+    // The MVEE algorithm stops at a duality gap that bounds its log-volume excess over the optimum by
+    // n log(1 + tol) (n = d + 1 lifted, d centred; tol = 1e-6), Clarabel at 1e-11 gaps: the volume ratio
+    // minus one lies in [-1e-9, e^(n log(1 + tol)) - 1 + 1e-9] (the MVEE is never smaller than the
+    // optimum, up to Clarabel's accuracy).
     let mut solver = MveeSolver::new(MveeSettings::default());
     for (d, n, seed) in [(5, 32, 1), (5, 48, 2), (3, 20, 3), (2, 12, 4)] {
         let z = random_points(d, n, seed);
@@ -40,9 +42,11 @@ fn mvee_matches_the_log_det_conic_program() {
             let b = mvee_conic(&z, centered).unwrap();
             let rel = (a.log_volume_ratio() - b.log_volume_ratio()).exp() - 1.0;
             eprintln!("MVEE d={d} N={n} centred={centered}: volume ratio - 1 = {rel:.2e}");
+            let lifted = if centered { d } else { d + 1 } as f64;
+            let bound = (lifted * MveeSettings::default().tol.ln_1p()).exp_m1() + 1e-9;
             assert!(
-                rel.abs() < 1e-4,
-                "d={d} n={n} centred={centered}: volume ratio - 1 = {rel:e}"
+                (-1e-9..=bound).contains(&rel),
+                "d={d} n={n} centred={centered}: volume ratio - 1 = {rel:e}, bound {bound:e}"
             );
             // Every point inside (level <= 1 + 1e-6, the algorithm's tolerance).
             for j in 0..n {

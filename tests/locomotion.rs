@@ -45,8 +45,9 @@ fn assert_solution(name: &str, p: &ResolvedProblem, s: &LocomotionSolution) {
         "{name} {:?}: {} it, objective {:.6}, {c:?}",
         p.settings.control, s.sqp.iterations, s.sqp.objective
     );
-    // RK4 re-integration with the same substeps reproduces the node states up to the SQP's feasibility
-    // tolerance (1e-8 on the gaps) and rounding: 1e-6 is the bar.
+    // The checker's closed-form re-integration (independent of the OCP's RK4 and dynamics code)
+    // reproduces the node states up to the SQP's feasibility tolerance (1e-8 on the gaps) and
+    // rounding: 1e-6 is the bar.
     assert!(
         c.reintegration < 1e-6,
         "{name}: re-integration {}",
@@ -84,10 +85,19 @@ fn long_steps_converges_in_both_formulations() {
     let (pf, sf) = run(&sc, &settings(ControlKind::Forces));
     assert_solution("long-steps", &pf, &sf);
     // Both formulations reach CoM trajectories of similar shape (thesis Fig. 4.8): same node grid, so
-    // compare node by node. 0.1 m bounds the difference; the measured value is printed.
+    // compare node by node. "Similar" is stated as: apart by less than a tenth of the distance the
+    // CoM travels (the two OCPs differ in their controls and costs, so no sharper bound follows;
+    // the thesis's figure shows the curves apart by a few centimetres on a 0.9 m stride).
     let d = report::max_com_difference(&sw, &sf).expect("same node grid");
-    eprintln!("long-steps: max CoM difference wrench vs forces {d:.4} m");
-    assert!(d < 0.1, "CoM difference {d}");
+    let path = com_path(&sw);
+    let (first, last) = (path[0], path[path.len() - 1]);
+    let travel = (0..3)
+        .map(|i| (last[i] - first[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    eprintln!("long-steps: max CoM difference wrench vs forces {d:.4} m, travel {travel:.3} m");
+    assert!(travel > 0.5, "the CoM moves along the steps: {travel} m");
+    assert!(d < 0.1 * travel, "CoM difference {d} m over {travel} m");
     // Fig. 4.8 overlay: 9 panels per series.
     let mut svg = Vec::new();
     figures::write_state_svg(&[("u_c", &sw), ("u_f", &sf)], pw.robot.mass, &mut svg).unwrap();

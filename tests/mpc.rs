@@ -120,8 +120,33 @@ fn push_and_no_push() {
     let lost = mpc.run().unwrap();
     print("push 5000 N", &lost);
     assert!(!lost.balance.kept);
-    assert!(lost.fell_at.is_some());
-    assert!(lost.balance.criteria.iter().any(|c| !c.ok));
+    // The impulse gives 5000 * 0.1 / 93 = 5.4 m/s sideways. While the push lasts the CoM moves under
+    // 0.3 m (at most (5000 / 93 + 0.7 g) * 0.1² / 2), so no fall before t = 2.1 s. Friction (mu = 0.7,
+    // body weight) decelerates it by at most 6.9 m/s²: 1 m from the plan within another 0.22 s, plus
+    // one control period to see it: fallen by t = 2.45 s.
+    let fell = lost.fell_at.expect("fell");
+    assert!(fell > 2.1 - 1e-9 && fell <= 2.45 + 1e-9, "fell at {fell}");
+    let value = |name: &str| {
+        let c = lost
+            .balance
+            .criteria
+            .iter()
+            .find(|c| c.name.starts_with(name))
+            .unwrap_or_else(|| panic!("criterion {name}"));
+        assert!(!c.ok, "{name} = {} must fail", c.value);
+        c.value
+    };
+    assert_eq!(value("fell"), 1.0);
+    // The loop stopped with the CoM over 1 m from a plan that stays inside boxes under 0.7 m wide
+    // sideways: more than 0.3 m outside them.
+    assert!(value("kinematic-box") > 0.3);
+    // The plan's CoM stays within 0.6 m of the final CoM (a 0.5 m walk and the sway), so by the
+    // triangle inequality the CoM ends more than 0.4 m from it.
+    assert!(value("final CoM distance") > 0.4);
+    // Stopping 5.4 m/s within 1 m takes 14.5 m/s², twice what friction gives: still over 1 m/s.
+    assert!(value("final CoM speed") > 1.0);
+    // The run ends at the fall, not at a blow-up of the plant.
+    assert!(lost.final_state.iter().all(|v| v.is_finite()));
 }
 
 #[test]

@@ -326,7 +326,18 @@ fn cost_derivatives_match_finite_differences_and_num_dual_including_tails() {
                 .map(|k| g.component_log_density(k, &local).exp())
                 .sum();
             assert_eq!(naive, 0.0, "test point not far enough in the tail");
-            assert!(e.value.is_finite() && e.value > 700.0);
+            // Log-sum-exp over the components' own log-densities (shifted by the largest, so
+            // nothing underflows): the same value to rounding (1e-12 relative).
+            let terms: Vec<f64> = (0..7).map(|k| g.component_log_density(k, &local)).collect();
+            let top = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let lse = top + terms.iter().map(|t| (t - top).exp()).sum::<f64>().ln();
+            assert!(
+                (e.value + lse).abs() <= 1e-12 * lse.abs(),
+                "value {} vs log-sum-exp {}",
+                e.value,
+                -lse
+            );
+            assert!(e.value > 700.0, "not in the tail: {}", e.value);
         }
         // num-dual exact gradient and Hessian of the generic code: agreement to rounding (1e-10
         // relative, the analytic and AD paths round differently).
@@ -483,10 +494,28 @@ fn kde_matches_direct_sum_and_bandwidth_rules() {
             kde.log_density(&x)
         );
     }
-    // Far away the direct sum underflows; the KDE stays finite and equals the nearest kernel's term
-    // plus log of the (near-one) sum.
+    // Far away the direct sum underflows (checked); the KDE still gives the log-sum-exp of the kernel
+    // terms, shifted by the nearest one (1e-12 relative: the value is about -1e5, rounding only).
     let far = [40.0, 0.0, 0.0];
-    assert!(kde.log_density(&far).is_finite());
+    let h = kde.bandwidth();
+    let terms: Vec<f64> = data
+        .chunks_exact(3)
+        .map(|c| -(0..3).map(|i| (far[i] - c[i]).powi(2)).sum::<f64>() / (2.0 * h * h))
+        .collect();
+    assert_eq!(
+        terms.iter().map(|t| t.exp()).sum::<f64>(),
+        0.0,
+        "not far enough"
+    );
+    let top = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let expected = top + terms.iter().map(|t| (t - top).exp()).sum::<f64>().ln()
+        - n.ln()
+        - 1.5 * (2.0 * std::f64::consts::PI * h * h).ln();
+    let got = kde.log_density(&far);
+    assert!(
+        (got - expected).abs() <= 1e-12 * expected.abs(),
+        "{got} vs {expected}"
+    );
 }
 
 /// A sampler with a known acceptance rate: uniform in the cube [-1, 1]^3, rejected inside the ball of
@@ -730,7 +759,16 @@ fn learned_model_round_trips_regenerates_and_validates() {
     let cost = model
         .cost("left_foot", RigidTransform::identity())
         .expect("cost");
-    assert!(cost.value_f64(&[0.0, 0.0, 0.8]).is_finite());
+    // The cost is the mixture's negative log-density at the point in the end-effector frame (the
+    // identity placement here), the same code path as `learn`'s own model: to rounding.
+    let at = [0.0, 0.0, 0.8];
+    let lp = model.mixture("left_foot").expect("lf").gmm.log_density(&at);
+    assert!(
+        (cost.value_f64(&at) + lp).abs() <= 1e-12 * lp.abs().max(1.0),
+        "{} vs {}",
+        cost.value_f64(&at),
+        -lp
+    );
 
     // Corrupted files give typed errors naming the entry.
     let mut v: serde_json::Value = serde_json::from_str(&json).expect("value");
