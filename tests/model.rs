@@ -499,8 +499,8 @@ fn talos_collision_free_rate() {
     );
     // The draws are seeded, so the count is deterministic: 168 of 500. A change of the sampler, the
     // hulls or the collision test changes it; re-derive it then, and check it against the reference:
-    // 35.1 % collision-free over 8000 draws (seeds 7 and 8, 4000 each; on the meshes, Pinocchio and
-    // hpp-fcl give about 36 %, the convex hulls being larger). A 500-draw rate has a binomial sd of
+    // 35.1 % collision-free over 8000 draws (seeds 7 and 8, 4000 each; the meshes themselves, smaller
+    // than their convex hulls, collide a little less). A 500-draw rate has a binomial sd of
     // 2.1 points (2.2 with the reference's own), so a sound count lies within 4 sd: [0.263, 0.439].
     assert_eq!((rate * 500.0).round() as usize, 168, "rate {rate}");
     assert!((rate - 0.351).abs() <= 4.0 * 0.022, "rate {rate}");
