@@ -50,6 +50,21 @@ pub enum OcpError {
     /// A problem without phases, or a structural inconsistency between phases.
     #[error("invalid problem structure: {0}")]
     Structure(String),
+    /// A size derived from the input exceeds its limit ([`crate::ProblemLimits`]); nothing of that size
+    /// was allocated.
+    #[error(
+        "{what} = {value} exceeds the limit {limit} (`{limit_name}`; raise it to admit a larger problem)"
+    )]
+    TooLarge {
+        /// The quantity and where it comes from.
+        what: String,
+        /// Its value.
+        value: u128,
+        /// The limit.
+        limit: usize,
+        /// The field of [`crate::ProblemLimits`] holding the limit.
+        limit_name: &'static str,
+    },
     /// A user function produced NaN or infinity during evaluation.
     #[error("non-finite value in {term} at phase {phase} ('{phase_name}'), {location}")]
     NonFiniteEvaluation {

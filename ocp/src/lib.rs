@@ -74,7 +74,7 @@ pub use autodiff::Scalar;
 pub use error::{OcpError, Result};
 pub use problem::{
     Affine, Cone, ControlParametrization, Duration, Dynamics, Function, Guess, Phase, PhaseGuess,
-    Problem, ProblemBuilder,
+    Problem, ProblemBuilder, ProblemLimits,
 };
 pub use qp::{QpBackend, QpSettings};
 pub use sqp::{

@@ -9,6 +9,8 @@ use robotics::cwc::validation::{self, SampleBox};
 use robotics::cwc::{ApproxSettings, LorentzApproximation, WrenchRays};
 use robotics::plot::{SectionSettings, lipm_section, write_section_svg};
 
+use super::output::{Inputs, write_file};
+
 /// Arguments of `stride cwc`.
 #[derive(Debug, Args)]
 pub struct CwcArgs {
@@ -22,8 +24,8 @@ pub struct CwcArgs {
     /// Inner-cone factor (in [1/5, 1/sqrt 5] for a safe cone).
     #[arg(long, default_value_t = 0.3)]
     pub alpha: f64,
-    /// Number of sampled wrenches.
-    #[arg(long, default_value_t = 5000)]
+    /// Number of sampled wrenches (at most 10^7).
+    #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(usize).range(1..=10_000_000))]
     pub samples: usize,
     /// Random seed of the sampler.
     #[arg(long, default_value_t = 1)]
@@ -34,8 +36,8 @@ pub struct CwcArgs {
     /// CoM height above the contact points' centroid (m).
     #[arg(long, default_value_t = 0.9)]
     pub com_height: f64,
-    /// Rays per friction cone.
-    #[arg(long, default_value_t = 4)]
+    /// Rays per friction cone (3 to 1024).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(usize).range(3..=1024))]
     pub rays: usize,
     /// Write the LIPM cross-section here as SVG.
     #[arg(long)]
@@ -159,7 +161,9 @@ pub fn run(args: CwcArgs) -> anyhow::Result<()> {
             ),
             &mut buf,
         )?;
-        std::fs::write(path, buf).with_context(|| format!("writing {}", path.display()))?;
+        // The scenario file read above is never the figure's destination.
+        let inputs = Inputs::new([std::path::Path::new(&args.scenario)]);
+        write_file(path, &buf, &inputs).with_context(|| format!("--svg {}", path.display()))?;
         writeln!(out, "wrote {}", path.display())?;
     }
     Ok(())

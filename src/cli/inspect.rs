@@ -6,6 +6,8 @@
 //! `root_joint` entry places the free-floating base (TALOS' `half_sitting` puts it at
 //! (0, 0, 1.01927), identity rotation); `--base x,y,z` overrides the base translation.
 
+use std::io::Write;
+
 use anyhow::{Context, bail};
 use clap::Args;
 
@@ -108,6 +110,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         com,
         frames: out,
     };
-    println!("{}", serde_json::to_string_pretty(&report)?);
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{}", serde_json::to_string_pretty(&report)?)?;
     Ok(())
 }

@@ -9,21 +9,21 @@
 //! The shipped built-in mixtures are made with
 //! `stride learn --robot hrp2 --seed 2026 --out robotics/data/occupancy/hrp2.json` (and `talos`).
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Mutex;
 
 use anyhow::{Context, bail};
 use clap::Args;
 
-use super::options::RobotArgs;
+use super::options::{LimitArgs, RobotArgs};
+use super::output::{Inputs, write_file};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use robotics::collision::{CollisionModel, CollisionSettings};
 use robotics::model::{RobotModel, RootJoint};
 use robotics::occupancy::{
-    ComponentSearch, Kde, LearnProgress, LearnSettings, STANDARD_END_EFFECTORS, SamplingSettings,
-    SelectionSettings, learn_robot, summary_table,
+    ComponentSearch, Kde, LearnLimits, LearnProgress, LearnSettings, STANDARD_END_EFFECTORS,
+    SamplingSettings, SelectionSettings, learn_robot, summary_table,
 };
 use robotics::plot::densities::{
     DensityPlotSettings, write_kl_curve_svg, write_marginal_densities_svg,
@@ -62,6 +62,9 @@ pub struct LearnArgs {
     /// Directory for the SVG figures (created if absent).
     #[arg(long)]
     pub svg_dir: Option<PathBuf>,
+    /// Size limits (`--limit max_samples=N`, ...).
+    #[command(flatten)]
+    pub limits: LimitArgs,
 }
 
 fn load(args: &LearnArgs) -> anyhow::Result<(String, RobotModel)> {
@@ -75,10 +78,20 @@ fn load(args: &LearnArgs) -> anyhow::Result<(String, RobotModel)> {
 }
 
 fn settings(args: &LearnArgs) -> anyhow::Result<LearnSettings> {
+    let mut limits = LearnLimits::default();
+    args.limits.apply_learn(&mut limits)?;
     let search = match args.components.as_str() {
         "auto" => {
             if args.max_components == 0 {
                 bail!("--max-components must be >= 1");
+            }
+            // Checked before the list of sizes is made.
+            if args.max_components > limits.max_components {
+                bail!(
+                    "--max-components {} exceeds the limit {} (raise it with --limit max_components=N)",
+                    args.max_components,
+                    limits.max_components
+                );
             }
             ComponentSearch::Scan {
                 ks: (1..=args.max_components).collect(),
@@ -99,7 +112,7 @@ fn settings(args: &LearnArgs) -> anyhow::Result<LearnSettings> {
     if let Some(r) = args.restarts {
         selection.em.restarts = r;
     }
-    Ok(LearnSettings {
+    let settings = LearnSettings {
         seed: args.seed,
         sampling: SamplingSettings {
             samples: args.samples,
@@ -107,7 +120,13 @@ fn settings(args: &LearnArgs) -> anyhow::Result<LearnSettings> {
             ..SamplingSettings::default()
         },
         selection,
-    })
+        limits,
+    };
+    settings
+        .limits
+        .check(&settings.sampling, &settings.selection)
+        .context("(raise a limit with --limit NAME=N)")?;
+    Ok(settings)
 }
 
 /// The bars of one end-effector.
@@ -118,6 +137,14 @@ struct Bars {
 
 /// Runs the subcommand.
 pub fn run(args: LearnArgs) -> anyhow::Result<()> {
+    // Outputs never overwrite an input: checked before the (long) learning.
+    let inputs = Inputs::new(
+        [args.robot.urdf.as_deref(), args.robot.srdf.as_deref()]
+            .into_iter()
+            .flatten(),
+    );
+    inputs.check(&args.out).context("--out")?;
+    let settings = settings(&args)?;
     let (robot, model) = load(&args)?;
     let ees: Vec<String> = if args.end_effectors.is_empty() {
         STANDARD_END_EFFECTORS
@@ -132,7 +159,6 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
             .frame_id(e)
             .with_context(|| format!("--end-effectors: `{e}` is not a frame of {robot}"))?;
     }
-    let settings = settings(&args)?;
     let collision = CollisionModel::new(&model, &CollisionSettings::default())?;
 
     let multi = MultiProgress::new();
@@ -199,17 +225,17 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
     drop(bars);
     multi.clear()?;
 
-    let mut w = BufWriter::new(
-        File::create(&args.out).with_context(|| format!("--out {}", args.out.display()))?,
-    );
-    occ.write_json(&mut w)?;
-    w.flush()?;
+    let mut json = Vec::new();
+    occ.write_json(&mut json)?;
+    write_file(&args.out, &json, &inputs)
+        .with_context(|| format!("--out {}", args.out.display()))?;
     let fit_seconds: BTreeMap<String, Vec<f64>> = reports
         .iter()
         .map(|(k, r)| (k.clone(), r.fit_seconds.clone()))
         .collect();
-    print!("{}", summary_table(&occ, &fit_seconds));
-    println!("wrote {}", args.out.display());
+    let mut out = std::io::stdout().lock();
+    write!(out, "{}", summary_table(&occ, &fit_seconds))?;
+    writeln!(out, "wrote {}", args.out.display())?;
 
     if let Some(dir) = &args.svg_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("--svg-dir {}", dir.display()))?;
@@ -221,10 +247,10 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
                 ..DensityPlotSettings::default()
             };
             let path = dir.join(format!("{robot}_{name}_marginals.svg"));
-            let mut f = BufWriter::new(File::create(&path)?);
-            write_marginal_densities_svg(&mut f, &kde, &[(label.as_str(), &m.gmm)], &plot)?;
-            f.flush()?;
-            println!("wrote {}", path.display());
+            let mut svg = Vec::new();
+            write_marginal_densities_svg(&mut svg, &kde, &[(label.as_str(), &m.gmm)], &plot)?;
+            write_file(&path, &svg, &inputs)?;
+            writeln!(out, "wrote {}", path.display())?;
         }
         let curves: Vec<(&str, &[_], Option<usize>)> = occ
             .end_effectors
@@ -232,14 +258,14 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
             .map(|(n, m)| (n.as_str(), m.kl_curve.as_slice(), Some(m.k)))
             .collect();
         let path = dir.join(format!("{robot}_kl_curve.svg"));
-        let mut f = BufWriter::new(File::create(&path)?);
+        let mut svg = Vec::new();
         write_kl_curve_svg(
-            &mut f,
+            &mut svg,
             &curves,
             &format!("{robot}: KL(KDE || GMM) against the number of components"),
         )?;
-        f.flush()?;
-        println!("wrote {}", path.display());
+        write_file(&path, &svg, &inputs)?;
+        writeln!(out, "wrote {}", path.display())?;
     }
     Ok(())
 }

@@ -7,6 +7,7 @@ pub mod inspect;
 pub mod learn;
 pub mod mpc;
 pub mod options;
+pub mod output;
 pub mod solve;
 
 /// A command that ran to its end with a result that is a failure (a solve that did not converge, an

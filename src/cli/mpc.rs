@@ -9,7 +9,8 @@ use robotics::locomotion::mixtures_from_model;
 use robotics::locomotion::mpc::{Mpc, MpcSettings, Push};
 use robotics::occupancy::OccupancyModel;
 
-use super::options::{OutArgs, RobotArgs, ScenarioArgs, ThreadArgs};
+use super::options::{LimitArgs, OutArgs, RobotArgs, ScenarioArgs, ThreadArgs};
+use super::output::{Inputs, Outputs, first_non_finite, first_non_finite_csv};
 
 /// Arguments of `stride mpc`.
 ///
@@ -60,6 +61,10 @@ pub struct MpcArgs {
     /// Threads of the plan's solve (the window's real-time iterations run on one).
     #[command(flatten)]
     pub threads: ThreadArgs,
+    /// Size, time and iteration limits of the plan (`--limit max_intervals=N` also bounds the
+    /// window and the control steps).
+    #[command(flatten)]
+    pub limits: LimitArgs,
 }
 
 /// Runs the subcommand.
@@ -70,6 +75,16 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
         which.scenario = Some(s.clone());
     }
     let scenario = which.load("walk", robot)?;
+    let inputs = Inputs::new(
+        [
+            which.file(),
+            args.robot.urdf.as_deref(),
+            args.robot.srdf.as_deref(),
+        ]
+        .into_iter()
+        .flatten(),
+    );
+    let mut outputs = Outputs::new(&args.out.out, &["mpc.csv", "mpc.json"], &inputs)?;
     let mixtures = if args.plan_occupancy {
         let model = OccupancyModel::builtin(&scenario.robot.name).with_context(|| {
             format!(
@@ -91,6 +106,8 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
     };
     settings.plan.occupancy = mixtures.is_some();
     args.threads.apply(&mut settings.plan.sqp);
+    args.limits
+        .apply(&mut settings.plan.limits, &mut settings.plan.sqp)?;
     let mut mpc = Mpc::new(&scenario, &settings, mixtures.as_ref())?;
     let report = mpc.run()?;
     let mut out = std::io::stdout().lock();
@@ -154,17 +171,35 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
         "balance {}",
         if report.balance.kept { "kept" } else { "LOST" }
     )?;
-    {
-        let dir = args.out.create()?;
-        let mut csv = Vec::new();
-        report.write_csv(&mut csv)?;
-        let p = dir.join("mpc.csv");
-        std::fs::write(&p, csv).with_context(|| format!("writing `{}`", p.display()))?;
-        let p = dir.join("mpc.json");
-        std::fs::write(&p, serde_json::to_string_pretty(&report)?)
-            .with_context(|| format!("writing `{}`", p.display()))?;
-        writeln!(out, "wrote mpc.csv, mpc.json to {}", dir.display())?;
+    let mut csv = Vec::new();
+    report.write_csv(&mut csv)?;
+    let csv = String::from_utf8(csv)?;
+    outputs.stage("mpc.csv", csv.as_bytes())?;
+    outputs.stage(
+        "mpc.json",
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
+    let non_finite = match first_non_finite(&report)? {
+        Some(at) => Some(format!("mpc.json: {at}")),
+        None => first_non_finite_csv(&csv).map(|at| format!("mpc.csv: {at}")),
+    };
+    let dir = outputs.dir().to_path_buf();
+    if let Some(at) = non_finite {
+        let written = outputs.commit_failed()?;
+        writeln!(
+            out,
+            "wrote the diagnostics {} to {}",
+            written.join(", "),
+            dir.display()
+        )?;
+        return Err(super::Failure(format!(
+            "the closed loop holds a non-finite number ({at}): the plant diverged (push {:?} N)",
+            report.push.map(|p| p.force)
+        ))
+        .into());
     }
+    let written = outputs.commit()?;
+    writeln!(out, "wrote {} to {}", written.join(", "), dir.display())?;
     if !report.balance.kept {
         let failed: Vec<&str> = report
             .balance

@@ -83,6 +83,14 @@ pub struct ScenarioArgs {
 }
 
 impl ScenarioArgs {
+    /// The scenario file, when the scenario is not a bundled name.
+    pub fn file(&self) -> Option<&std::path::Path> {
+        self.scenario
+            .as_deref()
+            .filter(|s| !BUILTIN_SCENARIOS.contains(s))
+            .map(std::path::Path::new)
+    }
+
     /// The scenario named (`default` when none is), on `robot` where given.
     pub fn load(&self, default: &str, robot: Option<RobotSpec>) -> anyhow::Result<Scenario> {
         let name = self.scenario.as_deref().unwrap_or(default);
@@ -153,4 +161,126 @@ impl OutArgs {
             .with_context(|| format!("creating `{}`", self.out.display()))?;
         Ok(&self.out)
     }
+}
+
+/// Limits of a solve: the sizes derived from the input (checked before anything is allocated), time
+/// and iterations.
+#[derive(Debug, Clone, Default, Args)]
+pub struct LimitArgs {
+    /// Raise (or lower) a size limit, `NAME=VALUE` (repeatable). Names: max_intervals,
+    /// max_substeps, max_rk4_steps, max_variables, max_rows, max_entries (the OCP), max_samples,
+    /// max_kl_samples, max_components, max_restarts (`stride learn`). An input that exceeds a limit
+    /// is an error naming the field and the limit.
+    #[arg(long = "limit", value_name = "NAME=VALUE")]
+    pub limits: Vec<String>,
+    /// Wall-clock limit of each SQP solve in seconds (default: none).
+    #[arg(long, value_name = "SECONDS")]
+    pub time_limit: Option<f64>,
+    /// Largest number of SQP iterations of each solve (default: the formulation's, 100).
+    #[arg(long, value_name = "N")]
+    pub max_iter: Option<usize>,
+}
+
+/// The names `--limit` accepts, in the order of the help.
+const OCP_LIMITS: [&str; 6] = [
+    "max_intervals",
+    "max_substeps",
+    "max_rk4_steps",
+    "max_variables",
+    "max_rows",
+    "max_entries",
+];
+const LEARN_LIMITS: [&str; 4] = [
+    "max_samples",
+    "max_kl_samples",
+    "max_components",
+    "max_restarts",
+];
+
+impl LimitArgs {
+    /// The `NAME=VALUE` pairs, checked: known names, whole numbers.
+    fn pairs(&self) -> anyhow::Result<Vec<(&str, usize)>> {
+        let mut out = Vec::new();
+        for l in &self.limits {
+            let (name, value) = l
+                .split_once('=')
+                .with_context(|| format!("--limit `{l}`: expected NAME=VALUE"))?;
+            let name = name.trim();
+            if !OCP_LIMITS.contains(&name) && !LEARN_LIMITS.contains(&name) {
+                let known: Vec<&str> = OCP_LIMITS.iter().chain(&LEARN_LIMITS).copied().collect();
+                bail!(
+                    "--limit `{l}`: unknown limit `{name}`{} (known: {})",
+                    closest(name, &known)
+                        .map(|c| format!(", did you mean `{c}`?"))
+                        .unwrap_or_default(),
+                    known.join(", ")
+                );
+            }
+            let value: usize = value
+                .trim()
+                .parse()
+                .with_context(|| format!("--limit `{l}`: the value must be a whole number >= 0"))?;
+            out.push((name, value));
+        }
+        Ok(out)
+    }
+
+    /// Applies the OCP limits, the time limit and the iteration limit to the settings of a solve.
+    ///
+    /// # Errors
+    /// On a malformed `--limit`, a learning limit given to a solve, or a bad time limit.
+    pub fn apply(
+        &self,
+        limits: &mut ocp::ProblemLimits,
+        sqp: &mut ocp::SqpSettings,
+    ) -> anyhow::Result<()> {
+        for (name, v) in self.pairs()? {
+            match name {
+                "max_intervals" => limits.max_intervals = v,
+                "max_substeps" => limits.max_substeps = v,
+                "max_rk4_steps" => limits.max_rk4_steps = v,
+                "max_variables" => limits.max_variables = v,
+                "max_rows" => limits.max_rows = v,
+                "max_entries" => limits.max_entries = v,
+                other => bail!("--limit {other}: a limit of `stride learn`, not of a solve"),
+            }
+        }
+        if let Some(t) = self.time_limit {
+            if !(t > 0.0) {
+                bail!("--time-limit {t}: must be > 0 seconds");
+            }
+            sqp.time_limit = t;
+        }
+        if let Some(n) = self.max_iter {
+            sqp.max_iter = n;
+        }
+        Ok(())
+    }
+
+    /// Applies the learning limits.
+    ///
+    /// # Errors
+    /// On a malformed `--limit` or an OCP limit given to `stride learn`.
+    pub fn apply_learn(&self, limits: &mut robotics::occupancy::LearnLimits) -> anyhow::Result<()> {
+        for (name, v) in self.pairs()? {
+            match name {
+                "max_samples" => limits.max_samples = v,
+                "max_kl_samples" => limits.max_kl_samples = v,
+                "max_components" => limits.max_components = v,
+                "max_restarts" => limits.max_restarts = v,
+                other => bail!("--limit {other}: a limit of the solves, not of `stride learn`"),
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The known name closest to `name` (by edit distance, within a third of its length), if any.
+pub fn closest<'a>(name: &str, known: &[&'a str]) -> Option<&'a str> {
+    known
+        .iter()
+        .map(|k| (strsim::levenshtein(name, k), *k))
+        .filter(|(d, _)| *d <= name.len().max(3) / 3 + 1)
+        .min()
+        .map(|(_, k)| k)
 }

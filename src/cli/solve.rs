@@ -19,7 +19,19 @@ use robotics::locomotion::{
 };
 use robotics::occupancy::OccupancyModel;
 
-use super::options::{OutArgs, RobotArgs, ScenarioArgs, ThreadArgs};
+use super::options::{LimitArgs, OutArgs, RobotArgs, ScenarioArgs, ThreadArgs};
+use super::output::{Inputs, Outputs, first_non_finite, first_non_finite_csv};
+
+/// The files `stride solve` writes (a failed solve writes them as `NAME.failed.EXT`).
+const RESULT_FILES: [&str; 7] = [
+    "solution.json",
+    "problem.json",
+    "checks.json",
+    "trajectory.csv",
+    "state.svg",
+    "cone_margins.svg",
+    "occupancy.svg",
+];
 
 /// Arguments of `stride solve`.
 #[derive(Debug, Args)]
@@ -62,6 +74,9 @@ pub struct SolveArgs {
     /// Threads.
     #[command(flatten)]
     pub threads: ThreadArgs,
+    /// Size, time and iteration limits.
+    #[command(flatten)]
+    pub limits: LimitArgs,
 }
 
 /// Whether the occupancy term was on, in words.
@@ -78,6 +93,18 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let control: ControlKind = args.control.parse().map_err(anyhow::Error::msg)?;
     let robot = args.robot.spec()?;
     let scenario = args.scenario.load("stairs-handrail-15cm", robot)?;
+    let inputs = Inputs::new(
+        [
+            args.scenario.file(),
+            args.robot.urdf.as_deref(),
+            args.robot.srdf.as_deref(),
+            args.occupancy.as_deref(),
+        ]
+        .into_iter()
+        .flatten(),
+    );
+    // Checked before the solve: results never overwrite an input.
+    let mut outputs = Outputs::new(&args.out.out, &RESULT_FILES, &inputs)?;
     // The mixtures are loaded even with --no-occupancy: the report and Fig. 4.9 evaluate against them.
     let mixtures: Option<Mixtures> = match &args.occupancy {
         Some(path) => {
@@ -96,10 +123,26 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     };
     let mut out = std::io::stdout().lock();
     if mixtures.is_none() && !args.no_occupancy {
+        let learn = match &args.robot.urdf {
+            Some(u) => format!(
+                "stride learn --urdf {}{} --out {}-occupancy.json",
+                u.display(),
+                args.robot
+                    .srdf
+                    .as_ref()
+                    .map(|s| format!(" --srdf {}", s.display()))
+                    .unwrap_or_default(),
+                scenario.robot.name
+            ),
+            None => format!(
+                "stride learn --robot ... --out {}-occupancy.json",
+                scenario.robot.name
+            ),
+        };
         writeln!(
             out,
-            "note: no occupancy model for robot `{}` (give --occupancy FILE): solving without the occupancy term",
-            scenario.robot.name
+            "note: no occupancy model for robot `{}`: solving without the occupancy term; learn one with\n  {learn}\nand pass it with --occupancy {}-occupancy.json",
+            scenario.robot.name, scenario.robot.name
         )?;
     }
     let mut settings = LocomotionSettings {
@@ -111,6 +154,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         ..LocomotionSettings::default()
     };
     args.threads.apply(&mut settings.sqp);
+    args.limits.apply(&mut settings.limits, &mut settings.sqp)?;
     let problem = ResolvedProblem::new(&scenario, &settings, mixtures.as_ref())?;
     let n_int: usize = problem.phases.iter().map(|p| p.intervals).sum();
     writeln!(
@@ -187,41 +231,37 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         .iter()
         .find(|(p, _)| p.settings.occupancy == settings.occupancy)
         .context("the main run is missing")?;
-    let dir = args.out.create()?;
-    let write = |name: &str, text: String| -> anyhow::Result<()> {
-        let p = dir.join(name);
-        std::fs::write(&p, text).with_context(|| format!("writing `{}`", p.display()))
-    };
-    write("solution.json", serde_json::to_string_pretty(sol)?)?;
-    write("problem.json", serde_json::to_string_pretty(problem)?)?;
-    write(
+    outputs.stage(
+        "solution.json",
+        serde_json::to_string_pretty(sol)?.as_bytes(),
+    )?;
+    outputs.stage(
+        "problem.json",
+        serde_json::to_string_pretty(problem)?.as_bytes(),
+    )?;
+    outputs.stage(
         "checks.json",
         serde_json::to_string_pretty(&serde_json::json!({
             "summary": summary,
             "checks": checks,
             "occupancy": reports,
-        }))?,
+        }))?
+        .as_bytes(),
     )?;
     let mut csv = Vec::new();
     report::write_csv(problem, sol, &mut csv)?;
-    write("trajectory.csv", String::from_utf8(csv)?)?;
+    let csv = String::from_utf8(csv)?;
+    outputs.stage("trajectory.csv", csv.as_bytes())?;
     let mut svg = Vec::new();
     figures::write_state_svg(
         &[(args.control.as_str(), sol)],
         scenario.robot.mass,
         &mut svg,
     )?;
-    write("state.svg", String::from_utf8(svg)?)?;
+    outputs.stage("state.svg", &svg)?;
     let mut svg = Vec::new();
     figures::write_cone_margins_svg(problem, sol, &mut svg)?;
-    write("cone_margins.svg", String::from_utf8(svg)?)?;
-    let mut written = vec![
-        "solution.json",
-        "problem.json",
-        "checks.json",
-        "trajectory.csv",
-    ];
-    written.extend(["state.svg", "cone_margins.svg"]);
+    outputs.stage("cone_margins.svg", &svg)?;
     let fig = OccupancyFigure::default();
     if let Some(mix) = mixtures.as_ref().and_then(|m| m.get(&fig.effector)) {
         let series: Vec<(String, &ResolvedProblem, &LocomotionSolution)> = runs
@@ -234,16 +274,35 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             .collect();
         let mut svg = Vec::new();
         figures::write_occupancy_svg(&series, mix, &fig, &mut svg)?;
-        write("occupancy.svg", String::from_utf8(svg)?)?;
-        written.push("occupancy.svg");
+        outputs.stage("occupancy.svg", &svg)?;
     }
-    writeln!(out, "wrote {} to {}", written.join(", "), dir.display())?;
-    if !sol.converged() {
-        return Err(super::Failure(format!(
+    // A result with a non-finite number is a failure, whatever the solver's status.
+    let non_finite = match first_non_finite(sol)? {
+        Some(at) => Some(format!("solution.json: {at}")),
+        None => first_non_finite_csv(&csv).map(|at| format!("trajectory.csv: {at}")),
+    };
+    let dir = outputs.dir().to_path_buf();
+    if sol.converged() && non_finite.is_none() {
+        let written = outputs.commit()?;
+        writeln!(out, "wrote {} to {}", written.join(", "), dir.display())?;
+        return Ok(());
+    }
+    let written = outputs.commit_failed()?;
+    writeln!(
+        out,
+        "wrote the diagnostics {} to {} (earlier results there are kept)",
+        written.join(", "),
+        dir.display()
+    )?;
+    let reason = match non_finite {
+        Some(at) => format!(
+            "the result holds a non-finite number ({at}): the input's scales overflow (e.g. a mass of {:e} kg)",
+            scenario.robot.mass
+        ),
+        None => format!(
             "the OCP did not converge ({:?}): {}",
             sol.sqp.status, sol.sqp.message
-        ))
-        .into());
-    }
-    Ok(())
+        ),
+    };
+    Err(super::Failure(reason).into())
 }

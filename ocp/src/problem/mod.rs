@@ -3,12 +3,15 @@
 mod cone;
 mod function;
 mod guess;
+mod limits;
 
 use std::sync::Arc;
 
 pub use cone::Cone;
 pub use function::{Affine, Dynamics, Function};
 pub use guess::{Guess, PhaseGuess};
+pub use limits::ProblemLimits;
+pub(crate) use limits::mul;
 
 use crate::autodiff::FunctionObject;
 use crate::error::{OcpError, Result, check_bounds, check_vector};
@@ -467,6 +470,7 @@ pub struct Problem {
     pub(crate) phases: Vec<Phase>,
     pub(crate) params: Parameters,
     pub(crate) initial_state: Option<Vec<f64>>,
+    pub(crate) limits: ProblemLimits,
 }
 
 impl Problem {
@@ -490,6 +494,10 @@ impl Problem {
     pub fn parameter_guess(&self) -> &[f64] {
         &self.params.guess
     }
+    /// The size limits the problem was built with (also those of its transcription).
+    pub fn limits(&self) -> &ProblemLimits {
+        &self.limits
+    }
 }
 
 /// Builds and validates a [`Problem`].
@@ -498,6 +506,7 @@ pub struct ProblemBuilder {
     phases: Vec<Phase>,
     params: Option<(Vec<f64>, Vec<f64>, Vec<f64>)>,
     initial_state: Option<Vec<f64>>,
+    limits: ProblemLimits,
 }
 
 impl ProblemBuilder {
@@ -519,17 +528,26 @@ impl ProblemBuilder {
         self
     }
 
+    /// Size limits checked by [`Self::build`] and by the transcription (default:
+    /// [`ProblemLimits::default`]).
+    pub fn limits(mut self, limits: ProblemLimits) -> Self {
+        self.limits = limits;
+        self
+    }
+
     /// Validates every dimension and value and returns the immutable problem.
     ///
     /// # Errors
     /// A typed [`OcpError`] naming the phase, the term and the mismatch: no phases, zero intervals,
-    /// wrong weight/bound/cone dimensions, NaN, inverted bounds, inconsistent transitions.
+    /// wrong weight/bound/cone dimensions, NaN, inverted bounds, inconsistent transitions;
+    /// [`OcpError::TooLarge`] when a size exceeds its [limit](Self::limits).
     pub fn build(self) -> Result<Problem> {
         if self.phases.is_empty() {
             return Err(OcpError::Structure(
                 "a problem needs at least one phase".into(),
             ));
         }
+        self.check_sizes()?;
         let (lower, upper, guess) = self.params.unwrap_or_default();
         let np = guess.len();
         check_bounds("parameter bounds", &lower, &upper, np)?;
@@ -586,6 +604,55 @@ impl ProblemBuilder {
                 guess,
             },
             initial_state: self.initial_state,
+            limits: self.limits,
         })
+    }
+
+    /// The problem's own sizes against the limits: substeps and intervals per phase, intervals and
+    /// RK4 steps in all, decision variables (in `u128`, so no product can overflow).
+    fn check_sizes(&self) -> Result<()> {
+        let l = &self.limits;
+        let np = self.params.as_ref().map_or(0, |p| p.2.len());
+        let (mut intervals, mut steps, mut variables) = (0u128, 0u128, np as u128);
+        for (k, ph) in self.phases.iter().enumerate() {
+            let who = |s: &str| format!("phase {k} ('{}'): {s}", ph.name);
+            ProblemLimits::check(
+                &who("substeps"),
+                ph.substeps as u128,
+                l.max_substeps,
+                "max_substeps",
+            )?;
+            ProblemLimits::check(
+                &who("intervals"),
+                ph.intervals as u128,
+                l.max_intervals,
+                "max_intervals",
+            )?;
+            intervals += ph.intervals as u128;
+            steps += mul(ph.intervals, ph.substeps);
+            let nodes = ph.intervals as u128 + 1;
+            let controls = ph.control_nodes() as u128;
+            variables += nodes * ph.nx as u128
+                + controls * ph.nu as u128
+                + u128::from(ph.duration.is_free());
+        }
+        ProblemLimits::check(
+            "shooting intervals over all phases",
+            intervals,
+            l.max_intervals,
+            "max_intervals",
+        )?;
+        ProblemLimits::check(
+            "RK4 steps over all intervals (intervals x substeps)",
+            steps,
+            l.max_rk4_steps,
+            "max_rk4_steps",
+        )?;
+        ProblemLimits::check(
+            "decision variables",
+            variables,
+            l.max_variables,
+            "max_variables",
+        )
     }
 }

@@ -92,8 +92,24 @@ enum Step {
 
 impl Sqp {
     /// Transcribes the problem and sets up every workspace and the QP structure.
+    ///
+    /// # Panics
+    /// When the transcription exceeds the problem's [`crate::ProblemLimits`]; [`Self::try_new`]
+    /// returns that as an error.
     pub fn new(problem: &Problem, settings: SqpSettings) -> Self {
-        let tr = Transcription::new(problem);
+        match Self::try_new(problem, settings) {
+            Ok(s) => s,
+            Err(e) => panic!("Sqp::new: {e}"),
+        }
+    }
+
+    /// [`Self::new`], with the transcription's sizes checked against the problem's
+    /// [`crate::ProblemLimits`] before its workspaces are allocated.
+    ///
+    /// # Errors
+    /// [`OcpError::TooLarge`].
+    pub fn try_new(problem: &Problem, settings: SqpSettings) -> Result<Self> {
+        let tr = Transcription::try_new(problem)?;
         let (mut ws, mut trial) = (Workspace::new(&tr), Workspace::new(&tr));
         if !settings.parallel_evaluation {
             ws.set_parallel(&tr, false);
@@ -104,7 +120,7 @@ impl Sqp {
         let row_cones = tr.row_cones();
         let row_groups = tr.row_groups();
         let convexify = convexify::Convexify::new(&tr);
-        Self {
+        Ok(Self {
             convexify,
             convexified: false,
             z: tr
@@ -129,7 +145,7 @@ impl Sqp {
             qp_retries: 0,
             phase_one_steps: 0,
             log: None,
-        }
+        })
     }
 
     /// Sends the iteration table to `w` (off by default).

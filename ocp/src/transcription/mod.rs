@@ -26,7 +26,7 @@ pub use eval::{EvalRequest, Workspace};
 pub use layout::{Layout, PhaseLayout};
 pub use sparse::CscPattern;
 
-use crate::problem::{Cone, CostForm, Placement, Problem};
+use crate::problem::{Cone, CostForm, Placement, Problem, ProblemLimits, mul};
 
 /// How the Hessian of the Lagrangian is formed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -209,9 +209,81 @@ pub struct Transcription {
     pub(crate) gap_index: Vec<Vec<usize>>,
 }
 
+/// Upper bounds of a transcription's sizes, counted from the problem alone (no allocation), in
+/// `u128` so that no product overflows: constraint rows, and the stored Jacobian and Hessian entries
+/// (the dense block storage of every interval, and of every node as if each had a Hessian block).
+fn size_bounds(problem: &Problem) -> (u128, u128) {
+    let np = problem.np();
+    let (mut rows, mut entries) = (0u128, 0u128);
+    for (k, ph) in problem.phases.iter().enumerate() {
+        let (n, nx, nu) = (ph.intervals, ph.nx, ph.nu);
+        let nodes = n as u128 + 1;
+        let pwl = ph.controls == crate::ControlParametrization::PiecewiseLinear;
+        let interval_vars = nx + nu * (1 + usize::from(pwl)) + 1 + np;
+        let node_vars = nx + nu + np;
+        // Continuity rows: one dense block over the interval's variables, plus -I on x_{i+1}.
+        rows += mul(n, nx);
+        entries += mul(n, nx) * (interval_vars as u128 + 1);
+        if k > 0 {
+            rows += nx as u128;
+            entries += mul(nx, node_vars + 2);
+        }
+        for c in &ph.constraints {
+            let count = match c.placement {
+                Placement::Path => nodes,
+                _ => 1,
+            };
+            rows += count * c.cone.dim() as u128;
+            entries += count * mul(c.cone.dim(), node_vars);
+        }
+        let bound_rows = 2 * (nodes * nx as u128 + ph.control_nodes() as u128 * nu as u128) + 2;
+        rows += bound_rows;
+        entries += bound_rows;
+        // Hessian blocks: every interval, every node, a mapped transition.
+        entries += n as u128 * mul(interval_vars, interval_vars);
+        entries += (nodes + 1) * mul(node_vars, node_vars);
+    }
+    rows += 2 * np as u128
+        + problem
+            .initial_state
+            .as_ref()
+            .map_or(0, |x| x.len() as u128);
+    entries += rows + 2 * np as u128;
+    (rows, entries)
+}
+
 impl Transcription {
     /// Transcribes a problem: layout, rows, cones and both sparsity patterns, computed once.
+    ///
+    /// # Panics
+    /// When the transcription would exceed the problem's [`ProblemLimits`] (see [`Self::try_new`],
+    /// which returns that as an error instead).
     pub fn new(problem: &Problem) -> Self {
+        match Self::try_new(problem) {
+            Ok(tr) => tr,
+            Err(e) => panic!("Transcription::new: {e}"),
+        }
+    }
+
+    /// [`Self::new`], after checking the transcription's sizes (rows, Jacobian and Hessian entries)
+    /// against the problem's [`ProblemLimits`] before anything of that size is allocated.
+    ///
+    /// # Errors
+    /// [`crate::OcpError::TooLarge`] naming the quantity and the limit.
+    pub fn try_new(problem: &Problem) -> crate::Result<Self> {
+        let limits = problem.limits();
+        let (rows, entries) = size_bounds(problem);
+        ProblemLimits::check("constraint rows", rows, limits.max_rows, "max_rows")?;
+        ProblemLimits::check(
+            "Jacobian and Hessian entries (upper bound)",
+            entries,
+            limits.max_entries,
+            "max_entries",
+        )?;
+        Ok(Self::build(problem))
+    }
+
+    fn build(problem: &Problem) -> Self {
         let layout = Layout::new(problem);
         // Per phase: the interval variables the continuity rows and interval Hessian blocks keep.
         let interval_keeps: Vec<Option<Vec<usize>>> = problem

@@ -34,7 +34,9 @@ pub mod scenario;
 use std::collections::BTreeMap;
 use std::io::Write;
 
-use ocp::{Affine, Cone, Function, Guess, HessianMode, Phase, PhaseGuess, Problem, Scalar};
+use ocp::{
+    Affine, Cone, Function, Guess, HessianMode, Phase, PhaseGuess, Problem, ProblemLimits, Scalar,
+};
 use ocp::{QpSettings, Sqp, SqpSettings, SqpSolution};
 use serde::{Deserialize, Serialize};
 
@@ -149,6 +151,10 @@ pub struct LocomotionSettings {
     pub kinematic_box: bool,
     /// SQP settings (Gauss-Newton Hessian with exact general-cost Hessians).
     pub sqp: SqpSettings,
+    /// Size limits of the OCP, checked against the scenario's figures (intervals, substeps) before
+    /// anything is allocated.
+    #[serde(default)]
+    pub limits: ProblemLimits,
 }
 
 impl Default for LocomotionSettings {
@@ -177,6 +183,7 @@ impl Default for LocomotionSettings {
             default_duration_fraction: 0.3,
             kinematic_box: true,
             sqp,
+            limits: ProblemLimits::default(),
         }
     }
 }
@@ -417,6 +424,71 @@ fn transform_of(c: &Contact) -> Result<RigidTransform, LocomotionError> {
     })
 }
 
+/// The shooting intervals of each phase (`round(duration x intervals_per_second)`, at least one),
+/// after checking the scenario's discretization against `limits`: errors name the scenario field
+/// that makes the problem too large and the limit that stopped it.
+fn check_discretization(
+    scenario: &Scenario,
+    limits: &ProblemLimits,
+) -> Result<Vec<usize>, LocomotionError> {
+    let too_large = |field: String, value: f64, what: &str, limit: usize, name: &str| {
+        LocomotionError::InvalidSetting {
+            field,
+            value: format!("{value:e}"),
+            reason: format!(
+                "gives more than {limit} {what} (limit `{name}`; raise it to admit a larger problem)"
+            ),
+        }
+    };
+    if scenario.substeps > limits.max_substeps {
+        return Err(too_large(
+            "substeps".into(),
+            scenario.substeps as f64,
+            "RK4 steps per interval",
+            limits.max_substeps,
+            "max_substeps",
+        ));
+    }
+    let ips = scenario.intervals_per_second;
+    let mut total = 0.0;
+    let mut out = Vec::with_capacity(scenario.sequence.phases.len());
+    for (k, ph) in scenario.sequence.phases.iter().enumerate() {
+        // In f64 first: a huge product must not saturate silently in the cast to usize.
+        let n = (ph.duration * ips).round().max(1.0);
+        total += n;
+        if n > limits.max_intervals as f64 {
+            return Err(too_large(
+                format!("sequence.phases[{k}].duration x intervals_per_second"),
+                n,
+                "shooting intervals in one phase",
+                limits.max_intervals,
+                "max_intervals",
+            ));
+        }
+        out.push(n as usize);
+    }
+    if total > limits.max_intervals as f64 {
+        return Err(too_large(
+            "total duration x intervals_per_second".into(),
+            total,
+            "shooting intervals",
+            limits.max_intervals,
+            "max_intervals",
+        ));
+    }
+    let steps = total * scenario.substeps as f64;
+    if steps > limits.max_rk4_steps as f64 {
+        return Err(too_large(
+            "total duration x intervals_per_second x substeps".into(),
+            steps,
+            "RK4 steps",
+            limits.max_rk4_steps,
+            "max_rk4_steps",
+        ));
+    }
+    Ok(out)
+}
+
 impl ResolvedProblem {
     /// Resolves a scenario: discretization, cones (the CWC approximation of each phase in wrench mode),
     /// occupancy terms (when enabled and a mixture exists for an effector in contact), boxes, end states.
@@ -464,10 +536,11 @@ impl ResolvedProblem {
             .unwrap_or_else(|| lift(feet_center(last)));
         let mut x0 = [0.0; NX];
         x0[..3].copy_from_slice(&c0);
+        let intervals_of = check_discretization(scenario, &settings.limits)?;
         let mut phases = Vec::with_capacity(seq.phases.len());
         let mut used_mixture = false;
         for (k, ph) in seq.phases.iter().enumerate() {
-            let intervals = ((ph.duration * scenario.intervals_per_second).round() as usize).max(1);
+            let intervals = intervals_of[k];
             let points: Vec<PointCone> = ph
                 .contacts
                 .iter()
@@ -625,7 +698,9 @@ impl ResolvedProblem {
     /// is not 3-D.
     pub fn build(&self) -> Result<Problem, LocomotionError> {
         let w = &self.settings;
-        let mut b = Problem::builder().initial_state(&self.initial_state);
+        let mut b = Problem::builder()
+            .initial_state(&self.initial_state)
+            .limits(w.limits);
         let n = self.phases.len();
         for (k, ph) in self.phases.iter().enumerate() {
             let dynamics = self.dynamics(k);
@@ -853,7 +928,7 @@ pub fn solve(
     log: Option<Box<dyn Write + Send>>,
 ) -> Result<LocomotionSolution, LocomotionError> {
     let ocp_problem = problem.build()?;
-    let mut sqp = Sqp::new(&ocp_problem, problem.settings.sqp.clone());
+    let mut sqp = Sqp::try_new(&ocp_problem, problem.settings.sqp.clone())?;
     sqp.set_log(log);
     let mut sol = sqp.solve(&problem.initial_guess())?;
     if !sol.status.is_converged() {

@@ -82,8 +82,8 @@ pub use persist::{
     summary_table,
 };
 pub use robot::{
-    LearnProgress, LearnSettings, RobotComSampler, RobotComWorkspace, STANDARD_END_EFFECTORS,
-    learn_robot,
+    LearnLimits, LearnProgress, LearnSettings, RobotComSampler, RobotComWorkspace,
+    STANDARD_END_EFFECTORS, learn_robot,
 };
 pub use sampling::{
     ComSampler, Progress, SampleCloud, SampleOutcome, SamplingSettings, SyntheticLeg,
@@ -118,6 +118,18 @@ pub enum OccupancyError {
         what: &'static str,
         /// The offending value.
         value: f64,
+    },
+    /// A size read from the input exceeds its limit ([`LearnLimits`]); nothing was allocated.
+    #[error("{field} = {value} exceeds the limit {limit} (`{limit_name}`; raise it to go further)")]
+    TooLarge {
+        /// The setting.
+        field: &'static str,
+        /// Its value.
+        value: u128,
+        /// The limit.
+        limit: usize,
+        /// The field of [`LearnLimits`] holding the limit.
+        limit_name: &'static str,
     },
     /// A setting is out of its range.
     #[error("invalid setting {field} = {value}: {reason}")]

@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use super::persist::{LearnReport, OccupancyModel, learn_end_effector};
 use super::sampling::{ComSampler, Progress, SampleOutcome, SamplingSettings};
-use super::selection::{FitProgress, SelectionSettings};
+use super::selection::{ComponentSearch, FitProgress, SelectionSettings};
 use super::{OccupancyError, OccupancyRng};
 
 /// Samples the CoM of `model` in the frame of one end-effector, rejecting self-collisions.
@@ -138,6 +138,84 @@ pub struct LearnSettings {
     pub sampling: SamplingSettings,
     /// Selection settings.
     pub selection: SelectionSettings,
+    /// Size limits, checked before sampling.
+    pub limits: LearnLimits,
+}
+
+/// Upper bounds on the sizes [`learn_robot`] allocates (the cloud, the KDE's Monte-Carlo samples,
+/// the EM responsibilities `samples x K`), checked before anything is sampled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LearnLimits {
+    /// Accepted samples per end-effector.
+    pub max_samples: usize,
+    /// Monte-Carlo samples of the KL estimates.
+    pub max_kl_samples: usize,
+    /// Components of a mixture.
+    pub max_components: usize,
+    /// EM restarts per size.
+    pub max_restarts: usize,
+}
+
+impl Default for LearnLimits {
+    fn default() -> Self {
+        Self {
+            max_samples: 2_000_000,
+            max_kl_samples: 2_000_000,
+            max_components: 64,
+            max_restarts: 1_000,
+        }
+    }
+}
+
+impl LearnLimits {
+    /// Checks the sizes of `settings` against the limits.
+    ///
+    /// # Errors
+    /// [`OccupancyError::TooLarge`] naming the setting.
+    pub fn check(
+        &self,
+        sampling: &SamplingSettings,
+        selection: &SelectionSettings,
+    ) -> Result<(), OccupancyError> {
+        let largest_k = match &selection.search {
+            ComponentSearch::Fixed(k) => *k,
+            ComponentSearch::Scan { ks } => ks.iter().copied().max().unwrap_or(0),
+            ComponentSearch::Bisection { max, .. } => *max,
+        };
+        let checks = [
+            ("samples", sampling.samples, self.max_samples, "max_samples"),
+            (
+                "kl_samples",
+                selection.kl_samples,
+                self.max_kl_samples,
+                "max_kl_samples",
+            ),
+            (
+                "components",
+                largest_k,
+                self.max_components,
+                "max_components",
+            ),
+            (
+                "restarts",
+                selection.em.restarts,
+                self.max_restarts,
+                "max_restarts",
+            ),
+        ];
+        for (field, value, limit, limit_name) in checks {
+            if value > limit {
+                return Err(OccupancyError::TooLarge {
+                    field,
+                    value: value as u128,
+                    limit,
+                    limit_name,
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The default end-effectors: the frames added by
@@ -152,6 +230,7 @@ pub const STANDARD_END_EFFECTORS: [&str; 4] =
 /// built-in mixtures.
 ///
 /// # Errors
+/// [`OccupancyError::TooLarge`] when a size exceeds `settings.limits`;
 /// [`OccupancyError::UnknownEndEffector`] for a name that is not a frame of `model`; those of
 /// [`learn_end_effector`].
 pub fn learn_robot(
@@ -162,6 +241,9 @@ pub fn learn_robot(
     settings: &LearnSettings,
     progress: &(dyn Fn(LearnProgress<'_>) + Sync),
 ) -> Result<(OccupancyModel, BTreeMap<String, LearnReport>), OccupancyError> {
+    settings
+        .limits
+        .check(&settings.sampling, &settings.selection)?;
     let mut out = OccupancyModel::new(
         robot,
         settings.seed,
@@ -339,6 +421,7 @@ mod tests {
                 seed: shipped.seed,
                 sampling: shipped.sampling.clone(),
                 selection: shipped.selection.clone(),
+                limits: LearnLimits::default(),
             };
             let (again, _) =
                 learn_robot(&shipped.robot, &m, &c, &names, &settings, &|_| {}).expect("learn");

@@ -290,7 +290,37 @@ impl Mpc {
                 "must be finite and at least one control period (1 / intervals_per_second)",
             ));
         }
-        let n = (settings.horizon / dt).round() as usize;
+        // Window intervals and control steps are sizes read from the input: bounded before any
+        // allocation, by the plan's interval limit.
+        let max = settings.plan.limits.max_intervals;
+        let n_f = (settings.horizon / dt).round();
+        if n_f > max as f64 {
+            return Err(invalid(
+                "horizon",
+                settings.horizon,
+                &format!(
+                    "gives {n_f:e} window intervals, more than the limit {max} (`max_intervals`)"
+                ),
+            ));
+        }
+        let n = n_f as usize;
+        let steps_f = match settings.steps {
+            Some(k) => k as f64,
+            None => {
+                ((problem.duration() + settings.settle) * scenario.intervals_per_second).round()
+            }
+        };
+        if steps_f > max as f64 {
+            return Err(invalid(
+                if settings.steps.is_some() {
+                    "steps"
+                } else {
+                    "settle"
+                },
+                steps_f,
+                &format!("gives more than {max} control steps (the `max_intervals` limit)"),
+            ));
+        }
         // The timeline: contact phases, their cones and boxes.
         let mut starts = Vec::new();
         let mut cones = Vec::new();
@@ -430,16 +460,20 @@ impl Mpc {
         }
         let mut x0 = [0.0; NXC];
         x0[..NX].copy_from_slice(&problem.initial_state);
-        let window: Problem = Problem::builder().initial_state(&x0).phase(phase).build()?;
+        let window: Problem = Problem::builder()
+            .initial_state(&x0)
+            .phase(phase)
+            .limits(settings.plan.limits)
+            .build()?;
         let first_guess = window_guess(&tl, n, dt, 0.0);
-        let sqp = Sqp::new(&window, settings.sqp.clone());
-        let init = Sqp::new(
+        let sqp = Sqp::try_new(&window, settings.sqp.clone())?;
+        let init = Sqp::try_new(
             &window,
             SqpSettings {
                 qp: ocp::QpSettings::default(),
                 ..settings.sqp.clone()
             },
-        );
+        )?;
         let mut mpc = Self {
             settings: settings.clone(),
             problem,
