@@ -42,7 +42,7 @@ pub struct BenchArgs {
     pub compare_threads: bool,
     /// Run beside busy processes (one spinning loop each, started by the bench and stopped at its
     /// end): one per core, or N. Implies `--compare-threads`.
-    #[arg(long, value_name = "N", num_args = 0..=1, default_missing_value = "0", value_parser = clap::value_parser!(usize).range(0..=64))]
+    #[arg(long, value_name = "N", num_args = 0..=1, default_missing_value = "0", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=64))]
     pub busy: Option<usize>,
     /// Only these bundled scenarios (repeatable; default: all of them).
     #[arg(long = "scenario", value_name = "NAME", value_parser = clap::builder::PossibleValuesParser::new(BUILTIN_SCENARIOS))]

@@ -25,7 +25,7 @@ pub struct CwcArgs {
     #[arg(long, default_value_t = 0.3)]
     pub alpha: f64,
     /// Number of sampled wrenches (at most 10^7).
-    #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(usize).range(1..=10_000_000))]
+    #[arg(long, default_value_t = 5000, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=10_000_000))]
     pub samples: usize,
     /// Random seed of the sampler.
     #[arg(long, default_value_t = 1)]
@@ -37,7 +37,7 @@ pub struct CwcArgs {
     #[arg(long, default_value_t = 0.9)]
     pub com_height: f64,
     /// Rays per friction cone (3 to 1024).
-    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(usize).range(3..=1024))]
+    #[arg(long, default_value_t = 4, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(3..=1024))]
     pub rays: usize,
     /// Write the LIPM cross-section here as SVG.
     #[arg(long)]
