@@ -67,6 +67,7 @@ mod helper_thread;
 pub mod integrators;
 pub mod problem;
 pub mod qp;
+pub mod serde_inf;
 pub mod sqp;
 pub mod transcription;
 

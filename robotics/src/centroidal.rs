@@ -115,8 +115,11 @@ fn dynamics_jacobian(
 }
 
 /// Which control input drives the centroidal dynamics.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
+#[serde(deny_unknown_fields)]
 pub enum ControlKind {
     /// `u_c = (f~, tau~)` with the phase's inner CWC (eq. 4.5).
     #[default]

@@ -210,7 +210,7 @@ impl LimitArgs {
                 let known: Vec<&str> = OCP_LIMITS.iter().chain(&LEARN_LIMITS).copied().collect();
                 bail!(
                     "--limit `{l}`: unknown limit `{name}`{} (known: {})",
-                    closest(name, &known)
+                    robotics::json::closest(name, &known)
                         .map(|c| format!(", did you mean `{c}`?"))
                         .unwrap_or_default(),
                     known.join(", ")
@@ -273,14 +273,4 @@ impl LimitArgs {
         }
         Ok(())
     }
-}
-
-/// The known name closest to `name` (by edit distance, within a third of its length), if any.
-pub fn closest<'a>(name: &str, known: &[&'a str]) -> Option<&'a str> {
-    known
-        .iter()
-        .map(|k| (strsim::levenshtein(name, k), *k))
-        .filter(|(d, _)| *d <= name.len().max(3) / 3 + 1)
-        .min()
-        .map(|(_, k)| k)
 }

@@ -5,7 +5,8 @@ use super::{ControlParametrization, Problem};
 use crate::error::{OcpError, Result, check_vector};
 
 /// The guess for one phase. States may be discontinuous at the nodes: multiple shooting closes the gaps.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct PhaseGuess {
     /// `N + 1` node states.
     pub states: Vec<Vec<f64>>,
@@ -16,7 +17,8 @@ pub struct PhaseGuess {
 }
 
 /// A full initial guess.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct Guess {
     /// One entry per phase.
     pub phases: Vec<PhaseGuess>,

@@ -2,7 +2,8 @@
 use serde::{Deserialize, Serialize};
 
 /// Settings of the inner QP solves (the structured interior point and Clarabel).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct QpSettings {
     /// Absolute duality-gap tolerance.
     pub tol_gap_abs: f64,
@@ -59,8 +60,11 @@ pub struct QpSettings {
 }
 
 /// The QP solver.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
+#[serde(deny_unknown_fields)]
 pub enum QpBackend {
     /// stride's own interior point (Mehrotra, Nesterov-Todd scaling) on an envelope LDLᵀ of the KKT
     /// system in reverse Cuthill-McKee order: several times faster than a general sparse LDLᵀ on the

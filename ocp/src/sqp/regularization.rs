@@ -70,7 +70,8 @@ impl RegularizationScratch {
 }
 
 /// How the Hessian is made positive semidefinite.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub enum Regularization {
     /// Project each indefinite block's eigenvalues to at least `min_eigenvalue`.
     EigenProjection {

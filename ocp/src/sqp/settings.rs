@@ -7,11 +7,16 @@ use crate::HessianMode;
 use crate::qp::QpSettings;
 
 /// Settings of the SQP.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct SqpSettings {
     /// Maximum number of SQP iterations (QP solves).
     pub max_iter: usize,
-    /// Wall-clock limit in seconds.
+    /// Wall-clock limit in seconds (`+inf`, written `null` in JSON: no limit). Checked before each
+    /// iteration: a solve stops with [`crate::SqpStatus::TimeLimit`] at the first iteration that
+    /// starts past it.
+    #[serde(with = "crate::serde_inf")]
+    #[schemars(with = "Option<f64>")]
     pub time_limit: f64,
     /// Tolerance on the scaled stationarity residual `||∇f - Jᵀλ||_∞ / s_d`.
     pub tol_stationarity: f64,

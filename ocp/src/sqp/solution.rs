@@ -5,7 +5,8 @@ use serde::{Deserialize, Serialize};
 use crate::Guess;
 
 /// How a solve ended.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub enum SqpStatus {
     /// The scaled KKT residuals are below the tolerances.
     Converged,
@@ -32,7 +33,8 @@ impl SqpStatus {
 }
 
 /// Scaled KKT residuals at a point.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct KktResiduals {
     /// `||∇f - Jᵀλ||_∞ / (s_d max(1, ||∇f||_∞))`: IPOPT's multiplier scaling
     /// `s_d = max(100, ||λ||_1 / m) / 100`, made relative to the gradient's size.
@@ -44,7 +46,8 @@ pub struct KktResiduals {
 }
 
 /// One row of the iteration table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct SqpInfo {
     /// Iteration number (0 is the starting point).
     pub iter: usize,
@@ -65,7 +68,8 @@ pub struct SqpInfo {
 }
 
 /// Where the time went (seconds), the columns of thesis Table 4.1.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct SqpTiming {
     /// Whole solve.
     pub total: f64,
@@ -85,7 +89,8 @@ impl SqpTiming {
 }
 
 /// The result of a solve.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct SqpSolution {
     /// How the solve ended.
     pub status: SqpStatus,

@@ -29,7 +29,10 @@ pub use sparse::CscPattern;
 use crate::problem::{Cone, CostForm, Placement, Problem, ProblemLimits, mul};
 
 /// How the Hessian of the Lagrangian is formed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(deny_unknown_fields)]
 pub enum HessianMode {
     /// Gauss-Newton: least-squares terms contribute `2 Jᵀ W J` with `J` the exact residual Jacobian
     /// through the integrator; general cost terms contribute their exact Hessian with respect to the

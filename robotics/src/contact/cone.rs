@@ -15,7 +15,8 @@ pub struct FrictionCone {
 
 /// Plain-data Lorentz cone on a 3-D force: `A f` lies in Clarabel's `SecondOrderConeT(3)`,
 /// i.e. `(A f)[0] >= ||(A f)[1..3]||`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct LorentzCone3 {
     /// Rows of `A`: row 0 gives `mu f_n`, rows 1 and 2 the tangential components.
     pub rows: [[f64; 3]; 3],

@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 use super::{Contact, ContactError, ContactPhase, ContactSequence};
 
 /// Rectangular sole size (length along x, width along y), in metres.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct FootSize {
     /// Length (m).
     pub length: f64,

@@ -155,7 +155,8 @@ pub const COINCIDENT_DISTANCE: f64 = 1e-6;
 /// A rigid placement in SE(3): `x_world = rotation * x_local + translation`.
 ///
 /// `rotation` is stored row by row (`rotation[i][j]` = R_ij) so a JSON file reads like the matrix.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct Placement {
     /// Rotation matrix, rows first.
     pub rotation: [[f64; 3]; 3],
@@ -274,8 +275,9 @@ impl Placement {
 }
 
 /// The geometry of a contact in its own frame (z = outward normal of the environment surface).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
+#[serde(deny_unknown_fields)]
 pub enum ContactSurface {
     /// A planar patch: four vertices `(x, y)` in the surface frame (z = 0), each a contact point.
     Rectangle {
@@ -305,7 +307,8 @@ impl ContactSurface {
 }
 
 /// One active contact: an end effector on a surface with a friction coefficient.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct Contact {
     /// End-effector name (`left_foot`, `right_foot`, `left_hand`, `right_hand` or a robot frame name).
     pub effector: String,
@@ -435,7 +438,8 @@ impl Contact {
 }
 
 /// A constant set of active contacts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct ContactPhase {
     /// Active contacts.
     pub contacts: Vec<Contact>,
@@ -532,7 +536,8 @@ impl ContactPhase {
 }
 
 /// A concatenation of contact phases.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct ContactSequence {
     /// The phases in time order.
     pub phases: Vec<ContactPhase>,
@@ -568,7 +573,7 @@ impl ContactSequence {
     /// # Errors
     /// [`ContactError::Json`] for malformed JSON, otherwise the validation errors.
     pub fn from_json(text: &str) -> Result<Self, ContactError> {
-        let s: Self = serde_json::from_str(text).map_err(|e| ContactError::Json(e.to_string()))?;
+        let s: Self = crate::json::from_str(text).map_err(ContactError::Json)?;
         s.validate()?;
         Ok(s)
     }

@@ -77,7 +77,8 @@ impl Default for ApproxSettings {
 }
 
 /// One Lorentz cone of wrenches as plain data: `(alpha d^T y, L (I - d d^T) y) in SecondOrderConeT(6)`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct WrenchCone {
     /// Unit axis `d`.
     pub d: [f64; 6],

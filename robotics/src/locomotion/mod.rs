@@ -129,7 +129,8 @@ impl From<ocp::OcpError> for LocomotionError {
 }
 
 /// Settings of the OCP (thesis §4.5.1 defaults).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct LocomotionSettings {
     /// Control formulation.
     pub control: ControlKind,
@@ -201,7 +202,8 @@ pub fn mixtures_from_model(model: &OccupancyModel) -> Mixtures {
 }
 
 /// The friction cone of one contact point, as written into `problem.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct PointCone {
     /// End effector owning the point.
     pub effector: String,
@@ -214,7 +216,8 @@ pub struct PointCone {
 }
 
 /// An occupancy term of a phase: mixture and the frame it is expressed in.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct OccupancyTerm {
     /// End effector.
     pub effector: String,
@@ -225,7 +228,8 @@ pub struct OccupancyTerm {
 }
 
 /// A kinematic box of a phase: the CoM in `frame` must lie in the box.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct BoxTerm {
     /// Stance foot.
     pub effector: String,
@@ -236,7 +240,8 @@ pub struct BoxTerm {
 }
 
 /// One contact phase, fully resolved.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct ResolvedPhase {
     /// Index in the sequence.
     pub index: usize,
@@ -263,7 +268,8 @@ pub struct ResolvedPhase {
 }
 
 /// The fully resolved OCP: everything needed to rebuild and solve it elsewhere (`problem.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct ResolvedProblem {
     /// The formulation in words (units, state, controls, cones, cost).
     pub formulation: String,
@@ -903,7 +909,8 @@ pub fn rest_control(dynamics: &CentroidalDynamics, c: &[f64; 3]) -> Vec<f64> {
 }
 
 /// The outcome of a locomotion solve: the SQP solution and the resolved problem it solved.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct LocomotionSolution {
     /// The SQP result (status, message, trajectory, timing, iteration table).
     pub sqp: SqpSolution,

@@ -17,7 +17,8 @@ use crate::model::{ModelError, PackageResolver, RobotData, RobotModel, RootJoint
 /// This is the set-membership form of the feasibility constraint (4.9d) (§4.3.1.1), kept as a hard guard
 /// next to the occupancy cost: the cost shapes the motion, the box makes kinematically impossible requests
 /// (e.g. a 1.5 m stride) infeasible instead of returning a plausible-looking wrong trajectory.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct KinematicBox {
     /// Lower corner in the foot frame (m).
     pub lower: [f64; 3],
@@ -26,7 +27,8 @@ pub struct KinematicBox {
 }
 
 /// The robot class as the centroidal OCP sees it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct RobotSpec {
     /// Name (`hrp2`, `talos`, or any).
     pub name: String,
@@ -178,7 +180,8 @@ impl RobotSpec {
 }
 
 /// A complete locomotion scenario.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct Scenario {
     /// Name.
     pub name: String,
@@ -370,8 +373,7 @@ impl Scenario {
     /// # Errors
     /// [`LocomotionError::Json`] or the validation errors of [`Scenario::validate`].
     pub fn from_json(text: &str) -> Result<Self, LocomotionError> {
-        let s: Self =
-            serde_json::from_str(text).map_err(|e| LocomotionError::Json(e.to_string()))?;
+        let s: Self = crate::json::from_str(text).map_err(LocomotionError::Json)?;
         s.validate()?;
         Ok(s)
     }

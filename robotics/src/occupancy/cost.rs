@@ -37,7 +37,8 @@ use super::gmm::GaussianMixture;
 pub const ROTATION_TOLERANCE: f64 = 1e-9;
 
 /// A placement `(R, t)`: a point `x` of the local frame is `R x + t` in the world.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct RigidTransform {
     rotation: [[f64; 3]; 3],
     translation: [f64; 3],

@@ -45,6 +45,7 @@ const TAG_INIT: u64 = 0x454d_5f49_4e49_5400; // "EM_INIT"
 /// Settings of [`fit_gmm`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
+#[serde(deny_unknown_fields)]
 pub struct EmSettings {
     /// Convergence tolerance on the change of the mean log-likelihood per sample (nats).
     pub tol: f64,

@@ -20,7 +20,8 @@ pub const WEIGHT_SUM_TOLERANCE: f64 = 1e-9;
 pub const SYMMETRY_TOLERANCE: f64 = 1e-9;
 
 /// The plain, serializable parameters of a mixture: what the JSON holds.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct GaussianMixtureData {
     /// Mixture weights, one per component (nonnegative, summing to 1).
     pub weights: Vec<f64>,
@@ -34,7 +35,7 @@ pub struct GaussianMixtureData {
 ///
 /// Serializes as [`GaussianMixtureData`]; deserialization validates (weights, SPD covariances,
 /// dimensions), so an invalid mixture cannot be loaded.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(try_from = "GaussianMixtureData", into = "GaussianMixtureData")]
 pub struct GaussianMixture {
     dim: usize,

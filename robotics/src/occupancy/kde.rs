@@ -30,6 +30,7 @@ const BLOCK: usize = 256;
 
 /// Bandwidth selection rule.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
 pub enum BandwidthRule {
     /// Scott's rule `sigma n^(-1/(d+4))`.
     #[default]

@@ -65,6 +65,7 @@ pub struct OccupancyModel {
 }
 
 #[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawLearned {
     frame: String,
     k: usize,
@@ -77,6 +78,7 @@ struct RawLearned {
 }
 
 #[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawModel {
     format_version: u32,
     robot: String,
@@ -264,9 +266,8 @@ impl OccupancyModel {
     /// [`OccupancyError::Json`] on malformed JSON, [`OccupancyError::UnsupportedVersion`], or
     /// [`OccupancyError::InvalidModel`] naming the end-effector whose mixture is invalid.
     pub fn from_json_str(s: &str) -> Result<Self, OccupancyError> {
-        let raw: RawModel = serde_json::from_str(s).map_err(|e| OccupancyError::Json {
-            message: e.to_string(),
-        })?;
+        let raw: RawModel =
+            crate::json::from_str(s).map_err(|message| OccupancyError::Json { message })?;
         if raw.format_version != FORMAT_VERSION {
             return Err(OccupancyError::UnsupportedVersion {
                 found: raw.format_version,

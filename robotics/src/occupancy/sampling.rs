@@ -57,6 +57,7 @@ pub trait ComSampler: Sync {
 /// Settings of [`sample_com_cloud`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
+#[serde(deny_unknown_fields)]
 pub struct SamplingSettings {
     /// Accepted samples wanted (the thesis uses 20000).
     pub samples: usize,

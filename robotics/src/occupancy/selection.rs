@@ -32,6 +32,7 @@ const TAG_MC: u64 = 0x5345_4c5f_4d43_0000; // "SEL_MC"
 
 /// How the sizes are searched.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub enum ComponentSearch {
     /// Fit every listed size.
     Scan {
@@ -60,6 +61,7 @@ impl Default for ComponentSearch {
 /// Settings of [`select_components`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
+#[serde(deny_unknown_fields)]
 pub struct SelectionSettings {
     /// Which sizes to fit.
     pub search: ComponentSearch,
@@ -90,6 +92,7 @@ impl Default for SelectionSettings {
 
 /// One point of the KL curve.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct KlPoint {
     /// Number of components.
     pub k: usize,
