@@ -53,7 +53,7 @@ pub enum OcpError {
     /// A size derived from the input exceeds its limit ([`crate::ProblemLimits`]); nothing of that size
     /// was allocated.
     #[error(
-        "{what} = {value} exceeds the limit {limit} (`{limit_name}`; raise it to admit a larger problem)"
+        "{what} = {value} exceeds the limit {limit} (`ProblemLimits::{limit_name}`; `stride ... --limit {limit_name}=N` raises it)"
     )]
     TooLarge {
         /// The quantity and where it comes from.

@@ -82,4 +82,4 @@ pub use sqp::{
     Regularization, RegularizationScratch, Sqp, SqpInfo, SqpSettings, SqpSolution, SqpStatus,
     SqpTiming,
 };
-pub use transcription::{EvalRequest, HessianMode, Layout, Transcription, Workspace};
+pub use transcription::{EvalRequest, HessianMode, Layout, RowBlock, Transcription, Workspace};

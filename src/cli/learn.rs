@@ -124,8 +124,7 @@ fn settings(args: &LearnArgs) -> anyhow::Result<LearnSettings> {
     };
     settings
         .limits
-        .check(&settings.sampling, &settings.selection)
-        .context("(raise a limit with --limit NAME=N)")?;
+        .check(&settings.sampling, &settings.selection)?;
     Ok(settings)
 }
 

@@ -91,8 +91,6 @@ fn label_of(problem: &ResolvedProblem) -> &'static str {
 /// Runs the subcommand.
 pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let control: ControlKind = args.control.parse().map_err(anyhow::Error::msg)?;
-    let robot = args.robot.spec()?;
-    let scenario = args.scenario.load("stairs-handrail-15cm", robot)?;
     let inputs = Inputs::new(
         [
             args.scenario.file(),
@@ -105,70 +103,63 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     );
     // Checked before the solve: results never overwrite an input.
     let mut outputs = Outputs::new(&args.out.out, &RESULT_FILES, &inputs)?;
-    // The mixtures are loaded even with --no-occupancy: the report and Fig. 4.9 evaluate against them.
-    let mixtures: Option<Mixtures> = match &args.occupancy {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading occupancy model `{}`", path.display()))?;
-            let model = OccupancyModel::from_json_str(&text)
-                .with_context(|| format!("parsing occupancy model `{}`", path.display()))?;
-            Some(mixtures_from_model(&model))
-        }
-        // Built-in robots ship their learned mixtures (robotics/data/occupancy, `stride learn`); a URDF
-        // robot is not the built-in of the same name, so it needs --occupancy.
-        None if args.robot.urdf.is_none() => OccupancyModel::builtin(&scenario.robot.name)
-            .ok()
-            .map(|m| mixtures_from_model(&m)),
-        None => None,
-    };
     let mut out = std::io::stdout().lock();
-    if mixtures.is_none() && !args.no_occupancy {
-        let learn = match &args.robot.urdf {
-            Some(u) => format!(
-                "stride learn --urdf {}{} --out {}-occupancy.json",
-                u.display(),
-                args.robot
-                    .srdf
-                    .as_ref()
-                    .map(|s| format!(" --srdf {}", s.display()))
-                    .unwrap_or_default(),
-                scenario.robot.name
-            ),
-            None => format!(
-                "stride learn --robot ... --out {}-occupancy.json",
-                scenario.robot.name
-            ),
-        };
-        writeln!(
-            out,
-            "note: no occupancy model for robot `{}`: solving without the occupancy term; learn one with\n  {learn}\nand pass it with --occupancy {}-occupancy.json",
-            scenario.robot.name, scenario.robot.name
-        )?;
-    }
-    let mut settings = LocomotionSettings {
-        control,
-        occupancy: mixtures.is_some() && !args.no_occupancy,
-        optimize_durations: args.optimize_durations,
-        kinematic_box: !args.no_kinematic_box,
-        alpha: args.alpha,
-        ..LocomotionSettings::default()
+    // A `problem.json` written by an earlier solve is re-solved as written (its settings, cones,
+    // mixtures and guess); a scenario is resolved with the command's options.
+    let (problem, scenario, mixtures) = match args.scenario.file().map(read_problem).transpose()? {
+        Some(Some(mut problem)) => {
+            writeln!(
+                out,
+                "note: re-solving `{}` as written: its formulation and settings are used (threads and limits from the command line)",
+                args.scenario
+                    .file()
+                    .map_or(String::new(), |f| f.display().to_string())
+            )?;
+            args.threads.apply(&mut problem.settings.sqp);
+            args.limits
+                .apply(&mut problem.settings.limits, &mut problem.settings.sqp)?;
+            let mixtures = mixtures_of(&problem);
+            (problem, None, mixtures)
+        }
+        _ => {
+            let robot = args.robot.spec()?;
+            let scenario = args.scenario.load("stairs-handrail-15cm", robot)?;
+            let mixtures = load_mixtures(&args, &scenario)?;
+            if mixtures.is_none() && !args.no_occupancy {
+                write_learn_note(&mut out, &args, &scenario.robot.name)?;
+            }
+            let mut settings = LocomotionSettings {
+                control,
+                occupancy: mixtures.is_some() && !args.no_occupancy,
+                optimize_durations: args.optimize_durations,
+                kinematic_box: !args.no_kinematic_box,
+                alpha: args.alpha,
+                ..LocomotionSettings::default()
+            };
+            args.threads.apply(&mut settings.sqp);
+            args.limits.apply(&mut settings.limits, &mut settings.sqp)?;
+            let problem = ResolvedProblem::new(&scenario, &settings, mixtures.as_ref())?;
+            (problem, Some(scenario), mixtures)
+        }
     };
-    args.threads.apply(&mut settings.sqp);
-    args.limits.apply(&mut settings.limits, &mut settings.sqp)?;
-    let problem = ResolvedProblem::new(&scenario, &settings, mixtures.as_ref())?;
+    let settings = problem.settings.clone();
+    let control_name = match settings.control {
+        ControlKind::Wrench => "wrench",
+        ControlKind::Forces => "forces",
+    };
     let n_int: usize = problem.phases.iter().map(|p| p.intervals).sum();
     writeln!(
         out,
         "stride solve: {} on {} ({:.1} kg, CoM {:.3} m above the soles{}), {} control, {} phases, {} intervals, {:.1} s of motion",
-        scenario.name,
-        scenario.robot.name,
-        scenario.robot.mass,
-        scenario.robot.com_height,
+        problem.scenario,
+        problem.robot.name,
+        problem.robot.mass,
+        problem.robot.com_height,
         match &args.robot.urdf {
             Some(p) => format!(", from {}", p.display()),
             None => String::new(),
         },
-        args.control,
+        control_name,
         problem.phases.len(),
         n_int,
         problem.duration()
@@ -198,12 +189,13 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     )?;
     // The comparison variant (occupancy term flipped) for Fig. 4.9 and the occupancy report.
     let mut runs: Vec<(ResolvedProblem, LocomotionSolution)> = Vec::new();
-    if let Some(mix) = mixtures.as_ref().filter(|_| !args.no_compare) {
+    if let (Some(mix), Some(scenario)) = (mixtures.as_ref().filter(|_| !args.no_compare), &scenario)
+    {
         let flipped = LocomotionSettings {
             occupancy: !settings.occupancy,
             ..settings.clone()
         };
-        let p2 = ResolvedProblem::new(&scenario, &flipped, Some(mix))?;
+        let p2 = ResolvedProblem::new(scenario, &flipped, Some(mix))?;
         let s2 = solve(&p2, None)?;
         writeln!(
             out,
@@ -253,11 +245,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let csv = String::from_utf8(csv)?;
     outputs.stage("trajectory.csv", csv.as_bytes())?;
     let mut svg = Vec::new();
-    figures::write_state_svg(
-        &[(args.control.as_str(), sol)],
-        scenario.robot.mass,
-        &mut svg,
-    )?;
+    figures::write_state_svg(&[(control_name, sol)], problem.robot.mass, &mut svg)?;
     outputs.stage("state.svg", &svg)?;
     let mut svg = Vec::new();
     figures::write_cone_margins_svg(problem, sol, &mut svg)?;
@@ -297,7 +285,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let reason = match non_finite {
         Some(at) => format!(
             "the result holds a non-finite number ({at}): the input's scales overflow (e.g. a mass of {:e} kg)",
-            scenario.robot.mass
+            problem.robot.mass
         ),
         None => format!(
             "the OCP did not converge ({:?}): {}",
@@ -305,4 +293,75 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         ),
     };
     Err(super::Failure(reason).into())
+}
+
+/// The problem of a `problem.json` file (`None`: the file is not one, e.g. a scenario).
+fn read_problem(path: &std::path::Path) -> anyhow::Result<Option<ResolvedProblem>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading `{}`", path.display()))?;
+    // A problem file is the one JSON object with a `formulation` field.
+    let is_problem = serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .is_some_and(|v| v.get("formulation").is_some());
+    if !is_problem {
+        return Ok(None);
+    }
+    ResolvedProblem::from_json(&text)
+        .map(Some)
+        .with_context(|| format!("reading the problem `{}`", path.display()))
+}
+
+/// The mixtures of a resolved problem's occupancy terms, by end effector.
+fn mixtures_of(problem: &ResolvedProblem) -> Option<Mixtures> {
+    let m: Mixtures = problem
+        .phases
+        .iter()
+        .flat_map(|p| &p.occupancy)
+        .map(|t| (t.effector.clone(), t.mixture.clone()))
+        .collect();
+    (!m.is_empty()).then_some(m)
+}
+
+/// The mixtures of `--occupancy`, or the shipped ones of a built-in robot. They are loaded even with
+/// `--no-occupancy`: the report and Fig. 4.9 evaluate against them.
+fn load_mixtures(
+    args: &SolveArgs,
+    scenario: &robotics::locomotion::Scenario,
+) -> anyhow::Result<Option<Mixtures>> {
+    Ok(match &args.occupancy {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading occupancy model `{}`", path.display()))?;
+            let model = OccupancyModel::from_json_str(&text)
+                .with_context(|| format!("parsing occupancy model `{}`", path.display()))?;
+            Some(mixtures_from_model(&model))
+        }
+        // Built-in robots ship their learned mixtures (robotics/data/occupancy, `stride learn`); a URDF
+        // robot is not the built-in of the same name, so it needs --occupancy.
+        None if args.robot.urdf.is_none() => OccupancyModel::builtin(&scenario.robot.name)
+            .ok()
+            .map(|m| mixtures_from_model(&m)),
+        None => None,
+    })
+}
+
+/// The note of a robot without mixtures: the `stride learn` run that makes them.
+fn write_learn_note(out: &mut dyn Write, args: &SolveArgs, robot: &str) -> anyhow::Result<()> {
+    let source = match &args.robot.urdf {
+        Some(u) => format!(
+            "--urdf {}{}",
+            u.display(),
+            args.robot
+                .srdf
+                .as_ref()
+                .map(|s| format!(" --srdf {}", s.display()))
+                .unwrap_or_default()
+        ),
+        None => "--robot hrp2|talos".into(),
+    };
+    writeln!(
+        out,
+        "note: no occupancy model for robot `{robot}`: solving without the occupancy term. Learn one with\n  stride learn {source} --out {robot}-occupancy.json\nand pass it with --occupancy {robot}-occupancy.json"
+    )?;
+    Ok(())
 }

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 /// The cone a constraint function must lie in.
 ///
 /// `SecondOrder(n)` reads `g_0 >= ||(g_1, ..., g_{n-1})||_2`, as Clarabel's `SecondOrderConeT(n)`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub enum Cone {
     /// `g = 0` (equalities), of the given dimension.
     Zero(usize),

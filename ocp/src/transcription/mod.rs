@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 
 pub use eval::{EvalRequest, Workspace};
 pub use layout::{Layout, PhaseLayout};
+
 pub use sparse::CscPattern;
 
 use crate::problem::{Cone, CostForm, Placement, Problem, ProblemLimits, mul};
@@ -60,6 +61,25 @@ pub(crate) enum BlockKind {
     InitialState,
     /// `sign * (z[var] - value) >= 0` (or `= 0` for equal bounds).
     Bound { var: usize, sign: f64, value: f64 },
+}
+
+/// A block of consecutive constraint rows, as [`Transcription::row_blocks`] describes it: where the
+/// multipliers of a constraint (or a gap, a bound...) sit in the row vector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RowBlock {
+    /// First row.
+    pub first_row: usize,
+    /// Number of rows.
+    pub rows: usize,
+    /// Its cone.
+    pub cone: Cone,
+    /// The constraint group (as [`Transcription::group_names`]).
+    pub group: String,
+    /// The phase, for blocks tied to one.
+    pub phase: Option<usize>,
+    /// The node (a node constraint) or interval (a continuity gap) in that phase.
+    pub node: Option<usize>,
 }
 
 /// A block of consecutive constraint rows sharing one cone.
@@ -698,6 +718,28 @@ impl Transcription {
         }
         g
     }
+    /// Every row block in row order: its rows, cone, group and (where it has one) phase and node.
+    pub fn row_blocks(&self) -> Vec<RowBlock> {
+        self.blocks
+            .iter()
+            .map(|b| {
+                let (phase, node) = match b.kind {
+                    BlockKind::Gap { k, i } | BlockKind::Node { k, i, .. } => (Some(k), Some(i)),
+                    BlockKind::Transition { k, .. } => (Some(k), Some(0)),
+                    BlockKind::InitialState | BlockKind::Bound { .. } => (None, None),
+                };
+                RowBlock {
+                    first_row: b.row0,
+                    rows: b.rows,
+                    cone: b.cone,
+                    group: self.groups[b.group].clone(),
+                    phase,
+                    node,
+                }
+            })
+            .collect()
+    }
+
     /// The cone of every row block as `(first row, cone)`, unmerged, in row order.
     pub fn row_cones(&self) -> Vec<(usize, Cone)> {
         self.blocks.iter().map(|b| (b.row0, b.cone)).collect()

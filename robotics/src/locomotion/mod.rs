@@ -287,6 +287,11 @@ pub struct ResolvedProblem {
     pub final_com: [f64; 3],
     /// Phases.
     pub phases: Vec<ResolvedPhase>,
+    /// The initial guess of the solve (`None`: [`ResolvedProblem::initial_guess`], the guess of
+    /// §4.6.1). [`ResolvedProblem::new`] fills it, so that `problem.json` holds the guess it was
+    /// solved from.
+    #[serde(default)]
+    pub guess: Option<Guess>,
 }
 
 const FORMULATION: &str = "Thesis eq. 4.20. State x = (c, c_dot, l), l = L/m (angular momentum about the CoM per \
@@ -442,7 +447,7 @@ fn check_discretization(
             field,
             value: format!("{value:e}"),
             reason: format!(
-                "gives more than {limit} {what} (limit `{name}`; raise it to admit a larger problem)"
+                "gives more than {limit} {what} (limit `{name}`; `--limit {name}=N` raises it)"
             ),
         }
     };
@@ -630,7 +635,7 @@ impl ResolvedProblem {
                     .into(),
             });
         }
-        Ok(Self {
+        let mut problem = Self {
             formulation: FORMULATION.into(),
             scenario: scenario.name.clone(),
             robot: scenario.robot.clone(),
@@ -639,7 +644,31 @@ impl ResolvedProblem {
             initial_state: x0,
             final_com: cf,
             phases,
-        })
+            guess: None,
+        };
+        problem.guess = Some(problem.initial_guess());
+        Ok(problem)
+    }
+
+    /// Reads a problem written by `stride solve` (`problem.json`), strictly (unknown fields are
+    /// errors), and checks that it assembles: the phases' sizes against their limits, every
+    /// dimension, the guess against the problem.
+    ///
+    /// # Errors
+    /// [`LocomotionError::Json`] for malformed JSON, [`LocomotionError::Ocp`] for a problem or guess
+    /// the OCP layer rejects.
+    pub fn from_json(text: &str) -> Result<Self, LocomotionError> {
+        let p: Self = crate::json::from_str(text).map_err(LocomotionError::Json)?;
+        let built = p.build()?;
+        if let Some(g) = &p.guess {
+            g.validate(&built)?;
+        }
+        Ok(p)
+    }
+
+    /// The guess a solve starts from: [`Self::guess`], else [`Self::initial_guess`].
+    pub fn starting_guess(&self) -> Guess {
+        self.guess.clone().unwrap_or_else(|| self.initial_guess())
     }
 
     /// The dynamics of phase `k`.
@@ -916,6 +945,9 @@ pub struct LocomotionSolution {
     pub sqp: SqpSolution,
     /// Motion duration at the solution (s).
     pub duration: f64,
+    /// Where each constraint's rows (and so its multipliers in `sqp.multipliers`) are.
+    #[serde(default)]
+    pub rows: Vec<ocp::RowBlock>,
 }
 
 impl LocomotionSolution {
@@ -937,7 +969,7 @@ pub fn solve(
     let ocp_problem = problem.build()?;
     let mut sqp = Sqp::try_new(&ocp_problem, problem.settings.sqp.clone())?;
     sqp.set_log(log);
-    let mut sol = sqp.solve(&problem.initial_guess())?;
+    let mut sol = sqp.solve(&problem.starting_guess())?;
     if !sol.status.is_converged() {
         let why = problem.kinematic_conflicts();
         if !why.is_empty() {
@@ -945,7 +977,11 @@ pub fn solve(
         }
     }
     let duration = sol.trajectory.phases.iter().map(|p| p.duration).sum();
-    Ok(LocomotionSolution { sqp: sol, duration })
+    Ok(LocomotionSolution {
+        sqp: sol,
+        duration,
+        rows: sqp.transcription().row_blocks(),
+    })
 }
 
 #[cfg(test)]

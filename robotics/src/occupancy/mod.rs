@@ -120,7 +120,9 @@ pub enum OccupancyError {
         value: f64,
     },
     /// A size read from the input exceeds its limit ([`LearnLimits`]); nothing was allocated.
-    #[error("{field} = {value} exceeds the limit {limit} (`{limit_name}`; raise it to go further)")]
+    #[error(
+        "{field} = {value} exceeds the limit {limit} (`{limit_name}`; `stride learn --limit {limit_name}=N` raises it)"
+    )]
     TooLarge {
         /// The setting.
         field: &'static str,
