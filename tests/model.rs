@@ -759,15 +759,17 @@ fn loading_errors_are_typed() {
     assert!(
         matches!(load_str(&tiny_urdf("revolute", false, "")), Err(ModelError::MissingInertial { link, .. }) if link == "b")
     );
-    // Missing collision mesh.
+    // A missing collision mesh is a warning naming the link and the URI: the kinematic model loads,
+    // without that geometry.
     let mesh = r#"<collision><geometry><mesh filename="package://nopkg/meshes/b.stl"/></geometry></collision>"#;
-    match load_str(&tiny_urdf("revolute", true, mesh)) {
-        Err(ModelError::MissingMesh { link, uri, .. }) => {
-            assert_eq!(link, "b");
-            assert_eq!(uri, "package://nopkg/meshes/b.stl");
-        }
-        other => panic!("expected MissingMesh, got {other:?}"),
-    }
+    let m = load_str(&tiny_urdf("revolute", true, mesh)).expect("loads without the mesh");
+    assert!(m.geometries.is_empty());
+    assert_eq!(m.warnings.len(), 1, "{:?}", m.warnings);
+    let w = &m.warnings[0].message;
+    assert!(
+        w.contains("links b") && w.contains("package://nopkg/meshes/b.stl"),
+        "{w}"
+    );
     // Missing file.
     let missing = RobotModel::from_urdf_file(
         "/nonexistent/robot.urdf",
@@ -787,19 +789,12 @@ fn loading_errors_are_typed() {
     let mut m = load_str(&tiny_urdf("revolute", true, "")).expect("loads");
     let srdf = r#"<robot name="tiny"><group_state name="s" group="all"><joint name="elbow" value="0.1"/></group_state></robot>"#;
     let s = Srdf::from_str(srdf, "tiny.srdf").expect("parses");
-    match m.apply_srdf(&s) {
-        Err(ModelError::UnknownJointInConfig {
-            file,
-            config,
-            joint,
-        }) => {
-            assert_eq!(
-                (file.as_str(), config.as_str(), joint.as_str()),
-                ("tiny.srdf", "s", "elbow")
-            )
-        }
-        other => panic!("expected UnknownJointInConfig, got {other:?}"),
-    }
+    // An unknown joint is skipped with one warning listing every such entry.
+    m.apply_srdf(&s).expect("unknown joints are skipped");
+    assert_eq!(m.reference_configuration("s").expect("kept"), m.neutral());
+    let w = m.warnings.last().expect("a warning");
+    assert_eq!(w.file, "tiny.srdf");
+    assert!(w.message.contains("s/elbow"), "{}", w.message);
     let s = Srdf::from_str(
         &srdf.replace("elbow", "j").replace("0.1", "0.1 0.2"),
         "tiny.srdf",

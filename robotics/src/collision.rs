@@ -1,7 +1,7 @@
 //! Self-collision checking on the URDF collision geometry with `parry3d` (f32).
 //!
-//! A [`CollisionModel`] is built once per robot: primitives become parry shapes, STL meshes become
-//! their convex hulls (computed once, shared between links using the same file and scale), and the
+//! A [`CollisionModel`] is built once per robot: primitives become parry shapes, meshes (STL,
+//! Collada, OBJ) become their convex hulls (computed once, shared between links using the same file and scale), and the
 //! list of pairs to test is fixed: pairs of geometries on different bodies, minus the SRDF's
 //! `disable_collisions` pairs, minus (optionally) pairs on adjacent bodies (parent and child through a
 //! moving joint, after fixed-joint merging). It is `Send + Sync`: share it between threads and give
@@ -17,7 +17,7 @@
 //! often as convex hulls). The reference, on the triangle meshes themselves, is about 36 %: convex
 //! hulls are conservative (larger), so a few configurations free on the meshes are rejected here.
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::{Mat3, Pose, Rotation, Vector};
@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::kinematics::forward_kinematics;
 use crate::model::spatial::Placement;
-use crate::model::{GeometryShape, ModelError, RobotData, RobotModel};
+use crate::model::{GeometryShape, MAX_FILE_BYTES, ModelError, RobotData, RobotModel};
 
 /// Which pairs are tested.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -126,32 +126,106 @@ fn to_pose(p: &Placement) -> Pose {
     Pose::from_parts(t, rot)
 }
 
+/// The vertices of a mesh file: STL (`stl_io`), Collada `.dae` and Wavefront `.obj` (`mesh-loader`).
+///
+/// Collada files are read as assimp (Pinocchio's loader) reads them: the `<unit meter>` scale and the
+/// node transforms apply, and a `Y_UP` or `X_UP` `<up_axis>` is turned to z up.
+fn mesh_vertices(path: &Path) -> Result<Vec<[f32; 3]>, String> {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
+    if len > MAX_FILE_BYTES {
+        return Err(format!(
+            "{len} bytes, more than the {MAX_FILE_BYTES} a mesh file may have"
+        ));
+    }
+    match ext.as_str() {
+        "stl" => {
+            let mut f = std::fs::File::open(path).map_err(|e| e.to_string())?;
+            let mesh = stl_io::read_stl(&mut f).map_err(|e| e.to_string())?;
+            Ok(mesh.vertices.iter().map(|v| v.0).collect())
+        }
+        "dae" | "obj" => {
+            let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+            let loader = mesh_loader::Loader::default();
+            let scene = if ext == "dae" {
+                loader.load_collada_from_slice(&bytes, path)
+            } else {
+                loader.load_obj_from_slice(&bytes, path)
+            }
+            .map_err(|e| e.to_string())?;
+            let turn = if ext == "dae" {
+                collada_up_axis(&bytes)?
+            } else {
+                UpAxis::Z
+            };
+            Ok(scene
+                .meshes
+                .iter()
+                .flat_map(|m| m.vertices.iter())
+                .map(|&[x, y, z]| match turn {
+                    // assimp's Collada importer: Y_UP (x, y, z) -> (x, -z, y); X_UP -> (-y, x, z).
+                    UpAxis::Z => [x, y, z],
+                    UpAxis::Y => [x, -z, y],
+                    UpAxis::X => [-y, x, z],
+                })
+                .collect())
+        }
+        _ => Err(format!(
+            "unsupported mesh format `.{ext}` (STL, Collada .dae and .obj are read)"
+        )),
+    }
+}
+
+/// The up axis a Collada file declares.
+#[derive(Clone, Copy)]
+enum UpAxis {
+    X,
+    Y,
+    Z,
+}
+
+/// `<asset><up_axis>` of a Collada document (`Y_UP` when absent, as the specification says).
+fn collada_up_axis(bytes: &[u8]) -> Result<UpAxis, String> {
+    let text = std::str::from_utf8(bytes).map_err(|e| format!("not UTF-8 text: {e}"))?;
+    let doc = roxmltree::Document::parse(text).map_err(|e| e.to_string())?;
+    let axis = doc
+        .root_element()
+        .children()
+        .find(|n| n.has_tag_name("asset") || n.tag_name().name() == "asset")
+        .and_then(|a| a.children().find(|n| n.tag_name().name() == "up_axis"))
+        .and_then(|n| n.text())
+        .map(str::trim);
+    Ok(match axis {
+        Some("Z_UP") => UpAxis::Z,
+        Some("X_UP") => UpAxis::X,
+        _ => UpAxis::Y,
+    })
+}
+
 fn load_hull(path: &PathBuf, scale: [f64; 3]) -> Result<SharedShape, ModelError> {
     let bad = |problem: String| ModelError::BadMesh {
         file: path.clone(),
         problem,
     };
-    let is_stl = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("stl"));
-    if !is_stl {
-        return Err(bad("only STL meshes are supported".into()));
-    }
-    let mut f = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
-    let mesh = stl_io::read_stl(&mut f).map_err(|e| bad(e.to_string()))?;
-    let pts: Vec<Vector> = mesh
-        .vertices
+    let vertices = mesh_vertices(path).map_err(bad)?;
+    let pts: Vec<Vector> = vertices
         .iter()
         .map(|v| {
             Vector::new(
-                v.0[0] * scale[0] as f32,
-                v.0[1] * scale[1] as f32,
-                v.0[2] * scale[2] as f32,
+                v[0] * scale[0] as f32,
+                v[1] * scale[1] as f32,
+                v[2] * scale[2] as f32,
             )
         })
         .collect();
     if pts.len() < 4 {
         return Err(bad(format!("{} vertices: no volume", pts.len())));
+    }
+    if pts.iter().any(|p| !p.is_finite()) {
+        return Err(bad("a vertex is not finite".into()));
     }
     let hull =
         ConvexPolyhedron::from_convex_hull(&pts).ok_or_else(|| bad("convex hull failed".into()))?;

@@ -4,6 +4,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::Args;
+use std::io::Write;
+
+use robotics::contact::FootSize;
 use robotics::locomotion::{BUILTIN_SCENARIOS, RobotSpec, Scenario};
 use robotics::model::{HumanoidPreset, PackageResolver, RobotModel, RootJoint, Srdf};
 
@@ -16,32 +19,139 @@ pub struct RobotArgs {
     #[arg(long)]
     pub robot: Option<String>,
     /// Build the robot from a URDF file: mass and CoM height above the soles at the reference
-    /// posture (SRDF `half_sitting`, else the neutral configuration) come from the model.
+    /// posture (SRDF `half_sitting`, else the neutral configuration) come from the model. Collision
+    /// meshes are optional (a warning names those missing; collision checks leave them out).
     #[arg(long)]
     pub urdf: Option<PathBuf>,
-    /// SRDF of the `--urdf` robot (reference postures, disabled collision pairs).
+    /// SRDF of the `--urdf` robot (reference postures, disabled collision pairs; entries for joints
+    /// the URDF lacks are skipped with a warning).
     #[arg(long, requires = "urdf")]
     pub srdf: Option<PathBuf>,
     /// Package root for `package://` URIs of the URDF (repeatable; the URDF's ancestor folders are
-    /// tried after these).
+    /// searched after these). Mesh paths resolve inside the roots only.
     #[arg(long = "package-root", requires = "urdf")]
     pub package_roots: Vec<PathBuf>,
+    /// The robot's contact frames and sole size.
+    #[command(flatten)]
+    pub contacts: ContactArgs,
+}
+
+/// Contact frames and sole size of a robot whose URDF names them otherwise.
+#[derive(Debug, Clone, Default, Args)]
+pub struct ContactArgs {
+    /// Frame (URDF link) of the left sole, when the URDF has no `left_foot` frame nor a sole link
+    /// the standard aliases know (`left_sole_link`, `l_sole`, `LLEG_LINK5`).
+    #[arg(long, value_name = "FRAME", requires = "urdf")]
+    pub left_foot: Option<String>,
+    /// Frame of the right sole (see `--left-foot`).
+    #[arg(long, value_name = "FRAME", requires = "urdf")]
+    pub right_foot: Option<String>,
+    /// Frame of the left hand (`left_hand` contacts).
+    #[arg(long, value_name = "FRAME", requires = "urdf")]
+    pub left_hand: Option<String>,
+    /// Frame of the right hand (`right_hand` contacts).
+    #[arg(long, value_name = "FRAME", requires = "urdf")]
+    pub right_hand: Option<String>,
+    /// Sole size `LENGTH,WIDTH` in metres (default: the robot class's, TALOS 0.21,0.13).
+    #[arg(long, value_name = "LENGTH,WIDTH", value_delimiter = ',')]
+    pub foot_size: Option<Vec<f64>>,
+}
+
+impl ContactArgs {
+    /// Adds the named contact frames (`left_foot` at `--left-foot FRAME`, ...) to `model`.
+    fn add_frames(&self, model: &mut RobotModel) -> anyhow::Result<()> {
+        let frames = [
+            ("left_foot", &self.left_foot),
+            ("right_foot", &self.right_foot),
+            ("left_hand", &self.left_hand),
+            ("right_hand", &self.right_hand),
+        ];
+        for (alias, frame) in frames {
+            let Some(frame) = frame else { continue };
+            if model.frame_id(alias).is_ok() {
+                bail!(
+                    "--{}: the URDF has a frame `{alias}` already",
+                    alias.replace('_', "-")
+                );
+            }
+            model
+                .add_frame(alias, frame, robotics::model::Placement::identity())
+                .with_context(|| {
+                    format!(
+                        "--{} {frame}: not a frame of the URDF",
+                        alias.replace('_', "-")
+                    )
+                })?;
+        }
+        Ok(())
+    }
+
+    /// The sole size of `--foot-size`, checked.
+    pub fn foot_size(&self) -> anyhow::Result<Option<FootSize>> {
+        let Some(v) = &self.foot_size else {
+            return Ok(None);
+        };
+        match v.as_slice() {
+            &[length, width]
+                if length.is_finite() && width.is_finite() && length > 0.0 && width > 0.0 =>
+            {
+                Ok(Some(FootSize { length, width }))
+            }
+            _ => bail!("--foot-size wants LENGTH,WIDTH, two lengths > 0 in metres, got {v:?}"),
+        }
+    }
+}
+
+/// Prints the warnings of a robot's loading on stderr.
+fn print_warnings(model: &RobotModel) {
+    let mut err = std::io::stderr().lock();
+    for w in &model.warnings {
+        let _ = writeln!(err, "warning: {w}");
+    }
 }
 
 impl RobotArgs {
     /// The centroidal description for the locomotion commands: the URDF's (class `--robot`, default
-    /// talos), a built-in class, or `None` for the scenario's own.
+    /// talos), a built-in class, or `None` for the scenario's own; `--foot-size` replaces the sole.
     pub fn spec(&self) -> anyhow::Result<Option<RobotSpec>> {
         let class = self.robot.as_deref().map(RobotSpec::builtin).transpose()?;
-        Ok(match &self.urdf {
-            Some(path) => Some(RobotSpec::from_urdf_file(
-                path,
-                self.srdf.as_deref(),
-                &self.package_roots,
-                &class.unwrap_or_else(RobotSpec::talos),
-            )?),
+        let mut spec = match &self.urdf {
+            Some(path) => {
+                let model = self.load_urdf(path, RootJoint::FreeFlyer)?;
+                Some(
+                    RobotSpec::from_model(&model, &class.unwrap_or_else(RobotSpec::talos))
+                        .with_context(|| {
+                            format!(
+                                "--urdf {} (name the soles with --left-foot FRAME --right-foot FRAME)",
+                                path.display()
+                            )
+                        })?,
+                )
+            }
             None => class,
-        })
+        };
+        if let Some(foot) = self.contacts.foot_size()? {
+            match &mut spec {
+                Some(s) => s.foot = foot,
+                None => {
+                    bail!("--foot-size needs --robot or --urdf (the robot whose soles it sizes)")
+                }
+            }
+        }
+        Ok(spec)
+    }
+
+    /// A URDF robot with its SRDF and the contact frames of the command line; its warnings are
+    /// printed.
+    fn load_urdf(&self, urdf: &std::path::Path, root: RootJoint) -> anyhow::Result<RobotModel> {
+        let resolver = PackageResolver::new(self.package_roots.iter().cloned());
+        let mut m = RobotModel::from_urdf_file(urdf, &resolver, root)?;
+        if let Some(srdf) = &self.srdf {
+            m.apply_srdf(&Srdf::from_file(srdf)?)?;
+        }
+        self.contacts.add_frames(&mut m)?;
+        print_warnings(&m);
+        Ok(m)
     }
 
     /// The kinematic model for the model commands (`inspect`, `learn`): the URDF's (with its SRDF)
@@ -49,14 +159,7 @@ impl RobotArgs {
     pub fn model(&self, root: RootJoint) -> anyhow::Result<RobotModel> {
         let mut model = match (&self.urdf, &self.robot) {
             (Some(_), Some(_)) => bail!("give --urdf FILE or --robot hrp2|talos, not both"),
-            (Some(urdf), None) => {
-                let resolver = PackageResolver::new(self.package_roots.iter().cloned());
-                let mut m = RobotModel::from_urdf_file(urdf, &resolver, root)?;
-                if let Some(srdf) = &self.srdf {
-                    m.apply_srdf(&Srdf::from_file(srdf)?)?;
-                }
-                m
-            }
+            (Some(urdf), None) => self.load_urdf(urdf, root)?,
             (None, Some(name)) => RobotModel::builtin(
                 name.parse::<HumanoidPreset>()
                     .with_context(|| format!("--robot {name}: not a built-in robot"))?,

@@ -143,7 +143,8 @@ impl RobotSpec {
 
     /// [`RobotSpec::from_model`] of a URDF file (free-floating base) with an optional SRDF for the
     /// reference posture. `package://` URIs of collision meshes resolve against `package_roots`, then
-    /// against every ancestor folder of the URDF.
+    /// against the URDF's ancestor folders; collision meshes are not needed (missing ones are
+    /// warnings of the model, dropped here).
     ///
     /// # Errors
     /// [`LocomotionError::Model`] naming the file that is missing, unreadable or malformed, and the
@@ -158,11 +159,8 @@ impl RobotSpec {
             path: path.display().to_string(),
             message: e.to_string(),
         };
-        let mut roots = package_roots.to_vec();
-        if let Ok(abs) = std::path::absolute(urdf) {
-            roots.extend(abs.ancestors().skip(1).map(Path::to_path_buf));
-        }
-        let resolver = PackageResolver::new(roots);
+        // The URDF's ancestor folders are searched for its packages (`RobotModel::from_urdf_file`).
+        let resolver = PackageResolver::new(package_roots.iter().cloned());
         let mut model = RobotModel::from_urdf_file(urdf, &resolver, RootJoint::FreeFlyer)
             .map_err(|e| err(urdf, e))?;
         if let Some(srdf) = srdf {

@@ -262,8 +262,9 @@ impl RobotModel {
     /// Builds a model from a description. `file` names the source in errors.
     ///
     /// # Errors
-    /// [`ModelError::BadTree`] (no root, several roots, a link with two parents, unknown link, zero
-    /// axis), [`ModelError::MissingInertial`] when the child link of a moving joint has no inertial.
+    /// [`ModelError::BadTree`] (no root, several roots, a link with two parents, links in a cycle
+    /// of joints, unknown link, zero axis), [`ModelError::MissingInertial`] when the child link of a
+    /// moving joint has no inertial.
     pub fn from_description(
         desc: &RobotDescription,
         root: RootJoint,
@@ -331,6 +332,7 @@ impl RobotModel {
             geometries: Vec::new(),
             disabled_collisions: Vec::new(),
             reference_configurations: BTreeMap::new(),
+            warnings: Vec::new(),
             frame_index: BTreeMap::new(),
         };
         let inf = f64::INFINITY;
@@ -462,6 +464,27 @@ impl RobotModel {
                 let via = (j.joint_type != DescJointType::Fixed).then_some(ji);
                 stack.push((child, body, origin, via));
             }
+        }
+        // Links in a cycle of joints have a parent each, so none is a root, and the depth-first walk
+        // from the root never reaches them: refuse rather than drop their mass silently.
+        if m.frames.len() != desc.links.len() {
+            let reached: BTreeSet<&str> = m.frames.iter().map(|f| f.name.as_str()).collect();
+            let lost: Vec<&str> = desc
+                .links
+                .iter()
+                .map(|l| l.name.as_str())
+                .filter(|n| !reached.contains(n))
+                .collect();
+            let mass: f64 = desc
+                .links
+                .iter()
+                .filter(|l| lost.contains(&l.name.as_str()))
+                .filter_map(|l| l.inertial.as_ref().map(|i| i.mass))
+                .sum();
+            return Err(bad(format!(
+                "links {lost:?} ({mass} kg) are not connected to the root link `{}` (their joints form a cycle)",
+                desc.links[root_link].name
+            )));
         }
         m.rebuild_index();
         if m.frame_index.len() != m.frames.len() {

@@ -11,8 +11,8 @@
 //!   as in Pinocchio: `v_lin` is the velocity of the base origin in base coordinates. Then one entry per
 //!   revolute, continuous (an angle, `nq = 1`) or prismatic joint, in depth-first order of the tree.
 //! - Jacobians have rows `[linear; angular]`, as Pinocchio.
-//! - URDF `mimic` tags are ignored: a mimicking revolute joint is an independent coordinate (TALOS'
-//!   mimicking finger joints are `fixed`, so they merge). A continuous joint is one angle (`nq = 1`),
+//! - URDF `mimic` tags are not modelled: a mimicking revolute joint is an independent coordinate,
+//!   with a [`ModelWarning`] naming it (TALOS' mimicking finger joints are `fixed`, so they merge). A continuous joint is one angle (`nq = 1`),
 //!   not Pinocchio's `(cos, sin)` pair.
 mod builtin;
 mod description;
@@ -32,7 +32,7 @@ pub use description::{
 };
 pub use spatial::{M3, Placement, V3};
 pub use srdf::Srdf;
-pub use urdf::PackageResolver;
+pub use urdf::{MAX_FILE_BYTES, MAX_XML_DEPTH, MeshLookup, PackageResolver};
 
 use spatial::Scalar;
 
@@ -96,17 +96,21 @@ pub enum ModelError {
         /// The joint moving it.
         joint: String,
     },
-    /// A collision mesh could not be found.
-    #[error("{file}: link `{link}`: collision mesh `{uri}` not found (looked at {tried:?})")]
-    MissingMesh {
+    /// An attribute of a URDF element is invalid (not a number, not finite, out of its domain).
+    #[error("{file}:{line}: <{element}> attribute `{attribute}` = \"{value}\": {problem}")]
+    InvalidAttribute {
         /// The file.
         file: String,
-        /// The link.
-        link: String,
-        /// The URI as written.
-        uri: String,
-        /// The paths tried.
-        tried: Vec<PathBuf>,
+        /// Line of the element (1-based).
+        line: u32,
+        /// The element, with its ancestors: `link name="thigh"/inertial/mass`.
+        element: String,
+        /// The attribute.
+        attribute: String,
+        /// Its value as written (at most 80 characters).
+        value: String,
+        /// What is wrong.
+        problem: String,
     },
     /// A mesh file could not be parsed or gives no convex hull.
     #[error("{file}: mesh unusable: {problem}")]
@@ -115,16 +119,6 @@ pub enum ModelError {
         file: PathBuf,
         /// What is wrong.
         problem: String,
-    },
-    /// A reference configuration names a joint the model does not have.
-    #[error("{file}: group_state `{config}` names unknown joint `{joint}`")]
-    UnknownJointInConfig {
-        /// The SRDF file.
-        file: String,
-        /// The configuration.
-        config: String,
-        /// The joint name.
-        joint: String,
     },
     /// A reference configuration gives the wrong number of values for a joint.
     #[error(
@@ -182,6 +176,23 @@ pub enum ModelError {
         /// The value.
         value: f64,
     },
+}
+
+/// Something a robot file says that stride uses differently or leaves out, reported while the model
+/// still loads (the command-line program prints them): a missing collision mesh, SRDF entries for
+/// joints the URDF lacks, a `<mimic>` joint moved independently...
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ModelWarning {
+    /// The file concerned.
+    pub file: String,
+    /// What happened.
+    pub message: String,
+}
+
+impl std::fmt::Display for ModelWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.file, self.message)
+    }
 }
 
 /// How the root link is attached to the world.
@@ -386,6 +397,9 @@ pub struct RobotModel {
     pub disabled_collisions: Vec<(String, String)>,
     /// Named reference configurations (from an SRDF or built in).
     pub reference_configurations: BTreeMap<String, Vec<f64>>,
+    /// What loading the robot's files left out or simplified (see [`ModelWarning`]).
+    #[serde(default)]
+    pub warnings: Vec<ModelWarning>,
     frame_index: BTreeMap<String, usize>,
 }
 

@@ -5,7 +5,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::urdf::{parse_xml, read_text};
-use super::{JointKind, ModelError, RobotModel};
+use super::{JointKind, ModelError, ModelWarning, RobotModel};
 
 /// A parsed SRDF.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -86,24 +86,25 @@ impl RobotModel {
     /// Stores the SRDF's reference configurations (each starts from [`RobotModel::neutral`], the
     /// joints it names are set) and its disabled collision pairs.
     ///
-    /// Disabled pairs naming links this model lacks are kept (they match nothing), since one SRDF
+    /// Entries for joints this model lacks are skipped with one [`ModelWarning`] listing them all (as
+    /// Pinocchio does), and disabled pairs naming unknown links are kept (they match nothing): one SRDF
     /// often serves several URDF variants of a robot.
     ///
     /// # Errors
-    /// [`ModelError::UnknownJointInConfig`] when a `group_state` names a joint the model lacks,
     /// [`ModelError::BadJointValue`] when a value does not parse or has the wrong count.
     pub fn apply_srdf(&mut self, srdf: &Srdf) -> Result<(), ModelError> {
         let mut configs = Vec::new();
+        let mut unknown: Vec<String> = Vec::new();
         for (name, joints) in &srdf.group_states {
             let mut q = self.neutral();
             for (jn, value) in joints {
-                let j = self.joint_id(jn).map(|i| &self.joints[i]).ok_or_else(|| {
-                    ModelError::UnknownJointInConfig {
-                        file: srdf.file.clone(),
-                        config: name.clone(),
-                        joint: jn.clone(),
+                let Some(j) = self.joint_id(jn).map(|i| &self.joints[i]) else {
+                    let entry = format!("{name}/{jn}");
+                    if !unknown.contains(&entry) {
+                        unknown.push(entry);
                     }
-                })?;
+                    continue;
+                };
                 let nq = j.kind.nq();
                 let bad = || ModelError::BadJointValue {
                     file: srdf.file.clone(),
@@ -133,6 +134,16 @@ impl RobotModel {
             configs.push((name.clone(), q));
         }
         self.reference_configurations.extend(configs);
+        if !unknown.is_empty() {
+            self.warnings.push(ModelWarning {
+                file: srdf.file.clone(),
+                message: format!(
+                    "{} group_state joint(s) not in the URDF, skipped (group_state/joint): {}",
+                    unknown.len(),
+                    unknown.join(", ")
+                ),
+            });
+        }
         self.disabled_collisions
             .extend(srdf.disabled_collisions.iter().cloned());
         Ok(())
