@@ -174,10 +174,23 @@ fn cone_rows_scaling_and_static_membership() {
     let (phase, rays, ap) = setup("stairs-two-feet");
     let inner = ap.inner(0.3).unwrap();
     let rows = inner.rows();
-    // Row 0 = alpha d, rows 1..6 annihilate d (1e-12: products of unit-scale numbers).
+    // In the cone's own frame (torques about its origin: row . to_world(e_j) is the local row),
+    // row 0 = alpha d and rows 1..6 annihilate d (1e-12: products of numbers of the size of the
+    // contact positions, about 1).
+    let local: Vec<[f64; 6]> = rows
+        .iter()
+        .map(|r| {
+            std::array::from_fn(|j| {
+                let mut e = [0.0; 6];
+                e[j] = 1.0;
+                let w = inner.to_world(&e);
+                r.iter().zip(&w).map(|(a, b)| a * b).sum()
+            })
+        })
+        .collect();
     let d = inner.d;
-    assert!((0..6).all(|j| (rows[0][j] - 0.3 * d[j]).abs() < 1e-15));
-    for r in &rows[1..] {
+    assert!((0..6).all(|j| (local[0][j] - 0.3 * d[j]).abs() < 1e-12));
+    for r in &local[1..] {
         assert!(r.iter().zip(&d).map(|(a, b)| a * b).sum::<f64>().abs() < 1e-12);
     }
     assert!((d.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-12);
@@ -402,9 +415,10 @@ fn inner_cone_boundary_lies_in_the_linearized_and_exact_cwc() {
             let ctw = chol.l().transpose() * &w;
             for (k, &alpha) in alphas.iter().enumerate() {
                 let ws = &w * (alpha / ctw.norm());
-                let y: [f64; 6] = std::array::from_fn(|j| {
+                // A point of the section in the cone's frame, then as a world wrench.
+                let y: [f64; 6] = ap.outer.to_world(&std::array::from_fn(|j| {
                     ap.outer.d[j] + (0..5).map(|r| ap.basis[r][j] * ws[r]).sum::<f64>()
-                });
+                }));
                 // On the boundary of the alpha cone (1e-9: rounding).
                 assert!(ap.inner(alpha).unwrap().margin(&y).abs() < 1e-9);
                 let inside = linear.contains(&y).unwrap();

@@ -8,6 +8,7 @@ pub mod learn;
 pub mod mpc;
 pub mod options;
 pub mod output;
+pub mod schema;
 pub mod solve;
 
 /// A command that ran to its end with a result that is a failure (a solve that did not converge, an
@@ -66,7 +67,10 @@ pub enum Command {
     /// --plan-occupancy). Prints the median and worst time per control step and the balance verdict with
     /// its criteria.
     Mpc(mpc::MpcArgs),
-    /// Solve the multi-contact centroidal OCP (thesis eq. 4.20) on a scenario.
+    /// Print the JSON Schema of a file format: scenario, problem or solution (docs/schema/).
+    Schema(schema::SchemaArgs),
+    /// Solve the multi-contact centroidal OCP (thesis eq. 4.20) on a scenario, or re-solve a
+    /// `problem.json`.
     Solve(solve::SolveArgs),
     /// Spin on one core until standard input closes (the busy processes of `stride bench --busy`).
     #[command(hide = true)]
@@ -91,6 +95,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Inspect(a) => inspect::run(a),
         Command::Learn(a) => learn::run(a),
         Command::Mpc(a) => mpc::run(a),
+        Command::Schema(a) => schema::run(a),
         Command::Solve(a) => solve::run(a),
         Command::BusyLoop => bench::busy_loop(),
     }

@@ -48,12 +48,12 @@ pub enum ContactError {
     },
     /// A rotation that is not orthonormal with determinant +1.
     #[error(
-        "contact `{contact}`: rotation is not a proper orthonormal matrix (|R'R - I| = {error:.3e}, det = {det:.6})"
+        "contact `{contact}`: rotation is not a proper orthonormal matrix (deviation max(|R'R - I|, |det R - 1|) = {error:.3e}, det = {det:.6})"
     )]
     NonOrthonormalRotation {
         /// Name of the contact.
         contact: String,
-        /// Max-norm of `R^T R - I`.
+        /// `max(max |R^T R - I|, |det R - 1|)`.
         error: f64,
         /// Determinant of R.
         det: f64,
@@ -147,8 +147,10 @@ pub enum ContactError {
     Json(String),
 }
 
-/// Tolerance on `|R^T R - I|` for a rotation read from a file (hand-written JSON has ~6 digits).
-pub const ROTATION_TOLERANCE: f64 = 1e-6;
+/// Tolerance on a rotation read from a file (hand-written JSON has ~6 digits): the one rotation
+/// tolerance of every check ([`crate::model::spatial::ROTATION_TOLERANCE`], on
+/// [`rotation_deviation`](crate::model::spatial::rotation_deviation)).
+pub const ROTATION_TOLERANCE: f64 = crate::model::spatial::ROTATION_TOLERANCE;
 /// Two contact points closer than this (m) are considered coincident.
 pub const COINCIDENT_DISTANCE: f64 = 1e-6;
 
@@ -261,9 +263,9 @@ impl Placement {
             }
         }
         let r = self.rotation_matrix();
-        let error = (r.transpose() * r - Matrix3::identity()).abs().max();
+        let error = crate::model::spatial::rotation_deviation(&self.rotation);
         let det = r.determinant();
-        if error > ROTATION_TOLERANCE || det <= 0.0 {
+        if !(error <= ROTATION_TOLERANCE) {
             return Err(ContactError::NonOrthonormalRotation {
                 contact: contact.to_string(),
                 error,

@@ -24,8 +24,13 @@
 //!
 //! The exact and linearized CWC are sets independent of coordinates; the Lorentz approximation is not:
 //! the QP of step (i) and the Löwner-John ellipsoid's centring are Euclidean notions in wrench space, so the
-//! result depends on the torque reference point (the world origin, as in eq. 4.5) and on the relative units
-//! of force and torque (N and N m here). Both guarantees above hold in any coordinates.
+//! result depends on the torque reference point and on the relative units of force and torque (N and N m
+//! here). The computation therefore runs in the cone's own frame, torques about the centroid of the contact
+//! points ([`WrenchCone::origin`]): translating every contact by the same vector translates the cone and
+//! nothing else (the result is translation invariant, where torques about the world origin made a phase
+//! 70 m away fail), and [`WrenchCone::rows`] maps world wrenches (torques about the world origin, eq. 4.5)
+//! into it. `initial_direction`, the ellipsoids, `basis` and `d` are in that frame. Both guarantees above
+//! hold in any coordinates.
 //!
 //! If the refinement cap is hit before centring, [`LorentzApproximation::center_offset`] says by how much
 //! the section is off-centre; John's 1/5 guarantee then holds only up to that offset.
@@ -76,31 +81,69 @@ impl Default for ApproxSettings {
     }
 }
 
-/// One Lorentz cone of wrenches as plain data: `(alpha d^T y, L (I - d d^T) y) in SecondOrderConeT(6)`.
+/// One Lorentz cone of wrenches as plain data: `(alpha d^T y_o, L (I - d d^T) y_o) in
+/// SecondOrderConeT(6)`, where `y_o = (f, tau - origin x f)` is the wrench with its torque taken about
+/// `origin` (the centroid of the contact points: the cone's own frame, see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WrenchCone {
-    /// Unit axis `d`.
+    /// Unit axis `d` (wrench coordinates about `origin`).
     pub d: [f64; 6],
     /// The 5x6 matrix `L` (rows orthogonal to `d`).
     pub l: [[f64; 6]; 5],
     /// Shrink factor: 1 for the outer cone, in `[1/5, 1/sqrt(5)]` for a safe inner cone.
     pub alpha: f64,
+    /// The point (world, m) the cone's torques are taken about.
+    #[serde(default)]
+    pub origin: [f64; 3],
+}
+
+/// `o x f`.
+fn cross3(o: &[f64; 3], f: &[f64]) -> [f64; 3] {
+    [
+        o[1] * f[2] - o[2] * f[1],
+        o[2] * f[0] - o[0] * f[2],
+        o[0] * f[1] - o[1] * f[0],
+    ]
 }
 
 impl WrenchCone {
-    /// The 6 rows of the conic constraint: row 0 = `alpha d^T`, rows 1..6 = `L (I - d d^T)`.
+    /// A world wrench (torque about the world origin) in the cone's coordinates (torque about
+    /// [`Self::origin`]).
+    pub fn to_local(&self, y: &[f64; 6]) -> [f64; 6] {
+        let t = cross3(&self.origin, &y[..3]);
+        [y[0], y[1], y[2], y[3] - t[0], y[4] - t[1], y[5] - t[2]]
+    }
+
+    /// A wrench in the cone's coordinates back to the world's (torque about the world origin).
+    pub fn to_world(&self, y: &[f64; 6]) -> [f64; 6] {
+        let t = cross3(&self.origin, &y[..3]);
+        [y[0], y[1], y[2], y[3] + t[0], y[4] + t[1], y[5] + t[2]]
+    }
+
+    /// The 6 rows of the conic constraint on world wrenches (torque about the world origin, as the
+    /// OCP's controls): row 0 = `alpha d^T T`, rows 1..6 = `L (I - d d^T) T`, with `T` the change of
+    /// torque reference point `y -> (f, tau - origin x f)`.
     pub fn rows(&self) -> [[f64; 6]; 6] {
         let d = Vector6::from(self.d);
         let proj = Matrix6::identity() - d * d.transpose();
-        let mut out = [[0.0; 6]; 6];
-        for (j, v) in out[0].iter_mut().enumerate() {
+        let mut local = [[0.0; 6]; 6];
+        for (j, v) in local[0].iter_mut().enumerate() {
             *v = self.alpha * self.d[j];
         }
         for r in 0..5 {
             let lr = SMatrix::<f64, 1, 6>::from_row_slice(&self.l[r]) * proj;
             for j in 0..6 {
-                out[r + 1][j] = lr[j];
+                local[r + 1][j] = lr[j];
+            }
+        }
+        // Row times T: the torque columns stay, the force columns gain -row_tau . [origin]_x.
+        let o = &self.origin;
+        let skew = [[0.0, -o[2], o[1]], [o[2], 0.0, -o[0]], [-o[1], o[0], 0.0]];
+        let mut out = local;
+        for (row, l) in out.iter_mut().zip(&local) {
+            for j in 0..3 {
+                row[j] = l[j] - (0..3).map(|k| l[3 + k] * skew[k][j]).sum::<f64>();
             }
         }
         out
@@ -122,9 +165,11 @@ impl WrenchCone {
         Self { alpha, ..*self }
     }
 
-    /// `alpha d^T y - || L y ||`: non-negative inside (in the units of `y`). No allocation.
+    /// `alpha d^T y_o - || L y_o ||` of a world wrench `y` (`y_o` about [`Self::origin`]):
+    /// non-negative inside (in the units of `y`). No allocation.
     #[inline]
     pub fn margin(&self, y: &[f64; 6]) -> f64 {
+        let y = &self.to_local(y);
         let mut s0 = 0.0;
         for j in 0..6 {
             s0 += self.d[j] * y[j];
@@ -182,10 +227,30 @@ impl LorentzApproximation {
     /// [`CwcError::NotPointed`] when no hyperplane cuts all rays, [`CwcError::NotFullDimensional`] when the
     /// rays do not span R^6, [`CwcError::EllipsoidNotConverged`] or [`CwcError::ConicSolve`] on solver failure.
     pub fn compute(rays: &WrenchRays, settings: &ApproxSettings) -> Result<Self, CwcError> {
-        let lam = DMatrix::from_fn(6, rays.len(), |i, j| rays.rays[j][i]);
-        if lam.iter().any(|v| !v.is_finite()) {
+        if rays.rays.iter().flatten().any(|v| !v.is_finite()) {
             return Err(CwcError::NonFinite { what: "rays" });
         }
+        // The cone's frame: torques about the contact points' centroid, so that the result does not
+        // depend on where the contacts are (70 m away, the world-origin torques would dwarf the
+        // forces and the ellipsoid would be needle-thin).
+        let np = rays.points.len().max(1) as f64;
+        let mut origin = [0.0; 3];
+        for p in &rays.points {
+            for k in 0..3 {
+                origin[k] += p[k] / np;
+            }
+        }
+        let local = WrenchCone {
+            d: [0.0; 6],
+            l: [[0.0; 6]; 5],
+            alpha: 1.0,
+            origin,
+        };
+        let lam = DMatrix::from_fn(6, rays.len(), |i, j| {
+            let y = local.to_local(&rays.rays[j]);
+            let n = y.iter().map(|v| v * v).sum::<f64>().sqrt();
+            y[i] / n
+        });
         // The rays must span R^6 for a cone with a 5-D elliptic section (one or two point contacts do not).
         let sv = lam.singular_values();
         let rank_ratio = if lam.ncols() < 6 {
@@ -264,6 +329,7 @@ impl LorentzApproximation {
                 d: n.into(),
                 l,
                 alpha: 1.0,
+                origin,
             },
             mvee_iterations: iterations,
         })

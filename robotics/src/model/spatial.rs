@@ -10,6 +10,32 @@ pub type V3<D> = [D; 3];
 /// A row-major 3x3 matrix.
 pub type M3<D> = [[D; 3]; 3];
 
+/// The one tolerance on rotation matrices read from files or given by users, used by every check
+/// (contact placements, occupancy frames): [`rotation_deviation`] must not exceed it. Hand-written
+/// JSON carries about 6 digits.
+pub const ROTATION_TOLERANCE: f64 = 1e-6;
+
+/// How far `r` is from a proper rotation: the largest of `max |R^T R - I|` (entrywise) and
+/// `|det R - 1|` (a reflection has `det = -1`, so it deviates by 2). NaN entries give NaN.
+pub fn rotation_deviation(r: &M3<f64>) -> f64 {
+    let mut dev: f64 = 0.0;
+    for i in 0..3 {
+        for j in 0..3 {
+            let s: f64 = (0..3).map(|k| r[k][i] * r[k][j]).sum();
+            let e = if i == j { 1.0 } else { 0.0 };
+            dev = dev.max((s - e).abs());
+        }
+    }
+    let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+    let d = (det - 1.0).abs();
+    if dev.is_nan() || d.is_nan() {
+        return f64::NAN;
+    }
+    dev.max(d)
+}
+
 /// The scalar bound used throughout the model code.
 pub trait Scalar: DualNum<Primitive = f64> + Copy {}
 impl<T: DualNum<Primitive = f64> + Copy> Scalar for T {}

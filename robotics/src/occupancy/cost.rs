@@ -33,8 +33,10 @@ use serde::{Deserialize, Serialize};
 use super::OccupancyError;
 use super::gmm::GaussianMixture;
 
-/// Tolerance on `|R^T R - I|_F` and `|det R - 1|` accepted by [`RigidTransform::new`].
-pub const ROTATION_TOLERANCE: f64 = 1e-9;
+/// Tolerance of [`RigidTransform::new`] on
+/// [`rotation_deviation`](crate::model::spatial::rotation_deviation): the one rotation tolerance of
+/// every check ([`crate::model::spatial::ROTATION_TOLERANCE`]).
+pub const ROTATION_TOLERANCE: f64 = crate::model::spatial::ROTATION_TOLERANCE;
 
 /// A placement `(R, t)`: a point `x` of the local frame is `R x + t` in the world.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -67,20 +69,8 @@ impl RigidTransform {
                 });
             }
         }
-        let mut dev = 0.0;
-        for i in 0..3 {
-            for j in 0..3 {
-                let s: f64 = (0..3).map(|k| rotation[k][i] * rotation[k][j]).sum();
-                let e = if i == j { 1.0 } else { 0.0 };
-                dev += (s - e) * (s - e);
-            }
-        }
-        let r = &rotation;
-        let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
-            - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
-            + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
-        let dev = dev.sqrt().max((det - 1.0).abs());
-        if dev > ROTATION_TOLERANCE {
+        let dev = crate::model::spatial::rotation_deviation(&rotation);
+        if !(dev <= ROTATION_TOLERANCE) {
             return Err(OccupancyError::NotARotation { deviation: dev });
         }
         Ok(RigidTransform {
