@@ -3,9 +3,11 @@
 mod cli;
 mod contact;
 mod cwc;
+mod fuzz;
 mod locomotion;
 mod model;
 mod mpc;
 mod occupancy;
 mod ocp;
+mod robustness;
 mod shared;

@@ -77,7 +77,8 @@ fn load(args: &LearnArgs) -> anyhow::Result<(String, RobotModel)> {
     Ok((name, model))
 }
 
-fn settings(args: &LearnArgs) -> anyhow::Result<LearnSettings> {
+/// The learning settings of the command line, checked against the limits.
+pub(crate) fn settings(args: &LearnArgs) -> anyhow::Result<LearnSettings> {
     let mut limits = LearnLimits::default();
     args.limits.apply_learn(&mut limits)?;
     let search = match args.components.as_str() {

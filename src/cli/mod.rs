@@ -3,6 +3,8 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod cwc;
+#[cfg(test)]
+mod fuzz_tests;
 pub mod inspect;
 pub mod learn;
 pub mod mpc;

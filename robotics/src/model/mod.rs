@@ -32,7 +32,7 @@ pub use description::{
 };
 pub use spatial::{M3, Placement, V3};
 pub use srdf::Srdf;
-pub use urdf::{MAX_FILE_BYTES, MAX_XML_DEPTH, MeshLookup, PackageResolver};
+pub use urdf::{MAX_FILE_BYTES, MAX_MAGNITUDE, MAX_XML_DEPTH, MeshLookup, PackageResolver};
 
 use spatial::Scalar;
 

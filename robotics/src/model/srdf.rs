@@ -91,7 +91,8 @@ impl RobotModel {
     /// often serves several URDF variants of a robot.
     ///
     /// # Errors
-    /// [`ModelError::BadJointValue`] when a value does not parse or has the wrong count.
+    /// [`ModelError::BadJointValue`] when a value does not parse, is not finite or larger than
+    /// [`MAX_MAGNITUDE`](super::MAX_MAGNITUDE) in magnitude, or has the wrong count.
     pub fn apply_srdf(&mut self, srdf: &Srdf) -> Result<(), ModelError> {
         let mut configs = Vec::new();
         let mut unknown: Vec<String> = Vec::new();
@@ -118,7 +119,12 @@ impl RobotModel {
                     .map(|t| t.parse::<f64>())
                     .collect::<Result<_, _>>()
                     .map_err(|_| bad())?;
-                if vals.len() != nq || vals.iter().any(|x| !x.is_finite()) {
+                // Bounded as the URDF's numbers are: a posture 1e308 m away overflows the CoM.
+                if vals.len() != nq
+                    || vals
+                        .iter()
+                        .any(|x| !(x.is_finite() && x.abs() <= super::urdf::MAX_MAGNITUDE))
+                {
                     return Err(bad());
                 }
                 q[j.idx_q..j.idx_q + nq].copy_from_slice(&vals);

@@ -64,12 +64,10 @@ pub enum MeshLookup {
 impl std::fmt::Display for MeshLookup {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Missing { tried } if tried.is_empty() => {
-                write!(
-                    f,
-                    "not found (no package root to look in: give --package-root DIR)"
-                )
-            }
+            Self::Missing { tried } if tried.is_empty() => write!(
+                f,
+                "not found (no package root or ancestor folder holds its package: give --package-root DIR)"
+            ),
             Self::Missing { tried } => write!(f, "not found (looked at {tried:?})"),
             Self::Escapes { reason } => f.write_str(reason),
         }
@@ -271,6 +269,11 @@ pub(crate) fn parse_xml<'a>(
     Ok(doc)
 }
 
+/// Largest magnitude of a length, angle, mass, inertia or scale in a robot file (joint limits are
+/// exempt: files write `1e30` for "unbounded"). Larger finite numbers are no robot and overflow the
+/// kinematics (a mass-weighted sum of positions near 1e308 is infinite).
+pub const MAX_MAGNITUDE: f64 = 1e6;
+
 /// The numeric attributes the URDF parser reads: element, attribute, number of values.
 const NUMERIC_ATTRIBUTES: [(&str, &str, usize); 27] = [
     ("origin", "xyz", 3),
@@ -359,10 +362,18 @@ fn prescan(text: &str, file: &str) -> Result<Prescan, ModelError> {
                     values.len()
                 )));
             }
+            let bounded = !matches!(tag, "limit" | "safety_controller" | "dynamics");
             for t in values {
                 match t.parse::<f64>() {
-                    Ok(x) if x.is_finite() => {}
-                    Ok(x) => return Err(bad(format!("`{t}` is not finite ({x})"))),
+                    Ok(x) if !x.is_finite() => {
+                        return Err(bad(format!("`{t}` is not finite ({x})")));
+                    }
+                    Ok(x) if bounded && x.abs() > MAX_MAGNITUDE => {
+                        return Err(bad(format!(
+                            "`{t}` is larger than {MAX_MAGNITUDE:e} in magnitude (no robot's; it would overflow the kinematics)"
+                        )));
+                    }
+                    Ok(_) => {}
                     Err(_) => return Err(bad(format!("`{t}` is not a number"))),
                 }
             }
