@@ -183,7 +183,7 @@ fn fuzz_scenario_json() {
         occupancy: false,
         ..LocomotionSettings::default()
     };
-    fuzz("scenario JSON", &seeds, 3000, BUDGET, 18, |text| {
+    fuzz("scenario JSON", &seeds, 12000, BUDGET, 18, |text| {
         let s = Scenario::from_json(text).map_err(|e| e.to_string())?;
         let p = ResolvedProblem::new(&s, &settings, None).map_err(|e| e.to_string())?;
         // What resolves builds within its limits, with a finite initial state.
@@ -204,7 +204,7 @@ fn urdf_seeds() -> Vec<String> {
 fn fuzz_urdf() {
     let dir = crate::robustness::data_path("collada");
     let resolver = PackageResolver::default();
-    fuzz("URDF", &urdf_seeds(), 5000, BUDGET, 19, |text| {
+    fuzz("URDF", &urdf_seeds(), 10000, BUDGET, 19, |text| {
         let m = RobotModel::from_urdf_str(
             text,
             "fuzz.urdf",
@@ -249,7 +249,7 @@ fn fuzz_srdf() {
   <disable_collisions link1="pelvis" link2="torso" reason="Adjacent"/>
   <disable_collisions link1="l_thigh" link2="l_shin" reason="Adjacent"/>
 </robot>"#;
-    fuzz("SRDF", &[seed.to_string()], 5000, BUDGET, 20, |text| {
+    fuzz("SRDF", &[seed.to_string()], 20000, BUDGET, 20, |text| {
         let s = Srdf::from_str(text, "fuzz.srdf").map_err(|e| e.to_string())?;
         let mut m = model.clone();
         m.apply_srdf(&s).map_err(|e| e.to_string())?;
@@ -273,7 +273,7 @@ fn fuzz_occupancy_json() {
             .join("robotics/data/occupancy/hrp2_reduced.json"),
     )
     .expect("shipped model");
-    fuzz("occupancy JSON", &[seed], 1000, BUDGET, 21, |text| {
+    fuzz("occupancy JSON", &[seed], 3000, BUDGET, 21, |text| {
         let m = OccupancyModel::from_json_str(text).map_err(|e| e.to_string())?;
         // A model that loads gives finite costs.
         for name in m.end_effectors.keys() {

@@ -671,6 +671,43 @@ fn the_cone_approximation_is_translation_invariant() {
 }
 
 #[test]
+fn degenerate_rays_are_an_error_in_bounded_time() {
+    // Found by the scenario fuzz: a ray without a direction made a NaN column, on which nalgebra's
+    // SVD iterated forever. Degenerate rays must come back (within 60 s, a guard far above the
+    // milliseconds it takes, so that a regression fails instead of hanging the suite) with an error.
+    let cfg = validation::builtin("handrail").expect("config");
+    let phase = cfg.sequence.phases[cfg.phase].clone();
+    let rays = WrenchRays::from_phase(&phase, 4).expect("rays");
+    let mut zero = rays.clone();
+    zero.rays[3] = [0.0; 6];
+    let mut huge = rays.clone();
+    for r in &mut huge.rays {
+        for v in r.iter_mut() {
+            *v *= 1e300;
+        }
+    }
+    let within_a_minute = |rays: WrenchRays| {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(LorentzApproximation::compute(
+                &rays,
+                &ApproxSettings::default(),
+            ));
+        });
+        rx.recv_timeout(std::time::Duration::from_secs(60))
+            .expect("an answer within 60 s")
+    };
+    let e = within_a_minute(zero).expect_err("a zero ray has no direction");
+    assert!(e.to_string().contains("zero ray"), "{e}");
+    // Rays are directions: scaled by 1e300 (their squares overflow) they give the same cone.
+    let a = within_a_minute(rays).expect("converges");
+    let b = within_a_minute(huge).expect("converges on huge rays");
+    for j in 0..6 {
+        assert!((a.outer.d[j] - b.outer.d[j]).abs() < 1e-12, "{j}");
+    }
+}
+
+#[test]
 fn one_rotation_tolerance_for_every_check() {
     // A rotation 5e-7 off orthonormal passes both the contact and the occupancy checks; 5e-6 off
     // fails both (the tolerance is 1e-6 on max(|R'R - I|, |det R - 1|)).
@@ -893,4 +930,21 @@ fn urdf_model_com_is_finite_for_the_fixtures() {
         let c = center_of_mass(&m, &mut d, &m.neutral()).expect("com");
         assert!(c.iter().all(|v| v.is_finite()));
     }
+}
+
+#[test]
+fn occupancy_means_beyond_any_workspace_are_refused() {
+    // Found by the occupancy fuzz: a mean of 1e308 m loaded, and its cost's gradient was NaN.
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("robotics/data/occupancy/hrp2_reduced.json");
+    let text = std::fs::read_to_string(path).expect("shipped model");
+    let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    v["end_effectors"]["left_foot"]["gmm"]["means"][0][0] = serde_json::json!(1e308);
+    let e = stride::robotics::occupancy::OccupancyModel::from_json_str(&v.to_string())
+        .expect_err("refused");
+    let m = e.to_string();
+    assert!(
+        m.contains("left_foot") && m.contains("means") && m.contains("1e308"),
+        "{m}"
+    );
 }

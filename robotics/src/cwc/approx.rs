@@ -217,6 +217,9 @@ pub struct LorentzApproximation {
     pub mvee_iterations: usize,
 }
 
+/// The iteration cap of the rank check's SVD (nalgebra's default, 0, is no cap).
+const SVD_MAX_ITERATIONS: usize = 1000;
+
 /// The default inner factor used in the thesis experiments.
 pub const DEFAULT_ALPHA: f64 = 0.3;
 
@@ -248,15 +251,26 @@ impl LorentzApproximation {
         };
         let lam = DMatrix::from_fn(6, rays.len(), |i, j| {
             let y = local.to_local(&rays.rays[j]);
-            let n = y.iter().map(|v| v * v).sum::<f64>().sqrt();
-            y[i] / n
+            // Scaled by the largest entry first, so that the norm of a huge ray does not overflow.
+            let m = y.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            let n = y.iter().map(|v| (v / m) * (v / m)).sum::<f64>().sqrt();
+            y[i] / m / n
         });
+        // A zero ray, or one whose local torques overflow, has no direction; nalgebra's SVD would
+        // iterate forever on a NaN.
+        if lam.iter().any(|v| !v.is_finite()) {
+            return Err(CwcError::NonFinite {
+                what: "normalized rays (a zero ray, or torques too large for f64)",
+            });
+        }
         // The rays must span R^6 for a cone with a 5-D elliptic section (one or two point contacts do not).
-        let sv = lam.singular_values();
-        let rank_ratio = if lam.ncols() < 6 {
-            0.0
-        } else {
-            sv.min() / sv.max()
+        // The iteration cap is a guard: on finite entries the SVD converges in a few dozen sweeps.
+        let rank_ratio = match lam
+            .clone()
+            .try_svd(false, false, f64::EPSILON, SVD_MAX_ITERATIONS)
+        {
+            Some(svd) if lam.ncols() >= 6 => svd.singular_values.min() / svd.singular_values.max(),
+            _ => 0.0,
         };
         if rank_ratio.is_nan() || rank_ratio <= 1e-9 {
             return Err(CwcError::NotFullDimensional { rank_ratio });
@@ -452,6 +466,16 @@ fn bisector_direction(
     u: &DMatrix<f64>,
     e: &Ellipsoid,
 ) -> Result<Vector6<f64>, CwcError> {
+    // nalgebra's eigensolvers iterate forever on a NaN: check first.
+    if e.shape
+        .iter()
+        .chain(e.center.iter())
+        .any(|v| !v.is_finite())
+    {
+        return Err(CwcError::NonFinite {
+            what: "Löwner-John ellipsoid",
+        });
+    }
     let eig = e.shape.clone().symmetric_eigen();
     let mut w = Matrix6::zeros();
     for k in 0..eig.eigenvalues.len() {
@@ -468,6 +492,11 @@ fn bisector_direction(
         // The bisecting hyperplane through the apex reflects one ray onto the other: normal = a+/|a+| - a-/|a-|.
         let wk = ap.normalize() - am.normalize();
         w += wk * wk.transpose();
+    }
+    if w.iter().any(|v| !v.is_finite()) {
+        return Err(CwcError::NonFinite {
+            what: "bisector normals",
+        });
     }
     let eig6 = w.symmetric_eigen();
     let (imin, _) =

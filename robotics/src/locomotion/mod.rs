@@ -928,10 +928,11 @@ pub fn rest_control(dynamics: &CentroidalDynamics, c: &[f64; 3]) -> Vec<f64> {
             }
             let rhs = nalgebra::DVector::from_vec(vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
             // Least-norm solution through the SVD (robust to a rank-deficient single point contact).
+            // The iteration cap guards against non-finite lever arms (nalgebra's default is no cap).
             let f = a
-                .svd(true, true)
-                .solve(&rhs, 1e-12)
-                .unwrap_or_else(|_| nalgebra::DVector::zeros(3 * k));
+                .try_svd(true, true, f64::EPSILON, 1000)
+                .and_then(|svd| svd.solve(&rhs, 1e-12).ok())
+                .unwrap_or_else(|| nalgebra::DVector::zeros(3 * k));
             wrench.iter().chain(f.iter()).copied().collect()
         }
     }

@@ -104,7 +104,8 @@ impl LearnedMixture {
         }
     }
 
-    /// Checks the entry: 3-D mixture, `k` equal to its number of components, a positive bandwidth,
+    /// Checks the entry: 3-D mixture, `k` equal to its number of components, means and covariances
+    /// within [`crate::model::MAX_MAGNITUDE`] (m, m^2), a positive bandwidth,
     /// the chosen `k` on the KL curve, counts consistent.
     ///
     /// # Errors
@@ -123,6 +124,23 @@ impl LearnedMixture {
                 expected: self.k,
                 got: self.gmm.n_components(),
             });
+        }
+        // Positions in metres and covariances in square metres no robot exceeds: larger finite
+        // numbers overflow the cost (`A (c - mean)` is infinite, its gradient NaN).
+        let bound = crate::model::MAX_MAGNITUDE;
+        for c in 0..self.k {
+            for (field, v, b) in [
+                ("means (m)", self.gmm.mean(c), bound),
+                ("covariances (m^2)", self.gmm.covariance(c), bound * bound),
+            ] {
+                if let Some(x) = v.iter().find(|x| x.abs() > b) {
+                    return Err(OccupancyError::InvalidSetting {
+                        field,
+                        value: format!("{x:e} (component {c})"),
+                        reason: "larger in magnitude than any robot's workspace (1e6 m)",
+                    });
+                }
+            }
         }
         if !(self.kde_bandwidth.is_finite() && self.kde_bandwidth > 0.0) {
             return Err(OccupancyError::InvalidSetting {
