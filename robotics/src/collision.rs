@@ -205,9 +205,9 @@ fn collada_up_axis(bytes: &[u8]) -> Result<UpAxis, String> {
     })
 }
 
-fn load_hull(path: &PathBuf, scale: [f64; 3]) -> Result<SharedShape, ModelError> {
+fn load_hull(path: &std::path::Path, scale: [f64; 3]) -> Result<SharedShape, ModelError> {
     let bad = |problem: String| ModelError::BadMesh {
-        file: path.clone(),
+        file: path.to_path_buf(),
         problem,
     };
     let vertices = mesh_vertices(path).map_err(bad)?;

@@ -349,7 +349,7 @@ impl LimitArgs {
             }
         }
         if let Some(t) = self.time_limit {
-            if !(t > 0.0) {
+            if t.is_nan() || t <= 0.0 {
                 bail!("--time-limit {t}: must be > 0 seconds");
             }
             sqp.time_limit = t;

@@ -265,7 +265,7 @@ impl Placement {
         let r = self.rotation_matrix();
         let error = crate::model::spatial::rotation_deviation(&self.rotation);
         let det = r.determinant();
-        if !(error <= ROTATION_TOLERANCE) {
+        if error.is_nan() || error > ROTATION_TOLERANCE {
             return Err(ContactError::NonOrthonormalRotation {
                 contact: contact.to_string(),
                 error,

@@ -106,7 +106,7 @@ pub enum ModelError {
         /// The element, with its ancestors: `link name="thigh"/inertial/mass`.
         element: String,
         /// The attribute.
-        attribute: String,
+        attribute: &'static str,
         /// Its value as written (at most 80 characters).
         value: String,
         /// What is wrong.

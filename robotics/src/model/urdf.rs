@@ -351,7 +351,7 @@ fn prescan(text: &str, file: &str) -> Result<Prescan, ModelError> {
                 file: file.to_string(),
                 line: line(n),
                 element: element_path(n),
-                attribute: attr.to_string(),
+                attribute: attr,
                 value: v.chars().take(80).collect(),
                 problem,
             };
@@ -439,14 +439,15 @@ fn check_inertia(
     line: u32,
     warnings: &mut Vec<ModelWarning>,
 ) -> Result<(), ModelError> {
-    let bad = |attribute: &str, value: String, problem: String| ModelError::InvalidAttribute {
-        file: file.to_string(),
-        line,
-        element: format!("link name=\"{link}\"/inertial"),
-        attribute: attribute.to_string(),
-        value,
-        problem,
-    };
+    let bad =
+        |attribute: &'static str, value: String, problem: String| ModelError::InvalidAttribute {
+            file: file.to_string(),
+            line,
+            element: format!("link name=\"{link}\"/inertial"),
+            attribute,
+            value,
+            problem,
+        };
     if i.mass < 0.0 {
         return Err(bad(
             "mass",

@@ -70,7 +70,7 @@ impl RigidTransform {
             }
         }
         let dev = crate::model::spatial::rotation_deviation(&rotation);
-        if !(dev <= ROTATION_TOLERANCE) {
+        if dev.is_nan() || dev > ROTATION_TOLERANCE {
             return Err(OccupancyError::NotARotation { deviation: dev });
         }
         Ok(RigidTransform {
