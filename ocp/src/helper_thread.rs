@@ -240,7 +240,10 @@ impl HelperThread {
             stage: AtomicU8::new(IDLE),
             job: Mutex::new(None),
             panic: Mutex::new(None),
-            caller: Mutex::new(None),
+            // The creating thread's handle, taken now: the first `current()` of a thread not
+            // spawned by std (the main thread) allocates it, and the caller must not allocate when
+            // it parks in `run` (a hot path; tests count its allocations).
+            caller: Mutex::new(Some(std::thread::current())),
             caller_parked: AtomicBool::new(false),
             spin,
             rest: AtomicBool::new(false),
