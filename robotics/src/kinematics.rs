@@ -157,7 +157,7 @@ pub fn center_of_mass(
     Ok(data.com)
 }
 
-fn subtree_first_moments(model: &RobotModel, data: &mut RobotData) {
+pub(crate) fn subtree_first_moments(model: &RobotModel, data: &mut RobotData) {
     for (i, b) in model.bodies.iter().enumerate() {
         data.sub_mass[i] = b.inertia.mass;
         data.sub_first[i] = scale(&data.body_coms[i], b.inertia.mass);

@@ -7,6 +7,7 @@ pub mod contact;
 pub mod cwc;
 pub mod json;
 pub mod kinematics;
+pub mod legs;
 pub mod locomotion;
 pub mod model;
 pub mod occupancy;
