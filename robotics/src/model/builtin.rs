@@ -6,7 +6,13 @@
 //! stature (the table's reference stature is 1.741 m). Widths and the ankle height, which De Leva does
 //! not give, are fractions of stature after Winter's body-segment proportions (hip joint centres
 //! 0.10 H apart, ankle height 0.039 H, foot width 0.055 H). Presets then override the figures known
-//! for a robot class ([`HumanoidPreset`]).
+//! for a robot class ([`HumanoidPreset`]): leg lengths, feet, half-sitting posture, joint efforts.
+//! A robot's legs are not a human's share of its stature, so a preset scales its trunk and head to
+//! reach the robot's stature with straight legs, and its segments are not a human's masses either
+//! (batteries and computers ride in the chest), so the chest carries a payload, a fraction of the
+//! total mass solved in closed form for the robot's published half-sitting CoM height
+//! ([`AnthropometricParams::calibrate_com_height`]): +6.5 % of the mass on the HRP-2 class, -0.5 %
+//! on the TALOS class (measured by the test `builtin_presets_are_calibrated`).
 //!
 //! Kinematics (all joint frames parallel to the world at `q = 0`; x forward, y left, z up):
 //! - free-floating `base_link` (pelvis, lower trunk), then `torso_1_joint` (yaw, z) and
@@ -120,11 +126,15 @@ fn table(name: &str) -> SegmentRow {
 /// A named preset.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum HumanoidPreset {
-    /// HRP-2-class humanoid: 1.58 m, 58 kg, thigh and shank 0.30 m, ankle height 0.105 m, foot
-    /// 0.24 x 0.14 m (approximate public figures of that robot class).
+    /// HRP-2-class humanoid: stature 1.539 m and 58 kg (Kaneko et al., ICRA 2004), thigh and shank
+    /// 0.30 m, ankle height 0.105 m, foot 0.24 x 0.14 m; HRP-2's half-sitting posture (legs
+    /// -26°/50°/-24°, shoulders 15° pitch and 10° out, elbows -30°, which puts the hips 0.6487 m above
+    /// the soles as on the robot) and its half-sitting CoM height, 0.81 m above the soles (its walking
+    /// pattern generators use 0.808-0.814 m), by the chest payload (see [`AnthropometricParams::payload`]).
     Hrp2,
     /// TALOS-class humanoid: 1.75 m, 93 kg, thigh 0.38 m, shank 0.325 m, ankle-to-sole 0.107 m, foot
-    /// 0.21 x 0.13 m.
+    /// 0.21 x 0.13 m, TALOS's joint efforts and half-sitting posture (the SRDF's), and the half-sitting
+    /// CoM height of the TALOS URDF, 0.8767 m above the soles (by the chest payload).
     Talos,
 }
 
@@ -140,6 +150,73 @@ impl FromStr for HumanoidPreset {
             }),
         }
     }
+}
+
+/// The joint values of the half-sitting posture (rad; the right side mirrors the rolls).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HalfSitting {
+    /// Hip pitch (negative: thigh forward).
+    pub hip_pitch: f64,
+    /// Knee flexion.
+    pub knee: f64,
+    /// Ankle pitch.
+    pub ankle_pitch: f64,
+    /// Shoulder pitch.
+    pub shoulder_pitch: f64,
+    /// Shoulder roll of the left arm (outwards positive).
+    pub shoulder_roll: f64,
+    /// Elbow (negative: flexed).
+    pub elbow: f64,
+}
+
+impl HalfSitting {
+    /// TALOS's `half_sitting` (its SRDF): knees 0.859395 rad, hip and ankle pitch summing with the knee
+    /// to zero so the soles stay parallel to the pelvis, arms 0.17 rad out with the elbows at -0.5 rad.
+    pub const TALOS: Self = Self {
+        hip_pitch: -0.411354,
+        knee: 0.859395,
+        ankle_pitch: -0.448041,
+        shoulder_pitch: 0.0,
+        shoulder_roll: 0.17,
+        elbow: -0.5,
+    };
+    /// HRP-2's half-sitting: legs (-26°, 50°, -24°), shoulders 15° pitch and 10° out, elbows -30°.
+    pub const HRP2: Self = Self {
+        hip_pitch: -0.453_785_605_518_526,
+        knee: 0.872_664_625_997_164_8,
+        ankle_pitch: -0.418_879_020_478_639,
+        shoulder_pitch: 0.261_799_387_799_149_4,
+        shoulder_roll: 0.174_532_925_199_432_9,
+        elbow: -0.523_598_775_598_298_8,
+    };
+}
+
+/// Joint effort limits (N m) written into the model (and its URDF).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointEfforts {
+    /// Hip yaw, roll, pitch, knee, ankle pitch, roll.
+    pub leg: [f64; 6],
+    /// Waist yaw and pitch.
+    pub torso: [f64; 2],
+    /// Shoulder pitch, roll, upper-arm yaw, elbow, forearm yaw, wrist pitch and roll.
+    pub arm: [f64; 7],
+}
+
+impl JointEfforts {
+    /// The same limit everywhere.
+    pub const fn uniform(effort: f64) -> Self {
+        Self {
+            leg: [effort; 6],
+            torso: [effort; 2],
+            arm: [effort; 7],
+        }
+    }
+    /// TALOS's (its URDF, joint by joint in this model's order).
+    pub const TALOS: Self = Self {
+        leg: [100.0, 160.0, 160.0, 300.0, 160.0, 100.0],
+        torso: [78.0, 78.0],
+        arm: [44.64, 22.32, 17.86, 17.86, 3.0, 6.6, 6.6],
+    };
 }
 
 /// Every figure of the parametric humanoid (SI units).
@@ -185,6 +262,15 @@ pub struct AnthropometricParams {
     pub forearm: f64,
     /// Wrist to the end of the hand.
     pub hand: f64,
+    /// Fraction of the total mass carried at the chest on top of the segments (batteries,
+    /// computers): every segment keeps `1 - payload` of its De Leva mass, the chest's CoM gets
+    /// `payload` of the total mass (negative: a chest lighter than a human's). Zero for the
+    /// anthropometric humanoid; the presets solve it for their half-sitting CoM height.
+    pub payload: f64,
+    /// Joint values of the `half_sitting` posture.
+    pub half_sitting: HalfSitting,
+    /// Joint effort limits.
+    pub efforts: JointEfforts,
 }
 
 struct Seg {
@@ -233,14 +319,71 @@ impl AnthropometricParams {
             upper_arm: table("upper_arm").length * s,
             forearm: table("forearm").length * s,
             hand: table("hand").length * s,
+            payload: 0.0,
+            half_sitting: HalfSitting::TALOS,
+            efforts: JointEfforts::uniform(200.0),
         })
+    }
+
+    /// Scales the trunk and head lengths so that the straight-legged stature (ankle, shank, thigh,
+    /// the three trunk segments and the head stacked) equals `height`: a robot's legs are not a
+    /// human's share of its stature.
+    fn fit_trunk_to_stature(&mut self) {
+        let legs = self.ankle_height + self.shank + self.thigh;
+        let upper = self.lower_trunk + self.middle_trunk + self.upper_trunk + self.head;
+        let k = (self.height - legs) / upper;
+        self.base_above_hips *= k;
+        self.lower_trunk *= k;
+        self.middle_trunk *= k;
+        self.upper_trunk *= k;
+        self.head *= k;
+    }
+
+    /// The CoM height above the soles at half-sitting, and the height of the chest's CoM (where the
+    /// payload sits) there.
+    fn half_sitting_heights(&self) -> Result<(f64, f64), ModelError> {
+        let m = self.model()?;
+        let q = m.reference_configuration("half_sitting")?;
+        let mut data = super::RobotData::new(&m);
+        let c = crate::kinematics::center_of_mass(&m, &mut data, q)?;
+        let chest = m
+            .joint_id("torso_2_joint")
+            .ok_or_else(|| ModelError::BadTree {
+                file: self.name.clone(),
+                problem: "no torso_2_joint".into(),
+            })?;
+        let chest_com = data.body_placements[chest].act(&self.chest_com());
+        Ok((c[2], chest_com[2]))
+    }
+
+    /// Solves [`AnthropometricParams::payload`] for a half-sitting CoM height `target` above the
+    /// soles. The CoM height is affine in the payload (`(1 - p) c_0 + p z_chest`), so one evaluation
+    /// at `p = 0` gives it exactly.
+    ///
+    /// # Errors
+    /// [`ModelError::InvalidValue`] when no payload between -50 % and 50 % of the mass reaches the
+    /// target (the chest would weigh less than nothing or more than half the robot), and the errors
+    /// of [`AnthropometricParams::model`].
+    pub fn calibrate_com_height(&mut self, target: f64) -> Result<(), ModelError> {
+        self.payload = 0.0;
+        let (c0, chest) = self.half_sitting_heights()?;
+        let p = (target - c0) / (chest - c0);
+        let chest_share = table("upper_trunk").mass_fraction;
+        if !(p.is_finite() && (-0.5..=0.5).contains(&p) && (1.0 - p) * chest_share + p > 0.0) {
+            return Err(ModelError::InvalidValue {
+                what: "payload for the half-sitting CoM height",
+                value: p,
+            });
+        }
+        self.payload = p;
+        Ok(())
     }
 
     /// A preset.
     pub fn preset(p: HumanoidPreset) -> Self {
         match p {
             HumanoidPreset::Hrp2 => {
-                let mut a = Self::from_height_mass(1.58, 58.0)
+                let mut a = Self::from_height_mass(1.539, 58.0)
                     .unwrap_or_else(|_| unreachable!("valid constants"));
                 a.name = "hrp2".into();
                 a.thigh = 0.30;
@@ -251,6 +394,10 @@ impl AnthropometricParams {
                 a.sole_forward = 0.02;
                 // Feet 0.14 m wide need hips at least that far apart to stand without overlap.
                 a.hip_half_width = 0.08;
+                a.half_sitting = HalfSitting::HRP2;
+                a.fit_trunk_to_stature();
+                a.calibrate_com_height(0.81)
+                    .unwrap_or_else(|_| unreachable!("valid constants"));
                 a
             }
             HumanoidPreset::Talos => {
@@ -264,6 +411,11 @@ impl AnthropometricParams {
                 a.foot_width = 0.13;
                 a.sole_forward = 0.0;
                 a.hip_half_width = 0.085;
+                a.half_sitting = HalfSitting::TALOS;
+                a.efforts = JointEfforts::TALOS;
+                a.fit_trunk_to_stature();
+                a.calibrate_com_height(0.8767)
+                    .unwrap_or_else(|_| unreachable!("valid constants"));
                 a
             }
         }
@@ -276,13 +428,23 @@ impl AnthropometricParams {
     /// Segment mass, CoM along `-z` (or given), principal inertias from the radii of gyration.
     fn seg(&self, name: &str, length: f64, com: [f64; 3]) -> Seg {
         let r = table(name);
-        let m = r.mass_fraction * self.mass;
+        let m = r.mass_fraction * self.mass * (1.0 - self.payload);
         let g = r.gyration.map(|k| m * (k * length).powi(2));
         Seg {
             mass: m,
             com,
             inertia: g,
         }
+    }
+
+    /// The chest segment's CoM in its body frame (`torso_2_link`): where the payload sits.
+    fn chest_com(&self) -> [f64; 3] {
+        let top = self.middle_trunk + self.upper_trunk;
+        [
+            0.0,
+            0.0,
+            top - self.upper_trunk * table("upper_trunk").com_fraction,
+        ]
     }
 
     /// The link-and-joint description (what [`AnthropometricParams::urdf`] writes).
@@ -388,15 +550,9 @@ impl AnthropometricParams {
             )],
         );
         let top = self.middle_trunk + self.upper_trunk;
-        let ut = self.seg(
-            "upper_trunk",
-            self.upper_trunk,
-            [
-                0.0,
-                0.0,
-                top - self.upper_trunk * table("upper_trunk").com_fraction,
-            ],
-        );
+        let mut ut = self.seg("upper_trunk", self.upper_trunk, self.chest_com());
+        // The payload is a point mass at the chest's CoM: mass only, no inertia of its own.
+        ut.mass += self.payload * self.mass;
         let chest_half = self.shoulder_half_width - 0.07 * s;
         link(
             "torso_2_link",
@@ -465,7 +621,7 @@ impl AnthropometricParams {
                 self.shank,
                 [0.0, 0.0, -self.shank * table("shank").com_fraction],
             );
-            let foot_m = FOOT.mass_fraction * self.mass;
+            let foot_m = FOOT.mass_fraction * self.mass * (1.0 - self.payload);
             let ft = Seg {
                 mass: foot_m,
                 com: [self.sole_forward, 0.0, -0.6 * self.ankle_height],
@@ -655,6 +811,28 @@ impl AnthropometricParams {
                 (0.0, 0.0),
             );
         }
+        // Effort limits by joint (the fixed joints keep theirs: they carry none).
+        for j in joints
+            .iter_mut()
+            .filter(|j| j.joint_type == DescJointType::Revolute)
+        {
+            let k = |prefix: &str| {
+                j.name
+                    .strip_prefix(prefix)
+                    .and_then(|r| r.split('_').next())
+                    .and_then(|n| n.parse::<usize>().ok())
+            };
+            let e = &self.efforts;
+            j.effort = if let Some(i) = k("leg_left_").or_else(|| k("leg_right_")) {
+                e.leg[i - 1]
+            } else if let Some(i) = k("arm_left_").or_else(|| k("arm_right_")) {
+                e.arm[i - 1]
+            } else if let Some(i) = k("torso_") {
+                e.torso[i - 1]
+            } else {
+                j.effort
+            };
+        }
         RobotDescription {
             name: self.name.clone(),
             links,
@@ -675,21 +853,22 @@ impl AnthropometricParams {
         v
     }
 
-    /// Joint values of the half-sitting posture (without the base): knees bent with hip and ankle
-    /// pitch summing to zero along each leg, so the soles stay parallel to the pelvis; arms slightly
-    /// out and forward.
+    /// Joint values of the half-sitting posture (without the base), from
+    /// [`AnthropometricParams::half_sitting`]: torso upright, the legs' pitches, the arms' shoulder
+    /// pitch and roll (mirrored on the right) and elbows.
     pub fn half_sitting_joints(&self) -> Vec<(String, f64)> {
         let mut v = vec![
             ("torso_1_joint".to_string(), 0.0),
             ("torso_2_joint".to_string(), 0.0),
         ];
-        let (hip, knee) = (-0.411354, 0.859395);
+        let h = &self.half_sitting;
         for (side, sg) in [("left", 1.0), ("right", -1.0)] {
-            v.push((format!("leg_{side}_3_joint"), hip));
-            v.push((format!("leg_{side}_4_joint"), knee));
-            v.push((format!("leg_{side}_5_joint"), -(hip + knee)));
-            v.push((format!("arm_{side}_2_joint"), sg * 0.17));
-            v.push((format!("arm_{side}_4_joint"), -0.5));
+            v.push((format!("leg_{side}_3_joint"), h.hip_pitch));
+            v.push((format!("leg_{side}_4_joint"), h.knee));
+            v.push((format!("leg_{side}_5_joint"), h.ankle_pitch));
+            v.push((format!("arm_{side}_1_joint"), h.shoulder_pitch));
+            v.push((format!("arm_{side}_2_joint"), sg * h.shoulder_roll));
+            v.push((format!("arm_{side}_4_joint"), h.elbow));
         }
         v
     }

@@ -25,7 +25,9 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-pub use builtin::{AnthropometricParams, HumanoidPreset, SEGMENT_TABLE, SegmentRow};
+pub use builtin::{
+    AnthropometricParams, HalfSitting, HumanoidPreset, JointEfforts, SEGMENT_TABLE, SegmentRow,
+};
 pub use description::{
     CollisionDesc, DescJointType, GeometryShape, InertialDesc, JointDesc, LinkDesc,
     RobotDescription,
