@@ -1,13 +1,15 @@
 //! `stride learn`: learn the CoM occupancy mixtures of a robot's end-effectors (thesis §4.3).
 //!
-//! Loads a robot (built-in or URDF [+ SRDF]), samples the CoM in each end-effector frame (uniform
-//! joints, self-collisions rejected), fits Gaussian mixtures by EM and selects the number of
-//! components on the KL curve, then writes the model as JSON, prints the per-end-effector table and
+//! Loads a robot (built-in or URDF [+ SRDF]), samples the CoM in each end-effector frame (standing
+//! on a flat sole by default, or the thesis's uniform joints with `--sampling uniform`), fits
+//! Gaussian mixtures by EM and selects the number of components on the KL curve, then writes the model as JSON, prints the per-end-effector table and
 //! optionally the SVG figures (marginals of KDE vs GMM, Fig. 4.2; KL against K, Fig. 4.3). The
 //! library reports progress through callbacks; only this command draws the bars (on stderr).
 //!
 //! The shipped built-in mixtures are made with
-//! `stride learn --robot hrp2 --seed 2026 --out robotics/data/occupancy/hrp2.json` (and `talos`).
+//! `stride learn --robot hrp2 --seed 2026 --out robotics/data/occupancy/hrp2.json` and
+//! `stride learn --robot hrp2 --seed 2026 --sampling uniform --out
+//! robotics/data/occupancy/hrp2_uniform.json` (and `talos`).
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::PathBuf;
@@ -23,7 +25,7 @@ use robotics::collision::{CollisionModel, CollisionSettings};
 use robotics::model::{RobotModel, RootJoint};
 use robotics::occupancy::{
     ComponentSearch, Kde, LearnLimits, LearnProgress, LearnSettings, STANDARD_END_EFFECTORS,
-    SamplingSettings, SelectionSettings, learn_robot, summary_table,
+    SamplingMode, SamplingSettings, SelectionSettings, StanceSettings, learn_robot, summary_table,
 };
 use robotics::plot::densities::{
     DensityPlotSettings, write_kl_curve_svg, write_marginal_densities_svg,
@@ -53,6 +55,21 @@ pub struct LearnArgs {
     /// EM restarts per size (the best likelihood is kept).
     #[arg(long)]
     pub restarts: Option<usize>,
+    /// How configurations are drawn: `stance` (standing on a flat sole: base within a tilt range,
+    /// the stance leg by IK, joint limits, self-collisions and static torques rejected) or `uniform`
+    /// (the thesis's §4.3.2.2: every joint uniform, base at the identity, self-collisions rejected).
+    #[arg(long, default_value = "stance", value_parser = ["stance", "uniform"])]
+    pub sampling: String,
+    /// Stance sampling: largest tilt of the base from upright (degrees).
+    #[arg(long, default_value_t = 15.0)]
+    pub max_base_tilt: f64,
+    /// Stance sampling: largest yaw of the base relative to the stance sole (degrees).
+    #[arg(long, default_value_t = 20.0)]
+    pub max_base_yaw: f64,
+    /// Stance sampling: share of the weight on the stance sole in the static-torque check (0 skips
+    /// the check).
+    #[arg(long, default_value_t = 1.0)]
+    pub torque_load: f64,
     /// Master seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -113,6 +130,20 @@ pub(crate) fn settings(args: &LearnArgs) -> anyhow::Result<LearnSettings> {
     if let Some(r) = args.restarts {
         selection.em.restarts = r;
     }
+    let mode = match args.sampling.as_str() {
+        "uniform" => SamplingMode::Uniform,
+        _ => {
+            let stance = StanceSettings {
+                max_base_tilt: args.max_base_tilt.to_radians(),
+                max_base_yaw: args.max_base_yaw.to_radians(),
+                torque_load: args.torque_load,
+            };
+            stance
+                .validate()
+                .context("--max-base-tilt, --max-base-yaw, --torque-load")?;
+            SamplingMode::Stance(stance)
+        }
+    };
     let settings = LearnSettings {
         seed: args.seed,
         sampling: SamplingSettings {
@@ -120,6 +151,7 @@ pub(crate) fn settings(args: &LearnArgs) -> anyhow::Result<LearnSettings> {
             seed: args.seed,
             ..SamplingSettings::default()
         },
+        mode,
         selection,
         limits,
     };

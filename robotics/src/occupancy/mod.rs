@@ -69,6 +69,7 @@ pub mod persist;
 pub mod robot;
 pub mod sampling;
 pub mod selection;
+pub mod stance;
 
 pub use cost::{GmmCost, GmmCostEval, RigidTransform, eval_contacts};
 pub use em::{EmFit, EmSettings, fit_gmm};
@@ -78,8 +79,8 @@ pub use kl::{
     Density, KlEstimate, SampleDensity, kl_gaussians, kl_monte_carlo, kl_monte_carlo_from_samples,
 };
 pub use persist::{
-    BUILTIN_OCCUPANCY_ROBOTS, LearnReport, LearnedMixture, OccupancyModel, learn_end_effector,
-    summary_table,
+    BUILTIN_OCCUPANCY_ROBOTS, LearnReport, LearnedMixture, OccupancyModel, ShippedMixtures,
+    learn_end_effector, summary_table,
 };
 pub use robot::{
     LearnLimits, LearnProgress, LearnSettings, RobotComSampler, RobotComWorkspace,
@@ -92,6 +93,7 @@ pub use sampling::{
 pub use selection::{
     ComponentSearch, FitProgress, KlPoint, Selection, SelectionSettings, select_components,
 };
+pub use stance::{SamplingMode, StanceComSampler, StanceSettings, StanceWorkspace};
 
 /// The random generator of this module: xoshiro256++ (fast, small state, a fixed algorithm so a
 /// seed reproduces the same stream across platforms). Streams are derived from `(seed, tag, index)`.
@@ -214,6 +216,14 @@ pub enum OccupancyError {
     UnknownEndEffector {
         /// The requested name.
         name: String,
+    },
+    /// The robot model cannot be sampled for this end-effector.
+    #[error("end-effector {end_effector}: {message}")]
+    RobotModel {
+        /// End-effector name.
+        end_effector: String,
+        /// The model layer's message.
+        message: String,
     },
     /// No occupancy model is shipped for this robot.
     #[error("no built-in occupancy model for robot {name} (known: {known:?})")]

@@ -18,9 +18,11 @@ use super::gmm::{GaussianMixture, GaussianMixtureData};
 use super::linalg::{fnv1a, stream_seed};
 use super::sampling::{ComSampler, Progress, SampleCloud, SamplingSettings, sample_com_cloud};
 use super::selection::{FitProgress, KlPoint, Selection, SelectionSettings, select_components};
+use super::stance::SamplingMode;
 
-/// Version of the JSON layout written by this code.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the JSON layout written by this code (2 records the sampling mode; version 1 files,
+/// which predate it, were sampled uniformly and still load).
+pub const FORMAT_VERSION: u32 = 2;
 
 const TAG_SELECT: u64 = 0x4c45_4152_4e00_0000; // "LEARN"
 
@@ -58,6 +60,8 @@ pub struct OccupancyModel {
     pub samples: usize,
     /// Sampling settings used (their `seed` is the master seed).
     pub sampling: SamplingSettings,
+    /// How the configurations were drawn.
+    pub sampler: SamplingMode,
     /// Selection settings used (their `seed` is replaced per end-effector, see [`learn_end_effector`]).
     pub selection: SelectionSettings,
     /// Learned mixtures, by end-effector name.
@@ -85,6 +89,8 @@ struct RawModel {
     seed: u64,
     samples: usize,
     sampling: SamplingSettings,
+    #[serde(default = "SamplingMode::legacy")]
+    sampler: SamplingMode,
     selection: SelectionSettings,
     end_effectors: BTreeMap<String, RawLearned>,
 }
@@ -170,21 +176,55 @@ impl LearnedMixture {
 /// Robots whose occupancy models ship with the crate (`robotics/data/occupancy/*.json`).
 pub const BUILTIN_OCCUPANCY_ROBOTS: [&str; 2] = ["hrp2", "talos"];
 
+/// Which of a built-in robot's shipped mixtures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum ShippedMixtures {
+    /// Stance-conditioned sampling ([`SamplingMode::Stance`], the default): `NAME.json`.
+    #[default]
+    Stance,
+    /// The thesis's uniform sampling ([`SamplingMode::Uniform`]): `NAME_uniform.json`.
+    Uniform,
+}
+
+impl ShippedMixtures {
+    /// The file name's suffix (`""` or `"_uniform"`).
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Self::Stance => "",
+            Self::Uniform => "_uniform",
+        }
+    }
+}
+
 impl OccupancyModel {
-    /// The shipped model of a built-in robot (`hrp2` or `talos`, any case), parsed and validated.
+    /// The shipped stance-conditioned model of a built-in robot (`hrp2` or `talos`, any case),
+    /// parsed and validated: [`OccupancyModel::builtin_variant`] with [`ShippedMixtures::Stance`].
+    ///
+    /// # Errors
+    /// As [`OccupancyModel::builtin_variant`].
+    pub fn builtin(robot: &str) -> Result<Self, OccupancyError> {
+        Self::builtin_variant(robot, ShippedMixtures::Stance)
+    }
+
+    /// A shipped model of a built-in robot, parsed and validated.
     ///
     /// The files were made by `stride learn --robot NAME --seed 2026 --out
-    /// robotics/data/occupancy/NAME.json` (20000 samples per end-effector, four end-effectors; the
-    /// seed and every setting are recorded in the file). A test regenerates the reduced-count twins
-    /// `NAME_reduced.json` (`--samples 1000 --kl-samples 1000`) bit for bit with the same code path.
+    /// robotics/data/occupancy/NAME.json` (stance-conditioned sampling) and `... --sampling uniform
+    /// --out robotics/data/occupancy/NAME_uniform.json` (the thesis's), 20000 samples per
+    /// end-effector, four end-effectors; the seed and every setting are recorded in the file. A test
+    /// regenerates the reduced-count twins `NAME_reduced.json` and `NAME_uniform_reduced.json`
+    /// (`--samples 1000 --kl-samples 1000`) bit for bit with the same code path.
     ///
     /// # Errors
     /// [`OccupancyError::UnknownRobot`] for another name; the errors of
     /// [`OccupancyModel::from_json_str`] if a shipped file were corrupt.
-    pub fn builtin(robot: &str) -> Result<Self, OccupancyError> {
-        let text = match robot.to_ascii_lowercase().as_str() {
-            "hrp2" | "hrp-2" => include_str!("../../data/occupancy/hrp2.json"),
-            "talos" => include_str!("../../data/occupancy/talos.json"),
+    pub fn builtin_variant(robot: &str, variant: ShippedMixtures) -> Result<Self, OccupancyError> {
+        use ShippedMixtures::{Stance, Uniform};
+        let text = match (robot.to_ascii_lowercase().as_str(), variant) {
+            ("hrp2" | "hrp-2", Stance) => include_str!("../../data/occupancy/hrp2.json"),
+            ("hrp2" | "hrp-2", Uniform) => include_str!("../../data/occupancy/hrp2_uniform.json"),
+            ("talos", Stance) => include_str!("../../data/occupancy/talos.json"),
+            ("talos", Uniform) => include_str!("../../data/occupancy/talos_uniform.json"),
             _ => {
                 return Err(OccupancyError::UnknownRobot {
                     name: robot.to_string(),
@@ -200,6 +240,7 @@ impl OccupancyModel {
         robot: &str,
         seed: u64,
         sampling: SamplingSettings,
+        sampler: SamplingMode,
         selection: SelectionSettings,
     ) -> Self {
         OccupancyModel {
@@ -208,6 +249,7 @@ impl OccupancyModel {
             seed,
             samples: sampling.samples,
             sampling: SamplingSettings { seed, ..sampling },
+            sampler,
             selection,
             end_effectors: BTreeMap::new(),
         }
@@ -218,7 +260,7 @@ impl OccupancyModel {
     /// # Errors
     /// [`OccupancyError::UnsupportedVersion`], or [`OccupancyError::InvalidModel`] naming the entry.
     pub fn validate(&self) -> Result<(), OccupancyError> {
-        if self.format_version != FORMAT_VERSION {
+        if !(1..=FORMAT_VERSION).contains(&self.format_version) {
             return Err(OccupancyError::UnsupportedVersion {
                 found: self.format_version,
                 supported: FORMAT_VERSION,
@@ -286,7 +328,7 @@ impl OccupancyModel {
     pub fn from_json_str(s: &str) -> Result<Self, OccupancyError> {
         let raw: RawModel =
             crate::json::from_str(s).map_err(|message| OccupancyError::Json { message })?;
-        if raw.format_version != FORMAT_VERSION {
+        if !(1..=FORMAT_VERSION).contains(&raw.format_version) {
             return Err(OccupancyError::UnsupportedVersion {
                 found: raw.format_version,
                 supported: FORMAT_VERSION,
@@ -318,6 +360,7 @@ impl OccupancyModel {
             seed: raw.seed,
             samples: raw.samples,
             sampling: raw.sampling,
+            sampler: raw.sampler,
             selection: raw.selection,
             end_effectors,
         })
@@ -385,8 +428,14 @@ pub fn summary_table(model: &OccupancyModel, fit_seconds: &BTreeMap<String, Vec<
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "robot {} (seed {}, {} samples per end-effector)",
-        model.robot, model.seed, model.samples
+        "robot {} (seed {}, {} samples per end-effector, {} sampling)",
+        model.robot,
+        model.seed,
+        model.samples,
+        match model.sampler {
+            SamplingMode::Uniform => "uniform",
+            SamplingMode::Stance(_) => "stance-conditioned",
+        }
     );
     let _ = writeln!(
         s,

@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::persist::{LearnReport, OccupancyModel, learn_end_effector};
 use super::sampling::{ComSampler, Progress, SampleOutcome, SamplingSettings};
 use super::selection::{ComponentSearch, FitProgress, SelectionSettings};
+use super::stance::{SamplingMode, StanceComSampler};
 use super::{OccupancyError, OccupancyRng};
 
 /// Samples the CoM of `model` in the frame of one end-effector, rejecting self-collisions.
@@ -136,6 +137,8 @@ pub struct LearnSettings {
     pub seed: u64,
     /// Sampling settings.
     pub sampling: SamplingSettings,
+    /// How configurations are drawn (default: standing on a flat sole, [`SamplingMode::Stance`]).
+    pub mode: SamplingMode,
     /// Selection settings.
     pub selection: SelectionSettings,
     /// Size limits, checked before sampling.
@@ -224,15 +227,17 @@ pub const STANDARD_END_EFFECTORS: [&str; 4] =
     ["left_foot", "right_foot", "left_hand", "right_hand"];
 
 /// Learns the occupancy of every listed end-effector of a robot (each name is a frame of `model`,
-/// used as the end-effector's key): one [`RobotComSampler`] and one [`learn_end_effector`] per
-/// name, in the order given (the result does not depend on it: each end-effector's streams derive
-/// from the master seed and its name). This is the code path of `stride learn` and of the shipped
-/// built-in mixtures.
+/// used as the end-effector's key): one sampler ([`StanceComSampler`] or [`RobotComSampler`] by
+/// `settings.mode`) and one [`learn_end_effector`] per name, in the order given (the result does not
+/// depend on it: each end-effector's streams derive from the master seed and its name). This is the
+/// code path of `stride learn` and of the shipped built-in mixtures.
 ///
 /// # Errors
 /// [`OccupancyError::TooLarge`] when a size exceeds `settings.limits`;
-/// [`OccupancyError::UnknownEndEffector`] for a name that is not a frame of `model`; those of
-/// [`learn_end_effector`].
+/// [`OccupancyError::UnknownEndEffector`] for a name that is not a frame of `model`;
+/// [`OccupancyError::RobotModel`] when stance sampling is asked of a model without two legs of six
+/// or more revolute joints (`left_foot`, `right_foot`); [`OccupancyError::InvalidSetting`] for
+/// invalid stance settings; those of [`learn_end_effector`].
 pub fn learn_robot(
     robot: &str,
     model: &RobotModel,
@@ -248,33 +253,51 @@ pub fn learn_robot(
         robot,
         settings.seed,
         settings.sampling.clone(),
+        settings.mode,
         settings.selection.clone(),
     );
+    if let SamplingMode::Stance(s) = &settings.mode {
+        s.validate()?;
+    }
     let mut reports = BTreeMap::new();
     for &ee in end_effectors {
-        let sampler = RobotComSampler::new(model, collision, ee).map_err(|_| {
-            OccupancyError::UnknownEndEffector {
+        if model.frame_id(ee).is_err() {
+            return Err(OccupancyError::UnknownEndEffector {
                 name: ee.to_string(),
+            });
+        }
+        let sampling = |p| {
+            progress(LearnProgress::Sampling {
+                end_effector: ee,
+                progress: p,
+            })
+        };
+        let fitting = |p| {
+            progress(LearnProgress::Fitting {
+                end_effector: ee,
+                progress: p,
+            })
+        };
+        let report = match settings.mode {
+            SamplingMode::Uniform => {
+                let sampler = RobotComSampler::new(model, collision, ee).map_err(|e| {
+                    OccupancyError::RobotModel {
+                        end_effector: ee.to_string(),
+                        message: e.to_string(),
+                    }
+                })?;
+                learn_end_effector(&mut out, &sampler, ee, ee, &sampling, &fitting)?
             }
-        })?;
-        let report = learn_end_effector(
-            &mut out,
-            &sampler,
-            ee,
-            ee,
-            &|p| {
-                progress(LearnProgress::Sampling {
-                    end_effector: ee,
-                    progress: p,
-                })
-            },
-            &|p| {
-                progress(LearnProgress::Fitting {
-                    end_effector: ee,
-                    progress: p,
-                })
-            },
-        )?;
+            SamplingMode::Stance(s) => {
+                let sampler = StanceComSampler::new(model, collision, ee, s).map_err(|e| {
+                    OccupancyError::RobotModel {
+                        end_effector: ee.to_string(),
+                        message: format!("stance sampling: {e}"),
+                    }
+                })?;
+                learn_end_effector(&mut out, &sampler, ee, ee, &sampling, &fitting)?
+            }
+        };
         reports.insert(ee.to_string(), report);
     }
     Ok((out, reports))
@@ -420,6 +443,7 @@ mod tests {
             let settings = LearnSettings {
                 seed: shipped.seed,
                 sampling: shipped.sampling.clone(),
+                mode: shipped.sampler,
                 selection: shipped.selection.clone(),
                 limits: LearnLimits::default(),
             };
