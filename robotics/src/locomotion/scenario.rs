@@ -10,7 +10,10 @@ use crate::contact::{
     SupportDurations, WalkParams,
 };
 use crate::kinematics::{center_of_mass, frame_placement};
-use crate::model::{ModelError, PackageResolver, RobotData, RobotModel, RootJoint, Srdf};
+use crate::legs::{Biped, LegIkError};
+use crate::model::{
+    HumanoidPreset, ModelError, PackageResolver, Placement, RobotData, RobotModel, RootJoint, Srdf,
+};
 
 /// A kinematic box: the CoM expressed in a stance foot's frame must lie in `[lower, upper]` (m).
 ///
@@ -24,6 +27,49 @@ pub struct KinematicBox {
     pub lower: [f64; 3],
     /// Upper corner in the foot frame (m).
     pub upper: [f64; 3],
+}
+
+/// How [`RobotSpec::from_model`] derives the kinematic guards (box and leg reach) from the model.
+///
+/// Both come from standing postures: the sole flat, the base upright, the rest of the body in its
+/// reference posture, the stance leg solved by IK ([`crate::legs`]). The box's top is the CoM height
+/// with the knees at `min_knee_flexion` (the straight-leg height minus a margin: a stretched knee is
+/// singular, the whole-body IK cannot follow a CoM there), its bottom the height with the knees at
+/// `max_knee_flexion`, and along x and y it reaches as far as one leg does at that lowest height. A
+/// box cannot see that a leg reaching forward cannot also reach up; the leg-reach cone
+/// ([`LegReach`]) can: the stance hip within the hip-to-ankle distance of a `min_knee_flexion` knee.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BoxSettings {
+    /// The straightest knee accepted (rad): the box's top and the reach cone's radius.
+    pub min_knee_flexion: f64,
+    /// The deepest knee flexion accepted (rad): the box's bottom.
+    pub max_knee_flexion: f64,
+}
+
+impl Default for BoxSettings {
+    /// Knees between 25° and 110° (see the README's "Plans a robot can follow": the box's top 1.7 cm
+    /// below TALOS's straight-leg height, its bottom low enough for the 15 cm stairs of the handrail
+    /// scenario on the HRP-2 class).
+    fn default() -> Self {
+        Self {
+            min_knee_flexion: 25f64.to_radians(),
+            max_knee_flexion: 110f64.to_radians(),
+        }
+    }
+}
+
+/// The leg-reach cone of one foot: the CoM `c`, seen from the sole frame `(R, t)` and shifted by the
+/// CoM's offset from the stance hip, lies within `radius` of the ankle: `|R^T (c - t) - offset| <=
+/// radius`, one second-order cone per stance foot and node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LegReach {
+    /// The foot (`left_foot`, `right_foot`).
+    pub effector: String,
+    /// The ankle in the sole frame plus the CoM's offset from the hip centre at the reference posture
+    /// (base upright with the foot's heading), m.
+    pub offset: [f64; 3],
+    /// Largest hip-to-ankle distance (m): that of a knee at [`BoxSettings::min_knee_flexion`].
+    pub radius: f64,
 }
 
 /// The robot class as the centroidal OCP sees it.
@@ -40,38 +86,43 @@ pub struct RobotSpec {
     pub foot: FootSize,
     /// Kinematic box of the CoM in each stance foot's frame.
     pub kinematic_box: KinematicBox,
+    /// CoM height above the soles with straight legs and flat feet, the rest of the body in its
+    /// reference posture (m): no CoM the robot can reach on a flat foot is higher. Known for the
+    /// robots derived from a model ([`RobotSpec::from_model`]); `None` in a scenario file that does
+    /// not give it.
+    #[serde(default)]
+    pub straight_leg_height: Option<f64>,
+    /// The leg-reach cones of the feet (derived from a model; empty in a scenario file that gives
+    /// none).
+    #[serde(default)]
+    pub leg_reach: Vec<LegReach>,
 }
 
 impl RobotSpec {
-    /// HRP-2 class: the built-in `hrp2` model (58 kg; half-sitting CoM 0.743 m above the soles, as printed by
-    /// `stride inspect --robot hrp2`), HRP-2 soles. Box: ±0.30 m along x, ±0.25 m along y, 0.50-0.85 m up
-    /// (leg length ~0.7 m: the CoM cannot sit lower than a deep crouch nor higher than stretched legs).
+    /// HRP-2 class: derived from the built-in `hrp2` model ([`crate::model::HumanoidPreset::Hrp2`]:
+    /// 58 kg, half-sitting CoM 0.81 m above the soles) with HRP-2 soles and the default
+    /// [`BoxSettings`].
     pub fn hrp2() -> Self {
-        Self {
-            name: "hrp2".into(),
-            mass: 58.0,
-            com_height: 0.743,
-            foot: FootSize::HRP2,
-            kinematic_box: KinematicBox {
-                lower: [-0.30, -0.25, 0.50],
-                upper: [0.30, 0.25, 0.85],
-            },
-        }
+        static SPEC: std::sync::OnceLock<RobotSpec> = std::sync::OnceLock::new();
+        SPEC.get_or_init(|| Self::builtin_preset(HumanoidPreset::Hrp2, FootSize::HRP2))
+            .clone()
     }
 
-    /// TALOS class: the built-in `talos` model (93 kg; half-sitting CoM 0.841 m above the soles), TALOS soles.
-    /// Box: ±0.35 m along x, ±0.28 m along y, 0.58-0.96 m up.
+    /// TALOS class: derived from the built-in `talos` model ([`crate::model::HumanoidPreset::Talos`]:
+    /// 93 kg, half-sitting CoM 0.8767 m above the soles, as the TALOS URDF) with TALOS soles and the
+    /// default [`BoxSettings`].
     pub fn talos() -> Self {
-        Self {
-            name: "talos".into(),
-            mass: 93.0,
-            com_height: 0.841,
-            foot: FootSize::TALOS,
-            kinematic_box: KinematicBox {
-                lower: [-0.35, -0.28, 0.58],
-                upper: [0.35, 0.28, 0.96],
-            },
-        }
+        static SPEC: std::sync::OnceLock<RobotSpec> = std::sync::OnceLock::new();
+        SPEC.get_or_init(|| Self::builtin_preset(HumanoidPreset::Talos, FootSize::TALOS))
+            .clone()
+    }
+
+    fn builtin_preset(preset: HumanoidPreset, foot: FootSize) -> Self {
+        let model = RobotModel::builtin(preset).unwrap_or_else(|_| unreachable!("valid preset"));
+        let mut spec = Self::derive(&model, foot, &BoxSettings::default())
+            .unwrap_or_else(|e| unreachable!("the built-in models have legs: {e}"));
+        spec.name = format!("{preset:?}").to_ascii_lowercase();
+        spec
     }
 
     /// A built-in robot by name.
@@ -87,22 +138,88 @@ impl RobotSpec {
     }
 }
 
+/// `true` at `lo`, `false` at `hi`: the boundary, to 1e-9 m (60 halvings of at most a few metres).
+fn bisect(mut lo: f64, mut hi: f64, ok: impl Fn(f64) -> bool) -> f64 {
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if ok(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// From `start` (where `ok` holds) along `step`, doubling, the first point where `ok` fails (within
+/// `limit` steps' worth of distance), then the boundary by bisection.
+fn boundary(ok: impl Fn(f64) -> bool, step: f64, limit: f64) -> Option<f64> {
+    let mut lo = 0.0;
+    let mut hi = step;
+    while ok(hi) {
+        lo = hi;
+        hi *= 2.0;
+        if hi.abs() > limit.abs() {
+            return None;
+        }
+    }
+    Some(bisect(lo, hi, ok))
+}
+
+fn yaw_of(r: &crate::model::M3<f64>) -> f64 {
+    r[1][0].atan2(r[0][0])
+}
+
+fn yaw_placement(yaw: f64, translation: [f64; 3]) -> Placement {
+    Placement {
+        rotation: crate::model::spatial::axis_angle(&[0.0, 0.0, 1.0], yaw),
+        translation,
+    }
+}
+
 impl RobotSpec {
-    /// The robot class of a kinematic model: its total mass, and its CoM height above the soles at the
-    /// reference posture (`half_sitting` when the model has it, from the SRDF or the built-in, else the
-    /// neutral configuration): the mean over both feet of the CoM's height in the sole frame
-    /// (`left_foot`/`right_foot`, or the sole links the standard aliases know: `left_sole_link`,
-    /// `l_sole`, `LLEG_LINK5`, ...). The sole size comes from `class`, and its kinematic box scaled by
-    /// the ratio of CoM heights (a taller robot reaches proportionally farther).
+    /// The robot class of a kinematic model: its total mass, its CoM height above the soles at the
+    /// reference posture (`half_sitting` when the model has it, from the SRDF or the built-in, else
+    /// the neutral configuration: the mean over both feet of the CoM's height in the sole frames,
+    /// `left_foot`/`right_foot` or the sole links the standard aliases know: `left_sole_link`,
+    /// `l_sole`, `LLEG_LINK5`, ...), its straight-leg CoM height, and the kinematic box derived from
+    /// its legs with the default [`BoxSettings`]. The sole size comes from `class`.
     ///
     /// # Errors
-    /// [`LocomotionError::Model`] if a foot frame is missing or the kinematics fail;
-    /// [`LocomotionError::InvalidSetting`] if the CoM is not above the soles.
+    /// [`LocomotionError::Model`] if a foot frame is missing, a leg is not a chain of at least six
+    /// revolute joints, or the kinematics fail; [`LocomotionError::InvalidSetting`] if the CoM is not
+    /// above the soles.
     pub fn from_model(model: &RobotModel, class: &RobotSpec) -> Result<Self, LocomotionError> {
+        Self::derive(model, class.foot, &BoxSettings::default())
+    }
+
+    /// [`RobotSpec::from_model`] with explicit box settings and sole size.
+    ///
+    /// # Errors
+    /// As [`RobotSpec::from_model`]; [`LocomotionError::InvalidSetting`] for flexions outside
+    /// `[0, pi)` or not increasing.
+    pub fn derive(
+        model: &RobotModel,
+        foot: FootSize,
+        settings: &BoxSettings,
+    ) -> Result<Self, LocomotionError> {
         let model_err = |message: String| LocomotionError::Model {
             path: model.name.clone(),
             message,
         };
+        if !(settings.min_knee_flexion >= 0.0
+            && settings.min_knee_flexion < settings.max_knee_flexion
+            && settings.max_knee_flexion < std::f64::consts::PI)
+        {
+            return Err(LocomotionError::InvalidSetting {
+                field: "min_knee_flexion, max_knee_flexion".into(),
+                value: format!(
+                    "{}, {}",
+                    settings.min_knee_flexion, settings.max_knee_flexion
+                ),
+                reason: "angles with 0 <= min < max < pi".into(),
+            });
+        }
         let mut model = model.clone();
         model.add_standard_frame_aliases();
         let q = match model.reference_configuration("half_sitting") {
@@ -112,13 +229,15 @@ impl RobotSpec {
         let mut data = RobotData::new(&model);
         let com = center_of_mass(&model, &mut data, &q).map_err(|e| model_err(e.to_string()))?;
         let mut height = 0.0;
-        for foot in ["left_foot", "right_foot"] {
+        let mut soles = [Placement::identity(); 2];
+        for (k, foot) in ["left_foot", "right_foot"].into_iter().enumerate() {
             let id = model.frame_id(foot).map_err(|e| {
                 model_err(format!(
                     "{e}: the robot needs a `{foot}` frame or a sole link the standard aliases know"
                 ))
             })?;
-            height += 0.5 * frame_placement(&model, &data, id).act_inv(&com)[2];
+            soles[k] = frame_placement(&model, &data, id);
+            height += 0.5 * soles[k].act_inv(&com)[2];
         }
         if !(height.is_finite() && height > 0.0) {
             return Err(LocomotionError::InvalidSetting {
@@ -127,20 +246,25 @@ impl RobotSpec {
                 reason: "the CoM of the reference posture must be above the soles".into(),
             });
         }
-        let r = height / class.com_height;
-        let b = class.kinematic_box;
+        let biped = Biped::new(&model)
+            .map_err(|e| model_err(format!("{e}: the kinematic box is derived from the legs")))?;
+        let geometry = StandingGeometry::new(&model, &biped, &data, &soles);
+        let (straight, bx) = geometry
+            .kinematic_box(settings)
+            .map_err(|e| model_err(format!("deriving the kinematic box: {e}")))?;
+        let leg_reach = geometry
+            .reach(&com, settings)
+            .map_err(|e| model_err(format!("deriving the leg reach: {e}")))?;
         Ok(Self {
             name: model.name.clone(),
             mass: model.total_mass(),
             com_height: height,
-            foot: class.foot,
-            kinematic_box: KinematicBox {
-                lower: b.lower.map(|v| v * r),
-                upper: b.upper.map(|v| v * r),
-            },
+            foot,
+            kinematic_box: bx,
+            straight_leg_height: Some(straight),
+            leg_reach,
         })
     }
-
     /// [`RobotSpec::from_model`] of a URDF file (free-floating base) with an optional SRDF for the
     /// reference posture. `package://` URIs of collision meshes resolve against `package_roots`, then
     /// against the URDF's ancestor folders; collision meshes are not needed (missing ones are
@@ -174,6 +298,177 @@ impl RobotSpec {
             },
             other => other,
         })
+    }
+}
+
+/// Standing postures of a biped about its reference: the soles flat where the reference puts them,
+/// the base upright (the reference's yaw) and shifted, the legs by IK.
+struct StandingGeometry<'a> {
+    model: &'a RobotModel,
+    biped: &'a Biped,
+    soles: [Placement; 2],
+    base: Placement,
+    ground: f64,
+}
+
+impl<'a> StandingGeometry<'a> {
+    fn new(
+        model: &'a RobotModel,
+        biped: &'a Biped,
+        data: &RobotData,
+        soles: &[Placement; 2],
+    ) -> Self {
+        let ground = 0.5 * (soles[0].translation[2] + soles[1].translation[2]);
+        let flat = |p: &Placement| {
+            yaw_placement(
+                yaw_of(&p.rotation),
+                [p.translation[0], p.translation[1], ground],
+            )
+        };
+        let base = data.body_placements[0];
+        Self {
+            model,
+            biped,
+            soles: [flat(&soles[0]), flat(&soles[1])],
+            base: yaw_placement(yaw_of(&base.rotation), base.translation),
+            ground,
+        }
+    }
+
+    /// The CoM (world) and the mean knee flexion of the stance legs, with the base shifted by
+    /// `offset` and the legs in `stance` on their soles.
+    fn stand(&self, offset: [f64; 3], stance: [bool; 2]) -> Result<([f64; 3], f64), LegIkError> {
+        let mut data = RobotData::new(self.model);
+        let mut q = self.biped.reference.clone();
+        let mut base = self.base;
+        for k in 0..3 {
+            base.translation[k] += offset[k];
+        }
+        let soles = [0, 1].map(|k| stance[k].then_some(&self.soles[k]));
+        self.biped
+            .pose(self.model, &mut data, &base, soles, &mut q)?;
+        let com = center_of_mass(self.model, &mut data, &q).map_err(|_| LegIkError::Dimension {
+            expected: self.model.nq,
+            got: q.len(),
+        })?;
+        let legs = (0..2).filter(|&k| stance[k]);
+        let n = legs.clone().count().max(1) as f64;
+        let knee = legs
+            .map(|k| self.biped.legs[k].knee_flexion(self.model, &q))
+            .sum::<f64>()
+            / n;
+        Ok((com, knee))
+    }
+
+    /// The straight-leg CoM height above the soles and the box of [`BoxSettings`].
+    fn kinematic_box(&self, s: &BoxSettings) -> Result<(f64, KinematicBox), String> {
+        let both = [true, true];
+        let fails = |what: &str| format!("no {what} found within 3 m of the reference posture");
+        let reach = 3.0;
+        // Straight legs: the highest base both legs reach.
+        let up = boundary(|dz| self.stand([0.0, 0.0, dz], both).is_ok(), 0.01, reach)
+            .ok_or_else(|| fails("highest base"))?;
+        let (top_com, _) = self
+            .stand([0.0, 0.0, up], both)
+            .map_err(|e| format!("the reference posture: {e}"))?;
+        let straight = top_com[2] - self.ground;
+        // The accepted flexions (widened to the reference's own when it lies outside them).
+        let (_, knee_ref) = self
+            .stand([0.0; 3], both)
+            .map_err(|e| format!("the reference posture: {e}"))?;
+        let height_at = |flexion: f64, dir: f64| -> Result<(f64, f64), String> {
+            let ok = |dz: f64| {
+                self.stand([0.0, 0.0, dz], both)
+                    .is_ok_and(|(_, k)| dir * (k - flexion) <= 0.0)
+            };
+            let dz = boundary(ok, dir * -0.01, reach).ok_or_else(|| fails("knee flexion"))?;
+            let (com, _) = self
+                .stand([0.0, 0.0, dz], both)
+                .map_err(|e| format!("the knee flexion {flexion}: {e}"))?;
+            Ok((dz, com[2] - self.ground))
+        };
+        let (_, high) = height_at(s.min_knee_flexion.min(knee_ref), -1.0)?;
+        let (down, low) = height_at(s.max_knee_flexion.max(knee_ref), 1.0)?;
+        // Along x and y: as far as one leg reaches at the lowest height, in its sole's frame.
+        let (mut lower, mut upper) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for leg in 0..2 {
+            let sole = &self.soles[leg];
+            let mut stance = [false; 2];
+            stance[leg] = true;
+            for axis in 0..2 {
+                for sign in [-1.0, 1.0] {
+                    let mut dir = [0.0; 3];
+                    dir[axis] = sign;
+                    let d = crate::model::spatial::mv(&sole.rotation, &dir);
+                    let at = |t: f64| [d[0] * t, d[1] * t, down + d[2] * t];
+                    let t = boundary(|t| self.stand(at(t), stance).is_ok(), 0.01, reach)
+                        .ok_or_else(|| fails("horizontal reach"))?;
+                    let (com, _) = self
+                        .stand(at(t), stance)
+                        .map_err(|e| format!("the horizontal reach: {e}"))?;
+                    let local = sole.act_inv(&com);
+                    lower[axis] = lower[axis].min(local[axis]);
+                    upper[axis] = upper[axis].max(local[axis]);
+                }
+            }
+        }
+        Ok((
+            straight,
+            KinematicBox {
+                lower: [lower[0], lower[1], low],
+                upper: [upper[0], upper[1], high],
+            },
+        ))
+    }
+
+    /// The leg-reach cones: per foot, the offset of the hip from the CoM (`com`, at the reference
+    /// posture) carried to the sole frame, and the hip-to-ankle distance with the knee at
+    /// `min_knee_flexion`.
+    fn reach(&self, com: &[f64; 3], s: &BoxSettings) -> Result<Vec<LegReach>, String> {
+        let mut out = Vec::new();
+        let mut data = RobotData::new(self.model);
+        crate::kinematics::forward_kinematics(self.model, &mut data, &self.biped.reference)
+            .map_err(|e| e.to_string())?;
+        for (k, leg) in self.biped.legs.iter().enumerate() {
+            let first = leg.joints[0];
+            let last = leg.joints[leg.joints.len() - 1];
+            let hip = data.body_placements[first].translation;
+            let sole = crate::kinematics::frame_placement(self.model, &data, leg.frame);
+            let ankle = sole.act_inv(&data.body_placements[last].translation);
+            // The CoM's offset from the hip, in the (upright) base's axes, then the sole's.
+            let base = &self.base;
+            let rel = base.act_inv(com);
+            let hip_b = base.act_inv(&hip);
+            let com_from_hip = crate::model::spatial::sub(&rel, &hip_b);
+            let radius = match leg.segment_lengths() {
+                Some((a, b)) => (a * a + b * b + 2.0 * a * b * s.min_knee_flexion.cos()).sqrt(),
+                None => {
+                    // Without the closed form: the chain stretched, shortened as two equal
+                    // segments would be by that knee.
+                    let l: f64 = leg.joints[1..]
+                        .iter()
+                        .map(|&j| {
+                            let t = self.model.joints[j].placement.translation;
+                            crate::model::spatial::dot(&t, &t).sqrt()
+                        })
+                        .sum();
+                    l * (0.5 * s.min_knee_flexion).cos()
+                }
+            };
+            // The offset in the sole frame: the ankle, plus the CoM-from-hip vector turned from
+            // the base's heading to the sole's.
+            let turn = crate::model::spatial::mm(
+                &crate::model::spatial::transpose(&self.soles[k].rotation),
+                &base.rotation,
+            );
+            let v = crate::model::spatial::mv(&turn, &com_from_hip);
+            out.push(LegReach {
+                effector: leg.foot.clone(),
+                offset: [ankle[0] + v[0], ankle[1] + v[1], ankle[2] + v[2]],
+                radius,
+            });
+        }
+        Ok(out)
     }
 }
 
@@ -408,6 +703,19 @@ impl Scenario {
                 self.robot.com_height,
                 "must be finite and > 0",
             );
+        }
+        if let Some(h) = self.robot.straight_leg_height
+            && !(h.is_finite() && h > 0.0)
+        {
+            return bad("robot.straight_leg_height", h, "must be finite and > 0");
+        }
+        for r in &self.robot.leg_reach {
+            if !(r.radius.is_finite() && r.radius > 0.0) {
+                return bad("robot.leg_reach.radius", r.radius, "must be finite and > 0");
+            }
+            if let Some(v) = r.offset.iter().find(|v| !v.is_finite()) {
+                return bad("robot.leg_reach.offset", *v, "must be finite");
+            }
         }
         let b = &self.robot.kinematic_box;
         for i in 0..3 {
