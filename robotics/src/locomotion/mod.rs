@@ -6,6 +6,7 @@
 //! s.t. x' = f_s(x, u)   (eq. 4.5 for wrench control, eq. 4.4 for forces; see [`crate::centroidal`])  (4.20b)
 //!      u ∈ K_s: inner CWC of phase s as one SOC(6) (wrench), or each point's Lorentz cone SOC(3)      (4.20c)
 //!      M_f⁻¹ c ∈ box for every stance foot f (kinematic guard, see [`KinematicBox`])
+//!      |M_f⁻¹ c - o_f| <= r_f for every stance foot f (leg reach, see [`scenario::LegReach`])
 //!      x(0) = (c_0, 0, 0)                                                                      (4.20d)
 //!      x(T) = (c_f, 0, 0), c_ddot(T) = 0, l_dot(T) = 0                                          (4.20e)
 //! ```
@@ -28,6 +29,7 @@
 #![allow(clippy::needless_range_loop)]
 pub mod figures;
 pub mod mpc;
+pub mod posture;
 pub mod report;
 pub mod scenario;
 
@@ -46,7 +48,7 @@ use crate::cwc::{ApproxSettings, CwcError, LorentzApproximation, WrenchCone, Wre
 use crate::occupancy::{GaussianMixture, GmmCost, OccupancyError, OccupancyModel, RigidTransform};
 
 pub use report::{Checks, Summary};
-pub use scenario::{BUILTIN_SCENARIOS, KinematicBox, RobotSpec, Scenario};
+pub use scenario::{BUILTIN_SCENARIOS, BoxSettings, KinematicBox, RobotSpec, Scenario};
 
 /// Errors of the locomotion layer (bad input; solver outcomes are statuses, not errors).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -138,10 +140,19 @@ pub struct LocomotionSettings {
     pub w_acceleration: f64,
     /// Weight `w_L` of `||l_dot||²`, `l = L/m` (10 in the thesis).
     pub w_angular: f64,
-    /// Weight of the occupancy term `-Σ log p_i(c)` (1 in the thesis).
+    /// Weight of the occupancy term (1 in the thesis).
     pub w_occupancy: f64,
     /// Use the occupancy term (needs mixtures).
     pub occupancy: bool,
+    /// The form of the occupancy term: the thesis's `-Σ log p_i(c)` or a barrier at a level set
+    /// (see [`OccupancyCostKind`]).
+    #[serde(default)]
+    pub occupancy_cost: OccupancyCostKind,
+    /// Weight of the nominal-height term `Σ_f (z_f(c) - com_height)²` over the stance feet `f`
+    /// (`z_f` the CoM's height in the foot's frame, `com_height` the robot's standing height); 0
+    /// leaves it out.
+    #[serde(default)]
+    pub w_height: f64,
     /// Inner CWC factor alpha (0.3 in the thesis).
     pub alpha: f64,
     /// Phase durations become decision variables within their bounds.
@@ -179,6 +190,8 @@ impl Default for LocomotionSettings {
             w_angular: 10.0,
             w_occupancy: 1.0,
             occupancy: true,
+            occupancy_cost: OccupancyCostKind::default(),
+            w_height: DEFAULT_HEIGHT_WEIGHT,
             alpha: 0.3,
             optimize_durations: false,
             default_duration_fraction: 0.3,
@@ -188,6 +201,46 @@ impl Default for LocomotionSettings {
         }
     }
 }
+
+/// The default weight of the nominal-height term ([`LocomotionSettings::w_height`]), chosen from
+/// the measurements of the README's "Plans a robot can follow".
+pub const DEFAULT_HEIGHT_WEIGHT: f64 = 1000.0;
+
+/// The form of the occupancy term of eq. 4.20a, per end effector `i` in contact.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum OccupancyCostKind {
+    /// The thesis's `-log p_i(c)` (eq. 4.13): it pulls the CoM toward the densities' peaks.
+    LogDensity,
+    /// A barrier at the boundary of the region holding `mass` of `p_i` (§4.3.1.2: push away from the
+    /// boundary of the reachable set, without pulling toward the mode):
+    /// `β softplus((l_i - log p_i(c)) / β)`, with `l_i` the log-density level of that region
+    /// ([`GaussianMixture::mass_level`]) and `β = width` (nats). It is 0 deep inside the region,
+    /// `β ln 2` on its boundary and `l_i - log p_i(c)` (the thesis's term up to a constant) far
+    /// outside.
+    Barrier {
+        /// Probability mass of the region (in `(0, 1)`).
+        mass: f64,
+        /// Smoothing width `β` of the barrier's corner (nats, > 0).
+        width: f64,
+    },
+}
+
+impl Default for OccupancyCostKind {
+    /// The barrier at the 80 % region, 0.5 nat wide (chosen from the measurements of the README's
+    /// "Plans a robot can follow").
+    fn default() -> Self {
+        Self::Barrier {
+            mass: 0.8,
+            width: 0.5,
+        }
+    }
+}
+
+/// Draws of a mixture for the level of its barrier region (20000: a Monte-Carlo error of about
+/// 0.01 nat on the level, well below the barrier's width) and their seed.
+const LEVEL_SAMPLES: usize = 20_000;
+const LEVEL_SEED: u64 = 2026;
 
 /// One mixture per end-effector name (the CoM density in that end-effector's frame).
 pub type Mixtures = BTreeMap<String, GaussianMixture>;
@@ -225,6 +278,10 @@ pub struct OccupancyTerm {
     pub frame: RigidTransform,
     /// The mixture (CoM density in that frame).
     pub mixture: GaussianMixture,
+    /// The barrier's log-density level `l_i` ([`OccupancyCostKind::Barrier`]; `None` for the
+    /// thesis's term).
+    #[serde(default)]
+    pub level: Option<f64>,
 }
 
 /// A kinematic box of a phase: the CoM in `frame` must lie in the box.
@@ -237,6 +294,29 @@ pub struct BoxTerm {
     pub frame: RigidTransform,
     /// The box.
     pub bounds: KinematicBox,
+}
+
+/// A leg-reach cone of a phase ([`scenario::LegReach`] placed at a stance foot): `|R^T (c - t) -
+/// offset| <= radius`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReachTerm {
+    /// Stance foot.
+    pub effector: String,
+    /// Its frame.
+    pub frame: RigidTransform,
+    /// Offset of the hip's estimate from the CoM, in the foot frame (m).
+    pub offset: [f64; 3],
+    /// Radius (m).
+    pub radius: f64,
+}
+
+impl ReachTerm {
+    /// `radius - |R^T (c - t) - offset|`: negative when the CoM is out of reach.
+    pub fn margin(&self, c: &[f64; 3]) -> f64 {
+        let l = self.frame.to_local(c);
+        let d: f64 = (0..3).map(|i| (l[i] - self.offset[i]).powi(2)).sum();
+        self.radius - d.sqrt()
+    }
 }
 
 /// One contact phase, fully resolved.
@@ -265,6 +345,9 @@ pub struct ResolvedPhase {
     pub occupancy: Vec<OccupancyTerm>,
     /// Kinematic boxes.
     pub boxes: Vec<BoxTerm>,
+    /// Leg-reach cones of the stance feet.
+    #[serde(default)]
+    pub reach: Vec<ReachTerm>,
 }
 
 /// The fully resolved OCP: everything needed to rebuild and solve it elsewhere (`problem.json`).
@@ -304,7 +387,8 @@ steps per interval, running costs integrated by the same RK4. Running cost w_acc
 w_angular ||l_dot||^2 - w_occupancy sum_i log p_i(R_i^T (c - t_i)). Cones at every node: wrench in the \
 phase's `cwc` SOC(6) (rows alpha d^T and L (I - d d^T)); forces: each point's `cone.rows` A with A f in SOC(3) \
 (Clarabel convention s_0 >= ||s_1..||), columns counted in u from its first force (u index 6 + j), and the \
-linking rows in the zero cone. Kinematic boxes: lower <= R^T (c - t) <= upper at every node. \
+linking rows in the zero cone. Kinematic boxes: lower <= R^T (c - t) <= upper at every node; leg reach: \
+(radius, R^T (c - t) - offset) in SOC(4) at every node. \
 x(0) = initial_state; at the last node c = final_com, c_dot = 0, l = 0, c_ddot = 0, l_dot = 0.";
 
 /// Residual `(c_ddot, l_dot)` of the running least-squares cost.
@@ -354,11 +438,30 @@ impl Function for TerminalRest {
     }
 }
 
-/// The occupancy running cost `w Σ_i -log p_i(c)`.
+/// The occupancy running cost `w Σ_i φ_i(-log p_i(c))`: `φ_i` the identity for the thesis's term,
+/// the softplus barrier at level `l_i` otherwise (see [`OccupancyCostKind`]).
 struct OccupancyCost {
     costs: Vec<GmmCost>,
+    /// Per cost: its level `l_i` (barrier) or `None` (thesis).
+    levels: Vec<Option<f64>>,
+    /// Barrier width `β` (nats).
+    width: f64,
     weight: f64,
 }
+
+/// `β softplus(u / β)` and its first two derivatives in `u`, overflow-free.
+fn softplus(u: f64, beta: f64) -> (f64, f64, f64) {
+    let t = u / beta;
+    let sig = if t >= 0.0 {
+        1.0 / (1.0 + (-t).exp())
+    } else {
+        let e = t.exp();
+        e / (1.0 + e)
+    };
+    let value = beta * (t.max(0.0) + (-t.abs()).exp().ln_1p());
+    (value, sig, sig * (1.0 - sig) / beta)
+}
+
 impl Function for OccupancyCost {
     fn dim(&self) -> usize {
         1
@@ -366,8 +469,21 @@ impl Function for OccupancyCost {
     fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], out: &mut [D]) {
         let c = [x[0], x[1], x[2]];
         let mut s = D::from(0.0);
-        for k in &self.costs {
-            s += k.value(&c);
+        for (k, level) in self.costs.iter().zip(&self.levels) {
+            let f = k.value(&c);
+            s += match level {
+                None => f,
+                Some(l) => {
+                    // β softplus(t), t = (l - log p) / β = (l + f) / β, written for dual numbers.
+                    let t = (f + *l) / self.width;
+                    let tail = if t.re() >= 0.0 {
+                        t + (-t).exp().ln_1p()
+                    } else {
+                        t.exp().ln_1p()
+                    };
+                    tail * self.width
+                }
+            };
         }
         out[0] = s * self.weight;
     }
@@ -388,13 +504,18 @@ impl Function for OccupancyCost {
         let mut value = 0.0;
         grad[..3].fill(0.0);
         hess[..9].fill(0.0);
-        for k in &self.costs {
+        for (k, level) in self.costs.iter().zip(&self.levels) {
             let e = k.eval(&c);
-            value += e.value;
+            // φ(f) with φ' and φ'': identity, or the barrier's softplus of u = l + f.
+            let (v, d1, d2) = match level {
+                None => (e.value, 1.0, 0.0),
+                Some(l) => softplus(l + e.value, self.width),
+            };
+            value += v;
             for a in 0..3 {
-                grad[a] += e.gradient[a];
+                grad[a] += d1 * e.gradient[a];
                 for b in 0..3 {
-                    hess[a * 3 + b] += e.hessian[a][b];
+                    hess[a * 3 + b] += d1 * e.hessian[a][b] + d2 * e.gradient[a] * e.gradient[b];
                 }
             }
         }
@@ -402,6 +523,40 @@ impl Function for OccupancyCost {
         grad[..3].iter_mut().for_each(|g| *g *= w);
         hess[..9].iter_mut().for_each(|h| *h *= w);
         Some(value * w)
+    }
+}
+
+/// The nominal-height residuals `z_f(c) - h`, one per stance foot `f`: the CoM's height in the
+/// foot's frame, `e_z . R_f^T (c - t_f)`, minus the standing height `h`.
+struct HeightResidual {
+    /// Per foot: the frame's z axis in the world (`R_f e_z`) and its origin.
+    feet: Vec<([f64; 3], [f64; 3])>,
+    target: f64,
+}
+impl Function for HeightResidual {
+    fn dim(&self) -> usize {
+        self.feet.len()
+    }
+    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], r: &mut [D]) {
+        for (k, (axis, origin)) in self.feet.iter().enumerate() {
+            let mut z = D::from(-self.target);
+            for j in 0..3 {
+                z += (x[j] - origin[j]) * axis[j];
+            }
+            r[k] = z;
+        }
+    }
+    fn jacobian(&self, x: &[f64], u: &[f64], p: &[f64], r: &mut [f64], jac: &mut [f64]) -> bool {
+        self.eval(x, u, p, r);
+        let cols = x.len() + u.len() + p.len();
+        jac[..self.feet.len() * cols].fill(0.0);
+        for (k, (axis, _)) in self.feet.iter().enumerate() {
+            jac[k * cols..k * cols + 3].copy_from_slice(axis);
+        }
+        true
+    }
+    fn inputs(&self) -> Option<Vec<usize>> {
+        Some(vec![0, 1, 2])
     }
 }
 
@@ -530,6 +685,21 @@ impl ResolvedProblem {
         if !(settings.alpha > 0.0 && settings.alpha <= 1.0) {
             return Err(bad("alpha", settings.alpha, "must lie in (0, 1]"));
         }
+        if !(settings.w_height.is_finite() && settings.w_height >= 0.0) {
+            return Err(bad(
+                "w_height",
+                settings.w_height,
+                "a weight must be finite and >= 0",
+            ));
+        }
+        if let OccupancyCostKind::Barrier { mass, width } = settings.occupancy_cost {
+            if !(mass > 0.0 && mass < 1.0) {
+                return Err(bad("occupancy_cost.mass", mass, "must lie in (0, 1)"));
+            }
+            if !(width.is_finite() && width > 0.0) {
+                return Err(bad("occupancy_cost.width", width, "must be finite and > 0"));
+            }
+        }
         let frac = settings.default_duration_fraction;
         if !(frac.is_finite() && (0.0..1.0).contains(&frac)) {
             return Err(bad("default_duration_fraction", frac, "must lie in [0, 1)"));
@@ -550,6 +720,25 @@ impl ResolvedProblem {
         let intervals_of = check_discretization(scenario, &settings.limits)?;
         let mut phases = Vec::with_capacity(seq.phases.len());
         let mut used_mixture = false;
+        // The barrier's level of each mixture, computed once per end effector.
+        let mut levels: BTreeMap<String, f64> = BTreeMap::new();
+        let mut level_of =
+            |effector: &str, g: &GaussianMixture| -> Result<Option<f64>, LocomotionError> {
+                let OccupancyCostKind::Barrier { mass, .. } = settings.occupancy_cost else {
+                    return Ok(None);
+                };
+                if let Some(l) = levels.get(effector) {
+                    return Ok(Some(*l));
+                }
+                let l = g
+                    .mass_level(mass, LEVEL_SAMPLES, LEVEL_SEED)
+                    .map_err(|source| LocomotionError::Occupancy {
+                        effector: effector.to_string(),
+                        source,
+                    })?;
+                levels.insert(effector.to_string(), l);
+                Ok(Some(l))
+            };
         for (k, ph) in seq.phases.iter().enumerate() {
             let intervals = intervals_of[k];
             let points: Vec<PointCone> = ph
@@ -588,12 +777,14 @@ impl ResolvedProblem {
                             effector: c.effector.clone(),
                             frame: transform_of(c)?,
                             mixture: g.clone(),
+                            level: level_of(&c.effector, g)?,
                         });
                         used_mixture = true;
                     }
                 }
             }
             let mut boxes = Vec::new();
+            let mut reach = Vec::new();
             if settings.kinematic_box {
                 for c in ph.contacts.iter().filter(|c| is_foot(&c.effector)) {
                     boxes.push(BoxTerm {
@@ -601,6 +792,19 @@ impl ResolvedProblem {
                         frame: transform_of(c)?,
                         bounds: scenario.robot.kinematic_box,
                     });
+                    if let Some(r) = scenario
+                        .robot
+                        .leg_reach
+                        .iter()
+                        .find(|r| r.effector == c.effector)
+                    {
+                        reach.push(ReachTerm {
+                            effector: c.effector.clone(),
+                            frame: transform_of(c)?,
+                            offset: r.offset,
+                            radius: r.radius,
+                        });
+                    }
                 }
             }
             let duration_bounds = settings.optimize_durations.then(|| {
@@ -625,6 +829,7 @@ impl ResolvedProblem {
                 cwc,
                 occupancy,
                 boxes,
+                reach,
             });
         }
         if settings.occupancy && !used_mixture {
@@ -818,6 +1023,25 @@ impl ResolvedProblem {
                     Cone::Nonnegative(6),
                 );
             }
+            for r in &ph.reach {
+                // Rows: (radius, R^T (c - t) - offset) in SOC(4).
+                let rot = r.frame.rotation();
+                let t = r.frame.translation();
+                let mut a = vec![0.0; 4 * cols];
+                let mut off = vec![r.radius, 0.0, 0.0, 0.0];
+                for i in 0..3 {
+                    let rt_t: f64 = (0..3).map(|j| rot[j][i] * t[j]).sum();
+                    for j in 0..3 {
+                        a[(1 + i) * cols + j] = rot[j][i];
+                    }
+                    off[1 + i] = -rt_t - r.offset[i];
+                }
+                phase = phase.path_constraint(
+                    format!("reach {}", r.effector),
+                    Affine::new(4, cols, a, off)?,
+                    Cone::SecondOrder(4),
+                );
+            }
             if !ph.occupancy.is_empty() {
                 let costs = ph
                     .occupancy
@@ -831,12 +1055,38 @@ impl ResolvedProblem {
                         })
                     })
                     .collect::<Result<Vec<_>, _>>()?;
+                let width = match w.occupancy_cost {
+                    OccupancyCostKind::Barrier { width, .. } => width,
+                    OccupancyCostKind::LogDensity => 1.0,
+                };
                 phase = phase.running_cost(
                     "occupancy",
                     OccupancyCost {
                         costs,
+                        levels: ph.occupancy.iter().map(|o| o.level).collect(),
+                        width,
                         weight: w.w_occupancy,
                     },
+                );
+            }
+            if w.w_height > 0.0 && ph.contacts.iter().any(|c| is_foot(&c.effector)) {
+                let feet: Vec<([f64; 3], [f64; 3])> = ph
+                    .contacts
+                    .iter()
+                    .filter(|c| is_foot(&c.effector))
+                    .map(|c| {
+                        let r = c.placement.rotation;
+                        ([r[0][2], r[1][2], r[2][2]], c.placement.translation)
+                    })
+                    .collect();
+                let n = feet.len();
+                phase = phase.running_least_squares(
+                    "nominal height",
+                    HeightResidual {
+                        feet,
+                        target: self.robot.com_height,
+                    },
+                    &vec![w.w_height; n],
                 );
             }
             if k + 1 == n {

@@ -40,6 +40,9 @@ pub struct Checks {
     pub terminal_rest: f64,
     /// Largest kinematic-box violation (m).
     pub box_violation: f64,
+    /// Largest leg-reach violation (m).
+    #[serde(default)]
+    pub reach_violation: f64,
 }
 
 /// Visits every node `(phase, node, time, x, u)`; the last node of a phase reuses the last control.
@@ -104,6 +107,7 @@ impl Checks {
         let mut outside = 0;
         let mut nodes = 0;
         let mut box_violation = 0.0_f64;
+        let mut reach_violation = 0.0_f64;
         let mut err = None;
         for_each_node(sol, |k, _i, _t, x, u| {
             nodes += 1;
@@ -132,6 +136,9 @@ impl Checks {
                         cone_violation = cone_violation.max(tail - v[0]);
                     }
                 }
+            }
+            for r in &ph.reach {
+                reach_violation = reach_violation.max(-r.margin(&[x[0], x[1], x[2]]));
             }
             for bx in &ph.boxes {
                 let l = bx.frame.to_local(&[x[0], x[1], x[2]]);
@@ -168,6 +175,7 @@ impl Checks {
             nodes,
             terminal_rest,
             box_violation: box_violation.max(0.0),
+            reach_violation: reach_violation.max(0.0),
         })
     }
 }
