@@ -8,11 +8,10 @@ use clap::Args;
 use robotics::centroidal::ControlKind;
 use robotics::locomotion::report::{Checks, Summary};
 use robotics::locomotion::{
-    BUILTIN_SCENARIOS, LocomotionSettings, ResolvedProblem, Scenario, mixtures_from_model, solve,
+    BUILTIN_SCENARIOS, LocomotionSettings, ResolvedProblem, Scenario, solve,
 };
-use robotics::occupancy::OccupancyModel;
 
-use super::options::{OutArgs, RobotArgs, ThreadArgs};
+use super::options::{OutArgs, PlanArgs, RobotArgs, ThreadArgs};
 
 /// Arguments of `stride bench`.
 #[derive(Debug, Args)]
@@ -44,6 +43,9 @@ pub struct BenchArgs {
     /// end): one per core, or N. Implies `--compare-threads`.
     #[arg(long, value_name = "N", num_args = 0..=1, default_missing_value = "0", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=64))]
     pub busy: Option<usize>,
+    /// The plans' kinematic terms (`--thesis` runs the thesis's variant).
+    #[command(flatten)]
+    pub plan: PlanArgs,
     /// Only these bundled scenarios (repeatable; default: all of them).
     #[arg(long = "scenario", value_name = "NAME", value_parser = clap::builder::PossibleValuesParser::new(BUILTIN_SCENARIOS))]
     pub scenarios: Vec<String>,
@@ -106,11 +108,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     for name in args.scenarios() {
         let sc = Scenario::builtin(name, robot.clone())?;
         let mixtures = (!args.no_occupancy && robot.is_none())
-            .then(|| OccupancyModel::builtin(&sc.robot.name).ok())
-            .flatten()
-            .map(|m| mixtures_from_model(&m));
+            .then(|| args.plan.builtin_mixtures(&sc.robot.name))
+            .flatten();
         for control in [ControlKind::Wrench, ControlKind::Forces] {
-            let settings = settings_for(control, mixtures.is_some(), args.threads);
+            let settings = settings_for(control, mixtures.is_some(), args.threads, &args.plan)?;
             let p = ResolvedProblem::new(&sc, &settings, mixtures.as_ref())?;
             let mut times = Vec::with_capacity(args.repeat as usize);
             let mut s = solve(&p, None)?;
@@ -219,16 +220,15 @@ fn compare_threads(args: &BenchArgs) -> anyhow::Result<()> {
     for name in args.scenarios() {
         let sc = Scenario::builtin(name, robot.clone())?;
         let mixtures = (!args.no_occupancy && robot.is_none())
-            .then(|| OccupancyModel::builtin(&sc.robot.name).ok())
-            .flatten()
-            .map(|m| mixtures_from_model(&m));
+            .then(|| args.plan.builtin_mixtures(&sc.robot.name))
+            .flatten();
         for control in [ControlKind::Wrench, ControlKind::Forces] {
             let problems = [false, true].map(|single| {
                 let threads = ThreadArgs {
                     single_thread: single,
                 };
-                let settings = settings_for(control, mixtures.is_some(), threads);
-                ResolvedProblem::new(&sc, &settings, mixtures.as_ref())
+                let settings = settings_for(control, mixtures.is_some(), threads, &args.plan)?;
+                Ok::<_, anyhow::Error>(ResolvedProblem::new(&sc, &settings, mixtures.as_ref())?)
             });
             let [default, single] = problems;
             let (default, single) = (default?, single?);
@@ -298,14 +298,20 @@ fn median_interval(sorted: &[f64]) -> (f64, f64) {
 }
 
 /// The locomotion settings of a bench case.
-fn settings_for(control: ControlKind, occupancy: bool, threads: ThreadArgs) -> LocomotionSettings {
+fn settings_for(
+    control: ControlKind,
+    occupancy: bool,
+    threads: ThreadArgs,
+    plan: &PlanArgs,
+) -> anyhow::Result<LocomotionSettings> {
     let mut settings = LocomotionSettings {
         control,
         occupancy,
         ..LocomotionSettings::default()
     };
     threads.apply(&mut settings.sqp);
-    settings
+    plan.apply(&mut settings)?;
+    Ok(settings)
 }
 
 /// How the tables name a control formulation.

@@ -7,20 +7,25 @@ use clap::Args;
 use std::io::Write;
 
 use robotics::contact::FootSize;
-use robotics::locomotion::{BUILTIN_SCENARIOS, RobotSpec, Scenario};
+use robotics::locomotion::{
+    BUILTIN_SCENARIOS, LocomotionSettings, Mixtures, OccupancyCostKind, RobotSpec, Scenario,
+    mixtures_from_model,
+};
 use robotics::model::{HumanoidPreset, PackageResolver, RobotModel, RootJoint, Srdf};
+use robotics::occupancy::{OccupancyModel, ShippedMixtures};
 
 /// The robot: a built-in class, or a URDF (with its SRDF).
 #[derive(Debug, Clone, Default, Args)]
 pub struct RobotArgs {
     /// Built-in robot class: hrp2 or talos (default: the scenario's own). With `--urdf`, for the
-    /// locomotion commands, the class whose sole size and (height-scaled) kinematic box the URDF
-    /// robot takes.
+    /// locomotion commands, the class whose sole size the URDF robot takes (its kinematic box comes
+    /// from its own legs).
     #[arg(long)]
     pub robot: Option<String>,
-    /// Build the robot from a URDF file: mass and CoM height above the soles at the reference
-    /// posture (SRDF `half_sitting`, else the neutral configuration) come from the model. Collision
-    /// meshes are optional (a warning names those missing; collision checks leave them out).
+    /// Build the robot from a URDF file: mass, CoM height above the soles at the reference posture
+    /// (SRDF `half_sitting`, else the neutral configuration), straight-leg height and kinematic box
+    /// come from the model. Collision meshes are optional (a warning names those missing; collision
+    /// checks leave them out).
     #[arg(long)]
     pub urdf: Option<PathBuf>,
     /// SRDF of the `--urdf` robot (reference postures, disabled collision pairs; entries for joints
@@ -154,6 +159,28 @@ impl RobotArgs {
         Ok(m)
     }
 
+    /// The kinematic model of a locomotion run's robot, for its posture report: the URDF's (with its
+    /// SRDF) when given, else the built-in model named `name`; `None` for a robot of another name.
+    pub fn kinematic_model(&self, name: &str) -> anyhow::Result<Option<RobotModel>> {
+        Ok(match &self.urdf {
+            Some(urdf) => {
+                // As `load_urdf`, without printing its warnings a second time.
+                let resolver = PackageResolver::new(self.package_roots.iter().cloned());
+                let mut m = RobotModel::from_urdf_file(urdf, &resolver, RootJoint::FreeFlyer)?;
+                if let Some(srdf) = &self.srdf {
+                    m.apply_srdf(&Srdf::from_file(srdf)?)?;
+                }
+                self.contacts.add_frames(&mut m)?;
+                Some(m)
+            }
+            None => name
+                .parse::<HumanoidPreset>()
+                .ok()
+                .map(RobotModel::builtin)
+                .transpose()?,
+        })
+    }
+
     /// The kinematic model for the model commands (`inspect`, `learn`): the URDF's (with its SRDF)
     /// or a built-in's, with the standard frame aliases added. One of the two must be given.
     pub fn model(&self, root: RootJoint) -> anyhow::Result<RobotModel> {
@@ -168,6 +195,69 @@ impl RobotArgs {
         };
         model.add_standard_frame_aliases();
         Ok(model)
+    }
+}
+
+/// How a plan treats the robot's kinematics: the defaults (stance-conditioned mixtures, the
+/// occupancy barrier, the nominal-height term) or, one flag away, the thesis's variant.
+#[derive(Debug, Clone, Default, Args)]
+pub struct PlanArgs {
+    /// The thesis's variant (§4.3, eq. 4.20): the built-in robots' mixtures learned by uniform
+    /// sampling, the -Σ log p_i(c) occupancy term, no nominal-height term.
+    #[arg(long)]
+    pub thesis: bool,
+    /// The occupancy term: `barrier` (zero inside the region holding --barrier-mass of each
+    /// mixture, the default) or `log-density` (the thesis's -Σ log p_i(c)).
+    #[arg(long, value_parser = ["barrier", "log-density"])]
+    pub occupancy_cost: Option<String>,
+    /// Probability mass of the barrier's region (default 0.8).
+    #[arg(long)]
+    pub barrier_mass: Option<f64>,
+    /// Weight of the nominal-height term Σ_f (z_f(c) - com_height)² over the stance feet (0: off).
+    #[arg(long)]
+    pub height_weight: Option<f64>,
+}
+
+impl PlanArgs {
+    /// Which of a built-in robot's shipped mixtures the plan uses.
+    pub fn shipped(&self) -> ShippedMixtures {
+        if self.thesis {
+            ShippedMixtures::Uniform
+        } else {
+            ShippedMixtures::Stance
+        }
+    }
+
+    /// The shipped mixtures of the built-in robot `name` (none for another robot).
+    pub fn builtin_mixtures(&self, name: &str) -> Option<Mixtures> {
+        OccupancyModel::builtin_variant(name, self.shipped())
+            .ok()
+            .map(|m| mixtures_from_model(&m))
+    }
+
+    /// Writes the options into `settings`.
+    pub fn apply(&self, settings: &mut LocomotionSettings) -> anyhow::Result<()> {
+        if self.thesis {
+            settings.occupancy_cost = OccupancyCostKind::LogDensity;
+            settings.w_height = 0.0;
+        }
+        match self.occupancy_cost.as_deref() {
+            Some("log-density") => settings.occupancy_cost = OccupancyCostKind::LogDensity,
+            Some(_) => settings.occupancy_cost = OccupancyCostKind::default(),
+            None => {}
+        }
+        if let Some(m) = self.barrier_mass {
+            match &mut settings.occupancy_cost {
+                OccupancyCostKind::Barrier { mass, .. } => *mass = m,
+                OccupancyCostKind::LogDensity => {
+                    bail!("--barrier-mass {m}: the occupancy term is not the barrier")
+                }
+            }
+        }
+        if let Some(w) = self.height_weight {
+            settings.w_height = w;
+        }
+        Ok(())
     }
 }
 

@@ -13,13 +13,14 @@ use anyhow::Context;
 use clap::Args;
 use robotics::centroidal::ControlKind;
 use robotics::locomotion::figures::{self, OccupancyFigure};
+use robotics::locomotion::posture::{PostureSettings, posture_report};
 use robotics::locomotion::report::{self, Checks, RegionSettings, Summary, occupancy_report};
 use robotics::locomotion::{
     LocomotionSettings, LocomotionSolution, Mixtures, ResolvedProblem, mixtures_from_model, solve,
 };
 use robotics::occupancy::OccupancyModel;
 
-use super::options::{LimitArgs, OutArgs, RobotArgs, ScenarioArgs, ThreadArgs};
+use super::options::{LimitArgs, OutArgs, PlanArgs, RobotArgs, ScenarioArgs, ThreadArgs};
 use super::output::{Inputs, Outputs, first_non_finite, first_non_finite_csv};
 
 /// The files `stride solve` writes (a failed solve writes them as `NAME.failed.EXT`).
@@ -77,6 +78,9 @@ pub struct SolveArgs {
     /// Size, time and iteration limits.
     #[command(flatten)]
     pub limits: LimitArgs,
+    /// The plan's kinematic terms.
+    #[command(flatten)]
+    pub plan: PlanArgs,
 }
 
 /// Whether the occupancy term was on, in words.
@@ -138,6 +142,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             };
             args.threads.apply(&mut settings.sqp);
             args.limits.apply(&mut settings.limits, &mut settings.sqp)?;
+            args.plan.apply(&mut settings)?;
             let problem = ResolvedProblem::new(&scenario, &settings, mixtures.as_ref())?;
             (problem, Some(scenario), mixtures)
         }
@@ -219,6 +224,15 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             reports.push(serde_json::json!({ "run": label_of(p), "report": r }));
         }
     }
+    // What the plans ask of the legs (per-node IK on the robot's model).
+    let mut postures = Vec::new();
+    if let Some(model) = args.robot.kinematic_model(&runs[0].0.robot.name)? {
+        for (p, s) in &runs {
+            let r = posture_report(&model, p, s, &PostureSettings::default())?;
+            r.write_text(label_of(p), &mut out)?;
+            postures.push(serde_json::json!({ "run": label_of(p), "report": r }));
+        }
+    }
     let (problem, sol) = runs
         .iter()
         .find(|(p, _)| p.settings.occupancy == settings.occupancy)
@@ -237,6 +251,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             "summary": summary,
             "checks": checks,
             "occupancy": reports,
+            "postures": postures,
         }))?
         .as_bytes(),
     )?;
@@ -338,9 +353,7 @@ fn load_mixtures(
         }
         // Built-in robots ship their learned mixtures (robotics/data/occupancy, `stride learn`); a URDF
         // robot is not the built-in of the same name, so it needs --occupancy.
-        None if args.robot.urdf.is_none() => OccupancyModel::builtin(&scenario.robot.name)
-            .ok()
-            .map(|m| mixtures_from_model(&m)),
+        None if args.robot.urdf.is_none() => args.plan.builtin_mixtures(&scenario.robot.name),
         None => None,
     })
 }
