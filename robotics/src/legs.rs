@@ -739,6 +739,74 @@ mod tests {
         ));
     }
 
+    /// Static torques are generalized forces: without supports, the gradient of the potential
+    /// energy `M g c_z(q)`; with a force `F` at a point `p` of the left sole, that gradient minus
+    /// `F . dp/dq`. Central differences of step 1e-6 on energies of ~800 J: rounding ~1e-7 N m,
+    /// truncation smaller; tolerance 1e-5 N m on torques of tens of N m.
+    #[test]
+    fn static_torques_are_generalized_forces() {
+        let m = talos();
+        let leg = Leg::new(&m, "left_foot").unwrap();
+        let mut data = RobotData::new(&m);
+        let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(9);
+        let mut q = m.neutral();
+        set_base(
+            &mut q,
+            &Placement {
+                rotation: spatial::exp_so3(&[0.1, -0.2, 0.3]),
+                translation: [0.1, 0.2, 0.9],
+            },
+        );
+        for iq in 7..m.nq {
+            q[iq] = rng.random_range(m.lower_limits[iq]..m.upper_limits[iq]);
+        }
+        let local = [0.03, -0.02, 0.0];
+        let force = [5.0, -3.0, 400.0];
+        let mass = m.total_mass();
+        let energy = |q: &[f64], data: &mut RobotData| {
+            let c = crate::kinematics::center_of_mass(&m, data, q).unwrap();
+            let p = frame_placement(&m, data, leg.frame).act(&local);
+            (
+                mass * crate::centroidal::G0 * c[2],
+                spatial::dot(&force, &p),
+            )
+        };
+        forward_kinematics(&m, &mut data, &q).unwrap();
+        let point = frame_placement(&m, &data, leg.frame).act(&local);
+        let (mut free, mut held) = (vec![0.0; m.nv], vec![0.0; m.nv]);
+        static_torques(&m, &mut data, &q, &[], &mut free).unwrap();
+        let support = Support {
+            leg: &leg,
+            point,
+            force,
+        };
+        static_torques(&m, &mut data, &q, &[support], &mut held).unwrap();
+        let h = 1e-6;
+        for j in m.joints.iter().skip(1) {
+            let (mut a, mut b) = (q.clone(), q.clone());
+            a[j.idx_q] += h;
+            b[j.idx_q] -= h;
+            let ((va, wa), (vb, wb)) = (energy(&a, &mut data), energy(&b, &mut data));
+            let dv = (va - vb) / (2.0 * h);
+            let dw = (wa - wb) / (2.0 * h);
+            assert!(
+                (free[j.idx_v] - dv).abs() < 1e-5,
+                "{}: {} vs {dv}",
+                j.name,
+                free[j.idx_v]
+            );
+            assert!(
+                (held[j.idx_v] - (dv - dw)).abs() < 1e-5,
+                "{}: {} vs {}",
+                j.name,
+                held[j.idx_v],
+                dv - dw
+            );
+        }
+        // The base has no torque.
+        assert!(free[..6].iter().all(|&t| t == 0.0));
+    }
+
     #[test]
     fn log_is_the_inverse_of_exp() {
         for w in [

@@ -1253,52 +1253,112 @@ mod tests {
             [0.05, 0.1, 0.0],
         )
         .unwrap();
-        let cost = OccupancyCost {
-            costs: vec![
-                GmmCost::new(gmm, RigidTransform::identity()).unwrap(),
-                GmmCost::new(gmm, place).unwrap(),
-            ],
-            weight: 0.7,
-        };
-        let f = |c: &[f64; 3]| {
-            let mut x = [0.0; 9];
-            x[..3].copy_from_slice(c);
-            let mut out = [0.0];
-            cost.eval(&x, &[0.0; 6], &[], &mut out);
-            out[0]
-        };
-        let grad_at = |c: &[f64; 3]| {
-            let mut x = [0.0; 9];
-            x[..3].copy_from_slice(c);
-            let (mut g, mut h) = ([0.0; 3], [0.0; 9]);
-            let v = cost
-                .derivatives(&x, &[0.0; 6], &[], &mut g, &mut h)
-                .unwrap();
-            (v, g, h)
-        };
-        for c in [[0.02, 0.05, 0.75], [-0.05, 0.12, 0.7], [0.1, 0.0, 0.8]] {
-            let (v, g, h) = grad_at(&c);
-            assert!((v - f(&c)).abs() <= 1e-12 * (1.0 + v.abs()));
-            let eps = 1e-5;
-            for a in 0..3 {
-                let (mut cp, mut cm) = (c, c);
-                cp[a] += eps;
-                cm[a] -= eps;
-                let fd = (f(&cp) - f(&cm)) / (2.0 * eps);
-                assert!(
-                    (g[a] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
-                    "grad {a}: {} vs {fd}",
-                    g[a]
-                );
-                let (gp, gm) = (grad_at(&cp).1, grad_at(&cm).1);
-                for b in 0..3 {
-                    let fdh = (gp[b] - gm[b]) / (2.0 * eps);
-                    let hv = h[b * 3 + a];
+        let level = gmm.mass_level(0.8, 20_000, 1).unwrap();
+        // Both forms: the thesis's -log p (no levels) and the barrier, one term of each.
+        for levels in [vec![None, None], vec![Some(level), Some(level - 1.0)]] {
+            let cost = OccupancyCost {
+                costs: vec![
+                    GmmCost::new(gmm, RigidTransform::identity()).unwrap(),
+                    GmmCost::new(gmm, place).unwrap(),
+                ],
+                levels,
+                width: 0.5,
+                weight: 0.7,
+            };
+            let f = |c: &[f64; 3]| {
+                let mut x = [0.0; 9];
+                x[..3].copy_from_slice(c);
+                let mut out = [0.0];
+                cost.eval(&x, &[0.0; 6], &[], &mut out);
+                out[0]
+            };
+            let grad_at = |c: &[f64; 3]| {
+                let mut x = [0.0; 9];
+                x[..3].copy_from_slice(c);
+                let (mut g, mut h) = ([0.0; 3], [0.0; 9]);
+                let v = cost
+                    .derivatives(&x, &[0.0; 6], &[], &mut g, &mut h)
+                    .unwrap();
+                (v, g, h)
+            };
+            for c in [[0.02, 0.05, 0.75], [-0.05, 0.12, 0.7], [0.1, 0.0, 0.8]] {
+                let (v, g, h) = grad_at(&c);
+                assert!((v - f(&c)).abs() <= 1e-12 * (1.0 + v.abs()));
+                let eps = 1e-5;
+                for a in 0..3 {
+                    let (mut cp, mut cm) = (c, c);
+                    cp[a] += eps;
+                    cm[a] -= eps;
+                    let fd = (f(&cp) - f(&cm)) / (2.0 * eps);
                     assert!(
-                        (hv - fdh).abs() <= 1e-4 * (1.0 + fdh.abs()),
-                        "hess {b},{a}: {hv} vs {fdh}"
+                        (g[a] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                        "grad {a}: {} vs {fd}",
+                        g[a]
                     );
+                    let (gp, gm) = (grad_at(&cp).1, grad_at(&cm).1);
+                    for b in 0..3 {
+                        let fdh = (gp[b] - gm[b]) / (2.0 * eps);
+                        let hv = h[b * 3 + a];
+                        assert!(
+                            (hv - fdh).abs() <= 1e-4 * (1.0 + fdh.abs()),
+                            "hess {b},{a}: {hv} vs {fdh}"
+                        );
+                    }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn barrier_is_flat_inside_and_the_log_density_outside() {
+        // softplus against its closed forms: beta ln 2 at 0, ~0 (below 1e-8 beta) 20 widths inside,
+        // u + beta ln(1 + e^(-u/beta)) outside (the thesis's term shifted by the level), and the
+        // derivatives sigma(u/beta) and sigma(1 - sigma)/beta.
+        let beta = 0.5;
+        let (v0, d0, h0) = softplus(0.0, beta);
+        assert!((v0 - beta * std::f64::consts::LN_2).abs() < 1e-15);
+        assert!((d0 - 0.5).abs() < 1e-15 && (h0 - 0.25 / beta).abs() < 1e-15);
+        let (vin, din, _) = softplus(-20.0 * beta, beta);
+        assert!(vin < 1e-8 * beta && din < 1e-8);
+        for u in [1.0, 5.0, 40.0] {
+            let (v, d, h) = softplus(u, beta);
+            assert!((v - (u + beta * (-u / beta).exp().ln_1p())).abs() < 1e-12);
+            let sig = 1.0 / (1.0 + (-u / beta).exp());
+            assert!((d - sig).abs() < 1e-15 && (h - sig * (1.0 - sig) / beta).abs() < 1e-15);
+        }
+        // No overflow far outside either.
+        let (v, d, h) = softplus(1e4, beta);
+        assert!((v - 1e4).abs() < 1e-9 && d == 1.0 && h == 0.0);
+    }
+
+    #[test]
+    fn height_residual_jacobian_matches_central_differences() {
+        // A flat foot and a 0.3 rad tilted one: the residual is affine, so central differences of
+        // step 1e-6 are exact up to rounding (1e-9).
+        let (s, c) = (0.3f64.sin(), 0.3f64.cos());
+        let res = HeightResidual {
+            feet: vec![
+                ([0.0, 0.0, 1.0], [0.0, 0.1, 0.0]),
+                ([s, 0.0, c], [0.3, -0.1, 0.15]),
+            ],
+            target: 0.87,
+        };
+        let x = [0.1, 0.0, 0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let u = [0.0; 6];
+        let nn = x.len() + u.len();
+        let (mut r, mut jac) = ([0.0; 2], vec![f64::NAN; 2 * nn]);
+        assert!(res.jacobian(&x, &u, &[], &mut r, &mut jac));
+        assert!((r[0] - (0.9 - 0.87)).abs() < 1e-15);
+        for col in 0..nn {
+            let mut v: Vec<f64> = x.iter().chain(&u).copied().collect();
+            let (mut rp, mut rm) = ([0.0; 2], [0.0; 2]);
+            v[col] += 1e-6;
+            res.eval(&v[..9], &v[9..], &[], &mut rp);
+            v[col] -= 2e-6;
+            res.eval(&v[..9], &v[9..], &[], &mut rm);
+            for k in 0..2 {
+                let fd = (rp[k] - rm[k]) / 2e-6;
+                assert!((fd - jac[k * nn + col]).abs() < 1e-9, "r{k}/z{col}");
             }
         }
     }

@@ -427,36 +427,79 @@ mod tests {
         (m, c)
     }
 
-    /// The shipped reduced-count models regenerate bit for bit: read the recorded seed and
-    /// settings, rerun `learn_robot` (the code path of `stride learn`), and compare the JSON text
-    /// exactly. The full-count files share every setting but the sample counts.
+    /// The shipped reduced-count models regenerate bit for bit, both variants: read the recorded
+    /// seed, settings and sampling mode, rerun `learn_robot` (the code path of `stride learn`), and
+    /// compare the JSON text exactly. The full-count files share every setting but the sample
+    /// counts.
     #[test]
     fn shipped_mixtures_regenerate_bit_for_bit() {
+        use crate::occupancy::{SamplingMode, ShippedMixtures};
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/occupancy");
         for robot in crate::occupancy::BUILTIN_OCCUPANCY_ROBOTS {
-            let text = std::fs::read_to_string(dir.join(format!("{robot}_reduced.json")))
-                .expect("shipped reduced model");
-            let shipped = OccupancyModel::from_json_str(&text).expect("valid");
             let (m, c) = builtin_model(robot);
-            let names: Vec<&str> = shipped.end_effectors.keys().map(String::as_str).collect();
-            assert_eq!(names.len(), 4);
-            let settings = LearnSettings {
-                seed: shipped.seed,
-                sampling: shipped.sampling.clone(),
-                mode: shipped.sampler,
-                selection: shipped.selection.clone(),
-                limits: LearnLimits::default(),
-            };
-            let (again, _) =
-                learn_robot(&shipped.robot, &m, &c, &names, &settings, &|_| {}).expect("learn");
-            assert_eq!(again.to_json_string().expect("json"), text, "{robot}");
+            for variant in [ShippedMixtures::Stance, ShippedMixtures::Uniform] {
+                let file = format!("{robot}{}_reduced.json", variant.suffix());
+                let text = std::fs::read_to_string(dir.join(&file)).expect("shipped reduced model");
+                let shipped = OccupancyModel::from_json_str(&text).expect("valid");
+                let names: Vec<&str> = shipped.end_effectors.keys().map(String::as_str).collect();
+                assert_eq!(names.len(), 4);
+                let settings = LearnSettings {
+                    seed: shipped.seed,
+                    sampling: shipped.sampling.clone(),
+                    mode: shipped.sampler,
+                    selection: shipped.selection.clone(),
+                    limits: LearnLimits::default(),
+                };
+                let (again, _) =
+                    learn_robot(&shipped.robot, &m, &c, &names, &settings, &|_| {}).expect("learn");
+                assert_eq!(again.to_json_string().expect("json"), text, "{file}");
 
-            let full = OccupancyModel::builtin(robot).expect("shipped full model");
-            assert_eq!(full.seed, shipped.seed);
-            assert_eq!(full.samples, 20_000);
-            assert_eq!(full.selection.search, shipped.selection.search);
-            assert_eq!(full.selection.em, shipped.selection.em);
-            assert_eq!(full.sampling.chunk_draws, shipped.sampling.chunk_draws);
+                let full = OccupancyModel::builtin_variant(robot, variant).expect("shipped");
+                assert_eq!(full.seed, shipped.seed);
+                assert_eq!(full.samples, 20_000);
+                assert_eq!(full.sampler, shipped.sampler);
+                assert_eq!(full.selection.search, shipped.selection.search);
+                assert_eq!(full.selection.em, shipped.selection.em);
+                assert_eq!(full.sampling.chunk_draws, shipped.sampling.chunk_draws);
+                let stance = matches!(full.sampler, SamplingMode::Stance(_));
+                assert_eq!(stance, variant == ShippedMixtures::Stance, "{file}");
+            }
+        }
+    }
+
+    /// What the barrier of the locomotion OCP relies on, on the shipped stance-conditioned mixtures
+    /// of both built-ins: the half-sitting CoM (in each sole's frame, from the model) lies inside the
+    /// region holding 80 % of the foot's mixture, by a margin above the Monte-Carlo error of the level
+    /// (about 0.01 nat with 20000 draws); the thesis's uniform mixtures put less density there than
+    /// the stance ones' (their mass sits low, on folded postures).
+    #[test]
+    fn half_sitting_lies_inside_the_stance_regions() {
+        use crate::kinematics::center_of_mass;
+        use crate::occupancy::ShippedMixtures;
+        for robot in crate::occupancy::BUILTIN_OCCUPANCY_ROBOTS {
+            let (m, _) = builtin_model(robot);
+            let q = m
+                .reference_configuration("half_sitting")
+                .expect("hs")
+                .to_vec();
+            let mut data = RobotData::new(&m);
+            let com = center_of_mass(&m, &mut data, &q).expect("com");
+            let stance = OccupancyModel::builtin(robot).expect("stance");
+            let uniform =
+                OccupancyModel::builtin_variant(robot, ShippedMixtures::Uniform).expect("uniform");
+            for foot in ["left_foot", "right_foot"] {
+                let f = m.frame_id(foot).expect("frame");
+                let local = crate::kinematics::frame_placement(&m, &data, f).act_inv(&com);
+                let g = &stance.mixture(foot).expect("foot").gmm;
+                let level = g.mass_level(0.8, 20_000, 1).expect("level");
+                let lp = g.log_density(&local);
+                let lu = uniform.mixture(foot).expect("foot").gmm.log_density(&local);
+                eprintln!(
+                    "{robot} {foot}: half-sitting log p {lp:.3} (80 % level {level:.3}), uniform mixture {lu:.3}"
+                );
+                assert!(lp > level + 0.1, "{robot} {foot}: {lp} vs level {level}");
+                assert!(lp > lu, "{robot} {foot}: stance {lp} <= uniform {lu}");
+            }
         }
     }
 
