@@ -8,12 +8,13 @@ use stride::ocp::SqpStatus;
 use stride::robotics::centroidal::ControlKind;
 
 use stride::robotics::locomotion::figures::OccupancyFigure;
+use stride::robotics::locomotion::posture::{PostureSettings, posture_report};
 use stride::robotics::locomotion::report::{
     Checks, RegionSettings, occupancy_report, occupancy_stats,
 };
 use stride::robotics::locomotion::*;
 use stride::robotics::model::{HumanoidPreset, RobotModel};
-use stride::robotics::occupancy::{GaussianMixture, OccupancyModel};
+use stride::robotics::occupancy::{GaussianMixture, OccupancyModel, ShippedMixtures};
 
 fn settings(control: ControlKind) -> LocomotionSettings {
     LocomotionSettings {
@@ -68,6 +69,12 @@ fn assert_solution(name: &str, p: &ResolvedProblem, s: &LocomotionSolution) {
         c.terminal_rest
     );
     assert!(c.box_violation < 1e-7, "{name}: box {}", c.box_violation);
+    // The leg-reach cones are second-order cones of the QP: kept to rounding.
+    assert!(
+        c.reach_violation < 1e-7,
+        "{name}: reach {}",
+        c.reach_violation
+    );
 }
 
 fn com_path(s: &LocomotionSolution) -> Vec<[f64; 3]> {
@@ -180,17 +187,20 @@ fn initial_guess_is_at_rest_on_every_interval() {
 
 #[test]
 fn infeasible_stride_is_reported() {
-    // A 1.5 m stride for the HRP-2 class: the stance feet are 0.75 m apart in double support, farther than
-    // the kinematic boxes allow, so no CoM position serves both feet. The SQP must end in
-    // `LocallyInfeasible` (its elastic steps, then the phase-1 steps where the elastic QP is unbounded,
-    // stop reducing the violation), and at that point the l1 violation of a double-support node is
-    // the boxes' gap along x: whatever the CoM's x, the two boxes' violations sum to at least the gap,
-    // and a minimizer of the l1 violation reaches it.
-    let sc = Scenario::long_steps(RobotSpec::hrp2(), 1.5).unwrap();
+    // A 2 m stride for the HRP-2 class: the stance feet are 1 m apart in double support, farther than
+    // the kinematic boxes (x within [-0.40, 0.38] m of a foot, derived from the legs) allow, so no CoM
+    // position serves both feet. The SQP must end in `LocallyInfeasible` (its elastic steps, then the
+    // phase-1 steps where the elastic QP is unbounded, stop reducing the violation), and at that
+    // point the l1 violation of a double-support node is the boxes' gap along x: whatever the CoM's
+    // x, the two boxes' violations sum to at least the gap, and a minimizer of the l1 violation
+    // reaches it.
+    let sc = Scenario::long_steps(RobotSpec::hrp2(), 2.0).unwrap();
+    let b = sc.robot.kinematic_box;
+    assert!(b.upper[0] - b.lower[0] < 1.0, "{b:?}");
     for control in [ControlKind::Wrench, ControlKind::Forces] {
         let (_, s) = run(&sc, &settings(control));
         eprintln!(
-            "1.5 m stride {control:?}: {:?}: {}",
+            "2 m stride {control:?}: {:?}: {}",
             s.sqp.status, s.sqp.message
         );
         assert_eq!(
@@ -367,13 +377,23 @@ fn foot_mixture() -> GaussianMixture {
     GaussianMixture::new(3, vec![0.6, 0.4], vec![0.02, 0.0, 0.72, 0.08, 0.0, 0.68], c).unwrap()
 }
 
+/// The thesis's variant: the `-Σ log p_i(c)` term and no nominal-height term.
+fn thesis(control: ControlKind) -> LocomotionSettings {
+    LocomotionSettings {
+        occupancy_cost: OccupancyCostKind::LogDensity,
+        w_height: 0.0,
+        ..settings(control)
+    }
+}
+
 #[test]
 fn occupancy_term_raises_the_log_density() {
+    // The thesis's term maximizes the log-density.
     let mut mix = BTreeMap::new();
     mix.insert("left_foot".to_string(), foot_mixture());
     mix.insert("right_foot".to_string(), foot_mixture());
     let sc = Scenario::builtin("long-steps", None).unwrap();
-    let off = settings(ControlKind::Wrench);
+    let off = thesis(ControlKind::Wrench);
     let on = LocomotionSettings {
         occupancy: true,
         ..off.clone()
@@ -403,6 +423,59 @@ fn occupancy_term_raises_the_log_density() {
     let c = occupancy_stats(&pf, &sf, &mix).unwrap();
     eprintln!("forces: mean log-density with the term {c:?}");
     assert!(c.mean_log_density > a.mean_log_density);
+}
+
+#[test]
+fn the_barrier_keeps_the_com_in_its_region_without_pulling_it_to_the_mode() {
+    // The hand-built mixture's 80 % region, on long-steps (HRP-2 class) without the nominal-height
+    // term: with the barrier the CoM stays inside it at every node up to the barrier's corner
+    // (log p >= l - 3 beta: the softplus's slope there is e^-3 ~ 5 %, so it holds the CoM back, it
+    // does not stop it on the level), while the thesis's term pulls it deeper, toward the mode
+    // (higher mean log-density) than the barrier does.
+    let mut mix = BTreeMap::new();
+    mix.insert("left_foot".to_string(), foot_mixture());
+    mix.insert("right_foot".to_string(), foot_mixture());
+    let sc = Scenario::builtin("long-steps", None).unwrap();
+    let barrier = LocomotionSettings {
+        occupancy: true,
+        w_height: 0.0,
+        ..settings(ControlKind::Wrench)
+    };
+    let OccupancyCostKind::Barrier { mass, width } = barrier.occupancy_cost else {
+        panic!("the default term is the barrier");
+    };
+    let pb = ResolvedProblem::new(&sc, &barrier, Some(&mix)).unwrap();
+    let sb = solve(&pb, None).unwrap();
+    assert_solution("long-steps + barrier", &pb, &sb);
+    let pt = ResolvedProblem::new(
+        &sc,
+        &LocomotionSettings {
+            occupancy: true,
+            ..thesis(ControlKind::Wrench)
+        },
+        Some(&mix),
+    )
+    .unwrap();
+    let st = solve(&pt, None).unwrap();
+    assert!(st.converged());
+    let region = RegionSettings {
+        mass,
+        ..RegionSettings::default()
+    };
+    let rb = occupancy_report(&pb, &sb, &mix, &region).unwrap();
+    let rt = occupancy_report(&pt, &st, &mix, &region).unwrap();
+    let mut text = Vec::new();
+    rb.write_text("barrier", &mut text).unwrap();
+    rt.write_text("log-density", &mut text).unwrap();
+    eprintln!("{}", String::from_utf8(text).unwrap());
+    for e in &rb.effectors {
+        assert!(e.min_margin > -3.0 * width, "{e:?}");
+    }
+    let (fb, ft) = (rb.feet.unwrap(), rt.feet.unwrap());
+    assert!(
+        ft.mean_log_density > fb.mean_log_density,
+        "{ft:?} vs {fb:?}"
+    );
 }
 
 #[test]
@@ -502,6 +575,9 @@ fn cli_solve_writes_its_outputs() {
     let checks: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("checks.json")).unwrap()).unwrap();
     assert_eq!(checks["occupancy"].as_array().unwrap().len(), 2);
+    // The per-node postures of both runs (the built-in model of the scenario's robot).
+    assert_eq!(checks["postures"].as_array().unwrap().len(), 2);
+    assert_eq!(stdout.matches("postures [").count(), 2, "{stdout}");
     // A missing URDF: a non-zero exit whose message names the file.
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_stride"))
         .args([
@@ -536,17 +612,20 @@ type WithAndWithout = (
     LocomotionSolution,
 );
 
-/// A bundled scenario solved in wrench control without and with the occupancy term of the shipped
-/// HRP-2-class mixtures (what `stride solve` uses): the mixtures, then both problems and solutions.
+/// A bundled scenario solved in wrench control without and with the occupancy term of the thesis's
+/// variant (`stride solve --thesis`: the shipped HRP-2-class mixtures of uniform sampling, the
+/// `-Σ log p_i(c)` term, no nominal-height term): the mixtures, then both problems and solutions.
 fn with_and_without_occupancy(name: &str) -> WithAndWithout {
     with_and_without_occupancy_on(name, None)
 }
 
 /// [`with_and_without_occupancy`] on a given robot class (`None`: the scenario's own).
 fn with_and_without_occupancy_on(name: &str, robot: Option<RobotSpec>) -> WithAndWithout {
-    let mix = mixtures_from_model(&OccupancyModel::builtin("hrp2").unwrap());
+    let mix = mixtures_from_model(
+        &OccupancyModel::builtin_variant("hrp2", ShippedMixtures::Uniform).unwrap(),
+    );
     let sc = Scenario::builtin(name, robot).unwrap();
-    let off = settings(ControlKind::Wrench);
+    let off = thesis(ControlKind::Wrench);
     let on = LocomotionSettings {
         occupancy: true,
         ..off.clone()
@@ -693,30 +772,30 @@ fn cone_margin_figures_in_both_formulations() {
 }
 
 #[test]
-fn robot_spec_from_the_builtin_models_matches_the_constants() {
-    // The RobotSpec constants were read off the built-in models (`stride inspect`) and rounded to the
-    // gram and the millimetre: recomputing them from the models must agree to that rounding.
-    for (preset, spec) in [
-        (HumanoidPreset::Hrp2, RobotSpec::hrp2()),
-        (HumanoidPreset::Talos, RobotSpec::talos()),
+fn builtin_robot_specs_are_derived_from_their_models() {
+    // `RobotSpec::hrp2()` and `talos()` are `from_model` of the built-in models (the same code path:
+    // equal but for the name), at the calibrated half-sitting CoM heights (0.81 m, 0.8767 m; 1e-9).
+    // Their guards are ordered as standing postures are: the box's bottom (110° knees) below the
+    // half-sitting height, its top (25° knees) above it and below the straight-leg height, and the
+    // leg reach shorter than the stretched leg.
+    for (preset, spec, height, leg) in [
+        (HumanoidPreset::Hrp2, RobotSpec::hrp2(), 0.81, 0.60),
+        (HumanoidPreset::Talos, RobotSpec::talos(), 0.8767, 0.705),
     ] {
         let m = RobotModel::builtin(preset).unwrap();
-        let r = RobotSpec::from_model(&m, &spec).unwrap();
-        eprintln!(
-            "{preset:?}: mass {:.6} kg, CoM height {:.6} m",
-            r.mass, r.com_height
-        );
-        assert!(
-            (r.mass - spec.mass).abs() < 1e-3,
-            "{preset:?} mass {}",
-            r.mass
-        );
-        assert!(
-            (r.com_height - spec.com_height).abs() < 5e-4,
-            "{preset:?} CoM height {}",
-            r.com_height
-        );
-        assert_eq!(r.foot, spec.foot);
+        let mut r = RobotSpec::from_model(&m, &spec).unwrap();
+        r.name = spec.name.clone();
+        assert_eq!(r, spec);
+        eprintln!("{preset:?}: {spec:?}");
+        assert!((spec.com_height - height).abs() < 1e-9, "{preset:?}");
+        let straight = spec.straight_leg_height.unwrap();
+        let b = spec.kinematic_box;
+        assert!(b.lower[2] < height && height < b.upper[2] && b.upper[2] < straight);
+        assert!(b.lower[0] < 0.0 && b.upper[0] > 0.0 && b.lower[1] < 0.0 && b.upper[1] > 0.0);
+        assert_eq!(spec.leg_reach.len(), 2);
+        for r in &spec.leg_reach {
+            assert!(r.radius < leg && r.radius > 0.9 * leg, "{r:?}");
+        }
     }
 }
 
@@ -759,12 +838,18 @@ fn robot_spec_from_the_talos_urdf() {
         "height {}",
         r.com_height
     );
-    // The built-in TALOS-class constants (93 kg, 0.841 m) describe the parametric model, not this URDF:
-    // within 5 % of it, the measured differences being 3.0 % in mass and 4.2 % in height.
+    // The built-in TALOS class is calibrated to this URDF's half-sitting CoM height (0.8767 m): within
+    // 0.1 mm; its mass (93 kg) within 5 % (measured 3.0 %).
     assert!((r.mass - class.mass).abs() < 0.05 * class.mass);
-    assert!((r.com_height - class.com_height).abs() < 0.05 * class.com_height);
-    // The kinematic box scales with the height, so the standing CoM stays inside it.
-    assert!(r.com_height < r.kinematic_box.upper[2] && r.com_height > r.kinematic_box.lower[2]);
+    assert!((r.com_height - class.com_height).abs() < 1e-4);
+    // The straight-leg height from this URDF's own legs: the reviewer's figure (another rigid-body
+    // library, quoted to the millimetre) is 0.931 m.
+    let straight = r.straight_leg_height.unwrap();
+    assert!((straight - 0.931).abs() < 1e-3, "straight legs {straight}");
+    // The box comes from these legs too (not the class's, scaled): the standing CoM inside it, its top
+    // below the straight legs.
+    let b = r.kinematic_box;
+    assert!(r.com_height < b.upper[2] && r.com_height > b.lower[2] && b.upper[2] < straight);
 }
 
 #[test]
@@ -928,4 +1013,81 @@ fn the_checker_reports_each_kind_of_violation() {
             }
         }
     }
+}
+
+/// The default plan of a bundled scenario on its own robot class, with the class's shipped
+/// (stance-conditioned) mixtures: the problem, the solution and the per-node posture report.
+fn default_plan(name: &str) -> (ResolvedProblem, LocomotionSolution, posture::PostureReport) {
+    let sc = Scenario::builtin(name, None).unwrap();
+    let mix = mixtures_from_model(&OccupancyModel::builtin(&sc.robot.name).unwrap());
+    let p = ResolvedProblem::new(&sc, &LocomotionSettings::default(), Some(&mix)).unwrap();
+    let s = solve(&p, None).unwrap();
+    assert_solution(name, &p, &s);
+    let preset: HumanoidPreset = sc.robot.name.parse().unwrap();
+    let model = RobotModel::builtin(preset).unwrap();
+    let r = posture_report(&model, &p, &s, &PostureSettings::default()).unwrap();
+    let mut text = Vec::new();
+    r.write_text(name, &mut text).unwrap();
+    eprintln!("{}", String::from_utf8(text).unwrap());
+    (p, s, r)
+}
+
+#[test]
+fn default_plans_on_flat_ground_are_followable() {
+    // The must-show of the plans issue on the flat-ground scenarios, with every default: a posture
+    // (per-node IK) at every node, no CoM above the straight-leg height, knees neither stretched nor
+    // folded (within the 25-110° the kinematic guards accept), and on `walk` the CoM within 3 cm of
+    // the half-sitting height over the stance soles (measured: within 1 mm, see the README).
+    // `long-steps` (thesis Exp. 1, a 0.9 m stride for a 1.54 m robot) needs its crouching gait: the
+    // front foot is out of reach of a standing hip when a double support starts.
+    for name in ["walk", "long-steps"] {
+        let (p, _, r) = default_plan(name);
+        assert!(r.reachable_everywhere(), "{name}: {r:?}");
+        let straight = p.robot.straight_leg_height.unwrap();
+        assert!(r.com_height[1] < straight, "{name}: {r:?}");
+        assert!(
+            r.knee_flexion[0] > 15f64.to_radians() && r.knee_flexion[1] < 110f64.to_radians(),
+            "{name}: {r:?}"
+        );
+        if name == "walk" {
+            let hs = p.robot.com_height;
+            let dev = (hs - r.com_height[0]).max(r.com_height[1] - hs);
+            assert!(dev < 0.03, "walk: {dev} m from half-sitting ({r:?})");
+        }
+    }
+}
+
+#[test]
+fn an_over_stretched_plan_fails_the_checks() {
+    // Without the occupancy term, the nominal height and the kinematic guards, minimizing ||c''||²
+    // lifts the walk's CoM far above the legs' reach (the plans issue measured 1.26 m on the TALOS
+    // class). Both checks must say so: the per-node IK finds no posture at some nodes, and the CoM
+    // leaves the stance-conditioned mixtures' 95 % regions (whose mass ends near the straight-leg
+    // height).
+    let sc = Scenario::builtin("walk", None).unwrap();
+    let loose = LocomotionSettings {
+        occupancy: false,
+        w_height: 0.0,
+        kinematic_box: false,
+        ..LocomotionSettings::default()
+    };
+    let (p, s) = run(&sc, &loose);
+    assert!(s.converged(), "{}", s.sqp.message);
+    let model = RobotModel::builtin(HumanoidPreset::Talos).unwrap();
+    let r = posture_report(&model, &p, &s, &PostureSettings::default()).unwrap();
+    let mix = mixtures_from_model(&OccupancyModel::builtin("talos").unwrap());
+    let region = occupancy_report(&p, &s, &mix, &RegionSettings::default()).unwrap();
+    let mut text = Vec::new();
+    r.write_text("no guards", &mut text).unwrap();
+    region.write_text("no guards", &mut text).unwrap();
+    eprintln!("{}", String::from_utf8(text).unwrap());
+    let straight = p.robot.straight_leg_height.unwrap();
+    assert!(r.com_height[1] > straight + 0.05, "{r:?}");
+    assert!(!r.reachable_everywhere(), "{r:?}");
+    assert!(!region.inside_everywhere, "{region:?}");
+    // The default plan of the same walk passes both.
+    let (pd, sd, rd) = default_plan("walk");
+    assert!(rd.reachable_everywhere());
+    let rg = occupancy_report(&pd, &sd, &mix, &RegionSettings::default()).unwrap();
+    assert!(rg.inside_everywhere, "{rg:?}");
 }

@@ -949,3 +949,65 @@ fn cli_inspect_builtin_and_talos() {
         assert!((j["frames"][0]["com_in_frame"][i].as_f64().expect("c") - r).abs() < 1e-6);
     }
 }
+
+/// The built-in presets are calibrated to their robots: the half-sitting CoM height above the soles
+/// is the published one (TALOS URDF 0.8767 m, HRP-2 0.81 m; exact up to rounding, 1e-9 m, since the
+/// payload is solved in closed form), the top of the head with straight legs is at the stature
+/// (1e-12: a sum of lengths), the total mass is kept (the payload is moved, not added), HRP-2's hips
+/// sit 0.6487 m above its soles at half-sitting (HRP-2's known waist height, an independent check of
+/// its leg lengths and angles, to 0.1 mm), and the TALOS class carries the TALOS URDF's leg and waist
+/// efforts (compared joint by joint when ../shared is present).
+#[test]
+fn builtin_presets_are_calibrated() {
+    for (p, stature, mass, com) in [
+        (HumanoidPreset::Hrp2, 1.539, 58.0, 0.81),
+        (HumanoidPreset::Talos, 1.75, 93.0, 0.8767),
+    ] {
+        let a = AnthropometricParams::preset(p);
+        let m = a.model().expect("model");
+        eprintln!("{p:?}: payload {:.4} of the mass", a.payload);
+        assert!(a.payload.abs() < 0.1, "{p:?} payload {}", a.payload);
+        assert!((m.total_mass() - mass).abs() < 1e-9, "{p:?} mass");
+        let q = m
+            .reference_configuration("half_sitting")
+            .expect("hs")
+            .to_vec();
+        let mut d = RobotData::new(&m);
+        let c = center_of_mass(&m, &mut d, &q).expect("com");
+        assert!((c[2] - com).abs() < 1e-9, "{p:?} CoM height {}", c[2]);
+        if p == HumanoidPreset::Hrp2 {
+            let hip = d.body_placements[m.joint_id("leg_left_1_joint").expect("hip")].translation;
+            assert!((hip[2] - 0.6487).abs() < 1e-4, "hip height {}", hip[2]);
+        }
+        // Straight legs, soles on the ground: the head's top at the stature.
+        let mut straight = m.neutral();
+        forward_kinematics(&m, &mut d, &straight).expect("fk");
+        let sole = frame_placement(&m, &d, m.frame_id("left_foot").expect("sole"));
+        straight[2] = -sole.translation[2];
+        forward_kinematics(&m, &mut d, &straight).expect("fk");
+        let head = frame_placement(&m, &d, m.frame_id("head_link").expect("head"));
+        assert!(
+            (head.translation[2] + a.head - stature).abs() < 1e-12,
+            "{p:?} stature {}",
+            head.translation[2] + a.head
+        );
+    }
+    let Some(urdf) = talos(false) else {
+        return;
+    };
+    let builtin = RobotModel::builtin(HumanoidPreset::Talos).expect("builtin");
+    let mut compared = 0;
+    for j in &builtin.joints {
+        if !(j.name.starts_with("leg_") || j.name.starts_with("torso_")) {
+            continue;
+        }
+        let k = urdf.joint_id(&j.name).expect("same joint names");
+        assert_eq!(
+            builtin.effort_limits[j.idx_v], urdf.effort_limits[urdf.joints[k].idx_v],
+            "{}",
+            j.name
+        );
+        compared += 1;
+    }
+    assert_eq!(compared, 14);
+}

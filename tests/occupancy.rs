@@ -6,9 +6,9 @@ use rand::SeedableRng;
 use robotics::occupancy::selection::choose;
 use robotics::occupancy::{
     BandwidthRule, ComSampler, ComponentSearch, EmSettings, GaussianMixture, GmmCost, Kde,
-    OccupancyError, OccupancyModel, OccupancyRng, RigidTransform, SampleOutcome, SamplingSettings,
-    SelectionSettings, SyntheticLeg, fit_gmm, kl_gaussians, kl_monte_carlo, learn_end_effector,
-    sample_com_cloud, select_components,
+    OccupancyError, OccupancyModel, OccupancyRng, RigidTransform, SampleOutcome, SamplingMode,
+    SamplingSettings, SelectionSettings, SyntheticLeg, fit_gmm, kl_gaussians, kl_monte_carlo,
+    learn_end_effector, sample_com_cloud, select_components,
 };
 
 /// Row-major 3x3 from rows.
@@ -728,7 +728,13 @@ fn learned_model_round_trips_regenerates_and_validates() {
             kl_samples: 2000,
             ..SelectionSettings::default()
         };
-        let mut model = OccupancyModel::new("synthetic", 2024, sampling, selection);
+        let mut model = OccupancyModel::new(
+            "synthetic",
+            2024,
+            sampling,
+            SamplingMode::Uniform,
+            selection,
+        );
         for ee in ["left_foot", "right_foot"] {
             learn_end_effector(&mut model, &leg, ee, "sole", &|_| {}, &|_| {}).expect("learn");
         }
@@ -800,6 +806,13 @@ fn learned_model_round_trips_regenerates_and_validates() {
     let mut v: serde_json::Value = serde_json::from_str(&json).expect("value");
     v["end_effectors"]["right_foot"]["k"] = serde_json::json!(9);
     assert!(OccupancyModel::from_json_str(&v.to_string()).is_err());
+    // A version-1 file (written before the sampling mode was recorded) loads, as uniform sampling.
+    let mut v: serde_json::Value = serde_json::from_str(&json).expect("value");
+    v["format_version"] = serde_json::json!(1);
+    v.as_object_mut().expect("object").remove("sampler");
+    let old = OccupancyModel::from_json_str(&v.to_string()).expect("version 1");
+    assert_eq!(old.sampler, SamplingMode::Uniform);
+    assert_eq!(old.end_effectors, model.end_effectors);
     let mut v: serde_json::Value = serde_json::from_str(&json).expect("value");
     v["format_version"] = serde_json::json!(99);
     assert!(matches!(
