@@ -427,51 +427,62 @@ fn occupancy_term_raises_the_log_density() {
 
 #[test]
 fn the_barrier_keeps_the_com_in_its_region_without_pulling_it_to_the_mode() {
-    // The hand-built mixture's 80 % region, on long-steps (HRP-2 class) without the nominal-height
-    // term: with the barrier the CoM stays inside it at every node up to the barrier's corner
-    // (log p >= l - 3 beta: the softplus's slope there is e^-3 ~ 5 %, so it holds the CoM back, it
-    // does not stop it on the level), while the thesis's term pulls it deeper, toward the mode
-    // (higher mean log-density) than the barrier does.
-    let mut mix = BTreeMap::new();
-    mix.insert("left_foot".to_string(), foot_mixture());
-    mix.insert("right_foot".to_string(), foot_mixture());
-    let sc = Scenario::builtin("long-steps", None).unwrap();
-    let barrier = LocomotionSettings {
-        occupancy: true,
+    // The shipped (stance-conditioned) mixtures' 80 % regions on `walk` (TALOS class), with neither
+    // the nominal-height term nor the kinematic guards (boxes, leg reach), so that only the
+    // occupancy term holds the CoM: without it the CoM leaves the regions; with the barrier it
+    // stays inside them at every node up to the barrier's corner (log p >= l - 3 beta: the
+    // softplus's slope there is e^-3 ~ 5 %, so it holds the CoM back, it does not stop it on the
+    // level); the thesis's term pulls it deeper, toward the mode (higher mean log-density).
+    let sc = Scenario::builtin("walk", None).unwrap();
+    let mix = mixtures_from_model(&OccupancyModel::builtin(&sc.robot.name).unwrap());
+    let unguarded = LocomotionSettings {
         w_height: 0.0,
+        kinematic_box: false,
         ..settings(ControlKind::Wrench)
     };
-    let OccupancyCostKind::Barrier { mass, width } = barrier.occupancy_cost else {
+    let OccupancyCostKind::Barrier { mass, width } = unguarded.occupancy_cost else {
         panic!("the default term is the barrier");
     };
-    let pb = ResolvedProblem::new(&sc, &barrier, Some(&mix)).unwrap();
-    let sb = solve(&pb, None).unwrap();
-    assert_solution("long-steps + barrier", &pb, &sb);
-    let pt = ResolvedProblem::new(
-        &sc,
-        &LocomotionSettings {
-            occupancy: true,
-            ..thesis(ControlKind::Wrench)
-        },
-        Some(&mix),
-    )
-    .unwrap();
-    let st = solve(&pt, None).unwrap();
-    assert!(st.converged());
     let region = RegionSettings {
         mass,
         ..RegionSettings::default()
     };
-    let rb = occupancy_report(&pb, &sb, &mix, &region).unwrap();
-    let rt = occupancy_report(&pt, &st, &mix, &region).unwrap();
     let mut text = Vec::new();
-    rb.write_text("barrier", &mut text).unwrap();
-    rt.write_text("log-density", &mut text).unwrap();
+    let mut reports = Vec::new();
+    for (name, s) in [
+        ("no occupancy", unguarded.clone()),
+        (
+            "barrier",
+            LocomotionSettings {
+                occupancy: true,
+                ..unguarded.clone()
+            },
+        ),
+        (
+            "log-density",
+            LocomotionSettings {
+                occupancy: true,
+                occupancy_cost: OccupancyCostKind::LogDensity,
+                ..unguarded.clone()
+            },
+        ),
+    ] {
+        let p = ResolvedProblem::new(&sc, &s, Some(&mix)).unwrap();
+        let sol = solve(&p, None).unwrap();
+        assert!(sol.converged(), "{name}: {}", sol.sqp.message);
+        let r = occupancy_report(&p, &sol, &mix, &region).unwrap();
+        r.write_text(name, &mut text).unwrap();
+        reports.push(r);
+    }
     eprintln!("{}", String::from_utf8(text).unwrap());
-    for e in &rb.effectors {
+    let [off, barrier, log] = &reports[..] else {
+        unreachable!()
+    };
+    assert!(!off.inside_everywhere, "{off:?}");
+    for e in &barrier.effectors {
         assert!(e.min_margin > -3.0 * width, "{e:?}");
     }
-    let (fb, ft) = (rb.feet.unwrap(), rt.feet.unwrap());
+    let (fb, ft) = (barrier.feet.as_ref().unwrap(), log.feet.as_ref().unwrap());
     assert!(
         ft.mean_log_density > fb.mean_log_density,
         "{ft:?} vs {fb:?}"
