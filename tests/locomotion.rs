@@ -188,7 +188,7 @@ fn initial_guess_is_at_rest_on_every_interval() {
 #[test]
 fn infeasible_stride_is_reported() {
     // A 2 m stride for the HRP-2 class: the stance feet are 1 m apart in double support, farther than
-    // the kinematic boxes (x within [-0.40, 0.38] m of a foot, derived from the legs) allow, so no CoM
+    // the kinematic boxes (x within [-0.44, 0.12] m of a foot, derived from the legs) allow, so no CoM
     // position serves both feet. The SQP must end in `LocallyInfeasible` (its elastic steps, then the
     // phase-1 steps where the elastic QP is unbounded, stop reducing the violation), and at that
     // point the l1 violation of a double-support node is the boxes' gap along x: whatever the CoM's

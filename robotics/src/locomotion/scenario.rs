@@ -47,9 +47,9 @@ pub struct BoxSettings {
 }
 
 impl Default for BoxSettings {
-    /// Knees between 25° and 110° (see the README's "Plans a robot can follow": the box's top 1.7 cm
-    /// below TALOS's straight-leg height, its bottom low enough for the 15 cm stairs of the handrail
-    /// scenario on the HRP-2 class).
+    /// Knees between 25° and 110° (see the README's "Plans a robot can follow": the box's top 1.4 cm
+    /// below the TALOS class's straight-leg height and 1.2 cm below HRP-2's, its bottom low enough for
+    /// the 15 cm stairs of the handrail scenario on the HRP-2 class).
     fn default() -> Self {
         Self {
             min_knee_flexion: 25f64.to_radians(),
