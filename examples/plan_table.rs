@@ -2,8 +2,9 @@
 //! TALOS URDF of `../shared/robots` (when present), with the thesis's variant (mixtures learned by
 //! uniform sampling, the `-Σ log p_i(c)` term, no nominal-height term) and with the defaults
 //! (stance-conditioned mixtures, the occupancy barrier, the nominal-height term). For each plan:
-//! its SQP iterations, the CoM height range over the stance soles against the half-sitting and
-//! straight-leg heights, the knee flexion range and the peak static knee torque of a per-node IK
+//! its SQP iterations (and the QPs the structured interior point handed to Clarabel), the CoM
+//! height range over the stance soles against the half-sitting and straight-leg heights, the knee
+//! flexion range and the peak static knee torque of a per-node IK
 //! (`robotics::locomotion::posture`), the nodes no posture reaches, and the 95 %-region verdict.
 //!
 //! ```text
@@ -201,10 +202,10 @@ fn main() -> anyhow::Result<()> {
                     "| {name} | {} | {variant} | {}{} | {:.3} | {:.3}-{:.3} | {:.3} / {} | {:.1} | {:.0}-{:.0} | {:.0} ({:+.0} %) | {}/{} | {}/{} |",
                     robot.label,
                     s.sqp.iterations,
-                    if s.converged() {
-                        ""
-                    } else {
-                        " (not converged)"
+                    match (s.converged(), s.sqp.qp_handoffs) {
+                        (false, _) => " (not converged)".to_string(),
+                        (true, 0) => String::new(),
+                        (true, k) => format!(" ({k} QP to Clarabel)"),
                     },
                     s.sqp.timing.total,
                     post.com_height[0],

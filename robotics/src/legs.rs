@@ -386,22 +386,47 @@ impl Leg {
             });
         }
         let t3 = a.knee_sign * a.signs[3] * c3.acos();
-        let t5 = r[1].atan2(r[2]);
+        // Two ankle-roll branches give the same hip centre: (t5, uz) and (t5 + π, -uz). The first
+        // (|t5| <= π/2 when the hip is above the ankle) is that of standing postures; the second
+        // serves folded legs whose hip is below the ankle. The first within the joint limits wins.
         let uz = (r[1] * r[1] + r[2] * r[2]).sqrt();
+        let t5 = r[1].atan2(r[2]);
+        let flipped = if t5 > 0.0 {
+            t5 - std::f64::consts::PI
+        } else {
+            t5 + std::f64::consts::PI
+        };
         let (vx, vz) = (-ta * t3.sin(), ta * t3.cos() + tb);
-        let t4 = vx.atan2(vz) - r[0].atan2(uz);
-        // Rz(t0) Rx(t1) Ry(t2) = R_hip^T R_ankle Rx(-t5) Ry(-(t3 + t4)).
-        let m = spatial::mm(
-            &spatial::mm(
-                &spatial::transpose(&hip.rotation),
-                &spatial::mm(&ankle.rotation, &rot(0, -t5)),
-            ),
-            &rot(1, -(t3 + t4)),
-        );
-        let t0 = (-m[0][1]).atan2(m[1][1]);
-        let t1 = m[2][1].clamp(-1.0, 1.0).asin();
-        let t2 = (-m[2][0]).atan2(m[2][2]);
-        for (i, t) in [t0, t1, t2, t3, t4, t5].into_iter().enumerate() {
+        let angles = |t5: f64, uz: f64| {
+            let t4 = vx.atan2(vz) - r[0].atan2(uz);
+            // Rz(t0) Rx(t1) Ry(t2) = R_hip^T R_ankle Rx(-t5) Ry(-(t3 + t4)).
+            let m = spatial::mm(
+                &spatial::mm(
+                    &spatial::transpose(&hip.rotation),
+                    &spatial::mm(&ankle.rotation, &rot(0, -t5)),
+                ),
+                &rot(1, -(t3 + t4)),
+            );
+            let t0 = (-m[0][1]).atan2(m[1][1]);
+            let t1 = m[2][1].clamp(-1.0, 1.0).asin();
+            let t2 = (-m[2][0]).atan2(m[2][2]);
+            [t0, t1, t2, t3, t4, t5]
+        };
+        let within = |t: &[f64; 6]| {
+            t.iter().enumerate().all(|(i, &t)| {
+                let iq = model.joints[self.joints[i]].idx_q;
+                let v = a.signs[i] * t;
+                v >= model.lower_limits[iq] && v <= model.upper_limits[iq]
+            })
+        };
+        let first = angles(t5, uz);
+        let chosen = if within(&first) {
+            first
+        } else {
+            let second = angles(flipped, -uz);
+            if within(&second) { second } else { first }
+        };
+        for (i, t) in chosen.into_iter().enumerate() {
             q[model.joints[self.joints[i]].idx_q] = a.signs[i] * t;
         }
         Ok(())

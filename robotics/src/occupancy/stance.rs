@@ -346,7 +346,8 @@ mod tests {
     /// Every accepted draw is a standing posture, checked independently: the stance sole at the
     /// origin and flat (1e-9: the closed-form IK's rounding), the base within the tilt and yaw
     /// ranges, every joint in its limits, no self-collision, no static torque over its effort, and the
-    /// returned point the CoM (recomputed by its own forward kinematics). Some draws are rejected.
+    /// returned point the CoM (recomputed by its own forward kinematics). Some draws are rejected, at
+    /// about the rate `stride learn` measures.
     #[test]
     fn accepted_draws_are_standing_postures() {
         let (m, c) = talos();
@@ -401,6 +402,8 @@ mod tests {
             }
         }
         eprintln!("stance sampler, built-in talos left foot: {acc} accepted, {rej} rejected");
-        assert!(acc > 50 && rej > 0, "accepted {acc}, rejected {rej}");
+        // `stride learn --robot talos` accepts 9.9 % of 200000 draws of this foot (README): 40 ± 6
+        // of 400 expected, so fewer than 20 means the sampler lost its acceptance (3 sd below).
+        assert!(acc >= 20 && rej > 0, "accepted {acc}, rejected {rej}");
     }
 }
