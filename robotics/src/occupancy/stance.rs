@@ -233,7 +233,7 @@ impl<'a> StanceComSampler<'a> {
         );
         // The hip centre uniform in the upper half ball of the leg's reach around the ankle.
         let r = self.reach[stance];
-        if !(r > 0.0) {
+        if r.is_nan() || r <= 0.0 {
             return None;
         }
         let d = loop {
