@@ -27,8 +27,8 @@ use stride::robotics::locomotion::{
 };
 use stride::robotics::model::{HumanoidPreset, PackageResolver, RobotModel, RootJoint, Srdf};
 use stride::robotics::occupancy::{
-    LearnSettings, OccupancyModel, STANDARD_END_EFFECTORS, SamplingMode, SamplingSettings,
-    SelectionSettings, ShippedMixtures, learn_robot,
+    LearnLimits, LearnSettings, OccupancyModel, STANDARD_END_EFFECTORS, SamplingMode,
+    SamplingSettings, SelectionSettings, ShippedMixtures, learn_robot,
 };
 
 #[derive(Parser)]
@@ -123,6 +123,7 @@ fn talos_urdf(robots: &Path, cache: &Path) -> anyhow::Result<Option<Robot>> {
                 kl_samples: 20_000,
                 ..SelectionSettings::default()
             },
+            limits: LearnLimits::default(),
         };
         let (occ, _) = learn_robot(
             "talos-urdf",

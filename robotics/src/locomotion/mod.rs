@@ -207,7 +207,7 @@ impl Default for LocomotionSettings {
 pub const DEFAULT_HEIGHT_WEIGHT: f64 = 1000.0;
 
 /// The form of the occupancy term of eq. 4.20a, per end effector `i` in contact.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum OccupancyCostKind {
     /// The thesis's `-log p_i(c)` (eq. 4.13): it pulls the CoM toward the densities' peaks.
@@ -298,7 +298,8 @@ pub struct BoxTerm {
 
 /// A leg-reach cone of a phase ([`scenario::LegReach`] placed at a stance foot): `|R^T (c - t) -
 /// offset| <= radius`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct ReachTerm {
     /// Stance foot.
     pub effector: String,

@@ -38,7 +38,8 @@ pub struct KinematicBox {
 /// `max_knee_flexion`, and along x and y it reaches as far as one leg does at that lowest height. A
 /// box cannot see that a leg reaching forward cannot also reach up; the leg-reach cone
 /// ([`LegReach`]) can: the stance hip within the hip-to-ankle distance of a `min_knee_flexion` knee.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct BoxSettings {
     /// The straightest knee accepted (rad): the box's top and the reach cone's radius.
     pub min_knee_flexion: f64,
@@ -61,7 +62,8 @@ impl Default for BoxSettings {
 /// The leg-reach cone of one foot: the CoM `c`, seen from the sole frame `(R, t)` and shifted by the
 /// CoM's offset from the stance hip, lies within `radius` of the ankle: `|R^T (c - t) - offset| <=
 /// radius`, one second-order cone per stance foot and node.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct LegReach {
     /// The foot (`left_foot`, `right_foot`).
     pub effector: String,
