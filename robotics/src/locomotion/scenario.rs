@@ -121,7 +121,7 @@ impl RobotSpec {
 
     fn builtin_preset(preset: HumanoidPreset, foot: FootSize) -> Self {
         let model = RobotModel::builtin(preset).unwrap_or_else(|_| unreachable!("valid preset"));
-        let mut spec = Self::derive(&model, foot, &BoxSettings::default())
+        let mut spec = Self::derive(&model, foot, &BoxSettings::default(), None)
             .unwrap_or_else(|e| unreachable!("the built-in models have legs: {e}"));
         spec.name = format!("{preset:?}").to_ascii_lowercase();
         spec
@@ -188,22 +188,32 @@ impl RobotSpec {
     /// its legs with the default [`BoxSettings`]. The sole size comes from `class`.
     ///
     /// # Errors
-    /// [`LocomotionError::Model`] if a foot frame is missing, a leg is not a chain of at least six
-    /// revolute joints, or the kinematics fail; [`LocomotionError::InvalidSetting`] if the CoM is not
+    /// [`LocomotionError::Model`] if a foot frame is missing or the kinematics fail; [`LocomotionError::InvalidSetting`] if the CoM is not
     /// above the soles.
+    ///
+    /// A model whose legs the derivation cannot place (fewer than six joints from the root to a
+    /// sole) keeps the class's kinematic box, without straight-leg height or leg-reach cones.
     pub fn from_model(model: &RobotModel, class: &RobotSpec) -> Result<Self, LocomotionError> {
-        Self::derive(model, class.foot, &BoxSettings::default())
+        Self::derive(
+            model,
+            class.foot,
+            &BoxSettings::default(),
+            Some(class.kinematic_box),
+        )
     }
 
-    /// [`RobotSpec::from_model`] with explicit box settings and sole size.
+    /// [`RobotSpec::from_model`] with explicit box settings and sole size; `fallback_box` is the
+    /// box of a model whose legs cannot be placed (`None`: that is an error).
     ///
     /// # Errors
-    /// As [`RobotSpec::from_model`]; [`LocomotionError::InvalidSetting`] for flexions outside
-    /// `[0, pi)` or not increasing.
+    /// As [`RobotSpec::from_model`], and [`LocomotionError::Model`] for legs that are not chains of
+    /// at least six revolute joints without a `fallback_box`; [`LocomotionError::InvalidSetting`]
+    /// for flexions outside `[0, pi)` or not increasing.
     pub fn derive(
         model: &RobotModel,
         foot: FootSize,
         settings: &BoxSettings,
+        fallback_box: Option<KinematicBox>,
     ) -> Result<Self, LocomotionError> {
         let model_err = |message: String| LocomotionError::Model {
             path: model.name.clone(),
@@ -248,8 +258,25 @@ impl RobotSpec {
                 reason: "the CoM of the reference posture must be above the soles".into(),
             });
         }
-        let biped = Biped::new(&model)
-            .map_err(|e| model_err(format!("{e}: the kinematic box is derived from the legs")))?;
+        let biped = match (Biped::new(&model), fallback_box) {
+            (Ok(b), _) => b,
+            (Err(_), Some(bx)) => {
+                return Ok(Self {
+                    name: model.name.clone(),
+                    mass: model.total_mass(),
+                    com_height: height,
+                    foot,
+                    kinematic_box: bx,
+                    straight_leg_height: None,
+                    leg_reach: Vec::new(),
+                });
+            }
+            (Err(e), None) => {
+                return Err(model_err(format!(
+                    "{e}: the kinematic box is derived from the legs"
+                )));
+            }
+        };
         let geometry = StandingGeometry::new(&model, &biped, &data, &soles);
         let (straight, bx) = geometry
             .kinematic_box(settings)
