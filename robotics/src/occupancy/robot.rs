@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::persist::{LearnReport, OccupancyModel, learn_end_effector};
 use super::sampling::{ComSampler, Progress, SampleOutcome, SamplingSettings};
 use super::selection::{ComponentSearch, FitProgress, SelectionSettings};
+use super::stance::{SamplingMode, StanceComSampler};
 use super::{OccupancyError, OccupancyRng};
 
 /// Samples the CoM of `model` in the frame of one end-effector, rejecting self-collisions.
@@ -136,6 +137,8 @@ pub struct LearnSettings {
     pub seed: u64,
     /// Sampling settings.
     pub sampling: SamplingSettings,
+    /// How configurations are drawn (default: standing on a flat sole, [`SamplingMode::Stance`]).
+    pub mode: SamplingMode,
     /// Selection settings.
     pub selection: SelectionSettings,
     /// Size limits, checked before sampling.
@@ -224,15 +227,17 @@ pub const STANDARD_END_EFFECTORS: [&str; 4] =
     ["left_foot", "right_foot", "left_hand", "right_hand"];
 
 /// Learns the occupancy of every listed end-effector of a robot (each name is a frame of `model`,
-/// used as the end-effector's key): one [`RobotComSampler`] and one [`learn_end_effector`] per
-/// name, in the order given (the result does not depend on it: each end-effector's streams derive
-/// from the master seed and its name). This is the code path of `stride learn` and of the shipped
-/// built-in mixtures.
+/// used as the end-effector's key): one sampler ([`StanceComSampler`] or [`RobotComSampler`] by
+/// `settings.mode`) and one [`learn_end_effector`] per name, in the order given (the result does not
+/// depend on it: each end-effector's streams derive from the master seed and its name). This is the
+/// code path of `stride learn` and of the shipped built-in mixtures.
 ///
 /// # Errors
 /// [`OccupancyError::TooLarge`] when a size exceeds `settings.limits`;
-/// [`OccupancyError::UnknownEndEffector`] for a name that is not a frame of `model`; those of
-/// [`learn_end_effector`].
+/// [`OccupancyError::UnknownEndEffector`] for a name that is not a frame of `model`;
+/// [`OccupancyError::RobotModel`] when stance sampling is asked of a model without two legs of six
+/// or more revolute joints (`left_foot`, `right_foot`); [`OccupancyError::InvalidSetting`] for
+/// invalid stance settings; those of [`learn_end_effector`].
 pub fn learn_robot(
     robot: &str,
     model: &RobotModel,
@@ -248,33 +253,51 @@ pub fn learn_robot(
         robot,
         settings.seed,
         settings.sampling.clone(),
+        settings.mode,
         settings.selection.clone(),
     );
+    if let SamplingMode::Stance(s) = &settings.mode {
+        s.validate()?;
+    }
     let mut reports = BTreeMap::new();
     for &ee in end_effectors {
-        let sampler = RobotComSampler::new(model, collision, ee).map_err(|_| {
-            OccupancyError::UnknownEndEffector {
+        if model.frame_id(ee).is_err() {
+            return Err(OccupancyError::UnknownEndEffector {
                 name: ee.to_string(),
+            });
+        }
+        let sampling = |p| {
+            progress(LearnProgress::Sampling {
+                end_effector: ee,
+                progress: p,
+            })
+        };
+        let fitting = |p| {
+            progress(LearnProgress::Fitting {
+                end_effector: ee,
+                progress: p,
+            })
+        };
+        let report = match settings.mode {
+            SamplingMode::Uniform => {
+                let sampler = RobotComSampler::new(model, collision, ee).map_err(|e| {
+                    OccupancyError::RobotModel {
+                        end_effector: ee.to_string(),
+                        message: e.to_string(),
+                    }
+                })?;
+                learn_end_effector(&mut out, &sampler, ee, ee, &sampling, &fitting)?
             }
-        })?;
-        let report = learn_end_effector(
-            &mut out,
-            &sampler,
-            ee,
-            ee,
-            &|p| {
-                progress(LearnProgress::Sampling {
-                    end_effector: ee,
-                    progress: p,
-                })
-            },
-            &|p| {
-                progress(LearnProgress::Fitting {
-                    end_effector: ee,
-                    progress: p,
-                })
-            },
-        )?;
+            SamplingMode::Stance(s) => {
+                let sampler = StanceComSampler::new(model, collision, ee, s).map_err(|e| {
+                    OccupancyError::RobotModel {
+                        end_effector: ee.to_string(),
+                        message: format!("stance sampling: {e}"),
+                    }
+                })?;
+                learn_end_effector(&mut out, &sampler, ee, ee, &sampling, &fitting)?
+            }
+        };
         reports.insert(ee.to_string(), report);
     }
     Ok((out, reports))
@@ -404,35 +427,79 @@ mod tests {
         (m, c)
     }
 
-    /// The shipped reduced-count models regenerate bit for bit: read the recorded seed and
-    /// settings, rerun `learn_robot` (the code path of `stride learn`), and compare the JSON text
-    /// exactly. The full-count files share every setting but the sample counts.
+    /// The shipped reduced-count models regenerate bit for bit, both variants: read the recorded
+    /// seed, settings and sampling mode, rerun `learn_robot` (the code path of `stride learn`), and
+    /// compare the JSON text exactly. The full-count files share every setting but the sample
+    /// counts.
     #[test]
     fn shipped_mixtures_regenerate_bit_for_bit() {
+        use crate::occupancy::{SamplingMode, ShippedMixtures};
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/occupancy");
         for robot in crate::occupancy::BUILTIN_OCCUPANCY_ROBOTS {
-            let text = std::fs::read_to_string(dir.join(format!("{robot}_reduced.json")))
-                .expect("shipped reduced model");
-            let shipped = OccupancyModel::from_json_str(&text).expect("valid");
             let (m, c) = builtin_model(robot);
-            let names: Vec<&str> = shipped.end_effectors.keys().map(String::as_str).collect();
-            assert_eq!(names.len(), 4);
-            let settings = LearnSettings {
-                seed: shipped.seed,
-                sampling: shipped.sampling.clone(),
-                selection: shipped.selection.clone(),
-                limits: LearnLimits::default(),
-            };
-            let (again, _) =
-                learn_robot(&shipped.robot, &m, &c, &names, &settings, &|_| {}).expect("learn");
-            assert_eq!(again.to_json_string().expect("json"), text, "{robot}");
+            for variant in [ShippedMixtures::Stance, ShippedMixtures::Uniform] {
+                let file = format!("{robot}{}_reduced.json", variant.suffix());
+                let text = std::fs::read_to_string(dir.join(&file)).expect("shipped reduced model");
+                let shipped = OccupancyModel::from_json_str(&text).expect("valid");
+                let names: Vec<&str> = shipped.end_effectors.keys().map(String::as_str).collect();
+                assert_eq!(names.len(), 4);
+                let settings = LearnSettings {
+                    seed: shipped.seed,
+                    sampling: shipped.sampling.clone(),
+                    mode: shipped.sampler,
+                    selection: shipped.selection.clone(),
+                    limits: LearnLimits::default(),
+                };
+                let (again, _) =
+                    learn_robot(&shipped.robot, &m, &c, &names, &settings, &|_| {}).expect("learn");
+                assert_eq!(again.to_json_string().expect("json"), text, "{file}");
 
-            let full = OccupancyModel::builtin(robot).expect("shipped full model");
-            assert_eq!(full.seed, shipped.seed);
-            assert_eq!(full.samples, 20_000);
-            assert_eq!(full.selection.search, shipped.selection.search);
-            assert_eq!(full.selection.em, shipped.selection.em);
-            assert_eq!(full.sampling.chunk_draws, shipped.sampling.chunk_draws);
+                let full = OccupancyModel::builtin_variant(robot, variant).expect("shipped");
+                assert_eq!(full.seed, shipped.seed);
+                assert_eq!(full.samples, 20_000);
+                assert_eq!(full.sampler, shipped.sampler);
+                assert_eq!(full.selection.search, shipped.selection.search);
+                assert_eq!(full.selection.em, shipped.selection.em);
+                assert_eq!(full.sampling.chunk_draws, shipped.sampling.chunk_draws);
+                let stance = matches!(full.sampler, SamplingMode::Stance(_));
+                assert_eq!(stance, variant == ShippedMixtures::Stance, "{file}");
+            }
+        }
+    }
+
+    /// What the barrier of the locomotion OCP relies on, on the shipped stance-conditioned mixtures
+    /// of both built-ins: the half-sitting CoM (in each sole's frame, from the model) lies inside the
+    /// region holding 80 % of the foot's mixture, by a margin above the Monte-Carlo error of the level
+    /// (about 0.01 nat with 20000 draws); the thesis's uniform mixtures put less density there than
+    /// the stance ones' (their mass sits low, on folded postures).
+    #[test]
+    fn half_sitting_lies_inside_the_stance_regions() {
+        use crate::kinematics::center_of_mass;
+        use crate::occupancy::ShippedMixtures;
+        for robot in crate::occupancy::BUILTIN_OCCUPANCY_ROBOTS {
+            let (m, _) = builtin_model(robot);
+            let q = m
+                .reference_configuration("half_sitting")
+                .expect("hs")
+                .to_vec();
+            let mut data = RobotData::new(&m);
+            let com = center_of_mass(&m, &mut data, &q).expect("com");
+            let stance = OccupancyModel::builtin(robot).expect("stance");
+            let uniform =
+                OccupancyModel::builtin_variant(robot, ShippedMixtures::Uniform).expect("uniform");
+            for foot in ["left_foot", "right_foot"] {
+                let f = m.frame_id(foot).expect("frame");
+                let local = crate::kinematics::frame_placement(&m, &data, f).act_inv(&com);
+                let g = &stance.mixture(foot).expect("foot").gmm;
+                let level = g.mass_level(0.8, 20_000, 1).expect("level");
+                let lp = g.log_density(&local);
+                let lu = uniform.mixture(foot).expect("foot").gmm.log_density(&local);
+                eprintln!(
+                    "{robot} {foot}: half-sitting log p {lp:.3} (80 % level {level:.3}), uniform mixture {lu:.3}"
+                );
+                assert!(lp > level + 0.1, "{robot} {foot}: {lp} vs level {level}");
+                assert!(lp > lu, "{robot} {foot}: stance {lp} <= uniform {lu}");
+            }
         }
     }
 
