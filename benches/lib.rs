@@ -6,6 +6,7 @@ mod kinematics;
 mod locomotion;
 mod occupancy;
 mod ocp;
+mod wholebody;
 
 criterion_group!(
     benches,
@@ -15,6 +16,7 @@ criterion_group!(
     locomotion::bench,
     locomotion::mpc_step,
     occupancy::em_k7,
-    occupancy::cost_k7
+    occupancy::cost_k7,
+    wholebody::bench
 );
 criterion_main!(benches);

@@ -11,3 +11,4 @@ mod occupancy;
 mod ocp;
 mod robustness;
 mod shared;
+mod wholebody;

@@ -18,14 +18,20 @@
 //! hulls are conservative (larger), so a few configurations free on the meshes are rejected here.
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::{Mat3, Pose, Rotation, Vector};
 use parry3d::shape::{ConvexPolyhedron, SharedShape};
 use serde::{Deserialize, Serialize};
 
+mod gjk;
+mod hull;
+
+use hull::Hull;
+
 use crate::kinematics::forward_kinematics;
-use crate::model::spatial::Placement;
+use crate::model::spatial::{self, Placement};
 use crate::model::{GeometryShape, MAX_FILE_BYTES, ModelError, RobotData, RobotModel};
 
 /// Which pairs are tested.
@@ -57,6 +63,9 @@ pub struct PairCounts {
     pub tested: usize,
 }
 
+/// A distance between two objects (m) and their indices (into [`CollisionModel::objects`]).
+pub type PairDistance = (f64, (usize, usize));
+
 /// One collision object.
 #[derive(Clone, Debug)]
 pub struct CollisionObject {
@@ -69,6 +78,8 @@ pub struct CollisionObject {
     /// The shape.
     pub shape: SharedShape,
     local_aabb: Aabb,
+    /// The vertices and edge graph of a mesh's hull (`None` for primitives).
+    hull: Option<Arc<Hull>>,
 }
 
 /// The collision model of a robot (built once).
@@ -93,6 +104,23 @@ pub struct CollisionPair {
     pub objects: (usize, usize),
 }
 
+/// Two geometries of a tested pair near each other: their signed distance (negative when they
+/// overlap: the penetration depth), the closest points on each (world) and the unit normal from the
+/// first towards the second.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Proximity {
+    /// Object indices (into [`CollisionModel::objects`]).
+    pub objects: (usize, usize),
+    /// Signed distance (m).
+    pub distance: f64,
+    /// Closest point on the first object.
+    pub point_a: [f64; 3],
+    /// Closest point on the second object.
+    pub point_b: [f64; 3],
+    /// Unit normal from the first object towards the second.
+    pub normal: [f64; 3],
+}
+
 /// Per-thread working values for collision checks.
 #[derive(Clone, Debug)]
 pub struct CollisionData {
@@ -100,6 +128,8 @@ pub struct CollisionData {
     pub robot: RobotData,
     poses: Vec<Pose>,
     aabbs: Vec<Aabb>,
+    /// World placements of the objects in `f64` (for the hulls' own distance).
+    frames: Vec<Placement>,
 }
 
 impl CollisionData {
@@ -110,6 +140,7 @@ impl CollisionData {
             robot: RobotData::new(model),
             poses: vec![Pose::IDENTITY; n],
             aabbs: vec![Aabb::new_invalid(); n],
+            frames: vec![Placement::identity(); n],
         }
     }
 }
@@ -205,7 +236,7 @@ fn collada_up_axis(bytes: &[u8]) -> Result<UpAxis, String> {
     })
 }
 
-fn load_hull(path: &std::path::Path, scale: [f64; 3]) -> Result<SharedShape, ModelError> {
+fn load_hull(path: &Path, scale: [f64; 3]) -> Result<(SharedShape, Arc<Hull>), ModelError> {
     let bad = |problem: String| ModelError::BadMesh {
         file: path.to_path_buf(),
         problem,
@@ -229,7 +260,8 @@ fn load_hull(path: &std::path::Path, scale: [f64; 3]) -> Result<SharedShape, Mod
     }
     let hull =
         ConvexPolyhedron::from_convex_hull(&pts).ok_or_else(|| bad("convex hull failed".into()))?;
-    Ok(SharedShape::new(hull))
+    let graph = Arc::new(Hull::new(&hull));
+    Ok((SharedShape::new(hull), graph))
 }
 
 impl CollisionModel {
@@ -239,7 +271,7 @@ impl CollisionModel {
     /// [`ModelError::BadMesh`] when a mesh cannot be read or has no convex hull;
     /// [`ModelError::InvalidValue`] for a non-positive primitive size.
     pub fn new(model: &RobotModel, settings: &CollisionSettings) -> Result<Self, ModelError> {
-        let mut hulls: BTreeMap<(PathBuf, [u64; 3]), SharedShape> = BTreeMap::new();
+        let mut hulls: BTreeMap<(PathBuf, [u64; 3]), (SharedShape, Arc<Hull>)> = BTreeMap::new();
         let mut objects = Vec::with_capacity(model.geometries.len());
         let positive = |what: &'static str, x: f64| {
             if x > 0.0 && x.is_finite() {
@@ -254,6 +286,7 @@ impl CollisionModel {
             translation: [0.0; 3],
         };
         for g in &model.geometries {
+            let mut hull = None;
             let (shape, placement) = match &g.shape {
                 GeometryShape::Box { size } => (
                     SharedShape::cuboid(
@@ -283,14 +316,15 @@ impl CollisionModel {
                 ),
                 GeometryShape::Mesh { path, scale, .. } => {
                     let key = (path.clone(), scale.map(f64::to_bits));
-                    let s = match hulls.get(&key) {
-                        Some(s) => s.clone(),
+                    let (s, h) = match hulls.get(&key) {
+                        Some(sh) => sh.clone(),
                         None => {
-                            let s = load_hull(path, *scale)?;
-                            hulls.insert(key, s.clone());
-                            s
+                            let (s, h) = load_hull(path, *scale)?;
+                            hulls.insert(key, (s.clone(), h.clone()));
+                            (s, h)
                         }
                     };
+                    hull = Some(h);
                     (s, g.placement)
                 }
             };
@@ -301,6 +335,7 @@ impl CollisionModel {
                 placement,
                 shape,
                 local_aabb,
+                hull,
             });
         }
         let disabled: BTreeSet<(&str, &str)> = model
@@ -353,8 +388,115 @@ impl CollisionModel {
             let pose = to_pose(&pl);
             data.aabbs[k] = o.local_aabb.transform_by(&pose);
             data.poses[k] = pose;
+            data.frames[k] = pl;
         }
         Ok(())
+    }
+
+    /// Places the objects from body placements in the world (those of a [`RobotData`] after
+    /// forward kinematics), without running the kinematics again.
+    pub fn place(&self, body_placements: &[Placement], data: &mut CollisionData) {
+        for (k, o) in self.objects.iter().enumerate() {
+            let pl = body_placements[o.body].compose(&o.placement);
+            let pose = to_pose(&pl);
+            data.aabbs[k] = o.local_aabb.transform_by(&pose);
+            data.poses[k] = pose;
+            data.frames[k] = pl;
+        }
+    }
+
+    /// Distance and closest points of two placed convex hulls (mesh objects), by GJK in `f64`
+    /// ([`gjk`]) with support points by hill climbing on the hulls' edges ([`hull`]); `None` for
+    /// other shapes (parry's queries serve those).
+    fn hull_distance(
+        &self,
+        data: &CollisionData,
+        i: usize,
+        j: usize,
+    ) -> Option<(f64, [f64; 3], [f64; 3])> {
+        let (hi, hj) = (
+            self.objects[i].hull.as_deref()?,
+            self.objects[j].hull.as_deref()?,
+        );
+        fn support<'a>(f: Placement, hull: &'a Hull) -> impl Fn(&[f64; 3]) -> [f64; 3] + 'a {
+            let rt = spatial::transpose(&f.rotation);
+            // GJK's successive directions are close: climb from the last answer.
+            let last = std::cell::Cell::new(0);
+            move |d: &[f64; 3]| {
+                // Along d in the object's frame, then back to the world.
+                let k = hull.support(&spatial::mv(&rt, d), last.get());
+                last.set(k);
+                f.act(&hull.points()[k])
+            }
+        }
+        let (ci, cj) = (data.frames[i].translation, data.frames[j].translation);
+        Some(gjk::distance(
+            support(data.frames[i], hi),
+            support(data.frames[j], hj),
+            [cj[0] - ci[0], cj[1] - ci[1], cj[2] - ci[2]],
+        ))
+    }
+
+    /// The tested pairs closer than `margin` after [`Self::place`] (parry's contact query with that
+    /// prediction distance), the closest `out.capacity()` of them, closest first. Pairs whose
+    /// bounding boxes are `margin` apart or more are skipped. Allocates nothing when `out` has the
+    /// capacity for every candidate pair ([`Self::pairs`]`.len()` at most).
+    pub fn proximities(&self, data: &CollisionData, margin: f64, out: &mut Vec<Proximity>) {
+        let keep = out.capacity();
+        out.clear();
+        let m = margin as f32;
+        for &(i, j) in &self.pairs {
+            let (a, b) = (&data.aabbs[i], &data.aabbs[j]);
+            let gap = (a.mins - b.maxs).max(b.mins - a.maxs).max(Vector::ZERO);
+            if gap.length() >= m {
+                continue;
+            }
+            let p = if let Some((d, pa, pb)) = self.hull_distance(data, i, j) {
+                // Overlapping hulls have no normal here: the damper keeps pairs apart before.
+                if d >= margin || d <= 1e-9 {
+                    continue;
+                }
+                let n = [
+                    (pb[0] - pa[0]) / d,
+                    (pb[1] - pa[1]) / d,
+                    (pb[2] - pa[2]) / d,
+                ];
+                Proximity {
+                    objects: (i, j),
+                    distance: d,
+                    point_a: pa,
+                    point_b: pb,
+                    normal: n,
+                }
+            } else {
+                let Ok(Some(c)) = parry3d::query::contact(
+                    &data.poses[i],
+                    self.objects[i].shape.as_ref(),
+                    &data.poses[j],
+                    self.objects[j].shape.as_ref(),
+                    m,
+                ) else {
+                    continue;
+                };
+                Proximity {
+                    objects: (i, j),
+                    distance: f64::from(c.dist),
+                    point_a: [c.point1.x, c.point1.y, c.point1.z].map(f64::from),
+                    point_b: [c.point2.x, c.point2.y, c.point2.z].map(f64::from),
+                    normal: [c.normal1.x, c.normal1.y, c.normal1.z].map(f64::from),
+                }
+            };
+            if out.len() < keep {
+                out.push(p);
+            } else if let Some(worst) = out
+                .iter_mut()
+                .max_by(|x, y| x.distance.total_cmp(&y.distance))
+                .filter(|w| w.distance > p.distance)
+            {
+                *worst = p;
+            }
+        }
+        out.sort_unstable_by(|x, y| x.distance.total_cmp(&y.distance));
     }
 
     fn pair_collides(&self, data: &CollisionData, i: usize, j: usize) -> bool {
@@ -417,6 +559,49 @@ impl CollisionModel {
             .any(|&(i, j)| self.pair_collides(data, i, j)))
     }
 
+    /// The smallest distance between two geometries of a tested pair at `q` (0 when they touch or
+    /// overlap: GJK in `f64` between two convex hulls of meshes, parry's distance between other
+    /// shapes) and the pair's object indices, or
+    /// `None` without pairs. Pairs whose bounding boxes are farther apart than the smallest distance
+    /// found so far are skipped (a box distance is a lower bound of the shapes'). Does not allocate.
+    ///
+    /// # Errors
+    /// [`ModelError::DimensionMismatch`] on a wrong `q` length.
+    pub fn min_distance(
+        &self,
+        model: &RobotModel,
+        data: &mut CollisionData,
+        q: &[f64],
+    ) -> Result<Option<PairDistance>, ModelError> {
+        self.update(model, data, q)?;
+        let mut best: Option<PairDistance> = None;
+        for &(i, j) in &self.pairs {
+            let (a, b) = (&data.aabbs[i], &data.aabbs[j]);
+            let gap = (a.mins - b.maxs).max(b.mins - a.maxs).max(Vector::ZERO);
+            let lower = f64::from(gap.length());
+            if best.is_some_and(|(d, _)| lower >= d) {
+                continue;
+            }
+            let d = match self.hull_distance(data, i, j) {
+                Some((d, _, _)) => d,
+                None => match parry3d::query::distance(
+                    &data.poses[i],
+                    self.objects[i].shape.as_ref(),
+                    &data.poses[j],
+                    self.objects[j].shape.as_ref(),
+                ) {
+                    Ok(r) => f64::from(r.distance),
+                    // As in `pair_collides`: an unsupported pair counts as touching.
+                    Err(_) => 0.0,
+                },
+            };
+            if best.is_none_or(|(b, _)| d < b) {
+                best = Some((d, (i, j)));
+            }
+        }
+        Ok(best)
+    }
+
     /// Every colliding pair at `q` (allocates; for diagnostics).
     ///
     /// # Errors
@@ -465,6 +650,132 @@ pub fn unfiltered_collisions(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn hull_distances_match_the_convex_qp_on_talos() {
+        // TALOS's mesh hulls (from ../shared) at random configurations within the limits (seeded):
+        // every tested pair of hulls closer than 3 cm by GJK is that far by the convex QP of the
+        // hull vertices (1e-6 m), the independent reference (parry's f32 GJK missed by millimetres on
+        // such pairs).
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/robots");
+        let dir = root.join("example-robot-data/robots/talos_data");
+        if !dir.exists() {
+            eprintln!("skipped: ../shared/robots (TALOS files) is absent");
+            return;
+        }
+        let mut m = RobotModel::from_urdf_file(
+            dir.join("robots/talos_reduced.urdf"),
+            &crate::model::PackageResolver::new([root.clone()]),
+            crate::model::RootJoint::FreeFlyer,
+        )
+        .unwrap();
+        m.apply_srdf(&crate::model::Srdf::from_file(dir.join("srdf/talos.srdf")).unwrap())
+            .unwrap();
+        let cm = CollisionModel::new(&m, &CollisionSettings::default()).unwrap();
+        let mut cd = CollisionData::new(&m, &cm);
+        let mut s = 7u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut checked = 0;
+        for _ in 0..6 {
+            let mut q = m.reference_configuration("half_sitting").unwrap().to_vec();
+            for ((x, &lo), &hi) in q
+                .iter_mut()
+                .zip(&m.lower_limits)
+                .zip(&m.upper_limits)
+                .skip(7)
+            {
+                *x += 0.3 * (rnd() - 0.5) * (hi - lo).min(2.0);
+                *x = x.clamp(lo, hi);
+            }
+            cm.update(&m, &mut cd, &q).unwrap();
+            for &(i, j) in &cm.pairs {
+                let Some((d, _, _)) = cm.hull_distance(&cd, i, j) else {
+                    continue;
+                };
+                if d <= 0.0 || d > 0.03 {
+                    continue;
+                }
+                let pts = |k: usize| -> Vec<[f64; 3]> {
+                    cm.objects[k]
+                        .shape
+                        .as_convex_polyhedron()
+                        .unwrap()
+                        .points()
+                        .iter()
+                        .map(|p| {
+                            cd.frames[k].act(&[f64::from(p.x), f64::from(p.y), f64::from(p.z)])
+                        })
+                        .collect()
+                };
+                let r = gjk::tests::qp_distance(&pts(i), &pts(j));
+                assert!(
+                    (d - r).abs() < 1e-6,
+                    "{} - {}: gjk {d} vs qp {r}",
+                    cm.objects[i].link,
+                    cm.objects[j].link
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 5, "only {checked} close pairs");
+    }
+
+    #[test]
+    fn hill_climbing_supports_match_the_scan_on_talos_hulls() {
+        // Every TALOS mesh hull (from ../shared), 200 seeded random directions each, from a random
+        // start vertex: the climbed vertex is as far along the direction as the farthest vertex
+        // (1e-12 m: the same vertex or a tie).
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/robots");
+        let dir = root.join("example-robot-data/robots/talos_data");
+        if !dir.exists() {
+            eprintln!("skipped: ../shared/robots (TALOS files) is absent");
+            return;
+        }
+        let m = RobotModel::from_urdf_file(
+            dir.join("robots/talos_reduced.urdf"),
+            &crate::model::PackageResolver::new([root.clone()]),
+            crate::model::RootJoint::FreeFlyer,
+        )
+        .unwrap();
+        let cm = CollisionModel::new(&m, &CollisionSettings::default()).unwrap();
+        let mut s = 11u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut hulls = 0;
+        for o in &cm.objects {
+            let Some(h) = o.hull.as_deref() else {
+                continue;
+            };
+            hulls += 1;
+            let n = h.points().len();
+            for _ in 0..200 {
+                let d = [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5];
+                let start = ((rnd() * n as f64) as usize).min(n - 1);
+                let score = |k: usize| {
+                    let p = h.points()[k];
+                    p[0] * d[0] + p[1] * d[1] + p[2] * d[2]
+                };
+                let (a, b) = (h.support(&d, start), h.support_scan(&d));
+                assert!(
+                    score(b) - score(a) < 1e-12,
+                    "{}: climbed {} vs scanned {}",
+                    o.link,
+                    score(a),
+                    score(b)
+                );
+            }
+        }
+        assert!(hulls > 20, "only {hulls} mesh hulls");
+    }
 
     #[test]
     fn shared_between_threads() {

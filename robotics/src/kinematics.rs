@@ -17,7 +17,7 @@
 use nalgebra::{Matrix3xX, Matrix6xX, Vector6};
 use serde::{Deserialize, Serialize};
 
-use crate::model::spatial::{self, M3, Placement, Scalar, V3, add, cross, mv, scale, sub};
+use crate::model::spatial::{self, M3, Placement, Scalar, V3, add, cross, dot, mv, scale, sub};
 use crate::model::{JointKind, ModelError, RobotData, RobotModel};
 
 /// In which axes a frame Jacobian is expressed.
@@ -185,7 +185,14 @@ pub fn com_jacobian<'a>(
     data: &'a mut RobotData,
     q: &[f64],
 ) -> Result<&'a Matrix3xX<f64>, ModelError> {
-    center_of_mass(model, data, q)?;
+    forward_kinematics(model, data, q)?;
+    Ok(update_com_jacobian(model, data))
+}
+
+/// [`com_jacobian`] from the body placements of the last [`forward_kinematics`] (fills `data.com`
+/// too), so that several quantities at one configuration share one forward pass.
+pub fn update_com_jacobian<'a>(model: &RobotModel, data: &'a mut RobotData) -> &'a Matrix3xX<f64> {
+    fill_com(model, data);
     subtree_first_moments(model, data);
     let inv_m = 1.0 / data.mass;
     for (i, j) in model.joints.iter().enumerate() {
@@ -224,7 +231,7 @@ pub fn com_jacobian<'a>(
             }
         }
     }
-    Ok(&data.com_jacobian)
+    &data.com_jacobian
 }
 
 /// Jacobian of a frame (6 x nv, rows `[linear; angular]`), by the column construction along the
@@ -246,6 +253,25 @@ pub fn frame_jacobian<'a>(
         });
     }
     forward_kinematics(model, data, q)?;
+    update_frame_jacobian(model, data, frame, reference)
+}
+
+/// [`frame_jacobian`] from the body placements of the last [`forward_kinematics`] (written into
+/// `data.frame_jacobian`).
+///
+/// # Errors
+/// [`ModelError::UnknownFrame`] for a frame index out of range.
+pub fn update_frame_jacobian<'a>(
+    model: &RobotModel,
+    data: &'a mut RobotData,
+    frame: usize,
+    reference: ReferenceFrame,
+) -> Result<&'a Matrix6xX<f64>, ModelError> {
+    if frame >= model.frames.len() {
+        return Err(ModelError::UnknownFrame {
+            name: format!("#{frame}"),
+        });
+    }
     let of = frame_placement(model, data, frame);
     let pf = of.translation;
     let rt = spatial::transpose(&of.rotation);
@@ -298,7 +324,17 @@ pub fn centroidal_momentum_matrix<'a>(
     data: &'a mut RobotData,
     q: &[f64],
 ) -> Result<&'a Matrix6xX<f64>, ModelError> {
-    center_of_mass(model, data, q)?;
+    forward_kinematics(model, data, q)?;
+    Ok(update_centroidal_momentum_matrix(model, data))
+}
+
+/// [`centroidal_momentum_matrix`] from the body placements of the last [`forward_kinematics`] (fills
+/// `data.com` too).
+pub fn update_centroidal_momentum_matrix<'a>(
+    model: &RobotModel,
+    data: &'a mut RobotData,
+) -> &'a Matrix6xX<f64> {
+    fill_com(model, data);
     subtree_first_moments(model, data);
     // Rotational inertia of each subtree about the world origin, world axes.
     for (i, b) in model.bodies.iter().enumerate() {
@@ -356,7 +392,7 @@ pub fn centroidal_momentum_matrix<'a>(
             JointKind::Prismatic { .. } => put(j.idx_v, a, [0.0; 3]),
         }
     }
-    Ok(&data.ag)
+    &data.ag
 }
 
 /// Centroidal momentum `h_g = A_g(q) v` (linear; angular about the CoM), stored in `data.hg`.
@@ -511,6 +547,287 @@ pub fn integrate(
                 }
             }
             _ => out[j.idx_q] = q[j.idx_q] + v[j.idx_v] * dt,
+        }
+    }
+    Ok(())
+}
+
+/// `[v1; w1] x [v2; w2]` for spatial motion vectors (Featherstone's `crm`): `(w1 x v2 + v1 x w2, w1 x w2)`.
+#[inline]
+fn motion_cross(a: &[f64; 6], b: &[f64; 6]) -> [f64; 6] {
+    let (v1, w1) = ([a[0], a[1], a[2]], [a[3], a[4], a[5]]);
+    let (v2, w2) = ([b[0], b[1], b[2]], [b[3], b[4], b[5]]);
+    let l = add(&cross(&w1, &v2), &cross(&v1, &w2));
+    let r = cross(&w1, &w2);
+    [l[0], l[1], l[2], r[0], r[1], r[2]]
+}
+
+/// Velocity and classical acceleration of the point `x` (world) of a body of spatial velocity `vel`
+/// and spatial acceleration `acc` (world axes, at the world origin): `x_dot = v_O + w x x`,
+/// `x_ddot = a_O + alpha x x + w x x_dot`.
+#[inline]
+fn point_motion(vel: &[f64; 6], acc: &[f64; 6], x: &V3<f64>) -> (V3<f64>, V3<f64>) {
+    let w = [vel[3], vel[4], vel[5]];
+    let xd = add(&[vel[0], vel[1], vel[2]], &cross(&w, x));
+    let xdd = add(
+        &add(
+            &[acc[0], acc[1], acc[2]],
+            &cross(&[acc[3], acc[4], acc[5]], x),
+        ),
+        &cross(&w, &xd),
+    );
+    (xd, xdd)
+}
+
+/// Velocity-level forward pass (the first pass of RNEA with zero joint accelerations): fills
+/// `data.body_velocities` and `data.body_bias_accelerations` from the body placements and joint axes
+/// of the last [`forward_kinematics`] and the velocity `v`. Spatial vectors `[v_O; w]` in world axes at
+/// the world origin: a joint of motion subspace `S` (revolute about axis `a` through `p`:
+/// `S = (p x a, a)`) adds `S q_dot` to its parent's velocity and `V x S q_dot` to its bias acceleration
+/// (the axis moves with the parent). The free-flyer's local twist has no bias: `d/dt (R v) = R v_dot`
+/// for the spatial (origin-based) velocity of the base. With these, the classical acceleration of any
+/// body point is `J a + J̇ v` with `J̇ v` from [`frame_motion`], [`com_motion`] and
+/// [`centroidal_momentum_motion`].
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] when `v.len() != model.nv`.
+pub fn update_velocities(
+    model: &RobotModel,
+    data: &mut RobotData,
+    v: &[f64],
+) -> Result<(), ModelError> {
+    if v.len() != model.nv {
+        return Err(ModelError::DimensionMismatch {
+            what: "v",
+            expected: model.nv,
+            got: v.len(),
+        });
+    }
+    for (i, j) in model.joints.iter().enumerate() {
+        let (mut vel, mut acc) = match j.parent {
+            None => ([0.0; 6], [0.0; 6]),
+            Some(p) => (data.body_velocities[p], data.body_bias_accelerations[p]),
+        };
+        let pl = &data.body_placements[i];
+        let a = data.joint_axes[i];
+        let joint = match j.kind {
+            JointKind::Anchor => None,
+            JointKind::FreeFlyer => {
+                let iv = j.idx_v;
+                let w = mv(&pl.rotation, &[v[iv + 3], v[iv + 4], v[iv + 5]]);
+                let vo = add(
+                    &mv(&pl.rotation, &[v[iv], v[iv + 1], v[iv + 2]]),
+                    &cross(&pl.translation, &w),
+                );
+                // No bias: the base twist is the joint's own coordinate.
+                for k in 0..3 {
+                    vel[k] += vo[k];
+                    vel[3 + k] += w[k];
+                }
+                None
+            }
+            JointKind::Revolute { .. } => {
+                let qd = v[j.idx_v];
+                let l = cross(&pl.translation, &a);
+                Some([
+                    l[0] * qd,
+                    l[1] * qd,
+                    l[2] * qd,
+                    a[0] * qd,
+                    a[1] * qd,
+                    a[2] * qd,
+                ])
+            }
+            JointKind::Prismatic { .. } => {
+                let qd = v[j.idx_v];
+                Some([a[0] * qd, a[1] * qd, a[2] * qd, 0.0, 0.0, 0.0])
+            }
+        };
+        if let Some(s) = joint {
+            let c = motion_cross(&vel, &s);
+            for k in 0..6 {
+                acc[k] += c[k];
+                vel[k] += s[k];
+            }
+        }
+        data.body_velocities[i] = vel;
+        data.body_bias_accelerations[i] = acc;
+    }
+    Ok(())
+}
+
+/// The motion of a frame origin: its velocity and its acceleration at zero joint accelerations, both
+/// `[linear; angular]` in world axes (Pinocchio's `LOCAL_WORLD_ALIGNED` classical quantities), so that
+/// the frame acceleration is `J a + bias_acceleration` with `J` the world-aligned frame Jacobian.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameMotion {
+    /// `J v`: velocity of the frame origin and angular velocity.
+    pub velocity: [f64; 6],
+    /// `J̇ v`: classical acceleration of the origin and angular acceleration when `a = 0`.
+    pub bias_acceleration: [f64; 6],
+}
+
+/// [`FrameMotion`] of a frame from the last [`forward_kinematics`] and [`update_velocities`].
+///
+/// # Errors
+/// [`ModelError::UnknownFrame`] for a frame index out of range.
+pub fn frame_motion(
+    model: &RobotModel,
+    data: &RobotData,
+    frame: usize,
+) -> Result<FrameMotion, ModelError> {
+    let f = model
+        .frames
+        .get(frame)
+        .ok_or_else(|| ModelError::UnknownFrame {
+            name: format!("#{frame}"),
+        })?;
+    let x = frame_placement(model, data, frame).translation;
+    let (vel, acc) = (
+        &data.body_velocities[f.body],
+        &data.body_bias_accelerations[f.body],
+    );
+    let (xd, xdd) = point_motion(vel, acc, &x);
+    Ok(FrameMotion {
+        velocity: [xd[0], xd[1], xd[2], vel[3], vel[4], vel[5]],
+        bias_acceleration: [xdd[0], xdd[1], xdd[2], acc[3], acc[4], acc[5]],
+    })
+}
+
+/// Velocity and zero-joint-acceleration acceleration (`J_com v`, `J̇_com v`) of the centre of mass, from
+/// the last [`forward_kinematics`] and [`update_velocities`] (body centres of mass recomputed here).
+pub fn com_motion(model: &RobotModel, data: &RobotData) -> (V3<f64>, V3<f64>) {
+    let (mut v, mut a) = ([0.0; 3], [0.0; 3]);
+    let mut mass = 0.0;
+    for (i, b) in model.bodies.iter().enumerate() {
+        let m = b.inertia.mass;
+        if m == 0.0 {
+            continue;
+        }
+        let c = data.body_placements[i].act(&b.inertia.com);
+        let (cd, cdd) = point_motion(
+            &data.body_velocities[i],
+            &data.body_bias_accelerations[i],
+            &c,
+        );
+        v = add(&v, &scale(&cd, m));
+        a = add(&a, &scale(&cdd, m));
+        mass += m;
+    }
+    (scale(&v, 1.0 / mass), scale(&a, 1.0 / mass))
+}
+
+/// Centroidal momentum `h_g = A_g v` (linear; angular about the CoM) and its rate at zero joint
+/// accelerations, `Ȧ_g v` (so that `ḣ_g = A_g a + Ȧ_g v`), from the last [`forward_kinematics`] and
+/// [`update_velocities`]. The angular rate about the moving CoM `G` is
+/// `sum_i m_i (c_i - G) x c_ddot_i + I_i alpha_i + w_i x I_i w_i` (world inertias).
+pub fn centroidal_momentum_motion(model: &RobotModel, data: &RobotData) -> ([f64; 6], [f64; 6]) {
+    let mut mass = 0.0;
+    let mut first = [0.0; 3];
+    for (i, b) in model.bodies.iter().enumerate() {
+        let c = data.body_placements[i].act(&b.inertia.com);
+        first = add(&first, &scale(&c, b.inertia.mass));
+        mass += b.inertia.mass;
+    }
+    let g = scale(&first, 1.0 / mass);
+    let (mut h, mut hd) = ([0.0; 6], [0.0; 6]);
+    for (i, b) in model.bodies.iter().enumerate() {
+        let m = b.inertia.mass;
+        if m == 0.0 {
+            continue;
+        }
+        let pl = &data.body_placements[i];
+        let (vel, acc) = (&data.body_velocities[i], &data.body_bias_accelerations[i]);
+        let c = pl.act(&b.inertia.com);
+        let (cd, cdd) = point_motion(vel, acc, &c);
+        let w = [vel[3], vel[4], vel[5]];
+        let al = [acc[3], acc[4], acc[5]];
+        let iw = spatial::mm(
+            &spatial::mm(&pl.rotation, &b.inertia.rotational),
+            &spatial::transpose(&pl.rotation),
+        );
+        let r = sub(&c, &g);
+        let iww = mv(&iw, &w);
+        let k = add(&scale(&cross(&r, &cd), m), &iww);
+        let kd = add(
+            &add(&scale(&cross(&r, &cdd), m), &mv(&iw, &al)),
+            &cross(&w, &iww),
+        );
+        for j in 0..3 {
+            h[j] += m * cd[j];
+            h[3 + j] += k[j];
+            hd[j] += m * cdd[j];
+            hd[3 + j] += kd[j];
+        }
+    }
+    (h, hd)
+}
+
+/// `q ⊕ δ` with the exponential map: joints add `δ`; the free-flyer moves by the SE(3) exponential of
+/// the base-local twist `δ = (ρ, φ)`, `M <- M exp(δ)`: `R <- R exp(φ)` (as a quaternion product,
+/// renormalised) and `p <- p + R V(φ) ρ`, `V(φ) = I + (1 - cos θ)/θ² [φ]x + (θ - sin θ)/θ³ [φ]x²`.
+/// A constant body twist `ξ` held for `t` moves the base exactly to `M exp(t ξ)`, and
+/// `q ⊕ (v h + a h²/2)` agrees with the motion of velocity `v` and acceleration `a` to second order
+/// in `h` (what the whole-body integration relies on).
+///
+/// # Errors
+/// [`ModelError::DimensionMismatch`] on wrong lengths.
+pub fn integrate_exponential(
+    model: &RobotModel,
+    q: &[f64],
+    delta: &[f64],
+    out: &mut [f64],
+) -> Result<(), ModelError> {
+    model.check_q(q)?;
+    model.check_q(out)?;
+    if delta.len() != model.nv {
+        return Err(ModelError::DimensionMismatch {
+            what: "delta",
+            expected: model.nv,
+            got: delta.len(),
+        });
+    }
+    for j in &model.joints {
+        match j.kind {
+            JointKind::Anchor => {}
+            JointKind::FreeFlyer => {
+                let (iq, iv) = (j.idx_q, j.idx_v);
+                let rho = [delta[iv], delta[iv + 1], delta[iv + 2]];
+                let phi = [delta[iv + 3], delta[iv + 4], delta[iv + 5]];
+                let th2 = dot(&phi, &phi);
+                let th = th2.sqrt();
+                // (1 - cos θ)/θ², (θ - sin θ)/θ³ and sin(θ/2)/θ, by their series below 1e-4 rad.
+                let (c1, c2, sh) = if th < 1e-4 {
+                    (0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0, 0.5 - th2 / 48.0)
+                } else {
+                    (
+                        (1.0 - th.cos()) / th2,
+                        (th - th.sin()) / (th2 * th),
+                        (0.5 * th).sin() / th,
+                    )
+                };
+                let pxr = cross(&phi, &rho);
+                let vr = add(&add(&rho, &scale(&pxr, c1)), &scale(&cross(&phi, &pxr), c2));
+                let (x, y, z, w) = (q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]);
+                let r = spatial::quat_to_matrix(x, y, z, w);
+                let dp = mv(&r, &vr);
+                for k in 0..3 {
+                    out[iq + k] = q[iq + k] + dp[k];
+                }
+                // q <- q ⊗ (sin(θ/2) φ/θ, cos(θ/2)).
+                let (ex, ey, ez, ew) = (sh * phi[0], sh * phi[1], sh * phi[2], (0.5 * th).cos());
+                let nq = [
+                    w * ex + x * ew + y * ez - z * ey,
+                    w * ey - x * ez + y * ew + z * ex,
+                    w * ez + x * ey - y * ex + z * ew,
+                    w * ew - x * ex - y * ey - z * ez,
+                ];
+                let n = (nq[0] * nq[0] + nq[1] * nq[1] + nq[2] * nq[2] + nq[3] * nq[3]).sqrt();
+                for k in 0..4 {
+                    out[iq + 3 + k] = nq[k] / n;
+                }
+            }
+            _ => out[j.idx_q] = q[j.idx_q] + delta[j.idx_v],
         }
     }
     Ok(())

@@ -12,6 +12,7 @@ pub mod model;
 pub mod occupancy;
 pub mod plot;
 pub mod sampling;
+pub mod wholebody;
 
 #[cfg(test)]
 mod test_alloc;

@@ -9,6 +9,7 @@ use std::io::Write;
 use robotics::contact::FootSize;
 use robotics::locomotion::{BUILTIN_SCENARIOS, RobotSpec, Scenario};
 use robotics::model::{HumanoidPreset, PackageResolver, RobotModel, RootJoint, Srdf};
+use robotics::wholebody::{MomentumTask, WholeBodySettings};
 
 /// The robot: a built-in class, or a URDF (with its SRDF).
 #[derive(Debug, Clone, Default, Args)]
@@ -168,6 +169,79 @@ impl RobotArgs {
         };
         model.add_standard_frame_aliases();
         Ok(model)
+    }
+}
+
+impl RobotArgs {
+    /// The kinematic model of the robot a plan was made for (free-floating base): the `--urdf` model
+    /// (with its SRDF; `package://` URIs resolved against `--package-root`, then the URDF's ancestor
+    /// folders, as for the centroidal description), else the built-in robot of the scenario's robot
+    /// class `class`.
+    pub fn kinematic_model(&self, class: &str) -> anyhow::Result<RobotModel> {
+        match &self.urdf {
+            Some(urdf) => {
+                let mut roots = self.package_roots.clone();
+                if let Ok(abs) = std::path::absolute(urdf) {
+                    roots.extend(abs.ancestors().skip(1).map(std::path::Path::to_path_buf));
+                }
+                let resolver = PackageResolver::new(roots);
+                let mut m = RobotModel::from_urdf_file(urdf, &resolver, RootJoint::FreeFlyer)
+                    .with_context(|| format!("loading `{}`", urdf.display()))?;
+                if let Some(srdf) = &self.srdf {
+                    m.apply_srdf(
+                        &Srdf::from_file(srdf)
+                            .with_context(|| format!("loading `{}`", srdf.display()))?,
+                    )
+                    .with_context(|| format!("applying `{}`", srdf.display()))?;
+                }
+                Ok(m)
+            }
+            None => {
+                let preset: HumanoidPreset = class.parse().with_context(|| {
+                    format!(
+                        "the scenario's robot `{class}` has no built-in kinematic model: give --urdf FILE for the whole-body motion"
+                    )
+                })?;
+                Ok(RobotModel::builtin(preset)?)
+            }
+        }
+    }
+}
+
+/// The whole-body stage after a centroidal solve (`stride solve --whole-body`).
+#[derive(Debug, Clone, Args)]
+pub struct WholeBodyArgs {
+    /// Also compute the whole-body motion (second-order hierarchical inverse kinematics tracking the
+    /// plan) and write wholebody.csv, wholebody.json and wholebody.svg.
+    #[arg(long)]
+    pub whole_body: bool,
+    /// Control rate of the whole-body motion (Hz).
+    #[arg(long, default_value_t = 200.0, requires = "whole_body")]
+    pub ik_rate: f64,
+    /// Height of a foot swing above the higher of its two surfaces (m).
+    #[arg(long, default_value_t = 0.05, requires = "whole_body")]
+    pub clearance: f64,
+    /// Also track the plan's angular momentum (level 2, through A_g) with this weight.
+    #[arg(long, requires = "whole_body")]
+    pub track_angular_momentum: Option<f64>,
+    /// Check self-collision at every N-th sample (0: not at all).
+    #[arg(long, default_value_t = 1, requires = "whole_body")]
+    pub collision_stride: usize,
+}
+
+impl WholeBodyArgs {
+    /// The settings these options give.
+    pub fn settings(&self) -> WholeBodySettings {
+        let mut s = WholeBodySettings {
+            rate: self.ik_rate,
+            angular_momentum: self.track_angular_momentum.map(|weight| MomentumTask {
+                weight,
+                damping: 10.0,
+            }),
+            ..WholeBodySettings::default()
+        };
+        s.swings.surface_clearance = self.clearance;
+        s
     }
 }
 

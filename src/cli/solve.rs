@@ -3,6 +3,10 @@
 //! `solution.json`, `trajectory.csv`, `problem.json`, `checks.json` and the figures to `--out`:
 //! `state.svg` (Fig. 4.8), `occupancy.svg` (Fig. 4.9) and `cone_margins.svg`.
 //!
+//! With `--whole-body` it then follows the plan with the robot's whole body (the second-order
+//! hierarchical inverse kinematics of `robotics::wholebody`), prints the tracking report and writes
+//! `wholebody.csv`, `wholebody.json` and `wholebody.svg`.
+//!
 //! Fig. 4.9 and the occupancy must-show compare the run with and without the occupancy term, so when
 //! mixtures are available `stride solve` also solves the other variant (occupancy term flipped,
 //! quietly, after the main solve: the timing table is the main solve's alone); `--no-compare` skips it.
@@ -12,15 +16,18 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use robotics::centroidal::ControlKind;
+use robotics::collision::{CollisionModel, CollisionSettings};
 use robotics::locomotion::figures::{self, OccupancyFigure};
 use robotics::locomotion::report::{self, Checks, RegionSettings, Summary, occupancy_report};
 use robotics::locomotion::{
     LocomotionSettings, LocomotionSolution, Mixtures, ResolvedProblem, mixtures_from_model, solve,
 };
 use robotics::occupancy::OccupancyModel;
+use robotics::wholebody::swing::validate_waypoints_for;
+use robotics::wholebody::{CentroidalPlan, WholeBody, WholeBodyInput, report::self_collision};
 
-use super::options::{LimitArgs, OutArgs, RobotArgs, ScenarioArgs, ThreadArgs};
-use super::output::{Inputs, Outputs, first_non_finite, first_non_finite_csv};
+use super::options::{LimitArgs, OutArgs, RobotArgs, ScenarioArgs, ThreadArgs, WholeBodyArgs};
+use super::output::{Inputs, Outputs, first_non_finite, first_non_finite_csv, write_file};
 
 /// The files `stride solve` writes (a failed solve writes them as `NAME.failed.EXT`).
 const RESULT_FILES: [&str; 7] = [
@@ -77,7 +84,13 @@ pub struct SolveArgs {
     /// Size, time and iteration limits.
     #[command(flatten)]
     pub limits: LimitArgs,
+    /// The whole-body stage.
+    #[command(flatten)]
+    pub whole_body: WholeBodyArgs,
 }
+
+/// The files `stride solve --whole-body` adds.
+const WHOLE_BODY_FILES: [&str; 3] = ["wholebody.csv", "wholebody.json", "wholebody.svg"];
 
 /// Whether the occupancy term was on, in words.
 fn label_of(problem: &ResolvedProblem) -> &'static str {
@@ -102,7 +115,11 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         .flatten(),
     );
     // Checked before the solve: results never overwrite an input.
-    let mut outputs = Outputs::new(&args.out.out, &RESULT_FILES, &inputs)?;
+    let mut names = RESULT_FILES.to_vec();
+    if args.whole_body.whole_body {
+        names.extend(WHOLE_BODY_FILES);
+    }
+    let mut outputs = Outputs::new(&args.out.out, &names, &inputs)?;
     let mut out = std::io::stdout().lock();
     // A `problem.json` written by an earlier solve is re-solved as written (its settings, cones,
     // mixtures and guess); a scenario is resolved with the command's options.
@@ -141,6 +158,26 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             let problem = ResolvedProblem::new(&scenario, &settings, mixtures.as_ref())?;
             (problem, Some(scenario), mixtures)
         }
+    };
+    // The whole-body input is checked before the solve: a bad waypoint should not wait for it.
+    let whole_body_input = if args.whole_body.whole_body {
+        let model = args.robot.kinematic_model(&problem.robot.name)?;
+        let input = match (&scenario, args.scenario.file()) {
+            (Some(sc), Some(path)) => {
+                let name = path.display();
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("reading scenario `{name}`"))?;
+                let input = WholeBodyInput::from_scenario_json(&text)
+                    .with_context(|| format!("scenario `{name}`"))?;
+                validate_waypoints_for(&sc.sequence, &input.swings)
+                    .with_context(|| format!("scenario `{name}`"))?;
+                input
+            }
+            _ => WholeBodyInput::default(),
+        };
+        Some((model, input))
+    } else {
+        None
     };
     let settings = problem.settings.clone();
     let control_name = match settings.control {
@@ -273,7 +310,14 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     if sol.converged() && non_finite.is_none() {
         let written = outputs.commit()?;
         writeln!(out, "wrote {} to {}", written.join(", "), dir.display())?;
+        if let Some((model, input)) = &whole_body_input {
+            drop(out);
+            whole_body(&args, model, input, problem, sol, &dir, &inputs)?;
+        }
         return Ok(());
+    }
+    if args.whole_body.whole_body {
+        writeln!(out, "whole body: skipped (the plan did not converge)")?;
     }
     let written = outputs.commit_failed()?;
     writeln!(
@@ -293,6 +337,98 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         ),
     };
     Err(super::Failure(reason).into())
+}
+
+/// The whole-body stage: the motion, its tracking report (printed), `wholebody.csv`, `.json`, `.svg`.
+/// Fails (after writing the files) when a task was not followed.
+fn whole_body(
+    args: &SolveArgs,
+    model: &robotics::model::RobotModel,
+    input: &WholeBodyInput,
+    problem: &ResolvedProblem,
+    sol: &LocomotionSolution,
+    dir: &std::path::Path,
+    inputs: &Inputs,
+) -> anyhow::Result<()> {
+    let settings = args.whole_body.settings();
+    let plan = CentroidalPlan::from_solution(problem, sol)?;
+    let start = std::time::Instant::now();
+    let mut wb = WholeBody::new(model, &plan, &settings, &input.swings)?;
+    let mut motion = wb.run()?;
+    let ik_time = start.elapsed().as_secs_f64();
+    let collision_time = if args.whole_body.collision_stride > 0 {
+        let start = std::time::Instant::now();
+        let cm = CollisionModel::new(wb.model(), &CollisionSettings::default())?;
+        motion.report.self_collision = Some(self_collision(
+            wb.model(),
+            &cm,
+            &motion,
+            args.whole_body.collision_stride,
+        )?);
+        Some(start.elapsed().as_secs_f64())
+    } else {
+        None
+    };
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
+        "whole body on {} (nv = {}): {} steps of {:.1} ms in {:.3} s{}",
+        wb.model().name,
+        wb.model().nv,
+        motion.times.len() - 1,
+        1e3 * motion.dt,
+        ik_time,
+        match collision_time {
+            Some(t) => format!(", self-collision check {t:.3} s"),
+            None => String::new(),
+        }
+    )?;
+    motion.report.write_text(&mut out)?;
+    let write =
+        |name: &str, f: &dyn Fn(&mut Vec<u8>) -> std::io::Result<()>| -> anyhow::Result<()> {
+            let mut buf = Vec::new();
+            f(&mut buf)?;
+            write_file(&dir.join(name), &buf, inputs)
+        };
+    write("wholebody.csv", &|w| motion.write_csv(wb.model(), w))?;
+    write("wholebody.json", &|w| motion.write_json(wb.model(), w))?;
+    write("wholebody.svg", &|w| {
+        motion.write_svg(&settings.thresholds, w)
+    })?;
+    writeln!(
+        out,
+        "wrote wholebody.csv, wholebody.json, wholebody.svg to {}",
+        dir.display()
+    )?;
+    if let Some(f) = motion.report.failures.first() {
+        return Err(super::Failure(format!(
+            "the whole-body motion does not follow the plan: `{}` from t = {:.3} s (error {:.3e} > {:.1e}, level residual {:.3e}){}",
+            f.task,
+            f.time,
+            f.error,
+            f.threshold,
+            f.level_residual,
+            if motion.report.failures.len() > 1 {
+                format!(", and {} more task(s)", motion.report.failures.len() - 1)
+            } else {
+                String::new()
+            }
+        ))
+        .into());
+    }
+    if let Some(c) = motion
+        .report
+        .self_collision
+        .as_ref()
+        .filter(|c| c.colliding_samples > 0)
+    {
+        return Err(super::Failure(format!(
+            "the whole-body motion self-collides at {} sample(s), first minimum at t = {:.3} s ({} - {})",
+            c.colliding_samples, c.time, c.links.0, c.links.1
+        ))
+        .into());
+    }
+    Ok(())
 }
 
 /// The problem of a `problem.json` file (`None`: the file is not one, e.g. a scenario).

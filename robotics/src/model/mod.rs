@@ -553,6 +553,13 @@ pub struct RobotData {
     pub ag: nalgebra::Matrix6xX<f64>,
     /// Centroidal momentum `h_g = A_g v`.
     pub hg: nalgebra::Vector6<f64>,
+    /// Spatial velocity of each body, `[v_O; ω]` in world axes with `v_O` the velocity of the body point
+    /// at the world origin (Featherstone's convention), filled by [`crate::kinematics::update_velocities`].
+    pub body_velocities: Vec<[f64; 6]>,
+    /// Spatial acceleration of each body when every joint acceleration is zero (the velocity-product
+    /// terms, `J̇ v` in spatial form), same convention, filled by
+    /// [`crate::kinematics::update_velocities`].
+    pub body_bias_accelerations: Vec<[f64; 6]>,
     pub(crate) sub_mass: Vec<f64>,
     pub(crate) sub_first: Vec<V3<f64>>,
     pub(crate) sub_inertia: Vec<M3<f64>>,
@@ -573,6 +580,8 @@ impl RobotData {
             frame_jacobian: nalgebra::Matrix6xX::zeros(model.nv),
             ag: nalgebra::Matrix6xX::zeros(model.nv),
             hg: nalgebra::Vector6::zeros(),
+            body_velocities: vec![[0.0; 6]; nb],
+            body_bias_accelerations: vec![[0.0; 6]; nb],
             sub_mass: vec![0.0; nb],
             sub_first: vec![[0.0; 3]; nb],
             sub_inertia: vec![[[0.0; 3]; 3]; nb],
