@@ -29,19 +29,18 @@ use stride::robotics::wholebody::{
     WholeBodyError, WholeBodyInput, WholeBodyMotion, WholeBodySettings,
 };
 
+/// `../shared/robots` when the TALOS files are there (a printed skip otherwise, a failure when CI
+/// requires them: `crate::shared`).
 fn shared_robots() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/robots");
-    p.join("example-robot-data/robots/talos_data/robots/talos_reduced.urdf")
-        .exists()
-        .then_some(p)
+    crate::shared::shared_dir(
+        "robots",
+        "example-robot-data/robots/talos_data/robots/talos_reduced.urdf",
+    )
 }
 
 /// TALOS from `../shared` (`talos_reduced.urdf` + `talos.srdf`), or `None` with a printed reason.
 fn talos_urdf() -> Option<RobotModel> {
-    let Some(root) = shared_robots() else {
-        eprintln!("skipped: ../shared/robots (TALOS files) is absent");
-        return None;
-    };
+    let root = shared_robots()?;
     let dir = root.join("example-robot-data/robots/talos_data");
     let mut m = RobotModel::from_urdf_file(
         dir.join("robots/talos_reduced.urdf"),
