@@ -31,6 +31,7 @@ fn short_walk() -> Scenario {
         substeps: 4,
         initial_com: None,
         final_com: None,
+        whole_body: Default::default(),
     }
 }
 

@@ -13,6 +13,7 @@ use robotics::locomotion::{
 };
 use robotics::model::{HumanoidPreset, PackageResolver, RobotModel, RootJoint, Srdf};
 use robotics::occupancy::{OccupancyModel, ShippedMixtures};
+use robotics::wholebody::{MomentumTask, WholeBodySettings};
 
 /// The robot: a built-in class, or a URDF (with its SRDF).
 #[derive(Debug, Clone, Default, Args)]
@@ -258,6 +259,43 @@ impl PlanArgs {
             settings.w_height = w;
         }
         Ok(())
+    }
+}
+
+/// The whole-body stage after a centroidal solve (`stride solve --whole-body`).
+#[derive(Debug, Clone, Args)]
+pub struct WholeBodyArgs {
+    /// Also compute the whole-body motion (second-order hierarchical inverse kinematics tracking the
+    /// plan) and write wholebody.csv, wholebody.json and wholebody.svg.
+    #[arg(long)]
+    pub whole_body: bool,
+    /// Control rate of the whole-body motion (Hz).
+    #[arg(long, default_value_t = 200.0, requires = "whole_body")]
+    pub ik_rate: f64,
+    /// Height of a foot swing above the higher of its two surfaces (m).
+    #[arg(long, default_value_t = 0.05, requires = "whole_body")]
+    pub clearance: f64,
+    /// Also track the plan's angular momentum (level 2, through A_g) with this weight.
+    #[arg(long, requires = "whole_body")]
+    pub track_angular_momentum: Option<f64>,
+    /// Check self-collision at every N-th sample (0: not at all).
+    #[arg(long, default_value_t = 1, requires = "whole_body")]
+    pub collision_stride: usize,
+}
+
+impl WholeBodyArgs {
+    /// The settings these options give.
+    pub fn settings(&self) -> WholeBodySettings {
+        let mut s = WholeBodySettings {
+            rate: self.ik_rate,
+            angular_momentum: self.track_angular_momentum.map(|weight| MomentumTask {
+                weight,
+                damping: 10.0,
+            }),
+            ..WholeBodySettings::default()
+        };
+        s.swings.surface_clearance = self.clearance;
+        s
     }
 }
 

@@ -48,7 +48,10 @@ use crate::cwc::{ApproxSettings, CwcError, LorentzApproximation, WrenchCone, Wre
 use crate::occupancy::{GaussianMixture, GmmCost, OccupancyError, OccupancyModel, RigidTransform};
 
 pub use report::{Checks, Summary};
-pub use scenario::{BUILTIN_SCENARIOS, BoxSettings, KinematicBox, RobotSpec, Scenario};
+pub use scenario::{
+    BUILTIN_SCENARIOS, BoxSettings, KinematicBox, RobotSpec, Scenario, SwingWaypoints, Waypoint,
+    WholeBodyInput,
+};
 
 /// Errors of the locomotion layer (bad input; solver outcomes are statuses, not errors).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -523,6 +523,9 @@ pub struct Scenario {
     /// Final CoM (default: above the final feet at the standing height).
     #[serde(default)]
     pub final_com: Option<[f64; 3]>,
+    /// What the whole-body stage needs beyond the plan (user swing waypoints); absent by default.
+    #[serde(default, skip_serializing_if = "WholeBodyInput::is_empty")]
+    pub whole_body: WholeBodyInput,
 }
 
 fn default_ips() -> f64 {
@@ -546,6 +549,7 @@ impl Scenario {
             substeps: default_substeps(),
             initial_com: None,
             final_com: None,
+            whole_body: WholeBodyInput::default(),
         }
     }
 
@@ -767,5 +771,49 @@ impl Scenario {
             }
         }
         Ok(())
+    }
+}
+
+/// One waypoint of a user swing: a position at a fraction of the swing's duration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Waypoint {
+    /// Fraction of the swing, strictly between 0 (take-off) and 1 (landing).
+    pub at: f64,
+    /// World position of the end-effector frame (m).
+    pub position: [f64; 3],
+}
+
+/// User waypoints for one swing, read from a scenario file's `"whole_body"` object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SwingWaypoints {
+    /// End effector.
+    pub effector: String,
+    /// Which of its swings (0-based, in time order).
+    pub swing: usize,
+    /// Waypoints, in increasing `at`.
+    pub waypoints: Vec<Waypoint>,
+}
+
+/// The optional `"whole_body"` object of a scenario file, read by the whole-body stage (`stride solve
+/// --whole-body`) and ignored by the centroidal OCP:
+///
+/// ```json
+/// "whole_body": { "swings": [ { "effector": "right_foot", "swing": 0,
+///                               "waypoints": [ { "at": 0.5, "position": [0.12, -0.095, 0.08] } ] } ] }
+/// ```
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WholeBodyInput {
+    /// User waypoints of some swings; the default generator makes the others.
+    #[serde(default)]
+    pub swings: Vec<SwingWaypoints>,
+}
+
+impl WholeBodyInput {
+    /// No user input: every swing from the default generator.
+    pub fn is_empty(&self) -> bool {
+        self.swings.is_empty()
     }
 }
