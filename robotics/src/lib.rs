@@ -5,6 +5,7 @@ pub mod centroidal;
 pub mod collision;
 pub mod contact;
 pub mod cwc;
+pub mod gait;
 pub mod json;
 pub mod kinematics;
 pub mod locomotion;
