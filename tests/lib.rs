@@ -4,6 +4,7 @@ mod cli;
 mod contact;
 mod cwc;
 mod fuzz;
+mod gait;
 mod locomotion;
 mod model;
 mod mpc;

@@ -2,9 +2,11 @@
 use clap::{Parser, Subcommand};
 
 pub mod bench;
+pub mod com;
 pub mod cwc;
 #[cfg(test)]
 mod fuzz_tests;
+pub mod gait;
 pub mod inspect;
 pub mod learn;
 pub mod mpc;
@@ -54,8 +56,12 @@ pub struct Cli {
 pub enum Command {
     /// Solve every bundled scenario in both formulations: thesis Table 4.1 columns.
     Bench(bench::BenchArgs),
+    /// Centre of mass of a C3D walking trial by complementary filtering (thesis ch. 2): CSV and SVG.
+    Com(com::ComCommandArgs),
     /// Centroidal wrench cone of a contact phase: approximations, containment table, LIPM section SVG.
     Cwc(cwc::CwcArgs),
+    /// Curtate-cycloid model of a C3D walking trial's CoM and the gait segmentation (thesis ch. 3).
+    Gait(gait::GaitArgs),
     /// Print a robot's mass, CoM and frames as JSON.
     Inspect(inspect::InspectArgs),
     /// Learn CoM occupancy mixtures per end-effector (sampling, EM, KL selection), write JSON and SVGs.
@@ -93,7 +99,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     });
     match command {
         Command::Bench(a) => bench::run(a),
+        Command::Com(a) => com::run(a),
         Command::Cwc(a) => cwc::run(a),
+        Command::Gait(a) => gait::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Learn(a) => learn::run(a),
         Command::Mpc(a) => mpc::run(a),

@@ -178,7 +178,7 @@ impl ComAnalysis {
                 .collect()
         };
         let (fm, km) = (pick(&fused), pick(&signals.kinematic));
-        let fused_minus_kinematic = error_stats(&fm, &km, 0);
+        let fused_minus_kinematic = error_stats(&fm, &km, 0..fm.len());
         let mut mean_offset = [0.0; 3];
         for (f, k) in fm.iter().zip(&km) {
             for a in 0..3 {

@@ -11,6 +11,8 @@
 //!
 //! The fit (§3.2.7, eq. 3.3) is a nonlinear least squares on the forward and vertical coordinates
 //! together, solved by Levenberg-Marquardt with the analytic Jacobian and Marquardt's diagonal scaling.
+//! `ω` is kept in [`FitSettings::frequency_range`] (a projected step): over a short window a huge, slow
+//! wheel can otherwise mimic the data, which the shared form does when it cannot fit them.
 //! It starts from a grid search of the frequency on the vertical signal (linear least squares of
 //! `z0 - a cos ωt - b sin ωt` at each candidate `ω`), then a linear least squares of `x` for `x0`, `R`,
 //! `r_x` at that `θ(t)`.
@@ -112,7 +114,7 @@ pub struct FitSettings {
     pub max_iterations: usize,
     /// Stop when a step changes the cost by less than this fraction (and the step is small).
     pub tolerance: f64,
-    /// Frequency search range of the wheel (Hz, one wheel turn per step).
+    /// Range of the wheel's frequency `ω / 2π` (Hz, one turn per step), for the start and the fit.
     pub frequency_range: (f64, f64),
 }
 
@@ -332,6 +334,10 @@ pub fn fit(
     let mut r = residuals(form, &p, t, x, z, t_start, Some(&mut jac));
     let mut cost = r.norm_squared();
     let mut lambda = 1e-3;
+    let (w_lo, w_hi) = (
+        2.0 * PI * settings.frequency_range.0,
+        2.0 * PI * settings.frequency_range.1,
+    );
     let (mut iterations, mut converged) = (0, false);
     while iterations < settings.max_iterations {
         iterations += 1;
@@ -348,7 +354,11 @@ pub fn fit(
                 continue;
             };
             let step = ch.solve(&(-&g));
-            let trial: Vec<f64> = p.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
+            let mut trial: Vec<f64> = p.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
+            // ω stays in the search range: outside it the wheel is no longer a step's (a very slow,
+            // huge wheel can mimic a short window).
+            let last = trial.len() - 1;
+            trial[last] = trial[last].clamp(w_lo, w_hi);
             let rt = residuals(form, &trial, t, x, z, t_start, None);
             let ct = rt.norm_squared();
             if ct <= cost {

@@ -45,7 +45,7 @@ pub use plates::{ForcePlate, PlateKind, PlateSeries};
 pub use recording::{Markers, ReadSettings, Recording};
 pub use segmentation::{ContactEvent, EventKind, SegmentationRow};
 pub use signals::{ComSignals, SignalSettings};
-pub use simulate::{ErrorModel, ErrorStats, GroundTruth, Measurements};
+pub use simulate::{ErrorModel, ErrorStats, GroundTruth, Measurements, Validation};
 
 use std::path::PathBuf;
 

@@ -24,6 +24,8 @@
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 use rand_distr::StandardNormal;
 
+use super::complementary::{ComplementaryFilter, FilterSettings};
+use super::kalman::{KalmanFilter, KalmanSettings};
 use super::signals::{GRAVITY, central_axis_projection};
 use super::{GaitError, Vec3, add, cross, rms, scale, sub};
 use crate::locomotion::{LocomotionSolution, ResolvedProblem};
@@ -133,7 +135,7 @@ impl GroundTruth {
         self.com.is_empty()
     }
 
-    /// `L_dot` about the CoM (eq. 2.6): `nu - m c x (c_ddot - g)`... with the gravity field `g`.
+    /// `L_dot` about the CoM (eq. 2.6): `nu - m c x (c_ddot - g)` with the gravity field `g`.
     pub fn angular_momentum_rate(&self) -> Vec<Vec3> {
         (0..self.len())
             .map(|k| {
@@ -285,26 +287,109 @@ pub struct ErrorStats {
     pub max: Vec3,
 }
 
-/// Error statistics of `estimate - truth` over the samples from `skip` on.
-pub fn error_stats(estimate: &[Vec3], truth: &[Vec3], skip: usize) -> ErrorStats {
-    let rms_a = |a: usize| {
-        rms(estimate
-            .iter()
-            .zip(truth)
-            .skip(skip)
-            .map(|(e, t)| e[a] - t[a]))
-    };
+/// Error statistics of `estimate - truth` over the samples of `range`.
+pub fn error_stats(estimate: &[Vec3], truth: &[Vec3], range: std::ops::Range<usize>) -> ErrorStats {
+    let pairs = || estimate[range.clone()].iter().zip(&truth[range.clone()]);
+    let rms_a = |a: usize| rms(pairs().map(|(e, t)| e[a] - t[a]));
     let max_a = |a: usize| {
-        estimate
-            .iter()
-            .zip(truth)
-            .skip(skip)
+        pairs()
             .map(|(e, t)| (e[a] - t[a]).abs())
             .fold(0.0, f64::max)
     };
     ErrorStats {
         rms: std::array::from_fn(rms_a),
         max: std::array::from_fn(max_a),
+    }
+}
+
+/// The errors of every signal and estimator on a simulated walk (§2.5.4).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Validation {
+    /// Kinematic CoM `c~` alone (m).
+    pub kinematic: ErrorStats,
+    /// Acceleration from the forces (m/s²).
+    pub acceleration: ErrorStats,
+    /// Projection `c~_p` alone (m).
+    pub projection: ErrorStats,
+    /// Complementary filter, online (m).
+    pub complementary: ErrorStats,
+    /// Complementary filter, offline (m).
+    pub complementary_offline: ErrorStats,
+    /// Kalman filter (m).
+    pub kalman: ErrorStats,
+    /// Samples left out at each end (the filters' start-up).
+    pub skip: usize,
+    /// The online complementary estimate.
+    pub complementary_estimate: Vec<Vec3>,
+    /// The offline complementary estimate.
+    pub offline_estimate: Vec<Vec3>,
+    /// The Kalman estimate.
+    pub kalman_estimate: Vec<Vec3>,
+}
+
+impl Validation {
+    /// Filters the measurements of `truth` with the complementary filter (`filter`, both modes) and
+    /// the Kalman filter whose `R` holds the error model's variances, and scores everything against
+    /// the truth, leaving out `skip_seconds` at each end.
+    ///
+    /// # Errors
+    /// The filters' setting and length errors; [`GaitError::TooShort`] when nothing is left to score.
+    pub fn run(
+        truth: &GroundTruth,
+        meas: &Measurements,
+        model: &ErrorModel,
+        filter: FilterSettings,
+        skip_seconds: f64,
+    ) -> Result<Self, GaitError> {
+        let n = truth.len();
+        let skip = (skip_seconds * truth.rate).round() as usize;
+        if n <= 2 * skip + 1 {
+            return Err(GaitError::TooShort {
+                what: "simulated trial after the start-up".into(),
+                got: n,
+                needed: 2 * skip + 2,
+            });
+        }
+        let r = skip..n - skip;
+        let on = ComplementaryFilter::new(
+            FilterSettings {
+                offline: false,
+                ..filter
+            },
+            truth.rate,
+        )?
+        .filter(&meas.kinematic, &meas.acceleration, &meas.projection)?;
+        let off = ComplementaryFilter::new(
+            FilterSettings {
+                offline: true,
+                ..filter
+            },
+            truth.rate,
+        )?
+        .filter(&meas.kinematic, &meas.acceleration, &meas.projection)?;
+        let ks = KalmanSettings {
+            sigma_jerk: 1.0,
+            sigma_kinematic: model.kinematic_noise,
+            sigma_acceleration: model.force_noise / truth.mass,
+            sigma_projection: model.moment_noise / (truth.mass * GRAVITY),
+        };
+        let kf = KalmanFilter::new(ks, truth.rate)?.filter(
+            &meas.kinematic,
+            &meas.acceleration,
+            &meas.projection,
+        )?;
+        Ok(Validation {
+            kinematic: error_stats(&meas.kinematic, &truth.com, r.clone()),
+            acceleration: error_stats(&meas.acceleration, &truth.acceleration, r.clone()),
+            projection: error_stats(&meas.projection, &truth.com, r.clone()),
+            complementary: error_stats(&on, &truth.com, r.clone()),
+            complementary_offline: error_stats(&off, &truth.com, r.clone()),
+            kalman: error_stats(&kf, &truth.com, r),
+            skip,
+            complementary_estimate: on,
+            offline_estimate: off,
+            kalman_estimate: kf,
+        })
     }
 }
 

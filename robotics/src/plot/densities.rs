@@ -73,7 +73,7 @@ pub(crate) fn ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
 
 /// Axes frame, ticks and labels of one panel whose plot area starts at `(x0, y0)`.
 #[allow(clippy::too_many_arguments)]
-fn axes(
+pub(crate) fn axes(
     svg: &mut String,
     x0: f64,
     y0: f64,

@@ -3,6 +3,7 @@
 pub mod cones;
 pub mod contour;
 pub mod densities;
+pub mod gait;
 
 pub use cones::{SectionCurve, SectionSettings, lipm_section, write_section_svg};
 
