@@ -2,6 +2,7 @@
 use criterion::{criterion_group, criterion_main};
 
 mod cwc;
+mod gait;
 mod kinematics;
 mod locomotion;
 mod occupancy;
@@ -11,6 +12,8 @@ criterion_group!(
     benches,
     ocp::benches,
     cwc::bench,
+    gait::filters,
+    gait::cycloid,
     kinematics::bench,
     locomotion::bench,
     locomotion::mpc_step,
