@@ -18,7 +18,7 @@
 //! `r_x` at that `θ(t)`.
 
 use super::GaitError;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use std::f64::consts::PI;
 
 /// Which curve.
@@ -147,6 +147,9 @@ pub struct CycloidFit {
     pub iterations: usize,
     /// Whether the stopping test was met within the iteration limit.
     pub converged: bool,
+    /// Whether `ω` ended on a bound of [`FitSettings::frequency_range`]: the form found no wheel of
+    /// a step's frequency, and its parameters describe a window-filling arc rather than a gait.
+    pub omega_at_bound: bool,
     /// Samples fitted.
     pub samples: usize,
     /// First and last time fitted (s).
@@ -245,18 +248,28 @@ fn initial(t: &[f64], x: &[f64], z: &[f64], settings: &FitSettings) -> CycloidPa
             t_start,
         },
     );
+    // Per frequency, the least squares on (1, cos ωτ, sin ωτ) by its 3x3 normal equations (well
+    // conditioned: over a window of a turn or more the columns are near orthogonal), then the
+    // residual summed directly rather than by the cancelling `b·b - x·Aᵀb`.
     let grid = 400;
+    let (mut cos, mut sin) = (vec![0.0; n], vec![0.0; n]);
     for g in 0..=grid {
         let w = 2.0 * PI * (f0 + (f1 - f0) * g as f64 / grid as f64);
-        let a = DMatrix::from_fn(n, 3, |k, j| {
-            let tau = t[k] - t_start;
-            [1.0, (w * tau).cos(), (w * tau).sin()][j]
-        });
-        let b = DVector::from_column_slice(z);
-        let Ok(sol) = a.clone().svd(true, true).solve(&b, 1e-12) else {
+        let mut ata = Matrix3::zeros();
+        let mut atb = Vector3::zeros();
+        for k in 0..n {
+            let (s, c) = (w * (t[k] - t_start)).sin_cos();
+            (cos[k], sin[k]) = (c, s);
+            let row = Vector3::new(1.0, c, s);
+            ata += row * row.transpose();
+            atb += row * z[k];
+        }
+        let Some(sol) = ata.cholesky().map(|ch| ch.solve(&atb)) else {
             continue;
         };
-        let res = (&a * &sol - &b).norm_squared();
+        let res: f64 = (0..n)
+            .map(|k| (sol[0] + sol[1] * cos[k] + sol[2] * sin[k] - z[k]).powi(2))
+            .sum();
         if res < best.0 {
             let (c, ca, sb) = (sol[0], sol[1], sol[2]);
             let r = (ca * ca + sb * sb).sqrt();
@@ -383,6 +396,7 @@ pub fn fit(
         }
     }
     let params = unpack(form, &p, t_start);
+    let omega_at_bound = params.omega <= w_lo * (1.0 + 1e-9) || params.omega >= w_hi * (1.0 - 1e-9);
     let (ex, ez) = (r.rows(0, n), r.rows(n, n));
     let rms_x = (ex.norm_squared() / n as f64).sqrt();
     let rms_z = (ez.norm_squared() / n as f64).sqrt();
@@ -396,6 +410,7 @@ pub fn fit(
         max_error,
         iterations,
         converged,
+        omega_at_bound,
         samples: n,
         span: (t[0], t[n - 1]),
     })
@@ -482,7 +497,17 @@ mod tests {
                 "{form}: {d:?} {dth} ({} it)",
                 f.iterations
             );
-            assert!(f.converged && f.rms < 1e-9, "{f:?}");
+            assert!(f.converged && f.rms < 1e-9 && !f.omega_at_bound, "{f:?}");
+            // With the true frequency (1.85 Hz) just above the search range, inside the main lobe
+            // of the 1.5 s window's spectrum (half-width 1/1.5 s), the cost falls towards 1.85 Hz
+            // all across the range: LM ends on its upper bound, and the fit says so.
+            let narrow = FitSettings {
+                frequency_range: (1.5, 1.7),
+                ..FitSettings::default()
+            };
+            let f = fit(&t, &x, &z, form, None, &narrow).unwrap();
+            assert!(f.omega_at_bound, "{f:?}");
+            assert!((f.params.omega - 2.0 * PI * 1.7).abs() < 1e-9, "{f:?}");
         }
     }
 

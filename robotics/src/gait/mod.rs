@@ -24,6 +24,8 @@
 //! Units: metres, seconds, newtons, newton-metres; moments are about the lab origin. The library
 //! never prints or writes files: the CLI does, from the values returned here.
 
+#[cfg(test)]
+mod alloc_tests;
 pub mod analysis;
 pub mod anthropometry;
 pub mod complementary;
