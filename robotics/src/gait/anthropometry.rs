@@ -174,18 +174,18 @@ fn fill_gaps(p: &[Option<Vec3>], max: usize) -> Result<(Track, usize), (usize, u
     let mut last: Option<usize> = None;
     for k in 0..p.len() {
         if p[k].is_some() {
-            if let Some(j) = last {
-                if k > j + 1 {
-                    let len = k - j - 1;
-                    if len > max {
-                        return Err((j + 1, len));
-                    }
-                    let (a, b) = (p[j].unwrap(), p[k].unwrap());
-                    for (m, slot) in out.iter_mut().enumerate().take(k).skip(j + 1) {
-                        *slot = Some(lerp(a, b, (m - j) as f64 / (k - j) as f64));
-                    }
-                    filled += len;
+            if let Some(j) = last
+                && k > j + 1
+            {
+                let len = k - j - 1;
+                if len > max {
+                    return Err((j + 1, len));
                 }
+                let (a, b) = (p[j].unwrap(), p[k].unwrap());
+                for (m, slot) in out.iter_mut().enumerate().take(k).skip(j + 1) {
+                    *slot = Some(lerp(a, b, (m - j) as f64 / (k - j) as f64));
+                }
+                filled += len;
             }
             last = Some(k);
         }

@@ -19,6 +19,8 @@
 //! Modes: **online** (causal, one forward pass) and **offline** (§2.6.3: the mean of a forward pass and
 //! of a pass over the time-reversed signals, which cancels the phase of the filters' errors; the
 //! acceleration keeps its sign under time reversal, the velocity flips).
+// The 3x3 and 4x4 state-space algebra reads as the equations with indices.
+#![allow(clippy::needless_range_loop)]
 
 use super::{GaitError, Vec3};
 use nalgebra::SMatrix;

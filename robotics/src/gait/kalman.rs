@@ -7,6 +7,8 @@
 //! with the variances of the measurement noise. The axes share `Q` and `R`, so one covariance
 //! recursion serves all three. The filter is causal; it starts from `c~_0`, the slope of `c~` over the
 //! first 0.2 s (taken back to `t = 0` with the mean acceleration) and `c_ddot~_0`, with a covariance of `R`'s size.
+// The 3x3 and 4x4 state-space algebra reads as the equations with indices.
+#![allow(clippy::needless_range_loop)]
 
 use super::{GaitError, Vec3};
 
@@ -61,7 +63,7 @@ fn inverse(a: &M3) -> Option<M3> {
         a[r0][c0] * a[r1][c1] - a[r0][c1] * a[r1][c0]
     };
     let det = a[0][0] * c(0, 0) + a[0][1] * c(0, 1) + a[0][2] * c(0, 2);
-    if !(det.abs() > 0.0) {
+    if det.is_nan() || det == 0.0 {
         return None;
     }
     Some(std::array::from_fn(|i| {

@@ -48,19 +48,19 @@ pub fn contact_events(series: &[PlateSeries], up: Vec3, threshold: f64) -> Vec<C
             let t = (k as f64 - 1.0 + a / (a - b)) / s.rate;
             if b > 0.0 {
                 on = Some(t);
-            } else if let Some(t0) = on.take() {
-                if t - t0 >= 0.05 {
-                    out.push(ContactEvent {
-                        plate: p,
-                        kind: EventKind::Onset,
-                        time: t0,
-                    });
-                    out.push(ContactEvent {
-                        plate: p,
-                        kind: EventKind::Offset,
-                        time: t,
-                    });
-                }
+            } else if let Some(t0) = on.take()
+                && t - t0 >= 0.05
+            {
+                out.push(ContactEvent {
+                    plate: p,
+                    kind: EventKind::Onset,
+                    time: t0,
+                });
+                out.push(ContactEvent {
+                    plate: p,
+                    kind: EventKind::Offset,
+                    time: t,
+                });
             }
         }
     }

@@ -169,14 +169,14 @@ impl ComSignals {
                 threshold: rec.contact_threshold,
             });
         }
-        if let Some(m) = settings.mass {
-            if !(m.is_finite() && m > 0.0) {
-                return Err(GaitError::InvalidSetting {
-                    field: "mass".into(),
-                    value: m.to_string(),
-                    reason: "must be a positive number of kg".into(),
-                });
-            }
+        if let Some(m) = settings.mass
+            && !(m.is_finite() && m > 0.0)
+        {
+            return Err(GaitError::InvalidSetting {
+                field: "mass".into(),
+                value: m.to_string(),
+                reason: "must be a positive number of kg".into(),
+            });
         }
         // The longest run of frames with a kinematic CoM.
         let (lo, hi) = longest_run(&kin.com.iter().map(|c| c.is_some()).collect::<Vec<_>>());
@@ -492,12 +492,12 @@ mod tests {
             .iter()
             .map(|t| [0.0, 0.0, m * (-0.03 * w * w * (w * t).sin() + GRAVITY)])
             .collect();
-        let (est, src) = estimate_mass(&time, &kin, &force, &vec![true; 200]).unwrap();
+        let (est, src) = estimate_mass(&time, &kin, &force, &[true; 200]).unwrap();
         // Trapezoid double integration at 200 Hz: relative error O((w dt)²) ~ 1e-3.
         assert!((est - m).abs() < 0.05 * 1.0, "{est}");
         assert!(matches!(src, MassSource::Estimated { frames: 200, .. }));
         assert_eq!(
-            estimate_mass(&time, &kin, &force, &vec![false; 200])
+            estimate_mass(&time, &kin, &force, &[false; 200])
                 .unwrap_err()
                 .0,
             0
