@@ -4,13 +4,13 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
 use robotics::gait::signals::MassSource;
 use robotics::gait::{ComAnalysis, ComSettings, FilterSettings, Recording, SignalSettings};
 use robotics::plot::gait::write_com_svg;
 
 use super::options::OutArgs;
+use super::output::{Inputs, Outputs};
 
 /// The options `com` and `gait` share.
 #[derive(Debug, Clone, Args)]
@@ -153,23 +153,20 @@ pub fn print_summary(out: &mut dyn Write, rec: &Recording, a: &ComAnalysis) -> a
 
 /// Runs the subcommand.
 pub fn run(args: ComCommandArgs) -> anyhow::Result<()> {
+    let stem = args.com.stem();
+    let (csv_name, svg_name) = (format!("{stem}_com.csv"), format!("{stem}_com.svg"));
+    let inputs = Inputs::new([args.com.file.as_path()]);
+    let mut outputs = Outputs::new(&args.out.out, &[&csv_name, &svg_name], &inputs)?;
     let rec = args.com.recording()?;
     let a = ComAnalysis::run(&rec, &args.com.settings())?;
-    let dir = args.out.create()?;
-    let stem = args.com.stem();
     let mut out = std::io::stdout().lock();
     print_summary(&mut out, &rec, &a)?;
-    let csv = dir.join(format!("{stem}_com.csv"));
-    let mut f = std::io::BufWriter::new(
-        std::fs::File::create(&csv).with_context(|| format!("creating `{}`", csv.display()))?,
+    let mut csv = String::from(
+        "t,measured,kin_x,kin_y,kin_z,acc_x,acc_y,acc_z,proj_x,proj_y,proj_z,fused_x,fused_y,fused_z,kalman_x,kalman_y,kalman_z,force_x,force_y,force_z\n",
     );
-    writeln!(
-        f,
-        "t,measured,kin_x,kin_y,kin_z,acc_x,acc_y,acc_z,proj_x,proj_y,proj_z,fused_x,fused_y,fused_z,kalman_x,kalman_y,kalman_z,force_x,force_y,force_z"
-    )?;
     let s = &a.signals;
     for k in 0..s.len() {
-        let mut row = format!("{:.6},{}", s.time[k], u8::from(s.measured[k]));
+        csv.push_str(&format!("{:.6},{}", s.time[k], u8::from(s.measured[k])));
         for v in [
             s.kinematic[k],
             s.acceleration[k],
@@ -179,16 +176,13 @@ pub fn run(args: ComCommandArgs) -> anyhow::Result<()> {
             s.force[k],
         ] {
             for x in v {
-                row.push_str(&format!(",{x:.6}"));
+                csv.push_str(&format!(",{x:.6}"));
             }
         }
-        writeln!(f, "{row}")?;
+        csv.push('\n');
     }
-    f.flush()?;
-    let svg = dir.join(format!("{stem}_com.svg"));
-    let mut g = std::io::BufWriter::new(
-        std::fs::File::create(&svg).with_context(|| format!("creating `{}`", svg.display()))?,
-    );
+    outputs.stage(&csv_name, csv.as_bytes())?;
+    let mut svg = Vec::new();
     write_com_svg(
         &a,
         &format!(
@@ -200,9 +194,11 @@ pub fn run(args: ComCommandArgs) -> anyhow::Result<()> {
                 "online"
             }
         ),
-        &mut g,
+        &mut svg,
     )?;
-    g.flush()?;
-    writeln!(out, "wrote {} and {}", csv.display(), svg.display())?;
+    outputs.stage(&svg_name, &svg)?;
+    let dir = outputs.dir().to_path_buf();
+    let written = outputs.commit()?;
+    writeln!(out, "wrote {} to {}", written.join(", "), dir.display())?;
     Ok(())
 }

@@ -11,7 +11,19 @@ use rand::{RngExt, SeedableRng};
 use super::{Cli, Command};
 
 /// Valid command lines, one or more per subcommand.
-const SEEDS: [&[&str]; 9] = [
+const SEEDS: [&[&str]; 11] = [
+    &[
+        "com",
+        "t.c3d",
+        "--mass",
+        "72.5",
+        "--offline",
+        "--f1",
+        "4",
+        "--out",
+        "o",
+    ],
+    &["gait", "t.c3d", "--f2", "0.4", "--out", "o"],
     &[
         "solve",
         "walk",

@@ -3,13 +3,13 @@
 //! the segmentation table against the force plates' contact events, and the figure.
 use std::io::Write;
 
-use anyhow::Context;
 use clap::Args;
 use robotics::gait::{CycloidFit, EventKind, FitSettings, GaitAnalysis};
 use robotics::plot::gait::write_cycloid_svg;
 
 use super::com::{ComArgs, print_summary};
 use super::options::OutArgs;
+use super::output::{Inputs, Outputs};
 
 /// Arguments of `stride gait`.
 #[derive(Debug, Args)]
@@ -45,11 +45,21 @@ fn fit_row(label: &str, f: &CycloidFit) -> String {
 
 /// Runs the subcommand.
 pub fn run(args: GaitArgs) -> anyhow::Result<()> {
+    let stem = args.com.stem();
+    let names = [
+        format!("{stem}_cycloid.csv"),
+        format!("{stem}_segmentation.csv"),
+        format!("{stem}_cycloid.svg"),
+    ];
+    let inputs = Inputs::new([args.com.file.as_path()]);
+    let mut outputs = Outputs::new(
+        &args.out.out,
+        &names.iter().map(String::as_str).collect::<Vec<_>>(),
+        &inputs,
+    )?;
     let rec = args.com.recording()?;
     let fit_settings = FitSettings::default();
     let g = GaitAnalysis::run(&rec, &args.com.settings(), &fit_settings)?;
-    let dir = args.out.create()?;
-    let stem = args.com.stem();
     let mut out = std::io::stdout().lock();
     print_summary(&mut out, &rec, &g.com)?;
     let header = "window,form,t_start,t_end,R,r_x,r_z,z0,omega,theta0,rms_x_mm,rms_z_mm,rms_mm,max_mm,iterations,converged,omega_at_bound";
@@ -108,9 +118,7 @@ pub fn run(args: GaitArgs) -> anyhow::Result<()> {
             fit_settings.frequency_range.0, fit_settings.frequency_range.1
         )?;
     }
-    let fits = dir.join(format!("{stem}_cycloid.csv"));
-    std::fs::write(&fits, table.join("\n") + "\n")
-        .with_context(|| format!("writing `{}`", fits.display()))?;
+    outputs.stage(&names[0], (table.join("\n") + "\n").as_bytes())?;
 
     writeln!(
         out,
@@ -162,26 +170,17 @@ pub fn run(args: GaitArgs) -> anyhow::Result<()> {
             ms(b.to_lowest)
         ));
     }
-    let segp = dir.join(format!("{stem}_segmentation.csv"));
-    std::fs::write(&segp, seg.join("\n") + "\n")
-        .with_context(|| format!("writing `{}`", segp.display()))?;
-    let svg = dir.join(format!("{stem}_cycloid.svg"));
-    let mut w = std::io::BufWriter::new(
-        std::fs::File::create(&svg).with_context(|| format!("creating `{}`", svg.display()))?,
-    );
+    outputs.stage(&names[1], (seg.join("\n") + "\n").as_bytes())?;
+    let mut svg = Vec::new();
     write_cycloid_svg(
         &g,
         &format!("{stem} - curtate cycloid of the fused CoM"),
-        &mut w,
+        &mut svg,
     )?;
-    w.flush()?;
-    writeln!(
-        out,
-        "\nwrote {}, {} and {}",
-        fits.display(),
-        segp.display(),
-        svg.display()
-    )?;
+    outputs.stage(&names[2], &svg)?;
+    let dir = outputs.dir().to_path_buf();
+    let written = outputs.commit()?;
+    writeln!(out, "\nwrote {} to {}", written.join(", "), dir.display())?;
     Ok(())
 }
 
