@@ -7,6 +7,7 @@ and the script exits 1. Nothing in the checkout is touched.
 
     python3 scripts/mutation_check.py            # all five (about 5 minutes each on 2 cores)
     python3 scripts/mutation_check.py --only cone-row --filter locomotion::
+    python3 scripts/mutation_check.py --integration-only --no-baseline   # quicker
 
 Each mutation names one exact piece of source text and its replacement; if the text is no longer in
 the file (the code moved), the script says so and stops, so the list stays true to the code.
@@ -73,6 +74,9 @@ def main():
     ap.add_argument("--filter", default=None, help="test-name filter passed to the test binaries")
     ap.add_argument("--target-dir", default=None, help="cargo target directory (default: a scratch one)")
     ap.add_argument("--keep", action="store_true", help="keep the scratch worktree and logs")
+    ap.add_argument("--integration-only", action="store_true",
+                    help="run only the integration-test binary (tests/lib.rs: every area, robotics and ocp included) instead of the whole workspace")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the run of the unmutated suite (when it is known to pass)")
     a = ap.parse_args()
     repo = subprocess.check_output(["git", "rev-parse", "--show-toplevel"], text=True).strip()
     scratch = tempfile.mkdtemp(prefix="stride-mutants-")
@@ -84,18 +88,19 @@ def main():
     shared = os.path.join(os.path.dirname(repo), "shared")
     if os.path.isdir(shared) and not os.path.exists(os.path.join(scratch, "shared")):
         os.symlink(shared, os.path.join(scratch, "shared"))
-    cmd = ["cargo", "test", "--workspace", "--no-fail-fast"]
+    cmd = ["cargo", "test", "--no-fail-fast"] + (["--test", "lib"] if a.integration_only else ["--workspace"])
     if a.filter:
         cmd += ["--", a.filter]
     chosen = [m for m in MUTATIONS if not a.only or m["name"] in a.only]
     results = []
     try:
-        print(f"baseline: {' '.join(cmd)} in {wt}", flush=True)
-        rc, out = run(cmd, wt, env, os.path.join(scratch, "baseline.log"))
-        base_failed = set(FAILED.findall(out))
-        if rc != 0 or base_failed:
-            print(f"the unmutated suite fails ({sorted(base_failed) or 'exit ' + str(rc)}): fix that first")
-            return 2
+        if not a.no_baseline:
+            print(f"baseline: {' '.join(cmd)} in {wt}", flush=True)
+            rc, out = run(cmd, wt, env, os.path.join(scratch, "baseline.log"))
+            base_failed = set(FAILED.findall(out))
+            if rc != 0 or base_failed:
+                print(f"the unmutated suite fails ({sorted(base_failed) or 'exit ' + str(rc)}): fix that first")
+                return 2
         for m in chosen:
             path = os.path.join(wt, m["file"])
             src = open(path).read()
