@@ -1,54 +1,17 @@
 //! The smallest complete OCP: move a unit mass by 1 m in 2 s, from rest to rest, with least effort.
 //!
 //! Run with `cargo run --release --example double_integrator`.
-use ocp::{Cone, Dynamics, Function, Guess, Phase, Problem, Scalar, Sqp, SqpSettings};
+use ocp::{Guess, Phase, Problem, Sqp, SqpSettings, dynamics, function};
 
-/// Position and velocity, driven by an acceleration.
-pub struct DoubleIntegrator;
-impl Dynamics for DoubleIntegrator {
-    fn nx(&self) -> usize {
-        2
-    }
-    fn nu(&self) -> usize {
-        1
-    }
-    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
-        dx[0] = x[1];
-        dx[1] = u[0];
-    }
-}
-
-/// The effort residual `u`: the running cost is ∫ u² dt.
-pub struct Effort;
-impl Function for Effort {
-    fn dim(&self) -> usize {
-        1
-    }
-    fn eval<D: Scalar>(&self, _x: &[D], u: &[D], _p: &[D], r: &mut [D]) {
-        r[0] = u[0];
-    }
-}
-
-/// At rest at position 1.
-pub struct AtTarget;
-impl Function for AtTarget {
-    fn dim(&self) -> usize {
-        2
-    }
-    fn eval<D: Scalar>(&self, x: &[D], _u: &[D], _p: &[D], g: &mut [D]) {
-        g[0] = x[0] - 1.0;
-        g[1] = x[1];
-    }
-}
-
-/// The problem: 20 intervals over 2 s, |u| <= 2.
+/// The problem: position and velocity driven by an acceleration `u`, 20 intervals over 2 s,
+/// least `∫ u² dt`, at rest at position 1 in the end, `|u| <= 2`.
 pub fn problem() -> Problem {
     Problem::builder()
         .phase(
-            Phase::new("move", DoubleIntegrator, 20)
+            Phase::new("move", dynamics!(2, 1, |x, u, _p| [x[1], u[0]]), 20)
                 .duration(2.0)
-                .running_least_squares("effort", Effort, &[1.0])
-                .terminal_constraint("at target", AtTarget, Cone::Zero(2))
+                .running_least_squares("effort", function!(1, |_x, u, _p| [u[0]]), &[1.0])
+                .final_state(&[1.0, 0.0])
                 .control_bounds(&[-2.0], &[2.0]),
         )
         .initial_state(&[0.0, 0.0])

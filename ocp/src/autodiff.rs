@@ -8,7 +8,35 @@
 use num_dual::{DualNum, DualSVec64, HyperDualSVec64};
 
 /// The scalar every user function is generic over: `f64` or any num-dual number built on `f64`.
-pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
+///
+/// Everything a user writes in `f64` works with the scalar on the left: `x * 2.0`, `x - 1.0`,
+/// `x / h`, `x.powi(3)`, `x.sqrt()`, `x.exp()`, `x.sin_cos()`, `x.atan2(y)`, ... (num-dual's
+/// [`DualNum`]). A constant on the *left* of a generic scalar cannot be supported by operators: Rust's
+/// orphan rule forbids `impl<D> Sub<D> for f64`, and a bound such as `where f64: Sub<Self>` on this
+/// trait would not be implied at the user's `D: Scalar`. So the constant-first forms are methods,
+/// named as Python names its reflected operators:
+///
+/// ```
+/// use ocp::Scalar;
+/// fn f<D: Scalar>(rho: D, h: D) -> D {
+///     rho.rsub(5.0) + h.powi(2).rdiv(3.0) + D::from(2.0) * h // 5 - ρ + 3 / h² + 2 h
+/// }
+/// let v = f(1.0, 2.0);
+/// assert!((v - (4.0 + 0.75 + 4.0)).abs() < 1e-15);
+/// ```
+/// `D::from(c)` turns a constant into a scalar wherever an expression needs one (`D::from(1.0)`).
+pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {
+    /// `c - self` (what `c - x` means in `f64`).
+    #[inline]
+    fn rsub(self, c: f64) -> Self {
+        -self + c
+    }
+    /// `c / self` (what `c / x` means in `f64`).
+    #[inline]
+    fn rdiv(self, c: f64) -> Self {
+        self.recip() * c
+    }
+}
 impl<T: DualNum<Primitive = f64> + Copy + Send + Sync> Scalar for T {}
 
 /// Width of a first-order chunk (directions per pass).

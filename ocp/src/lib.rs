@@ -69,6 +69,7 @@ pub mod problem;
 pub mod qp;
 pub mod serde_inf;
 pub mod sqp;
+pub mod suite;
 pub mod transcription;
 
 pub use autodiff::Scalar;

@@ -14,6 +14,7 @@ pub mod options;
 pub mod output;
 pub mod schema;
 pub mod solve;
+pub mod suite;
 
 /// A command that ran to its end with a result that is a failure (a solve that did not converge, an
 /// MPC run that lost balance): exit code 1. Every other error (invalid command line or input, an
@@ -80,6 +81,9 @@ pub enum Command {
     /// Solve the multi-contact centroidal OCP (thesis eq. 4.20) on a scenario, or re-solve a
     /// `problem.json`.
     Solve(solve::SolveArgs),
+    /// Solve the standard optimal-control benchmark problems (ocp::suite) under solver
+    /// configurations: table, suite.json, performance profiles (SVG).
+    Suite(suite::SuiteArgs),
     /// Spin on one core until standard input closes (the busy processes of `stride bench --busy`).
     #[command(hide = true)]
     BusyLoop,
@@ -107,6 +111,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Mpc(a) => mpc::run(a),
         Command::Schema(a) => schema::run(a),
         Command::Solve(a) => solve::run(a),
+        Command::Suite(a) => suite::run(a),
         Command::BusyLoop => bench::busy_loop(),
     }
 }

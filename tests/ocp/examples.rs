@@ -16,5 +16,3 @@ pub fn problems() -> Vec<(&'static str, ocp::Problem)> {
 pub fn cartpole_problem(intervals: usize) -> ocp::Problem {
     cartpole::problem(intervals)
 }
-
-pub use double_integrator::DoubleIntegrator;

@@ -1,6 +1,8 @@
 //! Tests of the `ocp` crate.
+mod api;
 mod derivatives;
 mod examples;
 mod models;
 mod sqp;
+mod suite;
 mod transcription;

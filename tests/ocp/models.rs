@@ -3,8 +3,20 @@
 #![allow(dead_code)]
 use ocp::{Affine, Cone, Dynamics, Function, Phase, Problem, Scalar};
 
-/// x' = v, v' = u (linear): the example's model.
-pub use super::examples::DoubleIntegrator;
+/// x' = v, v' = u (linear): the example's model, as a named type.
+pub struct DoubleIntegrator;
+impl Dynamics for DoubleIntegrator {
+    fn nx(&self) -> usize {
+        2
+    }
+    fn nu(&self) -> usize {
+        1
+    }
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], _p: &[D], dx: &mut [D]) {
+        dx[0] = x[1];
+        dx[1] = u[0];
+    }
+}
 
 /// Damped pendulum with a parameter: θ'' = -p0 sin θ - 0.1 θ' + u (nonlinear, global parameter).
 pub struct Pendulum;

@@ -33,6 +33,33 @@ fn clip(v: f64, b: Option<&(Vec<f64>, Vec<f64>)>, i: usize) -> f64 {
     }
 }
 
+/// Whether `v` lies outside `[l, u]` by more than rounding (a relative 1e-9).
+fn beyond(v: f64, l: f64, u: f64) -> bool {
+    v < l - 1e-9 * (1.0 + l.abs()) || v > u + 1e-9 * (1.0 + u.abs())
+}
+
+/// The first entry of `v` outside its box, as an error naming the phase, the variable and the node.
+fn outside(
+    k: usize,
+    ph: &super::Phase,
+    what: &str,
+    v: &[f64],
+    bounds: Option<&(Vec<f64>, Vec<f64>)>,
+    name: impl Fn(usize) -> String,
+) -> Result<()> {
+    let Some((l, u)) = bounds else {
+        return Ok(());
+    };
+    match (0..v.len()).find(|&j| beyond(v[j], l[j], u[j])) {
+        None => Ok(()),
+        Some(j) => Err(OcpError::InvalidValue {
+            what: format!("guess: phase {k} ('{}') {} {what}", ph.name, name(j)),
+            value: v[j].to_string(),
+            reason: format!("outside its bounds [{}, {}]", l[j], u[j]),
+        }),
+    }
+}
+
 impl Guess {
     /// A default guess: every node at the fixed initial state (or zero), clipped into the state
     /// bounds; zero controls clipped into the control bounds; the durations' initial values.
@@ -70,7 +97,9 @@ impl Guess {
     /// Checks every dimension and value against the problem.
     ///
     /// # Errors
-    /// [`OcpError::DimensionMismatch`] or [`OcpError::NotFinite`] naming the phase, node and field.
+    /// [`OcpError::DimensionMismatch`] or [`OcpError::NotFinite`] naming the phase, node and field;
+    /// [`OcpError::InvalidValue`] naming the variable (by its name, see [`super::Phase::state_names`])
+    /// and the node of a value outside its bounds (beyond a relative 1e-9 of rounding).
     pub fn validate(&self, problem: &Problem) -> Result<()> {
         if self.phases.len() != problem.phases.len() {
             return Err(OcpError::DimensionMismatch {
@@ -80,6 +109,16 @@ impl Guess {
             });
         }
         check_vector("guess: parameters", &self.parameters, problem.np())?;
+        for (j, &v) in self.parameters.iter().enumerate() {
+            let (l, u) = (problem.params.lower[j], problem.params.upper[j]);
+            if beyond(v, l, u) {
+                return Err(OcpError::InvalidValue {
+                    what: format!("guess: parameter {j}"),
+                    value: v.to_string(),
+                    reason: format!("outside its bounds [{l}, {u}]"),
+                });
+            }
+        }
         for (k, (g, ph)) in self.phases.iter().zip(&problem.phases).enumerate() {
             if g.states.len() != ph.intervals + 1 {
                 return Err(OcpError::DimensionMismatch {
@@ -113,11 +152,35 @@ impl Guess {
                     ph.nu,
                 )?;
             }
+            for (i, x) in g.states.iter().enumerate() {
+                outside(
+                    k,
+                    ph,
+                    &format!("at node {i}"),
+                    x,
+                    ph.state_bounds.as_ref(),
+                    |j| ph.state_name(j),
+                )?;
+            }
+            for (i, u) in g.controls.iter().enumerate() {
+                outside(
+                    k,
+                    ph,
+                    &format!("at node {i}"),
+                    u,
+                    ph.control_bounds.as_ref(),
+                    |j| ph.control_name(j),
+                )?;
+            }
             check_vector(
                 &format!("guess: phase {k} ('{}') duration", ph.name),
                 &[g.duration],
                 1,
             )?;
+            if let crate::Duration::Free { lower, upper, .. } = ph.duration {
+                let b = (vec![lower], vec![upper]);
+                outside(k, ph, "duration", &[g.duration], Some(&b), |_| "T".into())?;
+            }
             if g.duration <= 0.0 {
                 return Err(OcpError::InvalidValue {
                     what: format!("guess: phase {k} ('{}') duration", ph.name),

@@ -1,9 +1,11 @@
 //! The optimal control problem as the user states it: phases with their dynamics, costs, constraints
 //! and bounds; global parameters; the initial state. Built once by [`ProblemBuilder`], then immutable.
 mod cone;
+mod duplicates;
 mod function;
 mod guess;
 mod limits;
+mod macros;
 
 use std::sync::Arc;
 
@@ -113,6 +115,49 @@ pub struct Phase {
     pub(crate) state_bounds: Option<(Vec<f64>, Vec<f64>)>,
     pub(crate) control_bounds: Option<(Vec<f64>, Vec<f64>)>,
     pub(crate) transition: Option<Arc<dyn FunctionObject>>,
+    pub(crate) state_names: Vec<String>,
+    pub(crate) control_names: Vec<String>,
+    /// Bounds given by name, applied over the boxes when the problem is built.
+    named_bounds: Vec<(String, f64, f64)>,
+    /// Final values given by index or name, gathered into one terminal equality at build.
+    final_values: Vec<(Var, f64)>,
+    /// States whose box bound is not applied at the final node, because a terminal equality pins
+    /// them to that bound (found when the problem is built).
+    pub(crate) final_bound_exempt: Vec<usize>,
+}
+
+/// A variable named by index or by name in the helpers.
+#[derive(Debug, Clone)]
+enum Var {
+    Index(usize),
+    Name(String),
+}
+
+/// The constant 1 of [`Phase::minimize_time`]: as a running cost its RK4 quadrature is exactly the
+/// duration.
+struct One;
+impl Function for One {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn eval<D: crate::Scalar>(&self, _x: &[D], _u: &[D], _p: &[D], out: &mut [D]) {
+        out[0] = D::from(1.0);
+    }
+    fn linear(&self) -> bool {
+        true
+    }
+    fn derivatives(
+        &self,
+        _x: &[f64],
+        _u: &[f64],
+        _p: &[f64],
+        grad: &mut [f64],
+        hess: &mut [f64],
+    ) -> Option<f64> {
+        grad.fill(0.0);
+        hess.fill(0.0);
+        Some(1.0)
+    }
 }
 
 impl std::fmt::Debug for Phase {
@@ -149,6 +194,11 @@ impl Phase {
             state_bounds: None,
             control_bounds: None,
             transition: None,
+            state_names: Vec::new(),
+            control_names: Vec::new(),
+            named_bounds: Vec::new(),
+            final_values: Vec::new(),
+            final_bound_exempt: Vec::new(),
         }
     }
 
@@ -164,7 +214,8 @@ impl Phase {
         self
     }
 
-    /// The duration becomes a decision variable in `[lower, upper]`, starting at `guess`.
+    /// The duration becomes a decision variable in `[lower, upper]`, starting at `guess`
+    /// (`upper` may be `f64::INFINITY`; `lower` must be > 0, so that the intervals keep a length).
     pub fn free_duration(mut self, lower: f64, upper: f64, guess: f64) -> Self {
         self.duration = Duration::Free {
             lower,
@@ -270,6 +321,49 @@ impl Phase {
         self.constraint(name, g, cone, Placement::Terminal)
     }
 
+    /// Minimum time: adds the running cost `∫ 1 dt`, which RK4 integrates exactly to the duration
+    /// (give the phase a [`Phase::free_duration`]).
+    pub fn minimize_time(self) -> Self {
+        self.running_cost("time", One)
+    }
+
+    /// Names the states, for [`Phase::bound`], [`Phase::final_value`] and error messages.
+    /// Checked against `nx` when the problem is built.
+    pub fn state_names(mut self, names: &[&str]) -> Self {
+        self.state_names = names.iter().map(|n| n.to_string()).collect();
+        self
+    }
+
+    /// Names the controls (see [`Phase::state_names`]).
+    pub fn control_names(mut self, names: &[&str]) -> Self {
+        self.control_names = names.iter().map(|n| n.to_string()).collect();
+        self
+    }
+
+    /// Bounds one state (at every node) or one control, given by its name: `lower <= v <= upper`
+    /// (infinities for one-sided bounds). Applied over [`Phase::state_bounds`] and
+    /// [`Phase::control_bounds`] when the problem is built, which fails on an unknown name.
+    pub fn bound(mut self, name: &str, lower: f64, upper: f64) -> Self {
+        self.named_bounds.push((name.to_string(), lower, upper));
+        self
+    }
+
+    /// Fixes every state at the phase's last node: `x_N = values` (a terminal equality named
+    /// "final state").
+    pub fn final_state(mut self, values: &[f64]) -> Self {
+        self.final_values
+            .extend(values.iter().enumerate().map(|(j, &v)| (Var::Index(j), v)));
+        self
+    }
+
+    /// Fixes one state, given by its name, at the phase's last node (joins the "final state"
+    /// equality). A final value equal to a bound of its state lifts that bound at the last node
+    /// (the rows would duplicate each other); a value fixed twice is an error at build.
+    pub fn final_value(mut self, name: &str, value: f64) -> Self {
+        self.final_values.push((Var::Name(name.to_string()), value));
+        self
+    }
+
     /// Box bounds on the states at every node (use infinities for one-sided bounds).
     pub fn state_bounds(mut self, lower: &[f64], upper: &[f64]) -> Self {
         self.state_bounds = Some((lower.to_vec(), upper.to_vec()));
@@ -292,6 +386,20 @@ impl Phase {
     /// Phase name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+    /// The name of state `j`: its given name, or `x[j]`.
+    pub fn state_name(&self, j: usize) -> String {
+        self.state_names
+            .get(j)
+            .cloned()
+            .unwrap_or_else(|| format!("x[{j}]"))
+    }
+    /// The name of control `j`: its given name, or `u[j]`.
+    pub fn control_name(&self, j: usize) -> String {
+        self.control_names
+            .get(j)
+            .cloned()
+            .unwrap_or_else(|| format!("u[{j}]"))
     }
     /// Number of states.
     pub fn nx(&self) -> usize {
@@ -323,6 +431,102 @@ impl Phase {
             ControlParametrization::PiecewiseConstant => self.intervals,
             ControlParametrization::PiecewiseLinear => self.intervals + 1,
         }
+    }
+
+    /// Applies the helpers given by name or index (named bounds, final values) to the boxes and
+    /// constraints; checks the names.
+    fn resolve(&mut self, k: usize, np: usize) -> Result<()> {
+        let who = |s: &str| format!("phase {k} ('{}'): {s}", self.name);
+        for (what, names, n) in [
+            ("state names", &self.state_names, self.nx),
+            ("control names", &self.control_names, self.nu),
+        ] {
+            if !names.is_empty() && names.len() != n {
+                return Err(OcpError::DimensionMismatch {
+                    what: who(what),
+                    expected: n,
+                    got: names.len(),
+                });
+            }
+            if let Some((i, dup)) = names
+                .iter()
+                .enumerate()
+                .find(|(i, a)| names[..*i].contains(a))
+            {
+                return Err(OcpError::InvalidValue {
+                    what: who(&format!("{what} entry {i}")),
+                    value: dup.clone(),
+                    reason: "given twice".into(),
+                });
+            }
+        }
+        let state_index = |name: &str| self.state_names.iter().position(|n| n == name);
+        let unknown = |name: &str| OcpError::InvalidValue {
+            what: who("variable name"),
+            value: name.to_string(),
+            reason: format!(
+                "not a state ({}) nor a control ({})",
+                self.state_names.join(", "),
+                self.control_names.join(", ")
+            ),
+        };
+        let named = std::mem::take(&mut self.named_bounds);
+        for (name, lo, hi) in named {
+            let (bounds, j, n) = if let Some(j) = state_index(&name) {
+                (&mut self.state_bounds, j, self.nx)
+            } else if let Some(j) = self.control_names.iter().position(|n| *n == name) {
+                (&mut self.control_bounds, j, self.nu)
+            } else {
+                return Err(unknown(&name));
+            };
+            let (l, u) =
+                bounds.get_or_insert_with(|| (vec![f64::NEG_INFINITY; n], vec![f64::INFINITY; n]));
+            if l.len() == n && u.len() == n {
+                l[j] = lo;
+                u[j] = hi;
+            }
+        }
+        let finals = std::mem::take(&mut self.final_values);
+        if finals.is_empty() {
+            return Ok(());
+        }
+        let mut picks: Vec<(usize, f64, f64)> = Vec::new();
+        for (var, value) in finals {
+            let j = match var {
+                Var::Index(j) if j < self.nx => j,
+                Var::Index(j) => {
+                    return Err(OcpError::DimensionMismatch {
+                        what: who("final state"),
+                        expected: self.nx,
+                        got: j + 1,
+                    });
+                }
+                Var::Name(name) => state_index(&name).ok_or_else(|| unknown(&name))?,
+            };
+            crate::error::check_vector(
+                &who(&format!("final value of {}", self.state_name(j))),
+                &[value],
+                1,
+            )?;
+            if picks.iter().any(|&(i, _, _)| i == j) {
+                return Err(OcpError::InvalidValue {
+                    what: who(&format!("final value of {}", self.state_name(j))),
+                    value: value.to_string(),
+                    reason: "the final value of this state is given twice".into(),
+                });
+            }
+            picks.push((j, 1.0, -value));
+        }
+        picks.sort_by_key(|p| p.0);
+        let rows = picks.len();
+        let affine = Affine::select(self.nx + self.nu + np, &picks)?;
+        self.constraints.push(ConstraintTerm {
+            name: "final state".into(),
+            f: function_object(affine),
+            cone: Cone::Zero(rows),
+            placement: Placement::Terminal,
+        });
+        Ok(())
     }
 
     fn validate(&self, k: usize, np: usize) -> Result<()> {
@@ -371,11 +575,12 @@ impl Phase {
                 guess,
             } => {
                 check_bounds(&who("duration bounds"), &[lower], &[upper], 1)?;
-                if !(lower > 0.0 && upper.is_finite()) {
+                if !(lower > 0.0 && lower.is_finite()) {
                     return Err(OcpError::InvalidValue {
                         what: who("duration bounds"),
                         value: format!("[{lower}, {upper}]"),
-                        reason: "a free duration needs 0 < lower <= upper < inf".into(),
+                        reason: "a free duration needs 0 < lower <= upper (upper may be inf)"
+                            .into(),
                     });
                 }
                 check_vector(&who("duration guess"), &[guess], 1)?;
@@ -471,6 +676,7 @@ pub struct Problem {
     pub(crate) params: Parameters,
     pub(crate) initial_state: Option<Vec<f64>>,
     pub(crate) limits: ProblemLimits,
+    pub(crate) notes: Vec<String>,
 }
 
 impl Problem {
@@ -497,6 +703,15 @@ impl Problem {
     /// The size limits the problem was built with (also those of its transcription).
     pub fn limits(&self) -> &ProblemLimits {
         &self.limits
+    }
+    /// Bounds of the parameters `(lower, upper)`.
+    pub fn parameter_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.params.lower, &self.params.upper)
+    }
+    /// What the builder changed in the problem as stated, one sentence each (a bound lifted where an
+    /// equality pins the same state to it, say).
+    pub fn notes(&self) -> &[String] {
+        &self.notes
     }
 }
 
@@ -539,9 +754,10 @@ impl ProblemBuilder {
     ///
     /// # Errors
     /// A typed [`OcpError`] naming the phase, the term and the mismatch: no phases, zero intervals,
-    /// wrong weight/bound/cone dimensions, NaN, inverted bounds, inconsistent transitions;
+    /// wrong weight/bound/cone dimensions, NaN, inverted bounds, inconsistent transitions, unknown
+    /// variable names, equalities given twice (see [`Problem::notes`] for what is fixed instead);
     /// [`OcpError::TooLarge`] when a size exceeds its [limit](Self::limits).
-    pub fn build(self) -> Result<Problem> {
+    pub fn build(mut self) -> Result<Problem> {
         if self.phases.is_empty() {
             return Err(OcpError::Structure(
                 "a problem needs at least one phase".into(),
@@ -561,8 +777,15 @@ impl ProblemBuilder {
                 });
             }
         }
-        for (k, ph) in self.phases.iter().enumerate() {
+        for (k, ph) in self.phases.iter_mut().enumerate() {
+            ph.resolve(k, np)?;
+        }
+        let mut notes = Vec::new();
+        for (k, ph) in self.phases.iter_mut().enumerate() {
             ph.validate(k, np)?;
+            duplicates::check(ph, k, np, &mut notes)?;
+        }
+        for (k, ph) in self.phases.iter().enumerate() {
             if k > 0 {
                 let prev = &self.phases[k - 1];
                 match &ph.transition {
@@ -605,6 +828,7 @@ impl ProblemBuilder {
             },
             initial_state: self.initial_state,
             limits: self.limits,
+            notes,
         })
     }
 

@@ -487,6 +487,9 @@ impl Transcription {
                 let pinned = (k == 0 && fixed_x0) || (k > 0 && ph.transition.is_none());
                 for i in usize::from(pinned)..=ph.intervals {
                     for j in 0..ph.nx {
+                        if i == ph.intervals && ph.final_bound_exempt.contains(&j) {
+                            continue; // pinned to this bound by a terminal equality
+                        }
                         bound(&mut blocks, g, lay.state(i) + j, lo[j], hi[j]);
                     }
                 }

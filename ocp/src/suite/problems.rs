@@ -1,0 +1,389 @@
+//! The standard problems, each written with the public API only, as short as it goes.
+use std::f64::consts::PI;
+
+use super::{Optimum, SuiteProblem};
+use crate::{Cone, Guess, Phase, Problem, dynamics, function};
+
+const INF: f64 = f64::INFINITY;
+
+/// A guess with node states on the straight line from `start` to `end` and constant controls `u`
+/// (each clipped into its bounds by [`Guess::new`] first, then overwritten).
+fn line_guess(problem: &Problem, start: &[f64], end: &[f64], u: &[f64]) -> Guess {
+    let mut guess = Guess::new(problem);
+    for g in &mut guess.phases {
+        let n = g.states.len() - 1;
+        for (i, x) in g.states.iter_mut().enumerate() {
+            let s = i as f64 / n as f64;
+            for j in 0..x.len() {
+                x[j] = start[j] + s * (end[j] - start[j]);
+            }
+        }
+        for c in &mut g.controls {
+            c.copy_from_slice(u);
+        }
+    }
+    guess
+}
+
+/// Bryson-Denham: the double integrator from (0, 1) to (0, -1) in 1 s with `x <= 1/9`, least
+/// `½∫u²`. A state constraint with a touching arc.
+pub fn bryson_denham(n: usize) -> SuiteProblem {
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("arc", dynamics!(2, 1, |x, u, _p| [x[1], u[0]]), n)
+                .state_names(&["x", "v"])
+                .running_least_squares("effort", function!(1, |_x, u, _p| [u[0]]), &[0.5])
+                .bound("x", -INF, 1.0 / 9.0)
+                .final_state(&[0.0, -1.0]),
+        )
+        .initial_state(&[0.0, 1.0])
+        .build()
+        .expect("a valid problem");
+    let guess = Guess::new(&problem);
+    SuiteProblem {
+        name: format!("bryson-denham/N={n}"),
+        source: "A. E. Bryson, Y.-C. Ho, Applied Optimal Control (1975), sec. 3.11, example 1",
+        features: "state constraint with a touching arc",
+        problem,
+        guess,
+        // J = 4 / (9 l) for l = 1/9 <= 1/6. The discretization error, measured with IPOPT on the
+        // same transcription, is second order: 2.2 / N² relative (8.6e-4 at N = 50, 2.2e-6 at
+        // N = 1000); the tolerance 5 / N² covers it by 2x.
+        optimum: Optimum::closed_form(4.0, 5.0 / (n * n) as f64),
+    }
+}
+
+/// Bryson-Denham in two linked phases of 0.5 s each (state continuity at the junction): the same
+/// discrete problem as [`bryson_denham`] with `n` intervals, so the same optimum.
+pub fn bryson_denham_two_phases(n: usize) -> SuiteProblem {
+    let half = |name: &str| {
+        Phase::new(name, dynamics!(2, 1, |x, u, _p| [x[1], u[0]]), n / 2)
+            .duration(0.5)
+            .state_names(&["x", "v"])
+            .running_least_squares("effort", function!(1, |_x, u, _p| [u[0]]), &[0.5])
+            .bound("x", -INF, 1.0 / 9.0)
+    };
+    let problem = Problem::builder()
+        .phase(half("first half"))
+        .phase(half("second half").final_state(&[0.0, -1.0]))
+        .initial_state(&[0.0, 1.0])
+        .build()
+        .expect("a valid problem");
+    let guess = Guess::new(&problem);
+    SuiteProblem {
+        name: format!("bryson-denham-2-phases/N={n}"),
+        source: "Bryson and Ho (1975) sec. 3.11, split at t = 0.5 into two linked phases",
+        features: "multi-phase (continuity), state constraint",
+        problem,
+        guess,
+        optimum: Optimum::closed_form(4.0, 5.0 / (n * n) as f64),
+    }
+}
+
+/// The brachistochrone: slide from rest at the origin to `(1, -0.6)` in least time (free final time),
+/// `x' = v sin θ`, `y' = -v cos θ`, `v' = g cos θ`.
+pub fn brachistochrone(n: usize) -> SuiteProblem {
+    let (xf, yf, g) = (1.0, -0.6, 9.81);
+    let slide = dynamics!(3, 1, |x, u, _p| {
+        let (s, c) = u[0].sin_cos();
+        [x[2] * s, -x[2] * c, c * g]
+    }, { g: f64 = g });
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("slide", slide, n)
+                .piecewise_linear_controls()
+                .free_duration(0.01, INF, 1.0)
+                .minimize_time()
+                .state_names(&["x", "y", "v"])
+                .control_names(&["theta"])
+                .final_value("x", xf)
+                .final_value("y", yf)
+                .bound("theta", 0.0, PI),
+        )
+        .initial_state(&[0.0, 0.0, 0.0])
+        .build()
+        .expect("a valid problem");
+    let guess = line_guess(&problem, &[0.0, 0.0, 0.0], &[xf, yf, 1.0], &[1.0]);
+    // The cycloid x = R(φ - sin φ), y = -R(1 - cos φ) through the target, T = φ sqrt(R / g).
+    let ratio = xf / -yf;
+    let (mut lo, mut hi) = (1e-9, 2.0 * PI - 1e-9);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if (mid - mid.sin()) / (1.0 - mid.cos()) < ratio {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let phi = 0.5 * (lo + hi);
+    let time = phi * (-yf / (1.0 - phi.cos()) / g).sqrt();
+    SuiteProblem {
+        name: format!("brachistochrone/N={n}"),
+        source: "Johann Bernoulli (1696); the cycloid, e.g. Bryson and Ho (1975) sec. 2.7",
+        features: "free final time, minimum time",
+        problem,
+        guess,
+        // Piecewise-linear controls and RK4: the discrete optimum is within 1e-4 at N >= 20.
+        optimum: Optimum::closed_form(time, 1e-4),
+    }
+}
+
+/// Zermelo's navigation problem in a uniform current: a boat of speed 1 in a current of 0.5 along x
+/// reaches `(1, 1)` in least time (free final time).
+pub fn zermelo(n: usize) -> SuiteProblem {
+    let (v, w, target) = (1.0, 0.5, [1.0, 1.0]);
+    let boat = dynamics!(2, 1, |_x, u, _p| {
+        let (s, c) = u[0].sin_cos();
+        [c * v + w, s * v]
+    }, { v: f64 = v, w: f64 = w });
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("crossing", boat, n)
+                .free_duration(0.01, INF, 2.0)
+                .minimize_time()
+                .final_state(&target),
+        )
+        .initial_state(&[0.0, 0.0])
+        .build()
+        .expect("a valid problem");
+    let guess = line_guess(&problem, &[0.0, 0.0], &target, &[0.5]);
+    // The heading is constant: |d - w T| = v T, so (v² - w²) T² + 2 (w·d) T - |d|² = 0.
+    let (wd, d2) = (w * target[0], target[0] * target[0] + target[1] * target[1]);
+    let a = v * v - w * w;
+    let time = (-wd + (wd * wd + a * d2).sqrt()) / a;
+    SuiteProblem {
+        name: format!("zermelo/N={n}"),
+        source: "E. Zermelo (1931); Bryson and Ho (1975) sec. 2.7 (uniform current)",
+        features: "free final time, minimum time, nonlinear control",
+        problem,
+        guess,
+        // The optimal control is constant, which RK4 integrates exactly: rounding only.
+        optimum: Optimum::closed_form(time, 1e-8),
+    }
+}
+
+/// Meditch's moon lander without mass loss: `h' = v`, `v' = -1.5 + u`, `u ∈ [0, 3]`, from
+/// `(10, -2)` to a soft landing `(0, 0)` at a free final time with the least fuel `∫u dt`, `h >= 0`.
+pub fn moon_lander(n: usize) -> SuiteProblem {
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("descent", dynamics!(2, 1, |x, u, _p| [x[1], u[0] - 1.5]), n)
+                .free_duration(0.1, INF, 4.0)
+                .state_names(&["h", "v"])
+                .control_names(&["thrust"])
+                .running_cost("fuel", function!(1, |_x, u, _p| [u[0]]))
+                .bound("h", 0.0, INF)
+                .bound("thrust", 0.0, 3.0)
+                .final_state(&[0.0, 0.0]),
+        )
+        .initial_state(&[10.0, -2.0])
+        .build()
+        .expect("a valid problem");
+    let guess = line_guess(&problem, &[10.0, -2.0], &[0.0, 0.0], &[1.5]);
+    SuiteProblem {
+        name: format!("moon-lander/N={n}"),
+        source: "J. S. Meditch, On the problem of optimal thrust programming for a lunar soft \
+                 landing, IEEE TAC 9 (1964); free fall then full thrust",
+        features: "bang-bang control, free final time, bound equal to a terminal equality",
+        problem,
+        guess,
+        // Free fall for t1 = (-4 + sqrt(68)) / 3, full thrust for t2 = (2 + 1.5 t1) / 1.5: the fuel
+        // 3 t2 = sqrt(68). The switch falls inside an interval: an error of at most first order,
+        // measured with IPOPT on the same transcription at 1.7e-4 (N = 40) and 1.1e-6 (N = 100)
+        // relative; the tolerance 0.02 / N is the first-order bound through the first figure.
+        optimum: Optimum::closed_form(68f64.sqrt(), 0.02 / n as f64),
+    }
+}
+
+/// Rao and Mease's hypersensitive problem: `x' = -x³ + u`, `x(0) = 1`, `x(T) = 1.5`, least
+/// `½∫(x² + u²)`, on `T = 20` (two boundary layers around a long rest at 0), piecewise-linear
+/// controls.
+pub fn hypersensitive(n: usize) -> SuiteProblem {
+    let problem = Problem::builder()
+        .phase(
+            Phase::new(
+                "horizon",
+                dynamics!(1, 1, |x, u, _p| [u[0] - x[0].powi(3)]),
+                n,
+            )
+            .duration(20.0)
+            .substeps(2)
+            .piecewise_linear_controls()
+            .running_least_squares("x, u", function!(2, |x, u, _p| [x[0], u[0]]), &[0.5; 2])
+            .final_state(&[1.5]),
+        )
+        .initial_state(&[1.0])
+        .build()
+        .expect("a valid problem");
+    let guess = Guess::new(&problem);
+    SuiteProblem {
+        name: format!("hypersensitive/N={n}"),
+        source: "A. V. Rao, K. D. Mease, Eigenvector approximate dichotomic basis method for \
+                 solving hyper-sensitive optimal control problems, OCAM 21 (2000); J = 3.3620563 \
+                 for T = 10000 (GPOPS-II)",
+        features: "hypersensitive (stiff boundary layers), bad scaling over a long horizon",
+        problem,
+        guess,
+        // The boundary layers decay like e^{-t}: on T = 20 they interact by about e^{-20}, far
+        // below the discretization error, so J(20) = J(10000). That error, measured with IPOPT on
+        // the same transcription, is 8.2e-3, 7.1e-4, 4.9e-5, 3.6e-6 at N = 100, 200, 400, 800
+        // (order 3.5): the tolerance 2e4 / N³ covers it by 2.4x or more.
+        optimum: Optimum::closed_form(3.3620563, (2e4 / (n as f64).powi(3)).max(1e-6)),
+    }
+}
+
+/// Orbit raising (Bryson and Ho): the largest circular orbit reachable in 3.32 time units with a
+/// constant thrust 0.1405 of steered direction, the mass decreasing at 0.0749. States `(r, θ, u, v,
+/// m)` (radius, angle, radial and tangential speeds, mass), control the thrust angle φ.
+pub fn orbit_raising(n: usize) -> SuiteProblem {
+    let orbit = dynamics!(5, 1, |x, u, _p| {
+        let (r, vr, vt, m) = (x[0], x[2], x[3], x[4]);
+        let (s, c) = u[0].sin_cos();
+        [
+            vr,
+            vt / r,
+            vt * vt / r - r.powi(2).rdiv(1.0) + s * thrust / m,
+            -(vr * vt) / r + c * thrust / m,
+            D::from(-rate),
+        ]
+    }, { thrust: f64 = 0.1405, rate: f64 = 0.0749 });
+    // Circular at the end: u = 0, v = sqrt(1 / r).
+    let circular = function!(2, |x, _u, _p| [x[2], x[3] - x[0].sqrt().rdiv(1.0)]);
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("transfer", orbit, n)
+                .duration(3.32)
+                .substeps(2)
+                .state_names(&["r", "theta", "u", "v", "m"])
+                .terminal_cost("-r", function!(1, |x, _u, _p| [-x[0]]))
+                .terminal_constraint("circular", circular, Cone::Zero(2))
+                .bound("r", 0.5, INF),
+        )
+        .initial_state(&[1.0, 0.0, 0.0, 1.0, 1.0])
+        .build()
+        .expect("a valid problem");
+    let mut guess = Guess::new(&problem);
+    for (i, u) in guess.phases[0].controls.iter_mut().enumerate() {
+        // Thrust along the velocity, then turning outward-backward (a smooth guess, no solution).
+        u[0] = if i < n / 2 { 0.5 } else { 2.5 };
+    }
+    SuiteProblem {
+        name: format!("orbit-raising/N={n}"),
+        source: "A. E. Bryson, Y.-C. Ho, Applied Optimal Control (1975), sec. 2.5; r(T) = 1.5254 \
+                 (PSOPT and GPOPS-II report 1.5254 to 1.5255)",
+        features: "nonlinear terminal equality, Mayer cost, fixed time",
+        problem,
+        guess,
+        // The literature's 4 digits (1e-4) plus the discretization error, measured with IPOPT on
+        // the same transcription at 1.8e-4 (N = 40) and 1e-4 (N = 100) relative to 1.5254.
+        optimum: Optimum::closed_form(-1.5254, 5e-4),
+    }
+}
+
+/// Minimum-time rest-to-rest motion of a double integrator over a distance 1 with `|u| <= 1`, the
+/// final time as a global parameter `p` on a unit-time phase (`x' = p v`, `v' = p u`), cost `p`.
+pub fn min_time_parameter(n: usize) -> SuiteProblem {
+    let scaled = dynamics!(2, 1, np = 1, |x, u, p| [p[0] * x[1], p[0] * u[0]]);
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("move", scaled, n)
+                .terminal_cost("T", function!(1, |_x, _u, p| [p[0]]))
+                .control_bounds(&[-1.0], &[1.0])
+                .final_state(&[1.0, 0.0]),
+        )
+        .parameters(&[0.1], &[INF], &[3.0])
+        .initial_state(&[0.0, 0.0])
+        .build()
+        .expect("a valid problem");
+    let guess = line_guess(&problem, &[0.0, 0.0], &[1.0, 0.0], &[0.0]);
+    SuiteProblem {
+        name: format!("min-time-parameter/N={n}"),
+        source: "bang-bang double integrator, e.g. D. E. Kirk, Optimal Control Theory (1970) sec. \
+                 5.3; time as a global parameter",
+        features: "global parameter, bang-bang control",
+        problem,
+        guess,
+        // T = 2 sqrt(d / u_max) = 2; with N even the switch falls on a node and the discrete
+        // problem has the same optimum.
+        optimum: Optimum::closed_form(2.0, 1e-6),
+    }
+}
+
+/// Van der Pol oscillator regulated to the origin over 10 s: `x1' = (1 - x2²) x1 - x2 + u`,
+/// `x2' = x1`, `|u| <= 1`, `x1 >= -0.25`, least `∫(x1² + x2² + u²)`.
+pub fn van_der_pol(n: usize) -> SuiteProblem {
+    let vdp = dynamics!(2, 1, |x, u, _p| [
+        x[0] * x[1].powi(2).rsub(1.0) - x[1] + u[0],
+        x[0]
+    ]);
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("regulate", vdp, n)
+                .duration(10.0)
+                .running_least_squares(
+                    "state and effort",
+                    function!(3, |x, u, _p| [x[0], x[1], u[0]]),
+                    &[1.0; 3],
+                )
+                .state_bounds(&[-0.25, -INF], &[INF, INF])
+                .control_bounds(&[-1.0], &[1.0]),
+        )
+        .initial_state(&[0.0, 1.0])
+        .build()
+        .expect("a valid problem");
+    let guess = Guess::new(&problem);
+    SuiteProblem {
+        name: format!("van-der-pol/N={n}"),
+        source: "the CasADi direct multiple shooting example (vdp_multiple_shooting.py)",
+        features: "state and control bounds, nonlinear dynamics",
+        problem,
+        guess,
+        optimum: Optimum::reference(n, VAN_DER_POL),
+    }
+}
+
+/// Cart-pole swing-up: from hanging at rest to upright at rest, cart back at the origin, in 2.5 s,
+/// `|F| <= 15`, `|x| <= 1`, least `∫F²` (cart 1 kg, pole 0.3 kg, 0.5 m to its centre of mass).
+pub fn cart_pole(n: usize) -> SuiteProblem {
+    let cart = dynamics!(4, 1, |x, u, _p| {
+        let (s, c) = x[1].sin_cos();
+        let w2 = x[3] * x[3];
+        let den = s * s * mp + mc;
+        [
+            x[2],
+            x[3],
+            (u[0] + s * mp * (w2 * l + c * g)) / den,
+            -(u[0] * c + w2 * c * s * (mp * l) + s * ((mc + mp) * g)) / (den * l),
+        ]
+    }, { mc: f64 = 1.0, mp: f64 = 0.3, l: f64 = 0.5, g: f64 = 9.81 });
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("swing-up", cart, n)
+                .duration(2.5)
+                .substeps(2)
+                .state_names(&["x", "theta", "dx", "dtheta"])
+                .running_least_squares("effort", function!(1, |_x, u, _p| [u[0]]), &[1.0])
+                .bound("x", -1.0, 1.0)
+                .control_bounds(&[-15.0], &[15.0])
+                .final_state(&[0.0, PI, 0.0, 0.0]),
+        )
+        .initial_state(&[0.0; 4])
+        .build()
+        .expect("a valid problem");
+    let guess = Guess::new(&problem);
+    SuiteProblem {
+        name: format!("cart-pole/N={n}"),
+        source: "M. Kelly, An introduction to trajectory optimization, SIAM Review 59 (2017), \
+                 sec. 6 (parameters of stride's examples/cartpole.rs)",
+        features: "swing-up, control and state bounds, trivial guess",
+        problem,
+        guess,
+        optimum: Optimum::reference(n, CART_POLE),
+    }
+}
+
+/// CasADi + IPOPT optima of the same discretizations (`scripts/suite_casadi.py`, tolerance 1e-10):
+/// `(N, objective)`.
+const VAN_DER_POL: &[(usize, f64)] = &[(40, 3.6369573357), (100, 3.6187982615)];
+/// See [`VAN_DER_POL`].
+const CART_POLE: &[(usize, f64)] = &[(40, 41.2989751871), (100, 40.8603734876)];

@@ -1,0 +1,235 @@
+#!/usr/bin/env python3
+"""CasADi + IPOPT on the problems of `stride suite` (ocp/src/suite/problems.rs), same discretization:
+multiple shooting with RK4 (the same substeps), piecewise-constant controls (piecewise-linear where the
+Rust problem says so), running costs integrated by the same RK4, bounds at the nodes, the same
+starting point. Not part of CI.
+
+    python3 -m venv /tmp/venv && /tmp/venv/bin/pip install casadi
+    /tmp/venv/bin/python scripts/suite_casadi.py --out out/ipopt.json [--n 100] [--no-sweep]
+    stride suite --peer out/ipopt.json
+
+Writes a JSON list of records in the format of suite.json's `results` (configuration "ipopt");
+`stride suite --peer` recomputes the error to the known optimum from its own table.
+"""
+import argparse
+import json
+import math
+import time
+
+import casadi as ca
+
+INF = math.inf
+
+
+def ocp(name, nx, nu, f, n, T, x0, *, np=0, substeps=1, running=None, terminal=None,
+        xlb=None, xub=None, ulb=None, uub=None, final=None, terminal_eq=None, pwl=False,
+        plb=(), pub=(), pguess=(), xguess=None, uguess=None):
+    """One phase. T is a number (fixed) or (lower, upper, guess) (free). `final` maps state index to
+    value; `terminal_eq(x, u, p)` returns the terminal equality residuals."""
+    opti = ca.Opti()
+    X = opti.variable(nx, n + 1)
+    U = opti.variable(nu, n + 1 if pwl else n)
+    P = opti.variable(np) if np else ca.MX(0, 1)
+    free = isinstance(T, tuple)
+    Tv = opti.variable() if free else T
+    h = Tv / n / substeps
+    J = 0
+    for i in range(n):
+        x = X[:, i]
+        u0, u1 = (U[:, i], U[:, i + 1]) if pwl else (U[:, i], U[:, i])
+        q = 0
+        for s in range(substeps):
+            a, b = s / substeps, (s + 1) / substeps
+            ua, um, ub = [u0 + (u1 - u0) * t for t in (a, 0.5 * (a + b), b)]
+            k1 = f(x, ua, P)
+            k2 = f(x + h / 2 * k1, um, P)
+            k3 = f(x + h / 2 * k2, um, P)
+            k4 = f(x + h * k3, ub, P)
+            if running is not None:
+                l1 = running(x, ua, P)
+                l2 = running(x + h / 2 * k1, um, P)
+                l3 = running(x + h / 2 * k2, um, P)
+                l4 = running(x + h * k3, ub, P)
+                q += h / 6 * (l1 + 2 * l2 + 2 * l3 + l4)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        J += q
+        opti.subject_to(X[:, i + 1] == x)
+    opti.subject_to(X[:, 0] == ca.DM(x0))
+    uN = U[:, n] if pwl else U[:, n - 1]
+    if terminal is not None:
+        J += terminal(X[:, n], uN, P)
+    for j in range(nx):
+        lo = -INF if xlb is None else xlb[j]
+        hi = INF if xub is None else xub[j]
+        fixed = final is not None and j in final
+        for i in range(1, n + 1):
+            # stride lifts a bound at the final node where a terminal equality pins the state to it.
+            if i == n and fixed and final[j] in (lo, hi):
+                continue
+            if lo > -INF:
+                opti.subject_to(X[j, i] >= lo)
+            if hi < INF:
+                opti.subject_to(X[j, i] <= hi)
+    for j in range(nu):
+        if ulb is not None and ulb[j] > -INF:
+            opti.subject_to(U[j, :] >= ulb[j])
+        if uub is not None and uub[j] < INF:
+            opti.subject_to(U[j, :] <= uub[j])
+    if final is not None:
+        for j, v in final.items():
+            opti.subject_to(X[j, n] == v)
+    if terminal_eq is not None:
+        opti.subject_to(terminal_eq(X[:, n], uN, P) == 0)
+    if free:
+        lo, hi, guess = T
+        opti.subject_to(Tv >= lo)
+        if hi < INF:
+            opti.subject_to(Tv <= hi)
+        opti.set_initial(Tv, guess)
+    for j in range(np):
+        opti.subject_to(P[j] >= plb[j])
+        if pub[j] < INF:
+            opti.subject_to(P[j] <= pub[j])
+        opti.set_initial(P[j], pguess[j])
+    # The Rust suite's guess: x0 clipped into the bounds, or the straight line; zero or given controls.
+    for i in range(n + 1):
+        for j in range(nx):
+            if xguess is not None:
+                v = xguess[0][j] + i / n * (xguess[1][j] - xguess[0][j])
+            else:
+                v = x0[j]
+                v = max(v, -INF if xlb is None else xlb[j])
+                v = min(v, INF if xub is None else xub[j])
+            opti.set_initial(X[j, i], v)
+    for i in range(U.shape[1]):
+        for j in range(nu):
+            v = 0.0 if uguess is None else uguess(i)[j]
+            v = max(v, -INF if ulb is None else ulb[j])
+            v = min(v, INF if uub is None else uub[j])
+            opti.set_initial(U[j, i], v)
+    opti.minimize(J)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "tol": 1e-10, "max_iter": 3000})
+    start = time.perf_counter()
+    try:
+        sol = opti.solve()
+        objective = float(sol.value(J))
+    except RuntimeError:
+        sol = opti.debug
+        objective = float(sol.value(J))
+    seconds = time.perf_counter() - start
+    stats = opti.stats()
+    status = "Converged" if stats["return_status"] == "Solve_Succeeded" else stats["return_status"]
+    return {"problem": name, "configuration": "ipopt", "status": status,
+            "message": stats["return_status"], "iterations": int(stats["iter_count"]),
+            "objective": objective, "optimum": None, "error": 0.0, "tolerance": 0.0,
+            "solved": status == "Converged", "seconds": float(stats.get("t_wall_total", seconds))}
+
+
+def bryson_denham(n):
+    return ocp(f"bryson-denham/N={n}", 2, 1, lambda x, u, p: ca.vertcat(x[1], u[0]), n, 1.0,
+               [0.0, 1.0], running=lambda x, u, p: 0.5 * u[0] ** 2, xub=[1 / 9, INF],
+               final={0: 0.0, 1: -1.0})
+
+
+def brachistochrone(n):
+    g = 9.81
+    f = lambda x, u, p: ca.vertcat(x[2] * ca.sin(u[0]), -x[2] * ca.cos(u[0]), g * ca.cos(u[0]))
+    return ocp(f"brachistochrone/N={n}", 3, 1, f, n, (0.01, INF, 1.0), [0, 0, 0], pwl=True,
+               running=lambda x, u, p: 1.0, final={0: 1.0, 1: -0.6}, ulb=[0.0], uub=[math.pi],
+               xguess=([0, 0, 0], [1.0, -0.6, 1.0]), uguess=lambda i: [1.0])
+
+
+def zermelo(n):
+    f = lambda x, u, p: ca.vertcat(ca.cos(u[0]) + 0.5, ca.sin(u[0]))
+    return ocp(f"zermelo/N={n}", 2, 1, f, n, (0.01, INF, 2.0), [0, 0], running=lambda x, u, p: 1.0,
+               final={0: 1.0, 1: 1.0}, xguess=([0, 0], [1, 1]), uguess=lambda i: [0.5])
+
+
+def moon_lander(n):
+    return ocp(f"moon-lander/N={n}", 2, 1, lambda x, u, p: ca.vertcat(x[1], u[0] - 1.5), n,
+               (0.1, INF, 4.0), [10.0, -2.0], running=lambda x, u, p: u[0], xlb=[0.0, -INF],
+               ulb=[0.0], uub=[3.0], final={0: 0.0, 1: 0.0}, xguess=([10, -2], [0, 0]),
+               uguess=lambda i: [1.5])
+
+
+def hypersensitive(n):
+    return ocp(f"hypersensitive/N={n}", 1, 1, lambda x, u, p: u[0] - x[0] ** 3, n, 20.0, [1.0],
+               substeps=2, pwl=True, running=lambda x, u, p: 0.5 * x[0] ** 2 + 0.5 * u[0] ** 2,
+               final={0: 1.5})
+
+
+def orbit_raising(n):
+    thrust, rate = 0.1405, 0.0749
+
+    def f(x, u, p):
+        r, vr, vt, m = x[0], x[2], x[3], x[4]
+        return ca.vertcat(vr, vt / r, vt * vt / r - 1 / r ** 2 + thrust * ca.sin(u[0]) / m,
+                          -vr * vt / r + thrust * ca.cos(u[0]) / m, -rate)
+    return ocp(f"orbit-raising/N={n}", 5, 1, f, n, 3.32, [1, 0, 0, 1, 1], substeps=2,
+               terminal=lambda x, u, p: -x[0],
+               terminal_eq=lambda x, u, p: ca.vertcat(x[2], x[3] - 1 / ca.sqrt(x[0])),
+               xlb=[0.5, -INF, -INF, -INF, -INF], uguess=lambda i: [0.5 if i < n // 2 else 2.5])
+
+
+def min_time_parameter(n):
+    return ocp(f"min-time-parameter/N={n}", 2, 1, lambda x, u, p: ca.vertcat(p[0] * x[1], p[0] * u[0]),
+               n, 1.0, [0, 0], np=1, terminal=lambda x, u, p: p[0], ulb=[-1.0], uub=[1.0],
+               final={0: 1.0, 1: 0.0}, plb=[0.1], pub=[INF], pguess=[3.0],
+               xguess=([0, 0], [1, 0]), uguess=lambda i: [0.0])
+
+
+def van_der_pol(n):
+    f = lambda x, u, p: ca.vertcat((1 - x[1] ** 2) * x[0] - x[1] + u[0], x[0])
+    return ocp(f"van-der-pol/N={n}", 2, 1, f, n, 10.0, [0.0, 1.0],
+               running=lambda x, u, p: x[0] ** 2 + x[1] ** 2 + u[0] ** 2, xlb=[-0.25, -INF],
+               ulb=[-1.0], uub=[1.0])
+
+
+def cart_pole(n):
+    mc, mp, l, g = 1.0, 0.3, 0.5, 9.81
+
+    def f(x, u, p):
+        s, c = ca.sin(x[1]), ca.cos(x[1])
+        w2 = x[3] ** 2
+        den = mc + mp * s * s
+        return ca.vertcat(x[2], x[3], (u[0] + mp * s * (l * w2 + g * c)) / den,
+                          -(u[0] * c + mp * l * w2 * c * s + (mc + mp) * g * s) / (l * den))
+    return ocp(f"cart-pole/N={n}", 4, 1, f, n, 2.5, [0, 0, 0, 0], substeps=2,
+               running=lambda x, u, p: u[0] ** 2, xlb=[-1, -INF, -INF, -INF],
+               xub=[1, INF, INF, INF], ulb=[-15.0], uub=[15.0],
+               final={0: 0.0, 1: math.pi, 2: 0.0, 3: 0.0})
+
+
+def two_phases(n):
+    """Bryson-Denham in two linked phases: the same discrete problem as bryson_denham(n)."""
+    r = bryson_denham(n)
+    r["problem"] = f"bryson-denham-2-phases/N={n}"
+    return r
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--no-sweep", action="store_true")
+    ap.add_argument("--out", default="out/ipopt.json")
+    a = ap.parse_args()
+    n = a.n
+    jobs = [lambda: van_der_pol(n), lambda: bryson_denham(n), lambda: hypersensitive(max(n, 100)),
+            lambda: zermelo(n), lambda: brachistochrone(n), lambda: moon_lander(n),
+            lambda: orbit_raising(n), lambda: cart_pole(n), lambda: min_time_parameter(n),
+            lambda: two_phases(n)]
+    if not a.no_sweep:
+        for m in (50, 200, 500, 1000):
+            jobs += [lambda m=m: bryson_denham(m), lambda m=m: hypersensitive(max(m, 100))]
+    out = []
+    for job in jobs:
+        r = job()
+        print(f"{r['problem']:<32} {r['status']:<16} {r['iterations']:>4} its  J {r['objective']:>16.10f}"
+              f"  {r['seconds'] * 1e3:>8.1f} ms", flush=True)
+        out.append(r)
+    with open(a.out, "w") as fh:
+        json.dump(out, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
