@@ -22,7 +22,7 @@ INF = math.inf
 
 
 def ocp(name, nx, nu, f, n, T, x0, *, np=0, substeps=1, running=None, terminal=None,
-        xlb=None, xub=None, ulb=None, uub=None, final=None, terminal_eq=None, pwl=False,
+        xlb=None, xub=None, ulb=None, uub=None, final=None, terminal_eq=None, pwl=False, path=None,
         plb=(), pub=(), pguess=(), xguess=None, uguess=None):
     """One phase. T is a number (fixed) or (lower, upper, guess) (free). `final` maps state index to
     value; `terminal_eq(x, u, p)` returns the terminal equality residuals."""
@@ -75,6 +75,10 @@ def ocp(name, nx, nu, f, n, T, x0, *, np=0, substeps=1, running=None, terminal=N
             opti.subject_to(U[j, :] >= ulb[j])
         if uub is not None and uub[j] < INF:
             opti.subject_to(U[j, :] <= uub[j])
+    if path is not None:
+        for i in range(n + 1):
+            ui = U[:, i] if pwl or i < n else U[:, n - 1]
+            opti.subject_to(path(X[:, i], ui, P) >= 0)
     if final is not None:
         for j, v in final.items():
             opti.subject_to(X[j, n] == v)
@@ -200,6 +204,55 @@ def cart_pole(n):
                final={0: 0.0, 1: math.pi, 2: 0.0, 3: 0.0})
 
 
+def alp_rider(n):
+    def f(y, u, p):
+        return ca.vertcat(-10 * y[0] + u[0] + u[1], -2 * y[1] + u[0] + 2 * u[1],
+                          -3 * y[2] + 5 * y[3] + u[0] - u[1], 5 * y[2] - 3 * y[3] + u[0] + 3 * u[1], 1)
+    # The path constraint at every node but the pinned first one (x0 is fixed there), as stride does
+    # for bounds; stride applies path constraints at every node 0..=N, so include node 0 too.
+    r = ocp(f"alp-rider/N={n}", 5, 2, f, n, 20.0, [2, 1, 2, 1, 0], substeps=2,
+            running=lambda y, u, p: 100 * (y[0] ** 2 + y[1] ** 2 + y[2] ** 2 + y[3] ** 2)
+            + 0.01 * (u[0] ** 2 + u[1] ** 2),
+            final={0: 2.0, 1: 3.0, 2: 1.0, 3: -2.0, 4: 20.0},
+            path=lambda y, u, p: y[0] ** 2 + y[1] ** 2 + y[2] ** 2 + y[3] ** 2
+            - sum(w * ca.exp(-b * (y[4] - a) ** 2) for a, b, w in
+                  ((3, 12, 3), (6, 10, 3), (10, 6, 3), (15, 4, 8))) - 0.01,
+            xguess=([2, 1, 2, 1, 0], [2, 3, 1, -2, 20]), uguess=lambda i: [0.0, 0.0])
+    return r
+
+
+def quadrotor(n):
+    g, hover = 9.81, 9.81 / 2
+
+    def f(x, u, p):
+        F = u[0] + u[1]
+        return ca.vertcat(x[3], x[4], x[5], -F * ca.sin(x[2]), F * ca.cos(x[2]) - g,
+                          (u[1] - u[0]) * 0.2 / 0.05)
+    return ocp(f"quadrotor/N={n}", 6, 2, f, n, 2.0, [0] * 6, substeps=2,
+               running=lambda x, u, p: (u[0] - hover) ** 2 + (u[1] - hover) ** 2,
+               ulb=[0, 0], uub=[10, 10], xlb=[-INF, -INF, -1, -INF, -INF, -INF],
+               xub=[INF, INF, 1, INF, INF, INF], final={0: 1.0, 1: 1.0, 2: 0, 3: 0, 4: 0, 5: 0},
+               xguess=([0] * 6, [1, 1, 0, 0, 0, 0]), uguess=lambda i: [hover, hover])
+
+
+def acrobot(n):
+    def f(q, u, p):
+        s1, s2, c2, s12 = ca.sin(q[0]), ca.sin(q[1]), ca.cos(q[1]), ca.sin(q[0] + q[1])
+        i1 = i2 = 1 / 3
+        lc, g = 0.5, 9.81
+        m11, m12, m22 = i1 + i2 + 1 + 2 * lc * c2, i2 + lc * c2, i2
+        h1 = -lc * s2 * q[3] * (2 * q[2] + q[3])
+        h2 = lc * s2 * q[2] ** 2
+        t1 = -lc * g * s1 - g * (s1 + lc * s12) - h1
+        t2 = -lc * g * s12 + u[0] - h2
+        det = m11 * m22 - m12 ** 2
+        return ca.vertcat(q[2], q[3], (m22 * t1 - m12 * t2) / det, (m11 * t2 - m12 * t1) / det)
+    return ocp(f"acrobot/N={n}", 4, 1, f, n, 4.0, [0] * 4, substeps=2,
+               running=lambda x, u, p: u[0] ** 2, ulb=[-10.0], uub=[10.0],
+               final={0: math.pi, 1: 0, 2: 0, 3: 0}, xguess=([0] * 4, [math.pi, 0, 0, 0]),
+               uguess=lambda i: [0.0])
+
+
 def two_phases(n):
     """Bryson-Denham in two linked phases: the same discrete problem as bryson_denham(n)."""
     r = bryson_denham(n)
@@ -212,18 +265,20 @@ def main():
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--no-sweep", action="store_true")
     ap.add_argument("--out", default="out/ipopt.json")
+    ap.add_argument("--only", default="", help="only the problems whose name contains this")
     a = ap.parse_args()
     n = a.n
-    jobs = [lambda: van_der_pol(n), lambda: bryson_denham(n), lambda: hypersensitive(max(n, 100)),
-            lambda: zermelo(n), lambda: brachistochrone(n), lambda: moon_lander(n),
-            lambda: orbit_raising(n), lambda: cart_pole(n), lambda: min_time_parameter(n),
-            lambda: two_phases(n)]
+    jobs = [(van_der_pol, n), (bryson_denham, n), (hypersensitive, max(n, 100)), (zermelo, n),
+            (brachistochrone, n), (moon_lander, n), (orbit_raising, n), (cart_pole, n),
+            (min_time_parameter, n), (two_phases, n), (alp_rider, n), (quadrotor, n), (acrobot, n)]
     if not a.no_sweep:
         for m in (50, 200, 500, 1000):
-            jobs += [lambda m=m: bryson_denham(m), lambda m=m: hypersensitive(max(m, 100))]
+            jobs += [(bryson_denham, m), (hypersensitive, max(m, 100))]
     out = []
-    for job in jobs:
-        r = job()
+    for job, m in jobs:
+        if a.only and a.only not in job.__name__.replace("_", "-"):
+            continue
+        r = job(m)
         print(f"{r['problem']:<32} {r['status']:<16} {r['iterations']:>4} its  J {r['objective']:>16.10f}"
               f"  {r['seconds'] * 1e3:>8.1f} ms", flush=True)
         out.append(r)

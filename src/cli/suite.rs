@@ -99,11 +99,16 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
             .with_context(|| format!("reading peer results `{}`", path.display()))?;
         let peer: Vec<RunResult> = serde_json::from_str(&text)
             .with_context(|| format!("`{}`: not a list of suite records", path.display()))?;
-        for r in peer {
+        for mut r in peer {
             if !names.contains(&r.configuration) {
                 names.push(r.configuration.clone());
             }
-            if problems.iter().any(|p| p.name == r.problem) {
+            // Judged by this suite's known optima, whatever the peer wrote.
+            if let Some(p) = problems.iter().find(|p| p.name == r.problem) {
+                r.optimum = p.optimum.value;
+                r.tolerance = p.optimum.tolerance;
+                r.error = p.optimum.error(r.objective);
+                r.solved = r.status == "Converged" && !(r.error > r.tolerance);
                 results.push(r);
             }
         }

@@ -67,6 +67,19 @@ fn suite_bryson_denham_two_phases() {
 }
 
 #[test]
+fn suite_alp_rider() {
+    converges(problems::alp_rider(100));
+}
+#[test]
+fn suite_quadrotor() {
+    converges(problems::quadrotor(N));
+}
+#[test]
+fn suite_acrobot() {
+    converges(problems::acrobot(N));
+}
+
+#[test]
 fn two_linked_phases_are_the_single_phase_problem() {
     // Same grid, same dynamics and cost, continuity at the junction: the same discrete optimum,
     // so the objectives agree to the solvers' tolerance (1e-8 relative).

@@ -124,6 +124,9 @@ pub fn all(sizes: &Sizes) -> Vec<SuiteProblem> {
         cart_pole(n),
         min_time_parameter(n),
         bryson_denham_two_phases(n),
+        alp_rider(n),
+        quadrotor(n),
+        acrobot(n),
     ];
     for &m in &sizes.sweep {
         list.push(bryson_denham(m));

@@ -387,3 +387,160 @@ pub fn cart_pole(n: usize) -> SuiteProblem {
 const VAN_DER_POL: &[(usize, f64)] = &[(40, 3.6369573357), (100, 3.6187982615)];
 /// See [`VAN_DER_POL`].
 const CART_POLE: &[(usize, f64)] = &[(40, 41.2989751871), (100, 40.8603734876)];
+
+/// Betts's Alp rider: four stable linear states driven by two controls must ride over four
+/// Gaussian "peaks" of `|y|²` on `[0, 20]`; least `∫ 100 |y|² + 0.01 |u|²`. The peaks depend on
+/// time, so time is a fifth state (`t' = 1`).
+pub fn alp_rider(n: usize) -> SuiteProblem {
+    let alp = dynamics!(5, 2, |y, u, _p| [
+        y[0] * -10.0 + u[0] + u[1],
+        y[1] * -2.0 + u[0] + u[1] * 2.0,
+        y[2] * -3.0 + y[3] * 5.0 + u[0] - u[1],
+        y[2] * 5.0 - y[3] * 3.0 + u[0] + u[1] * 3.0,
+        D::from(1.0),
+    ]);
+    let peaks = function!(1, |y, _u, _p| {
+        let t = y[4];
+        let p = |a: f64, b: f64| ((t - a).powi(2) * -b).exp();
+        let ride = y[0].powi(2) + y[1].powi(2) + y[2].powi(2) + y[3].powi(2);
+        [ride
+            - p(3.0, 12.0) * 3.0
+            - p(6.0, 10.0) * 3.0
+            - p(10.0, 6.0) * 3.0
+            - p(15.0, 4.0) * 8.0
+            - 0.01]
+    });
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("ride", alp, n)
+                .duration(20.0)
+                .substeps(2)
+                .running_least_squares(
+                    "ride and effort",
+                    function!(6, |y, u, _p| [y[0], y[1], y[2], y[3], u[0], u[1]]),
+                    &[100.0, 100.0, 100.0, 100.0, 0.01, 0.01],
+                )
+                .path_constraint("over the peaks", peaks, Cone::Nonnegative(1))
+                .final_state(&[2.0, 3.0, 1.0, -2.0, 20.0]),
+        )
+        .initial_state(&[2.0, 1.0, 2.0, 1.0, 0.0])
+        .build()
+        .expect("a valid problem");
+    let guess = line_guess(
+        &problem,
+        &[2.0, 1.0, 2.0, 1.0, 0.0],
+        &[2.0, 3.0, 1.0, -2.0, 20.0],
+        &[0.0, 0.0],
+    );
+    SuiteProblem {
+        name: format!("alp-rider/N={n}"),
+        source: "J. T. Betts, Practical Methods for Optimal Control and Estimation Using Nonlinear \
+                 Programming, 2nd ed. (SIAM 2010), sec. 4.3 (Alp rider): J = 2030.85609",
+        features: "path constraint with narrow time-varying peaks, stiff linear dynamics",
+        problem,
+        guess,
+        optimum: Optimum::reference(n, ALP_RIDER),
+    }
+}
+
+/// A planar quadrotor (mass 1 kg, inertia 0.05 kg m², arms 0.2 m, two thrusts in `[0, 10]` N) flies
+/// from rest at the origin to rest at `(1, 1)` in 2 s with the least squared deviation from hover.
+pub fn quadrotor(n: usize) -> SuiteProblem {
+    let g = 9.81;
+    let quad = dynamics!(6, 2, |x, u, _p| {
+        let (s, c) = x[2].sin_cos();
+        let f = u[0] + u[1];
+        [x[3], x[4], x[5], -(f * s), f * c - g, (u[1] - u[0]) * (0.2 / 0.05)]
+    }, { g: f64 = g });
+    let hover = g / 2.0;
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("flight", quad, n)
+                .duration(2.0)
+                .substeps(2)
+                .state_names(&["x", "y", "theta", "vx", "vy", "omega"])
+                .running_least_squares(
+                    "off hover",
+                    function!(2, |_x, u, _p| [u[0] - hover, u[1] - hover], { hover: f64 = hover }),
+                    &[1.0, 1.0],
+                )
+                .control_bounds(&[0.0, 0.0], &[10.0, 10.0])
+                .bound("theta", -1.0, 1.0)
+                .final_state(&[1.0, 1.0, 0.0, 0.0, 0.0, 0.0]),
+        )
+        .initial_state(&[0.0; 6])
+        .build()
+        .expect("a valid problem");
+    let guess = line_guess(
+        &problem,
+        &[0.0; 6],
+        &[1.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+        &[hover, hover],
+    );
+    SuiteProblem {
+        name: format!("quadrotor/N={n}"),
+        source: "planar quadrotor point-to-point, as in R. Tedrake, Underactuated Robotics (MIT \
+                 course notes), ch. 3",
+        features: "underactuated, control bounds, state bound on the attitude",
+        problem,
+        guess,
+        optimum: Optimum::reference(n, QUADROTOR),
+    }
+}
+
+/// The acrobot (two uniform rods of 1 kg and 1 m, actuated at the elbow, `|τ| <= 10` N m) swings up
+/// from hanging at rest to upright at rest in 4 s with the least `∫τ²`.
+pub fn acrobot(n: usize) -> SuiteProblem {
+    let acro = dynamics!(4, 1, |q, u, _p| {
+        // M q̈ = τ_g + B τ - C q̇ with rods of mass 1, length 1, centres at 0.5, inertia 1/3 about
+        // their pivots (Spong's equations, e.g. Tedrake's Underactuated Robotics ch. 3).
+        let (s1, s2, c2) = (q[0].sin(), q[1].sin(), q[1].cos());
+        let s12 = (q[0] + q[1]).sin();
+        let (i1, i2, lc, g) = (1.0 / 3.0, 1.0 / 3.0, 0.5, 9.81);
+        let m11 = c2 * lc * 2.0 + (i1 + i2 + 1.0);
+        let m12 = c2 * lc + i2;
+        let m22 = D::from(i2);
+        let h1 = -(s2 * q[3] * (q[2] * 2.0 + q[3])) * lc;
+        let h2 = s2 * q[2] * q[2] * lc;
+        let t1 = -(s1 * (lc * g)) - (s1 + s12 * lc) * g - h1;
+        let t2 = -(s12 * (lc * g)) + u[0] - h2;
+        let det = m11 * m22 - m12 * m12;
+        [
+            q[2],
+            q[3],
+            (m22 * t1 - m12 * t2) / det,
+            (m11 * t2 - m12 * t1) / det,
+        ]
+    });
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("swing-up", acro, n)
+                .duration(4.0)
+                .substeps(2)
+                .running_least_squares("effort", function!(1, |_x, u, _p| [u[0]]), &[1.0])
+                .control_bounds(&[-10.0], &[10.0])
+                .final_state(&[PI, 0.0, 0.0, 0.0]),
+        )
+        .initial_state(&[0.0; 4])
+        .build()
+        .expect("a valid problem");
+    let guess = line_guess(&problem, &[0.0; 4], &[PI, 0.0, 0.0, 0.0], &[0.0]);
+    SuiteProblem {
+        name: format!("acrobot/N={n}"),
+        source: "M. W. Spong, The swing up control problem for the acrobot, IEEE Control Systems 15 \
+                 (1995); the trajectory-optimization form of Tedrake's Underactuated Robotics ch. 3",
+        features: "underactuated swing-up, control bounds, strongly nonlinear",
+        problem,
+        guess,
+        optimum: Optimum::reference(n, ACROBOT),
+    }
+}
+
+/// See [`VAN_DER_POL`].
+/// Betts's 2030.85609 is the continuous optimum; on a uniform grid the peaks are enforced at the
+/// nodes only, so the discrete optima differ (N = 100: 1670.97, IPOPT in 274 iterations).
+const ALP_RIDER: &[(usize, f64)] = &[(40, 50917.9592503257), (100, 1670.9707866812)];
+/// See [`VAN_DER_POL`].
+const QUADROTOR: &[(usize, f64)] = &[(40, 1.0103659968)];
+/// See [`VAN_DER_POL`].
+const ACROBOT: &[(usize, f64)] = &[(40, 74.4219270511)];
