@@ -541,6 +541,6 @@ pub fn acrobot(n: usize) -> SuiteProblem {
 /// nodes only, so the discrete optima differ (N = 100: 1670.97, IPOPT in 274 iterations).
 const ALP_RIDER: &[(usize, f64)] = &[(40, 50917.9592503257), (100, 1670.9707866812)];
 /// See [`VAN_DER_POL`].
-const QUADROTOR: &[(usize, f64)] = &[(40, 1.0103659968)];
+const QUADROTOR: &[(usize, f64)] = &[(40, 1.0103659968), (100, 1.0080326049)];
 /// See [`VAN_DER_POL`].
-const ACROBOT: &[(usize, f64)] = &[(40, 74.4219270511)];
+const ACROBOT: &[(usize, f64)] = &[(40, 74.4219270511), (100, 73.8872033248)];
