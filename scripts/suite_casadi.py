@@ -273,7 +273,8 @@ def main():
             (min_time_parameter, n), (two_phases, n), (alp_rider, n), (quadrotor, n), (acrobot, n)]
     if not a.no_sweep:
         for m in (50, 200, 500, 1000):
-            jobs += [(bryson_denham, m), (hypersensitive, max(m, 100))]
+            jobs += [(bryson_denham, m)] if m != n else []
+            jobs += [(hypersensitive, m)] if m >= 100 and m != max(n, 100) else []
     out = []
     for job, m in jobs:
         if a.only and a.only not in job.__name__.replace("_", "-"):

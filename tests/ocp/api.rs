@@ -61,13 +61,22 @@ fn unknown_names_and_twice_given_final_values_are_errors() {
 }
 
 #[test]
-fn duplicated_constraints_are_errors_naming_both() {
+fn duplicated_equalities_are_errors_and_inequalities_notes_naming_both() {
     let disk = || function!(1, |x, _u, _p| [-(x[0] * x[0]) - x[1] * x[1] + 4.0]);
+    let p = builder(
+        Phase::new("move", DoubleIntegrator, 4)
+            .path_constraint("disk", disk(), Cone::Nonnegative(1))
+            .path_constraint("disk again", disk(), Cone::Nonnegative(1)),
+    )
+    .unwrap();
+    assert_eq!(p.notes().len(), 1, "{:?}", p.notes());
+    let n = &p.notes()[0];
+    assert!(n.contains("'disk again' row 0 repeats 'disk' row 0"), "{n}");
     let e = message(
         builder(
             Phase::new("move", DoubleIntegrator, 4)
-                .path_constraint("disk", disk(), Cone::Nonnegative(1))
-                .path_constraint("disk again", disk(), Cone::Nonnegative(1)),
+                .path_constraint("disk", disk(), Cone::Zero(1))
+                .path_constraint("disk again", disk(), Cone::Zero(1)),
         )
         .unwrap_err(),
     );
@@ -113,9 +122,9 @@ fn a_bound_pinned_by_a_final_value_is_lifted_at_the_last_node_only() {
     .unwrap();
     assert_eq!(p.notes().len(), 1, "{:?}", p.notes());
     let tr = ocp::Transcription::new(&p);
-    // Bounds x in [-1, 1] at nodes 1..=4 minus the upper one at node 4: 7 rows, plus 2 initial-state
-    // rows, 4 x 2 gap rows and the final value.
-    assert_eq!(tr.m(), 7 + 2 + 8 + 1);
+    // Bounds x in [-1, 1] at nodes 1..=3 (node 0 is pinned by x0, node 4 by the final value): 6
+    // rows, plus 2 initial-state rows, 4 x 2 gap rows and the final value.
+    assert_eq!(tr.m(), 6 + 2 + 8 + 1);
     // A final value outside the bounds is an error naming the state.
     let e = message(
         builder(

@@ -1,5 +1,6 @@
-//! Duplicated constraints, found when the problem is built: two equality (or two inequality) rows
-//! that are the same function (an error: the QP's rows would be rank-deficient), and a terminal equality
+//! Duplicated constraints, found when the problem is built: two equality rows that are the same
+//! function (an error: the QP's equality rows would be rank-deficient; two such inequality rows get
+//! a note, as they are harmless until active), and a terminal equality
 //! that pins a state to one of its bounds (the bound is lifted at that node, with a note: the two
 //! active rows would make the QP degenerate).
 //!
@@ -67,11 +68,23 @@ pub(super) fn check(ph: &mut Phase, k: usize, np: usize, notes: &mut Vec<String>
                 if let Some(prev) = rows.iter().find(|p| {
                     p.nonnegative == nonnegative && (0..3).all(|q| close(p.values[q], values[q]))
                 }) {
+                    if nonnegative {
+                        // Harmless while inactive, degenerate where active: reported, kept.
+                        let note = format!(
+                            "phase {k} ('{}'): inequality '{}' row {r} repeats '{}' row {} \
+                             (kept; the QP's rows are degenerate where it is active)",
+                            ph.name, c.name, prev.term, prev.row
+                        );
+                        if !notes.contains(&note) {
+                            notes.push(note);
+                        }
+                        continue;
+                    }
                     return Err(OcpError::InvalidValue {
-                        what: format!("phase {k} ('{}'): constraint '{}' row {r}", ph.name, c.name),
+                        what: format!("phase {k} ('{}'): equality '{}' row {r}", ph.name, c.name),
                         value: format!("same as '{}' row {}", prev.term, prev.row),
-                        reason: "a constraint given twice makes the QP's rows rank-deficient; \
-                                 remove one"
+                        reason: "an equality given twice makes the QP's equality rows \
+                                 rank-deficient; remove one"
                             .into(),
                     });
                 }
@@ -127,7 +140,8 @@ pub(super) fn check(ph: &mut Phase, k: usize, np: usize, notes: &mut Vec<String>
                     reason: format!("outside the bounds [{l}, {u}] of {name}"),
                 });
             }
-            if (close(value, l) || close(value, u)) && !exempt.contains(&j) {
+            let at_bound = (l.is_finite() && close(value, l)) || (u.is_finite() && close(value, u));
+            if at_bound && !exempt.contains(&j) {
                 exempt.push(j);
                 notes.push(format!(
                     "phase {k} ('{}'): the bound of {name} at {value} is lifted at the final node, \

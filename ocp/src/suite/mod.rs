@@ -128,9 +128,14 @@ pub fn all(sizes: &Sizes) -> Vec<SuiteProblem> {
         quadrotor(n),
         acrobot(n),
     ];
+    // The sweep, without repeating the sizes above (the hypersensitive problem needs N >= 100).
     for &m in &sizes.sweep {
-        list.push(bryson_denham(m));
-        list.push(hypersensitive(m.max(100)));
+        if m != n {
+            list.push(bryson_denham(m));
+        }
+        if m >= 100 && m != n.max(100) {
+            list.push(hypersensitive(m));
+        }
     }
     list
 }
