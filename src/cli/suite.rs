@@ -108,7 +108,7 @@ pub fn run(a: SuiteArgs) -> anyhow::Result<()> {
                 r.optimum = p.optimum.value;
                 r.tolerance = p.optimum.tolerance;
                 r.error = p.optimum.error(r.objective);
-                r.solved = r.status == "Converged" && !(r.error > r.tolerance);
+                r.solved = r.status == "Converged" && (r.error.is_nan() || r.error <= r.tolerance);
                 results.push(r);
             }
         }
