@@ -21,7 +21,7 @@ use num_dual::{DualNum, DualSVec64, HyperDualSVec64};
 /// fn f<D: Scalar>(rho: D, h: D) -> D {
 ///     rho.rsub(5.0) + h.powi(2).rdiv(3.0) + D::from(2.0) * h // 5 - ρ + 3 / h² + 2 h
 /// }
-/// let v = f(1.0, 2.0);
+/// let v: f64 = f(1.0, 2.0);
 /// assert!((v - (4.0 + 0.75 + 4.0)).abs() < 1e-15);
 /// ```
 /// `D::from(c)` turns a constant into a scalar wherever an expression needs one (`D::from(1.0)`).
