@@ -196,6 +196,8 @@ struct Shared {
     rest: AtomicBool,
     /// Jobs the caller ran itself because the helper had not claimed them in time.
     taken_back: AtomicU64,
+    /// Set by the helper when its own code starts (std's thread start-up, which allocates, is done).
+    running: AtomicBool,
     /// When the job was posted (nanoseconds after [`epoch`]).
     posted_at: AtomicU64,
     /// The machine's load as this helper sees it ([`MACHINE`] but in tests).
@@ -248,6 +250,7 @@ impl HelperThread {
             spin,
             rest: AtomicBool::new(false),
             taken_back: AtomicU64::new(0),
+            running: AtomicBool::new(false),
             posted_at: AtomicU64::new(0),
             #[cfg(test)]
             hold: AtomicBool::new(false),
@@ -255,8 +258,17 @@ impl HelperThread {
         let theirs = Arc::clone(&shared);
         let handle = std::thread::Builder::new()
             .name("stride-helper".into())
-            .spawn(move || worker(&theirs))
+            .spawn(move || {
+                theirs.running.store(true, Ordering::SeqCst);
+                worker(&theirs);
+            })
             .ok()?;
+        // Return only once the thread runs: its start-up allocates (std sets up its name and signal
+        // stack), and that belongs to this setup, not to the first hand-over (hot paths do not
+        // allocate; a loaded machine may start the thread late).
+        while !shared.running.load(Ordering::SeqCst) {
+            std::thread::yield_now();
+        }
         Some(Self {
             shared,
             handle: Some(handle),
