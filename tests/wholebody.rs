@@ -756,15 +756,9 @@ fn walk_whole_body_talos_urdf() {
     must_show("walk", Robot::Urdf);
 }
 
-// The plan is unreachable on this robot today (issue 26 owns the plan): without mixtures the OCP
-// stretches to its kinematic box, whose upper CoM height (1.001 m over the sole, the TALOS class's
-// box scaled by CoM height) is above TALOS's straight-leg CoM height, 0.931 m (half-sitting:
-// 0.877 m). At t = 1.795 s, single support on the left foot, the plan's CoM is 0.949 m above that
-// sole (0.999 m above the right one at 3.465 s); the knees reach their limit (straight) and the
-// report names the contacts and the CoM from there. Run with `--ignored` once the plans follow the
-// model's reach.
+// The must-show on the TALOS URDF. Before the plans' boxes came from the legs (issue 26), the plan's
+// CoM rose to 0.949-1.001 m above the stance sole, above the straight-leg 0.931 m, and this failed.
 #[test]
-#[ignore = "plan unreachable on the TALOS URDF: CoM 0.949-1.001 m above the stance sole, straight legs reach 0.931 m"]
 fn long_steps_whole_body_talos_urdf() {
     must_show("long-steps", Robot::Urdf);
 }
@@ -774,11 +768,11 @@ fn stairs_10cm_whole_body_talos_urdf() {
     must_show("stairs-10cm", Robot::Urdf);
 }
 
-// As `long_steps_whole_body_talos_urdf`: followed (CoM error below 1 mm, no self-collision) until
-// t = 32.19 s, where the plan's CoM is 0.997 m above the left sole (third stair, 0.205 m ahead of
-// it), above the straight-leg 0.931 m.
+// On the leg-derived plans the CoM stays reachable, but the right arm on the rail touches the base
+// (base_link / arm_right_4_link at distance 0, gripper at its limit near t = 29.7 s): the
+// self-collision level does not keep them apart yet (issue 21).
 #[test]
-#[ignore = "plan unreachable on the TALOS URDF from t = 32.19 s: CoM 0.997 m above the lower sole, straight legs reach 0.931 m"]
+#[ignore = "issue 21: self-collision base_link / arm_right_4_link (distance 0) on the handrail with the TALOS URDF"]
 fn stairs_handrail_whole_body_talos_urdf() {
     must_show("stairs-handrail-15cm", Robot::Urdf);
 }
