@@ -163,27 +163,13 @@ impl ComplementaryFilter {
         projection: &[Vec3],
         out: &mut [Vec3],
     ) -> Result<(), GaitError> {
-        let n = kinematic.len();
-        for (what, len) in [
-            ("acceleration", acceleration.len()),
-            ("projection", projection.len()),
-            ("output", out.len()),
-        ] {
-            if len != n {
-                return Err(GaitError::LengthMismatch {
-                    what: what.into(),
-                    expected: n,
-                    got: len,
-                });
-            }
-        }
-        if n < 2 {
-            return Err(GaitError::TooShort {
-                what: "complementary filter".into(),
-                got: n,
-                needed: 2,
-            });
-        }
+        super::check_filter_inputs(
+            "complementary filter",
+            kinematic.len(),
+            acceleration.len(),
+            projection.len(),
+            out.len(),
+        )?;
         let inputs = Inputs {
             kin: kinematic,
             acc: acceleration,

@@ -110,27 +110,13 @@ impl KalmanFilter {
         projection: &[Vec3],
         out: &mut [Vec3],
     ) -> Result<(), GaitError> {
-        let n = kinematic.len();
-        for (what, len) in [
-            ("acceleration", acceleration.len()),
-            ("projection", projection.len()),
-            ("output", out.len()),
-        ] {
-            if len != n {
-                return Err(GaitError::LengthMismatch {
-                    what: what.into(),
-                    expected: n,
-                    got: len,
-                });
-            }
-        }
-        if n < 2 {
-            return Err(GaitError::TooShort {
-                what: "Kalman filter".into(),
-                got: n,
-                needed: 2,
-            });
-        }
+        let n = super::check_filter_inputs(
+            "Kalman filter",
+            kinematic.len(),
+            acceleration.len(),
+            projection.len(),
+            out.len(),
+        )?;
         let s = &self.settings;
         let dt = self.dt;
         let a: M3 = [[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]];

@@ -167,6 +167,39 @@ pub enum GaitError {
 
 /// `a - b`.
 #[inline]
+/// The checks both CoM filters make of their inputs: the three signals and the output of one length
+/// `n >= 2`; returns `n`.
+pub(crate) fn check_filter_inputs(
+    filter: &str,
+    kinematic: usize,
+    acceleration: usize,
+    projection: usize,
+    output: usize,
+) -> Result<usize, GaitError> {
+    let n = kinematic;
+    for (what, len) in [
+        ("acceleration", acceleration),
+        ("projection", projection),
+        ("output", output),
+    ] {
+        if len != n {
+            return Err(GaitError::LengthMismatch {
+                what: what.into(),
+                expected: n,
+                got: len,
+            });
+        }
+    }
+    if n < 2 {
+        return Err(GaitError::TooShort {
+            what: filter.into(),
+            got: n,
+            needed: 2,
+        });
+    }
+    Ok(n)
+}
+
 pub(crate) fn sub(a: Vec3, b: Vec3) -> Vec3 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
