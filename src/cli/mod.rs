@@ -15,6 +15,7 @@ pub mod output;
 pub mod schema;
 pub mod solve;
 pub mod suite;
+pub mod view;
 
 /// A command that ran to its end with a result that is a failure (a solve that did not converge, an
 /// MPC run that lost balance): exit code 1. Every other error (invalid command line or input, an
@@ -84,6 +85,8 @@ pub enum Command {
     /// Solve the standard optimal-control benchmark problems (ocp::suite) under solver
     /// configurations: table, suite.json, performance profiles (SVG).
     Suite(suite::SuiteArgs),
+    /// Write the motion page (motion.html: the result in 3-D, in a browser) of a folder of results.
+    View(view::ViewArgs),
     /// Spin on one core until standard input closes (the busy processes of `stride bench --busy`).
     #[command(hide = true)]
     BusyLoop,
@@ -112,6 +115,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Schema(a) => schema::run(a),
         Command::Solve(a) => solve::run(a),
         Command::Suite(a) => suite::run(a),
+        Command::View(a) => view::run(a),
         Command::BusyLoop => bench::busy_loop(),
     }
 }

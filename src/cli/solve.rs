@@ -5,7 +5,8 @@
 //!
 //! With `--whole-body` it then follows the plan with the robot's whole body (the second-order
 //! hierarchical inverse kinematics of `robotics::wholebody`), prints the tracking report and writes
-//! `wholebody.csv`, `wholebody.json` and `wholebody.svg`.
+//! `wholebody.csv`, `wholebody.json` and `wholebody.svg`, and the motion page `motion.html` (the
+//! result in 3-D, also when the tracking failed: see `stride view`).
 //!
 //! Fig. 4.9 and the occupancy must-show compare the run with and without the occupancy term, so when
 //! mixtures are available `stride solve` also solves the other variant (occupancy term flipped,
@@ -96,7 +97,12 @@ pub struct SolveArgs {
 }
 
 /// The files `stride solve --whole-body` adds.
-const WHOLE_BODY_FILES: [&str; 3] = ["wholebody.csv", "wholebody.json", "wholebody.svg"];
+const WHOLE_BODY_FILES: [&str; 4] = [
+    "wholebody.csv",
+    "wholebody.json",
+    "wholebody.svg",
+    stride::view::PAGE_NAME,
+];
 
 /// Whether the occupancy term was on, in words.
 fn label_of(problem: &ResolvedProblem) -> &'static str {
@@ -417,9 +423,23 @@ fn whole_body(
     write("wholebody.svg", &|w| {
         motion.write_svg(&settings.thresholds, w)
     })?;
+    // The page is written whatever the tracking's verdict: a failed motion is one to look at.
+    let (bytes, _) = super::view::write_motion_page(
+        &dir.join(stride::view::PAGE_NAME),
+        problem,
+        sol,
+        Some(stride::view::RobotMotion {
+            model: wb.model(),
+            times: &motion.times,
+            configurations: &motion.configurations,
+        }),
+        inputs,
+    )?;
     writeln!(
         out,
-        "wrote wholebody.csv, wholebody.json, wholebody.svg to {}",
+        "wrote wholebody.csv, wholebody.json, wholebody.svg, {} ({:.2} MB) to {}",
+        stride::view::PAGE_NAME,
+        bytes as f64 / 1e6,
         dir.display()
     )?;
     if let Some(f) = motion.report.failures.first() {
