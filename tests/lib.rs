@@ -12,4 +12,5 @@ mod occupancy;
 mod ocp;
 mod robustness;
 mod shared;
+mod view;
 mod wholebody;

@@ -58,13 +58,15 @@ pub fn run(args: ViewArgs) -> anyhow::Result<()> {
         dir.display()
     );
     // A failed solve writes its files as NAME.failed.EXT: read those when the others are absent.
-    let (problem_path, solution_path) = match (dir.join("problem.json"), dir.join("solution.json"))
+    let (problem_path, solution_path) = if dir.join("solution.json").is_file()
+        || !dir.join(failed_name("solution.json")).is_file()
     {
-        (p, s) if s.is_file() => (p, s),
-        _ => (
+        (dir.join("problem.json"), dir.join("solution.json"))
+    } else {
+        (
             dir.join(failed_name("problem.json")),
             dir.join(failed_name("solution.json")),
-        ),
+        )
     };
     for p in [&solution_path, &problem_path] {
         if !p.is_file() {
@@ -162,16 +164,22 @@ fn model_of(
     path: &Path,
 ) -> anyhow::Result<RobotModel> {
     let hint = "give the --urdf (with --srdf and --package-root) the solve used";
-    let model = robot
-        .kinematic_model(&problem.robot.name)?
-        .with_context(|| {
-            format!(
-                "`{}` is a motion of robot `{}`, and the plan's class `{}` has no built-in model: {hint}",
-                path.display(),
-                stored.robot,
-                problem.robot.name
-            )
-        })?;
+    let class = robot.robot.as_deref().unwrap_or(&problem.robot.name);
+    let model = robot.kinematic_model(class)?.with_context(|| {
+        format!(
+            "`{}` is a motion of robot `{}`, and the class `{class}` has no built-in model: {hint}",
+            path.display(),
+            stored.robot
+        )
+    })?;
+    if model.name != stored.robot {
+        bail!(
+            "`{}`: field `robot` = `{}`, but the model is `{}`: {hint}",
+            path.display(),
+            stored.robot,
+            model.name
+        );
+    }
     let names: Vec<&str> = model
         .joints
         .iter()

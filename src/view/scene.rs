@@ -480,7 +480,8 @@ fn robot_view(
     } else {
         1.0
     };
-    let step = ((1.0 / settings.frame_rate) / dt).ceil().max(1.0) as usize;
+    // (1e-9: a ratio of 8.000000000000002 is 8 samples, not 9.)
+    let step = ((1.0 / settings.frame_rate) / dt - 1e-9).ceil().max(1.0) as usize;
     let mut samples: Vec<usize> = (0..motion.times.len()).step_by(step).collect();
     if samples.last() != Some(&(motion.times.len() - 1)) {
         samples.push(motion.times.len() - 1);
@@ -600,7 +601,8 @@ fn cluster(mesh: &MeshData, cells: usize) -> MeshData {
     let mut sums: Vec<[f32; 4]> = Vec::new();
     let mut remap = Vec::with_capacity(n);
     for v in mesh.positions.chunks_exact(3) {
-        let key = [0, 1, 2].map(|j| ((v[j] - lo[j]) / side).floor() as i32);
+        // The far faces of the box belong to the last cell.
+        let key = [0, 1, 2].map(|j| (((v[j] - lo[j]) / side).floor() as i32).min(cells as i32 - 1));
         let c = *cell_of.entry(key).or_insert_with(|| {
             sums.push([0.0; 4]);
             (sums.len() - 1) as u32
