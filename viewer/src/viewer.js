@@ -345,9 +345,10 @@ function setTime(t) {
 
 // The canvas pixel box of a layer's content (for tests: where the robot is on screen).
 function screenBox(name) {
-  const box = new THREE.Box3().setFromObject(layers[name]);
   const r = renderer.domElement;
   const out = { x0: Infinity, y0: Infinity, x1: -Infinity, y1: -Infinity };
+  if (!layers[name]) return out;
+  const box = new THREE.Box3().setFromObject(layers[name]);
   if (box.isEmpty()) return out;
   for (let i = 0; i < 8; i++) {
     const p = new THREE.Vector3(i & 1 ? box.max.x : box.min.x, i & 2 ? box.max.y : box.min.y, i & 4 ? box.max.z : box.min.z);

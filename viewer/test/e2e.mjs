@@ -63,7 +63,8 @@ async function checkPage(name, page_path, expect) {
     assert.ok(s.duration > 0, `${name}: duration ${s.duration}`);
     assert.equal(s.time, 0, `${name}: the page starts at t = 0`);
     assert.equal(s.jointCount, expect.jointCount, `${name}: joint count`);
-    for (const l of ['robot', 'com', 'forces', 'surfaces', 'swings']) assert.ok(s.layers.includes(l), `${name}: layer ${l}`);
+    const wanted = expect.robot ? ['robot', 'com', 'forces', 'surfaces', 'swings'] : ['com', 'forces', 'surfaces'];
+    assert.deepEqual([...s.layers].sort(), [...wanted].sort(), `${name}: layers`);
 
     // The slider drives the time (as a user dragging it would).
     const shots = [];
@@ -74,6 +75,8 @@ async function checkPage(name, page_path, expect) {
       assert.ok(Math.abs(now - t) <= 1e-3, `${name}: time ${now} after moving the slider to ${t}`);
       const file = path.join(artifacts, `${name}-${label}.png`);
       await page.locator('#stage canvas').screenshot({ path: file });
+      // The whole page (view, controls and the side panel's plots) too.
+      await page.screenshot({ path: path.join(artifacts, `${name}-${label}-page.png`) });
       // The pixels stay in the page (window.__shots): only their counts come back.
       shots.push(await page.evaluate(() => {
         const c = document.querySelector('#stage canvas');
@@ -86,7 +89,11 @@ async function checkPage(name, page_path, expect) {
       }));
     }
     const [a, b] = shots;
-    // The robot's region: the union of its screen boxes at both times.
+    // The robot's region: the union of its screen boxes at both times (the whole view without one:
+    // the CoM and the force arrows move there).
+    if (!expect.robot) {
+      for (const shot of shots) shot.box = { x0: 0, y0: 0, x1: shot.width, y1: shot.height };
+    }
     const box = {
       x0: Math.floor(Math.max(0, Math.min(a.box.x0, b.box.x0))), y0: Math.floor(Math.max(0, Math.min(a.box.y0, b.box.y0))),
       x1: Math.ceil(Math.min(a.width, Math.max(a.box.x1, b.box.x1))), y1: Math.ceil(Math.min(a.height, Math.max(a.box.y1, b.box.y1))),
@@ -114,7 +121,12 @@ async function checkPage(name, page_path, expect) {
     assert.ok(drawn > 0.2 * total, `${name}: only ${drawn} of ${total} pixels differ from the background`);
     // At T/2 the robot has moved on: a good part of its region differs (a still scene renders
     // the same pixels, so any change is motion; 5 % of the box asks for a visible one).
-    assert.ok(changed > 0.05 * inBox, `${name}: ${changed} of ${inBox} pixels changed in the robot's region`);
+    if (expect.robot) {
+      assert.ok(changed > 0.05 * inBox, `${name}: ${changed} of ${inBox} pixels changed in the robot's region`);
+    } else {
+      // The CoM ball, its shadow and the arrows: a few hundred pixels at least.
+      assert.ok(changed > 200, `${name}: ${changed} pixels changed between t = 0 and T/2`);
+    }
     assert.deepEqual(problems, [], `${name}: the page reported problems`);
     console.log(`# ${name}: ${s.frames} frames, ${s.duration.toFixed(2)} s, ${s.jointCount} joints, ` +
       `page ${(fs.statSync(page_path).size / 1e6).toFixed(2)} MB, ${drawn} of ${total} pixels drawn, ` +
@@ -135,7 +147,25 @@ test('built-in TALOS walk, force formulation', async () => {
   const { out, status } = solve('walk-builtin', ['walk', '--robot', 'talos', '--control', 'forces']);
   assert.equal(status, 0);
   const builtinJoints = JSON.parse(fs.readFileSync(path.join(out, 'wholebody.json'), 'utf8')).joints.length;
-  await checkPage('walk-builtin', path.join(out, 'motion.html'), { jointCount: builtinJoints });
+  await checkPage('walk-builtin', path.join(out, 'motion.html'), { jointCount: builtinJoints, robot: true });
+  // A folder without wholebody.json (a solve without --whole-body, or an older one): `stride view`
+  // writes a page with the contacts, the CoM and the forces.
+  const plain = path.join(artifacts, 'walk-centroidal');
+  fs.rmSync(plain, { recursive: true, force: true });
+  fs.mkdirSync(plain, { recursive: true });
+  for (const f of ['problem.json', 'solution.json']) fs.copyFileSync(path.join(out, f), path.join(plain, f));
+  execFileSync(stride, ['view', plain]);
+  await checkPage('walk-centroidal', path.join(plain, 'motion.html'), { jointCount: 0, robot: false });
+});
+
+test('the vendored three.js is the npm package of the lock file', () => {
+  const pkg = path.join(root, 'viewer', 'node_modules', 'three');
+  for (const [vendored, original] of [['three.core.min.js', 'build/three.core.min.js'],
+    ['three.module.min.js', 'build/three.module.min.js'], ['OrbitControls.js', 'examples/jsm/controls/OrbitControls.js'],
+    ['LICENSE', 'LICENSE']]) {
+    assert.ok(fs.readFileSync(path.join(root, 'viewer', 'vendor', vendored)).equals(fs.readFileSync(path.join(pkg, original))),
+      `viewer/vendor/${vendored} differs from three's ${original}`);
+  }
 });
 
 test('TALOS URDF handrail climb, wrench formulation', async (t) => {
@@ -151,7 +181,7 @@ test('TALOS URDF handrail climb, wrench formulation', async (t) => {
   assert.ok(fs.existsSync(page), 'motion.html is written even when the whole-body run fails');
   const joints = JSON.parse(fs.readFileSync(path.join(out, 'wholebody.json'), 'utf8')).joints.length;
   assert.ok(fs.statSync(page).size < 10e6, 'TALOS with meshes stays under 10 MB');
-  await checkPage('handrail-talos-urdf', page, { jointCount: joints });
+  await checkPage('handrail-talos-urdf', page, { jointCount: joints, robot: true });
   // `stride view` writes the page again from the folder (into another file: the first is kept).
   const again = path.join(out, 'motion-again.html');
   execFileSync(stride, ['view', out, '--urdf', urdf, '--srdf', path.join(talos, 'srdf', 'talos.srdf'),
