@@ -213,6 +213,8 @@ if (scene.swings.length) {
 // --- the side panel: c, c_dot, L against time with a cursor ---
 const SVG = 'http://www.w3.org/2000/svg';
 const cursors = [];
+// x, y, z.
+const COLORS = ['#d62728', '#2ca02c', '#1f77b4'];
 function plot(title, series, unit) {
   const W = 310, H = 100, L = 38, R = 6, T = 14, B = 16;
   const svg = document.createElementNS(SVG, 'svg');
@@ -232,11 +234,17 @@ function plot(title, series, unit) {
     return e;
   };
   el('rect', { x: L, y: T, width: W - L - R, height: H - T - B, fill: 'none', stroke: '#bbb' });
-  el('text', { x: L, y: 10 }, `${title} (${unit})   x y z`);
+  const label = el('text', { x: L, y: 10 }, `${title} (${unit}) `);
+  ['x', 'y', 'z'].forEach((axis, j) => {
+    const span = document.createElementNS(SVG, 'tspan');
+    span.setAttribute('fill', COLORS[j]);
+    span.textContent = ` ${axis}`;
+    label.append(span);
+  });
   el('text', { x: 2, y: T + 8 }, hi.toPrecision(3));
   el('text', { x: 2, y: H - B }, lo.toPrecision(3));
   el('text', { x: W - R - 30, y: H - 4 }, `${duration.toFixed(1)} s`);
-  ['#d62728', '#2ca02c', '#1f77b4'].forEach((color, j) => {
+  COLORS.forEach((color, j) => {
     const d = plan.times.map((t, i) => `${i ? 'L' : 'M'}${x(t).toFixed(1)},${y(series[i][j]).toFixed(1)}`).join('');
     el('path', { d, fill: 'none', stroke: color, 'stroke-width': 1.2 });
   });
