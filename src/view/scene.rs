@@ -224,8 +224,9 @@ impl Scene {
     /// The scene of a plan, with the robot when `motion` is given.
     ///
     /// # Errors
-    /// When the solution does not match the problem (phase counts), a configuration does not fit
-    /// the model, or a mesh file cannot be read (naming it).
+    /// When the solution does not match the problem (phase counts) or a configuration does not fit
+    /// the model. A mesh file that cannot be read is a note (naming it), and its link is drawn
+    /// without it.
     pub fn new(
         problem: &ResolvedProblem,
         solution: &LocomotionSolution,
@@ -434,11 +435,19 @@ fn robot_view(
             GeometryShape::Mesh { path, scale, .. } => {
                 let i = match mesh_of_path.get(path.as_path()) {
                     Some(i) => *i,
-                    None => {
-                        meshes.push(read_mesh(path)?);
-                        mesh_of_path.insert(path.as_path(), meshes.len() - 1);
-                        meshes.len() - 1
-                    }
+                    None => match read_mesh(path) {
+                        Ok(m) => {
+                            meshes.push(m);
+                            mesh_of_path.insert(path.as_path(), meshes.len() - 1);
+                            meshes.len() - 1
+                        }
+                        // The page still shows the rest: a motion to look at is worth more than
+                        // one mesh.
+                        Err(e) => {
+                            notes.push(format!("{e:#}: link `{}` is drawn without it", g.link));
+                            continue;
+                        }
+                    },
                 };
                 ("mesh", *scale, Some(i))
             }
