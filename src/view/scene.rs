@@ -677,6 +677,47 @@ mod tests {
     }
 
     #[test]
+    fn an_unreadable_mesh_is_a_note_and_the_rest_is_drawn() {
+        use robotics::locomotion::{LocomotionSettings, RobotSpec, Scenario};
+        use robotics::model::HumanoidPreset;
+        let problem = ResolvedProblem::new(
+            &Scenario::walk(RobotSpec::talos()).unwrap(),
+            &LocomotionSettings {
+                occupancy: false,
+                ..LocomotionSettings::default()
+            },
+            None,
+        )
+        .unwrap();
+        let mut model = RobotModel::builtin(HumanoidPreset::Talos).unwrap();
+        let shapes = model.geometries.len();
+        let bad = std::env::temp_dir().join(format!("stride-view-bad-{}.stl", std::process::id()));
+        std::fs::write(&bad, b"not a mesh").unwrap();
+        model.geometries[0].shape = GeometryShape::Mesh {
+            uri: "bad.stl".into(),
+            path: bad.clone(),
+            scale: [1.0; 3],
+        };
+        let q = model.neutral();
+        let motion = RobotMotion {
+            model: &model,
+            times: &[0.0, 0.1],
+            configurations: &[q.clone(), q],
+        };
+        let mut notes = Vec::new();
+        let (view, swings) =
+            robot_view(&problem, motion, &SceneSettings::default(), &mut notes).unwrap();
+        let _ = std::fs::remove_file(&bad);
+        assert_eq!(view.shapes.len(), shapes - 1);
+        assert!(view.meshes.is_empty());
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(notes[0].contains("stride-view-bad"), "{notes:?}");
+        // Both feet and the frames are there.
+        assert_eq!(view.times.len(), 2);
+        assert!(swings.iter().any(|s| s.effector == "left_foot"));
+    }
+
+    #[test]
     fn poses_are_unit_quaternions_of_the_rotation() {
         // 90° about z: q = (0, 0, sin 45°, cos 45°).
         let p = Placement {
