@@ -77,6 +77,8 @@ fn motion_page_of_a_whole_body_walk() {
     let s = scene(&page);
     assert_eq!(s["format"], stride::view::SCENE_FORMAT);
     assert_eq!(s["control"], "forces");
+    // The walk is followed (stride solve exited 0): the page says so.
+    assert_eq!(s["whole_body_verdict"], "every task followed");
 
     // Nothing from outside: every src/href is a data: URL and the import map holds only data: URLs.
     for attr in ["src=\"", "href=\""] {

@@ -432,6 +432,7 @@ fn whole_body(
             model: wb.model(),
             times: &motion.times,
             configurations: &motion.configurations,
+            report: Some(&motion.report),
         }),
         inputs,
     )?;

@@ -14,6 +14,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use robotics::locomotion::{LocomotionSolution, ResolvedProblem};
 use robotics::model::RobotModel;
+use robotics::wholebody::report::TrackingReport;
 use serde::Deserialize;
 use stride::view::{PAGE_NAME, RobotMotion, Scene, SceneSettings, write_page};
 
@@ -42,6 +43,10 @@ struct StoredMotion {
     joints: Vec<StoredJoint>,
     times: Vec<f64>,
     configurations: Vec<Vec<f64>>,
+    /// Read as a [`TrackingReport`] where it is one (an older file's may lack fields: then the
+    /// page has no verdict).
+    #[serde(default)]
+    report: Option<serde_json::Value>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -96,11 +101,16 @@ pub fn run(args: ViewArgs) -> anyhow::Result<()> {
         Some(m) => Some(model_of(&args.robot, &problem, m, &motion_path)?),
         None => None,
     };
+    let report: Option<TrackingReport> = stored
+        .as_ref()
+        .and_then(|m| m.report.clone())
+        .and_then(|r| serde_json::from_value(r).ok());
     let motion = match (&stored, &model) {
         (Some(m), Some(model)) => Some(RobotMotion {
             model,
             times: &m.times,
             configurations: &m.configurations,
+            report: report.as_ref(),
         }),
         _ => None,
     };

@@ -17,6 +17,7 @@ use robotics::kinematics::{forward_kinematics, frame_placement, update_frame_pla
 use robotics::locomotion::report::for_each_node;
 use robotics::locomotion::{LocomotionSolution, ResolvedProblem};
 use robotics::model::{GeometryShape, Placement, RobotData, RobotModel};
+use robotics::wholebody::report::TrackingReport;
 use serde::Serialize;
 
 /// The format name written into the scene (`format` field).
@@ -51,6 +52,8 @@ pub struct RobotMotion<'a> {
     pub times: &'a [f64],
     /// Configurations (`model.nq` each), one per time.
     pub configurations: &'a [Vec<f64>],
+    /// The tracking report of the motion, when known: the page says whether it followed the plan.
+    pub report: Option<&'a TrackingReport>,
 }
 
 /// Everything the page draws.
@@ -80,6 +83,8 @@ pub struct Scene {
     pub body: Option<RobotView>,
     /// The end effectors' paths (empty without a whole-body motion).
     pub swings: Vec<Swing>,
+    /// Whether the whole-body motion followed the plan, in words (`None`: no motion, or no report).
+    pub whole_body_verdict: Option<String>,
     /// What the page cannot show and why (e.g. no whole-body motion in the folder).
     pub notes: Vec<String>,
 }
@@ -273,6 +278,7 @@ impl Scene {
             surfaces,
             body,
             swings,
+            whole_body_verdict: motion.and_then(|m| m.report).map(verdict),
             notes,
         })
     }
@@ -282,6 +288,36 @@ impl Scene {
         self.body
             .as_ref()
             .map_or(self.plan.times.len(), |b| b.times.len())
+    }
+}
+
+/// Whether the motion followed the plan: its first task failure, else its self-collision, else
+/// `every task followed` (the verdict `stride solve --whole-body` prints).
+fn verdict(report: &TrackingReport) -> String {
+    if let Some(f) = report.failures.first() {
+        return format!(
+            "does not follow the plan: `{}` from t = {:.3} s (error {:.3e} > {:.1e}){}",
+            f.task,
+            f.time,
+            f.error,
+            f.threshold,
+            if report.failures.len() > 1 {
+                format!(", and {} more task(s)", report.failures.len() - 1)
+            } else {
+                String::new()
+            }
+        );
+    }
+    match report
+        .self_collision
+        .as_ref()
+        .filter(|c| c.colliding_samples > 0)
+    {
+        Some(c) => format!(
+            "self-collides at {} sample(s), closest at t = {:.3} s ({} - {})",
+            c.colliding_samples, c.time, c.links.0, c.links.1
+        ),
+        None => "every task followed".into(),
     }
 }
 
@@ -703,6 +739,7 @@ mod tests {
             model: &model,
             times: &[0.0, 0.1],
             configurations: &[q.clone(), q],
+            report: None,
         };
         let mut notes = Vec::new();
         let (view, swings) =

@@ -259,6 +259,13 @@ document.getElementById('heading').textContent = `${scene.scenario} on ${scene.r
 document.getElementById('meta').textContent =
   `${scene.control} formulation, plan ${scene.status}, ${duration.toFixed(2)} s, ${scene.phases.length} phases` +
   (body ? `, ${body.joint_count} joints, ${body.times.length} frames` : '');
+if (scene.whole_body_verdict) {
+  const v = document.createElement('div');
+  v.id = 'verdict';
+  v.textContent = `whole body: ${scene.whole_body_verdict}`;
+  v.style.color = scene.whole_body_verdict === 'every task followed' ? '#2a7a2a' : '#b00020';
+  document.getElementById('meta').after(v);
+}
 document.getElementById('notes').textContent = scene.notes.join(' ');
 
 // --- time ---

@@ -175,13 +175,18 @@ test('TALOS URDF handrail climb, wrench formulation', async (t) => {
     t.skip(`${urdf} is absent`);
     return;
   }
-  const { out } = solve('handrail-talos-urdf', ['stairs-handrail-15cm', '--urdf', urdf,
+  const { out, status } = solve('handrail-talos-urdf', ['stairs-handrail-15cm', '--urdf', urdf,
     '--srdf', path.join(talos, 'srdf', 'talos.srdf'), '--package-root', path.resolve(root, '../shared/robots')]);
   const page = path.join(out, 'motion.html');
   assert.ok(fs.existsSync(page), 'motion.html is written even when the whole-body run fails');
   const joints = JSON.parse(fs.readFileSync(path.join(out, 'wholebody.json'), 'utf8')).joints.length;
   assert.ok(fs.statSync(page).size < 10e6, 'TALOS with meshes stays under 10 MB');
   await checkPage('handrail-talos-urdf', page, { jointCount: joints, robot: true });
+  // The page says what the exit code says.
+  const html = fs.readFileSync(page, 'utf8');
+  const verdict = JSON.parse(html.match(/<script type="application\/json" id="stride-scene">([\s\S]*?)<\/script>/)[1]).whole_body_verdict;
+  if (status === 0) assert.equal(verdict, 'every task followed');
+  else assert.notEqual(verdict, 'every task followed', `exit ${status} but the page says ${verdict}`);
   // `stride view` writes the page again from the folder (into another file: the first is kept).
   const again = path.join(out, 'motion-again.html');
   execFileSync(stride, ['view', out, '--urdf', urdf, '--srdf', path.join(talos, 'srdf', 'talos.srdf'),
