@@ -23,9 +23,11 @@ INF = math.inf
 
 def ocp(name, nx, nu, f, n, T, x0, *, np=0, substeps=1, running=None, terminal=None,
         xlb=None, xub=None, ulb=None, uub=None, final=None, terminal_eq=None, pwl=False, path=None,
-        plb=(), pub=(), pguess=(), xguess=None, uguess=None):
+        plb=(), pub=(), pguess=(), xguess=None, uguess=None, terminal_t=None, socs=()):
     """One phase. T is a number (fixed) or (lower, upper, guess) (free). `final` maps state index to
-    value; `terminal_eq(x, u, p)` returns the terminal equality residuals."""
+    value; `terminal_eq(x, u, p)` returns the terminal equality residuals; `terminal_t(x, u, T, p)` is
+    a terminal cost that reads the duration; each of `socs(x, u, p)` returns `(t, v)` for the
+    second-order cone `|v| <= t` at every node (IPOPT has no cones: `|v|² <= t²`, `t >= 0`)."""
     opti = ca.Opti()
     X = opti.variable(nx, n + 1)
     U = opti.variable(nu, n + 1 if pwl else n)
@@ -58,6 +60,15 @@ def ocp(name, nx, nu, f, n, T, x0, *, np=0, substeps=1, running=None, terminal=N
     uN = U[:, n] if pwl else U[:, n - 1]
     if terminal is not None:
         J += terminal(X[:, n], uN, P)
+    if terminal_t is not None:
+        J += terminal_t(X[:, n], uN, Tv, P)
+    for soc in socs:
+        for i in range(n + 1):
+            ui = U[:, i] if pwl or i < n else U[:, n - 1]
+            t, v = soc(X[:, i], ui, P)
+            opti.subject_to(ca.sumsqr(v) <= t ** 2)
+            if not isinstance(t, (int, float)):
+                opti.subject_to(t >= 0)
     for j in range(nx):
         lo = -INF if xlb is None else xlb[j]
         hi = INF if xub is None else xub[j]
@@ -98,7 +109,9 @@ def ocp(name, nx, nu, f, n, T, x0, *, np=0, substeps=1, running=None, terminal=N
     # The Rust suite's guess: x0 clipped into the bounds, or the straight line; zero or given controls.
     for i in range(n + 1):
         for j in range(nx):
-            if xguess is not None:
+            if callable(xguess):
+                v = xguess(i)[j]
+            elif xguess is not None:
                 v = xguess[0][j] + i / n * (xguess[1][j] - xguess[0][j])
             else:
                 v = x0[j]
@@ -253,6 +266,105 @@ def acrobot(n):
                uguess=lambda i: [0.0])
 
 
+def hang_glider(n):
+    v0, w0 = 13.2275675, -1.28750052
+
+    def f(x, u, p):
+        a = (x[0] / 100 - 2.5) ** 2
+        vy = x[3] - 2.5 * (1 - a) * ca.exp(-a)
+        w = 0.5 * 1.13 * 14 / 100 * ca.sqrt(x[2] ** 2 + vy ** 2)
+        cd = 0.034 + 0.069662 * u[0] ** 2
+        return ca.vertcat(x[2], x[3], -w * (u[0] * vy + cd * x[2]), w * (u[0] * x[2] - cd * vy) - 9.80665)
+    return ocp(f"hang-glider/N={n}", 4, 1, f, n, (1.0, INF, 100.0), [0, 1000, v0, w0],
+               terminal=lambda x, u, p: -x[0], xlb=[0, -INF, 0, -INF], ulb=[0.0], uub=[1.4],
+               final={1: 900.0, 2: v0, 3: w0}, xguess=([0, 1000, v0, w0], [1250, 900, v0, w0]),
+               uguess=lambda i: [0.7])
+
+
+def shuttle_reentry(n):
+    deg = math.pi / 180
+
+    def f(x, u, p):
+        h, lat, v, gamma, psi = x[0], x[2], x[3], x[4], x[5]
+        r = h + 20902900.0
+        g = 0.14076539e17 / r ** 2
+        rho = 0.002378 * ca.exp(-h / 23800.0)
+        a = u[0] * 180 / math.pi
+        cl = -0.20704 + 0.029244 * a
+        cd = 0.07854 - 0.61592e-2 * a + 0.621408e-3 * a ** 2
+        q = 0.5 * 2690 * 32.174 / 203000 * rho * v ** 2
+        return ca.vertcat(v * ca.sin(gamma),
+                          v * ca.cos(gamma) * ca.sin(psi) / (r * ca.cos(lat)),
+                          v * ca.cos(gamma) * ca.cos(psi) / r,
+                          -q * cd - g * ca.sin(gamma),
+                          q * cl * ca.cos(u[1]) / v + ca.cos(gamma) * (v / r - g / v),
+                          q * cl * ca.sin(u[1]) / (v * ca.cos(gamma))
+                          + v * ca.cos(gamma) * ca.sin(psi) * ca.sin(lat) / (r * ca.cos(lat)))
+    start = [260000.0, 0, 0, 25600.0, -deg, 90 * deg]
+    end = [80000.0, 80 * deg, 35 * deg, 2500.0, -5 * deg, 10 * deg]
+    return ocp(f"shuttle-reentry/N={n}", 6, 2, f, n, (1000.0, 4000.0, 2000.0), start,
+               terminal=lambda x, u, p: -x[2] * 180 / math.pi,
+               xlb=[0, -INF, -89 * deg, 1.0, -89 * deg, -math.pi],
+               xub=[INF, INF, 89 * deg, INF, 89 * deg, math.pi],
+               ulb=[-90 * deg, -89 * deg], uub=[90 * deg, deg],
+               final={0: 80000.0, 3: 2500.0, 4: -5 * deg}, xguess=(start, end),
+               uguess=lambda i: [17 * deg, -75 * deg])
+
+
+def car_obstacles(n):
+    f = lambda x, u, p: ca.vertcat(x[2], x[3], u[0], u[1])
+    # The Rust guess: the straight line at rest with y = -0.8 sin(2 pi s).
+    line = [[10 * i / n, -0.8 * math.sin(2 * math.pi * i / n), 0.0, 0.0] for i in range(n + 1)]
+    return ocp(f"car-obstacles/N={n}", 4, 2, f, n, (0.5, INF, 8.0), [0, 0, 0, 0],
+               terminal_t=lambda x, u, T, p: T,
+               socs=[lambda x, u, p: (2.0, x[2:4]), lambda x, u, p: (1.0, u[0:2])],
+               path=lambda x, u, p: ca.vertcat((x[0] - 3) ** 2 + (x[1] - 0.2) ** 2 - 1,
+                                               (x[0] - 7) ** 2 + (x[1] + 0.3) ** 2 - 1),
+               final={0: 10.0, 1: 0.0, 2: 0.0, 3: 0.0}, xguess=lambda i: line[i], uguess=lambda i: [0.0, 0.0])
+
+
+def chain_of_masses(n):
+    masses, rest, stiffness, mass = 4, 0.033, 1.0, 0.03
+    nf = masses - 2
+    nx = 6 * nf + 3
+
+    def line(end):
+        x = [0.0] * nx
+        for j in range(1, nf + 1):
+            for k in range(3):
+                x[3 * (j - 1) + k] = end[k] * j / (nf + 1)
+        x[6 * nf:6 * nf + 3] = end
+        return x
+
+    def f(x, u, p):
+        def pos(j):
+            if j == 0:
+                return ca.DM.zeros(3)
+            return x[3 * (j - 1):3 * j] if j <= nf else x[6 * nf:6 * nf + 3]
+
+        def link(j):
+            d = pos(j + 1) - pos(j)
+            return stiffness * (1 - rest / ca.norm_2(d)) * d
+        dx = []
+        for j in range(1, nf + 1):
+            dx.append(x[3 * nf + 3 * (j - 1):3 * nf + 3 * j])
+        for j in range(1, nf + 1):
+            dx.append((link(j) - link(j - 1)) / mass + ca.DM([0, 0, -9.81]))
+        dx.append(u[0:3])
+        return ca.vertcat(*dx)
+    ref = ca.DM(line([1.0, 0.0, 0.0]))
+    x0 = line([0.8, 0.4, -0.3])
+    ylb = [-INF] * nx
+    for j in range(nf):
+        ylb[3 * j + 1] = -0.1
+    ylb[6 * nf + 1] = -0.1
+    return ocp(f"chain-of-masses/N={n}", nx, 3, f, n, 10.0, x0, substeps=2,
+               running=lambda x, u, p: 25 * ca.sumsqr(x - ref) + ca.sumsqr(u),
+               terminal=lambda x, u, p: 25 * ca.sumsqr(x - ref),
+               path=lambda x, u, p: ca.vertcat(*[x[i] + 0.1 for i in range(nx) if ylb[i] == -0.1]),
+               ulb=[-1.0] * 3, uub=[1.0] * 3)
+
+
 def two_phases(n):
     """Bryson-Denham in two linked phases: the same discrete problem as bryson_denham(n)."""
     r = bryson_denham(n)
@@ -270,7 +382,8 @@ def main():
     n = a.n
     jobs = [(van_der_pol, n), (bryson_denham, n), (hypersensitive, max(n, 100)), (zermelo, n),
             (brachistochrone, n), (moon_lander, n), (orbit_raising, n), (cart_pole, n),
-            (min_time_parameter, n), (two_phases, n), (alp_rider, n), (quadrotor, n), (acrobot, n)]
+            (min_time_parameter, n), (two_phases, n), (alp_rider, n), (quadrotor, n), (acrobot, n),
+            (hang_glider, n), (shuttle_reentry, n), (car_obstacles, n), (chain_of_masses, n)]
     if not a.no_sweep:
         for m in (50, 200, 500, 1000):
             jobs += [(bryson_denham, m)] if m != n else []

@@ -76,7 +76,7 @@ pub use autodiff::Scalar;
 pub use error::{OcpError, Result};
 pub use problem::{
     Affine, Cone, ControlParametrization, Duration, Dynamics, Function, Guess, Phase, PhaseGuess,
-    Problem, ProblemBuilder, ProblemLimits,
+    Problem, ProblemBuilder, ProblemLimits, TerminalFunction,
 };
 pub use qp::{QpBackend, QpSettings};
 pub use sqp::{

@@ -1,7 +1,9 @@
 //! The modelling helpers: constants on the left of a generic scalar, closure-syntax functions,
 //! minimum time, final values and bounds by name, unbounded free durations, guesses checked against
-//! bounds, duplicated constraints found at build.
-use ocp::{Cone, Dynamics, Function, Guess, OcpError, Phase, Problem, Scalar, dynamics, function};
+//! bounds, duplicated constraints found at build, terminal terms that read the duration.
+use ocp::{
+    Cone, Dynamics, Function, Guess, OcpError, Phase, Problem, Scalar, dynamics, function, terminal,
+};
 
 use super::models::DoubleIntegrator;
 
@@ -187,4 +189,130 @@ fn minimum_time_with_an_unbounded_duration_is_the_bang_bang_time() {
     assert!(sol.status.is_converged(), "{}", sol.message);
     assert!((sol.objective - 2.0).abs() < 1e-6, "{}", sol.objective);
     assert!((sol.trajectory.phases[0].duration - 2.0).abs() < 1e-6);
+}
+
+/// Solves with the default settings, asserting convergence; returns the objective and the duration.
+fn solve_ok(p: &Problem) -> (f64, f64, Vec<f64>) {
+    let mut sqp = ocp::Sqp::new(p, ocp::SqpSettings::default());
+    let sol = sqp.solve(&Guess::new(p)).unwrap();
+    assert!(
+        sol.status.is_converged(),
+        "{:?}: {}",
+        sol.status,
+        sol.message
+    );
+    let t = sol.trajectory.phases[0].duration;
+    (sol.objective, t, sol.trajectory.parameters.clone())
+}
+
+#[test]
+fn a_final_cost_of_the_duration_is_minimum_time() {
+    // The bang-bang problem above with the Mayer cost T instead of the running cost 1: T = 2.
+    let p = builder(
+        Phase::new("move", DoubleIntegrator, 10)
+            .free_duration(0.1, f64::INFINITY, 3.0)
+            .final_cost("time", terminal!(1, |_x, _u, t, _p| [t]))
+            .control_bounds(&[-1.0], &[1.0])
+            .final_state(&[1.0, 0.0]),
+    )
+    .unwrap();
+    let (j, t, _) = solve_ok(&p);
+    assert!(
+        (j - 2.0).abs() < 1e-6 && (t - 2.0).abs() < 1e-6,
+        "J {j}, T {t}"
+    );
+}
+
+/// Rest to rest over a distance 1 in a free time `T`, cost `∫u² + c T` (`c = 36/16`): the effort
+/// of the continuous problem is `12 / T³`, so `T* = (36 / c)^¼ = 2`. Written with the time cost on
+/// a parameter tied to the duration by a final equality `T = 2 p`, both read at the final node.
+fn effort_and_time(n: usize, extra: impl FnOnce(Phase) -> Phase) -> Problem {
+    let c = 36.0 / 16.0;
+    let phase = Phase::new("move", dynamics!(2, 1, np = 1, |x, u, _p| [x[1], u[0]]), n)
+        .free_duration(0.1, f64::INFINITY, 1.0)
+        .running_least_squares("effort", function!(1, |_x, u, _p| [u[0]]), &[1.0])
+        .final_cost(
+            "c 2p",
+            terminal!(1, |_x, _u, _t, p| [p[0] * (2.0 * c)], { c: f64 = c }),
+        )
+        .final_constraint(
+            "T = 2p",
+            terminal!(1, |_x, _u, t, p| [t - p[0] * 2.0]),
+            Cone::Zero(1),
+        )
+        .final_state(&[1.0, 0.0]);
+    Problem::builder()
+        .phase(extra(phase))
+        .parameters(&[0.01], &[10.0], &[0.7])
+        .initial_state(&[0.0, 0.0])
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn final_terms_of_the_duration_and_parameters_reach_the_closed_form_optimum() {
+    // The discrete problem has a closed form too: the least effort of a zero-order-hold control
+    // over N steps is 12 κ / T³ with κ = N² / (N² - 1) (IPOPT on the README's example, N = 20,
+    // T = 2: 1.5037593985 = 1.5 · 400/399), so T* = 2 κ^¼. Tolerances 1e-6 on T and J: the
+    // solver's KKT tolerance (1e-8) moves them by less.
+    let n = 40;
+    let kappa = (n * n) as f64 / (n * n - 1) as f64;
+    let c = 36.0 / 16.0;
+    let (j, t, p) = solve_ok(&effort_and_time(n, |ph| ph));
+    let t_star = 2.0 * kappa.powf(0.25);
+    assert!((t - t_star).abs() < 1e-6, "T {t} vs {t_star}");
+    assert!(
+        (p[0] - t / 2.0).abs() < 1e-8,
+        "p {} vs T/2 {}",
+        p[0],
+        t / 2.0
+    );
+    let exact = 12.0 * kappa / t_star.powi(3) + c * t_star;
+    assert!((j - exact).abs() / exact < 1e-6, "J {j} vs {exact}");
+    // An active final inequality on T: T <= 1.5 binds (the unconstrained optimum is 2).
+    let (j, t, _) = solve_ok(&effort_and_time(n, |ph| {
+        ph.final_constraint(
+            "T <= 1.5",
+            terminal!(1, |_x, _u, t, _p| [t.rsub(1.5)]),
+            Cone::Nonnegative(1),
+        )
+    }));
+    assert!((t - 1.5).abs() < 1e-7, "T {t}");
+    let exact = 12.0 * kappa / 1.5f64.powi(3) + c * 1.5;
+    assert!((j - exact).abs() / exact < 1e-6, "J {j} vs {exact}");
+}
+
+#[test]
+fn a_final_cost_of_a_fixed_duration_reads_that_constant() {
+    // Adding the Mayer cost 3 T x_N(0) to a fixed 2 s phase ending at x = 1 adds exactly 6.
+    let base = |extra: bool| {
+        let ph = Phase::new("move", DoubleIntegrator, 8)
+            .duration(2.0)
+            .running_least_squares("effort", function!(1, |_x, u, _p| [u[0]]), &[1.0])
+            .final_state(&[1.0, 0.0]);
+        let ph = if extra {
+            ph.final_cost("3 T x", terminal!(1, |x, _u, t, _p| [t * x[0] * 3.0]))
+        } else {
+            ph
+        };
+        builder(ph).unwrap()
+    };
+    let ((j0, _, _), (j1, _, _)) = (solve_ok(&base(false)), solve_ok(&base(true)));
+    assert!((j1 - j0 - 6.0).abs() < 1e-8, "{j1} - {j0} != 6");
+}
+
+#[test]
+fn a_final_constraint_of_the_wrong_dimension_names_itself() {
+    let e = builder(
+        Phase::new("move", DoubleIntegrator, 4)
+            .free_duration(0.1, 5.0, 1.0)
+            .final_constraint(
+                "late",
+                terminal!(2, |_x, _u, t, _p| [t, t]),
+                Cone::Nonnegative(1),
+            ),
+    )
+    .unwrap_err();
+    let e = message(e);
+    assert!(e.contains("'late'") && e.contains("phase 0"), "{e}");
 }

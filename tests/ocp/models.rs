@@ -1,7 +1,7 @@
 //! Test models: one of every dynamics, cost and constraint kind the ocp crate offers, and the
 //! problems built from them (the derivative test factory sweeps all of them).
 #![allow(dead_code)]
-use ocp::{Affine, Cone, Dynamics, Function, Phase, Problem, Scalar};
+use ocp::{Affine, Cone, Dynamics, Function, Phase, Problem, Scalar, terminal};
 
 /// x' = v, v' = u (linear): the example's model, as a named type.
 pub struct DoubleIntegrator;
@@ -306,6 +306,46 @@ pub fn factory() -> Vec<(&'static str, Problem)> {
                         .running_cost("neglog declared", DeclaredNegLog)
                         .terminal_cost("final declared", DeclaredNegLog)
                         .path_constraint("disk", Disk, Cone::Nonnegative(1)),
+                )
+                .parameters(&[0.5], &[2.0], &[1.2])
+                .build()
+                .unwrap(),
+        ),
+        (
+            "terminal costs and constraints of the duration and parameters (free and fixed T)",
+            Problem::builder()
+                .phase(
+                    Phase::new("free", Pendulum, 3)
+                        .substeps(2)
+                        .free_duration(0.5, 4.0, 1.3)
+                        .running_least_squares("mixed", MixedResidual, &[1.0, 0.5])
+                        // Nonlinear in T, p and x_N together: every cross derivative is nonzero.
+                        .final_cost(
+                            "T p",
+                            terminal!(1, |x, u, t, p| [t * t * p[0]
+                                + (x[0] * t).sin()
+                                + u[0] * t.exp() / p[0]]),
+                        )
+                        .final_constraint(
+                            "T cone",
+                            terminal!(3, |x, _u, t, p| [
+                                t * p[0] + 2.0,
+                                x[0] * t,
+                                (x[1] / t).sin()
+                            ]),
+                            Cone::SecondOrder(3),
+                        )
+                        .final_constraint(
+                            "T ineq",
+                            terminal!(1, |x, _u, t, _p| [x[1].rsub(3.0) - t.powi(2)]),
+                            Cone::Nonnegative(1),
+                        ),
+                )
+                .phase(
+                    Phase::new("fixed", Pendulum, 2)
+                        .duration(0.7)
+                        .running_least_squares("mixed", MixedResidual, &[1.0, 0.5])
+                        .final_cost("T fixed", terminal!(1, |x, _u, t, p| [x[0] * t * p[0]])),
                 )
                 .parameters(&[0.5], &[2.0], &[1.2])
                 .build()

@@ -143,3 +143,31 @@ fn performance_profile_of_a_known_matrix() {
     assert_eq!(p.rho(1, 1.0), 2.0 / 3.0);
     assert_eq!(p.rho(1, 2.0), 1.0);
 }
+
+#[test]
+fn suite_hang_glider() {
+    // IPOPT's reference of this transcription exists at N = 100 (at N = 40 IPOPT fails).
+    converges(problems::hang_glider(100));
+}
+#[test]
+fn suite_shuttle_reentry() {
+    converges(problems::shuttle_reentry(N));
+}
+#[test]
+fn suite_car_obstacles() {
+    converges(problems::car_obstacles(N));
+}
+#[test]
+fn suite_chain_of_masses() {
+    converges(problems::chain_of_masses(N));
+}
+
+#[test]
+fn recorded_references_agree_with_the_literature() {
+    // The same-discretization references against the literature's values of other
+    // discretizations: within the discretization gap stated beside each reference.
+    let glider = problems::hang_glider(100).optimum.value.unwrap();
+    assert!((-glider - 1248.03).abs() / 1248.03 < 3e-4, "{glider}");
+    let shuttle = problems::shuttle_reentry(40).optimum.value.unwrap();
+    assert!((-shuttle - 34.1412).abs() / 34.1412 < 2e-4, "{shuttle}");
+}

@@ -54,7 +54,8 @@ pub(super) fn check(ph: &mut Phase, k: usize, np: usize, notes: &mut Vec<String>
                 Cone::Nonnegative(_) => true,
                 _ => continue,
             };
-            if !(c.placement == node || c.placement == Placement::Path) {
+            // A term of a free duration reads one more input than the probes have.
+            if c.reads_duration || !(c.placement == node || c.placement == Placement::Path) {
                 continue;
             }
             let vals: Vec<Vec<f64>> = points.iter().map(|z| eval_at(&*c.f, z, nx, nu)).collect();
@@ -102,7 +103,10 @@ pub(super) fn check(ph: &mut Phase, k: usize, np: usize, notes: &mut Vec<String>
     };
     let mut exempt = Vec::new();
     for c in &ph.constraints {
-        if !matches!(c.cone, Cone::Zero(_)) || c.placement != Placement::Terminal {
+        if !matches!(c.cone, Cone::Zero(_))
+            || c.placement != Placement::Terminal
+            || c.reads_duration
+        {
             continue;
         }
         let z0 = &points[0];

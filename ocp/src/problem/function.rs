@@ -287,3 +287,75 @@ impl Function for Affine {
         (!used.is_empty() && used.len() < self.cols).then_some(used)
     }
 }
+
+/// A function of a phase's final node that also reads the phase duration:
+/// `g(x_N, u_N, T, p)` — a terminal cost or constraint on the final time (minimum time as the
+/// Mayer cost `T`, an average speed `x_N / T`, a duration tied to a parameter).
+///
+/// Given to [`Phase::final_cost`](crate::Phase::final_cost) or
+/// [`Phase::final_constraint`](crate::Phase::final_constraint). For a free duration `T` is a
+/// decision variable and the derivatives with respect to it come from the same dual numbers as
+/// those with respect to `x`, `u` and `p`; for a fixed duration it is that constant. Write it with
+/// [`terminal!`](crate::terminal) for one-liners.
+///
+/// ```
+/// use ocp::{Scalar, TerminalFunction};
+/// /// The mean speed over the phase, `x_N / T`.
+/// struct MeanSpeed;
+/// impl TerminalFunction for MeanSpeed {
+///     fn dim(&self) -> usize { 1 }
+///     fn eval<D: Scalar>(&self, x: &[D], _u: &[D], t: D, _p: &[D], out: &mut [D]) {
+///         out[0] = x[0] / t;
+///     }
+/// }
+/// let mut v = [0.0];
+/// MeanSpeed.eval(&[3.0], &[], 2.0, &[], &mut v);
+/// assert_eq!(v, [1.5]);
+/// ```
+pub trait TerminalFunction: Send + Sync + 'static {
+    /// Output dimension.
+    fn dim(&self) -> usize;
+    /// Writes `g(x, u, T, p)` into `out` (length `dim`).
+    fn eval<D: Scalar>(&self, x: &[D], u: &[D], duration: D, p: &[D], out: &mut [D]);
+}
+
+/// A [`TerminalFunction`] as a node function: with the duration fixed at `Some(T)`, or (`None`)
+/// read as the last entry of the parameter slice, where the transcription appends a free duration
+/// at the final node of its phase (so that its column follows `p`).
+struct TerminalAdapter<T> {
+    f: Arc<T>,
+    fixed: Option<f64>,
+}
+impl<T: TerminalFunction, D: Scalar> Eval<D> for TerminalAdapter<T> {
+    #[inline]
+    fn eval(&self, x: &[D], u: &[D], p: &[D], out: &mut [D]) {
+        match self.fixed {
+            Some(t) => self.f.eval(x, u, D::from(t), p, out),
+            None => {
+                let (t, p) = p.split_last().expect("the duration follows the parameters");
+                self.f.eval(x, u, *t, p, out)
+            }
+        }
+    }
+}
+impl<T: TerminalFunction> FunctionObject for TerminalAdapter<T> {
+    fn dim(&self) -> usize {
+        self.f.dim()
+    }
+}
+
+/// Makes the node function of a terminal term once the phase's duration is known (`Some(T)` when
+/// fixed, `None` when free).
+pub(crate) type TerminalMaker = Arc<dyn Fn(Option<f64>) -> Arc<dyn FunctionObject> + Send + Sync>;
+
+pub(crate) fn terminal_maker<T: TerminalFunction>(f: T) -> (usize, TerminalMaker) {
+    let dim = f.dim();
+    let f = Arc::new(f);
+    let make = move |fixed: Option<f64>| -> Arc<dyn FunctionObject> {
+        Arc::new(TerminalAdapter {
+            f: Arc::clone(&f),
+            fixed,
+        })
+    };
+    (dim, Arc::new(make))
+}

@@ -83,3 +83,45 @@ macro_rules! dynamics {
         $crate::dynamics!($nx, $nu, np = 0, |$x, $u, $p| $body $(, { $($c: $t = $v),* })?)
     };
 }
+
+/// A [`TerminalFunction`](crate::TerminalFunction) from closure syntax:
+/// `terminal!(dim, |x, u, t, p| [expr, ...])`, `t` being the phase duration (a scalar like the
+/// others, so its derivatives come with the rest). Captures as in [`function!`].
+///
+/// ```
+/// use ocp::{terminal, TerminalFunction};
+/// // Minimum time as a Mayer cost, and an average speed of at least `v`.
+/// let time = terminal!(1, |_x, _u, t, _p| [t]);
+/// let fast = terminal!(1, |x, _u, t, _p| [x[0] - t * v], { v: f64 = 0.5 });
+/// let mut out = [0.0];
+/// fast.eval(&[2.0], &[], 3.0, &[], &mut out);
+/// assert_eq!(out, [0.5]);
+/// assert_eq!(time.dim(), 1);
+/// ```
+#[macro_export]
+macro_rules! terminal {
+    ($dim:expr, |$x:pat_param, $u:pat_param, $t:pat_param, $p:pat_param| $body:expr
+        $(, { $($c:ident : $ty:ty = $v:expr),* $(,)? })? $(,)?) => {{
+        #[allow(non_camel_case_types)]
+        struct __OcpTerminal { $($($c: $ty),*)? }
+        impl $crate::TerminalFunction for __OcpTerminal {
+            fn dim(&self) -> usize {
+                $dim
+            }
+            #[allow(unused_variables)]
+            fn eval<D: $crate::Scalar>(
+                &self,
+                $x: &[D],
+                $u: &[D],
+                $t: D,
+                $p: &[D],
+                out: &mut [D],
+            ) {
+                $($(let $c: $ty = self.$c;)*)?
+                let value: [D; $dim] = $body;
+                out.copy_from_slice(&value);
+            }
+        }
+        __OcpTerminal { $($($c: $v),*)? }
+    }};
+}

@@ -10,14 +10,14 @@ mod macros;
 use std::sync::Arc;
 
 pub use cone::Cone;
-pub use function::{Affine, Dynamics, Function};
+pub use function::{Affine, Dynamics, Function, TerminalFunction};
 pub use guess::{Guess, PhaseGuess};
 pub use limits::ProblemLimits;
 pub(crate) use limits::mul;
 
 use crate::autodiff::FunctionObject;
 use crate::error::{OcpError, Result, check_bounds, check_vector};
-use function::{dynamics_object, function_object};
+use function::{TerminalMaker, dynamics_object, function_object, terminal_maker};
 
 /// How the duration of a phase is decided.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,6 +74,8 @@ pub(crate) struct CostTerm {
     pub name: String,
     pub f: Arc<dyn FunctionObject>,
     pub form: CostForm,
+    /// A terminal term of a free duration: `f` reads `[x_N, u_N, p, T]` (see [`TerminalFunction`]).
+    pub reads_duration: bool,
 }
 
 /// Where a node constraint applies.
@@ -94,6 +96,19 @@ pub(crate) struct ConstraintTerm {
     pub f: Arc<dyn FunctionObject>,
     pub cone: Cone,
     pub placement: Placement,
+    /// A terminal constraint of a free duration: `f` reads `[x_N, u_N, p, T]`.
+    pub reads_duration: bool,
+}
+
+/// A terminal term given as a [`TerminalFunction`], turned into a node function when the problem is
+/// built (the duration a constant or the free variable by then).
+#[derive(Clone)]
+struct FinalTerm {
+    name: String,
+    dim: usize,
+    make: TerminalMaker,
+    /// `None` for a cost, the cone of a constraint.
+    cone: Option<Cone>,
 }
 
 /// One phase (stage) of a multi-phase problem (thesis eq. 4.9): its own dynamics, number of shooting
@@ -124,6 +139,8 @@ pub struct Phase {
     /// States whose box bound is not applied at the final node, because a terminal equality pins
     /// them to that bound (found when the problem is built).
     pub(crate) final_bound_exempt: Vec<usize>,
+    /// Terminal terms that read the duration, placed at build.
+    final_terms: Vec<FinalTerm>,
 }
 
 /// A variable named by index or by name in the helpers.
@@ -199,6 +216,7 @@ impl Phase {
             named_bounds: Vec::new(),
             final_values: Vec::new(),
             final_bound_exempt: Vec::new(),
+            final_terms: Vec::new(),
         }
     }
 
@@ -244,6 +262,7 @@ impl Phase {
             form: CostForm::LeastSquares {
                 weights: weights.to_vec(),
             },
+            reads_duration: false,
         });
         self
     }
@@ -254,6 +273,7 @@ impl Phase {
             name: name.into(),
             f: function_object(l),
             form: CostForm::General,
+            reads_duration: false,
         });
         self
     }
@@ -271,6 +291,7 @@ impl Phase {
             form: CostForm::LeastSquares {
                 weights: weights.to_vec(),
             },
+            reads_duration: false,
         });
         self
     }
@@ -281,6 +302,7 @@ impl Phase {
             name: name.into(),
             f: function_object(m),
             form: CostForm::General,
+            reads_duration: false,
         });
         self
     }
@@ -297,6 +319,7 @@ impl Phase {
             f: function_object(g),
             cone,
             placement,
+            reads_duration: false,
         });
         self
     }
@@ -319,6 +342,39 @@ impl Phase {
         cone: Cone,
     ) -> Self {
         self.constraint(name, g, cone, Placement::Terminal)
+    }
+
+    /// A general terminal (Mayer) cost that also reads the phase duration: `m(x_N, u_N, T, p)`
+    /// (dimension 1). With a free duration, `T` is the decision variable, with its first and second
+    /// derivatives; with a fixed one, the constant. `final_cost("time", terminal!(1, |_x, _u, t,
+    /// _p| [t]))` is minimum time.
+    pub fn final_cost(mut self, name: impl Into<String>, m: impl TerminalFunction) -> Self {
+        let (dim, make) = terminal_maker(m);
+        self.final_terms.push(FinalTerm {
+            name: name.into(),
+            dim,
+            make,
+            cone: None,
+        });
+        self
+    }
+
+    /// A constraint `g(x_N, u_N, T, p) ∈ cone` at the phase's last node that also reads the phase
+    /// duration (see [`Phase::final_cost`]).
+    pub fn final_constraint(
+        mut self,
+        name: impl Into<String>,
+        g: impl TerminalFunction,
+        cone: Cone,
+    ) -> Self {
+        let (dim, make) = terminal_maker(g);
+        self.final_terms.push(FinalTerm {
+            name: name.into(),
+            dim,
+            make,
+            cone: Some(cone),
+        });
+        self
     }
 
     /// Minimum time: adds the running cost `∫ 1 dt`, which RK4 integrates exactly to the duration
@@ -486,6 +542,29 @@ impl Phase {
                 u[j] = hi;
             }
         }
+        for t in std::mem::take(&mut self.final_terms) {
+            let (fixed, reads_duration) = match self.duration {
+                Duration::Fixed(t) => (Some(t), false),
+                Duration::Free { .. } => (None, true),
+            };
+            let f = (t.make)(fixed);
+            debug_assert_eq!(f.dim(), t.dim);
+            match t.cone {
+                None => self.terminal.push(CostTerm {
+                    name: t.name,
+                    f,
+                    form: CostForm::General,
+                    reads_duration,
+                }),
+                Some(cone) => self.constraints.push(ConstraintTerm {
+                    name: t.name,
+                    f,
+                    cone,
+                    placement: Placement::Terminal,
+                    reads_duration,
+                }),
+            }
+        }
         let finals = std::mem::take(&mut self.final_values);
         if finals.is_empty() {
             return Ok(());
@@ -525,6 +604,7 @@ impl Phase {
             f: function_object(affine),
             cone: Cone::Zero(rows),
             placement: Placement::Terminal,
+            reads_duration: false,
         });
         Ok(())
     }

@@ -8,8 +8,11 @@
 //! ([`problems::moon_lander`], [`problems::min_time_parameter`]), stiff boundary layers
 //! ([`problems::hypersensitive`]), nonlinear terminal equalities ([`problems::orbit_raising`]),
 //! global parameters ([`problems::min_time_parameter`]), several linked phases
-//! ([`problems::bryson_denham_two_phases`]) and swing-ups from trivial guesses
-//! ([`problems::cart_pole`]). Nothing here is used by the solver: the module only reads the API.
+//! ([`problems::bryson_denham_two_phases`]), swing-ups from trivial guesses
+//! ([`problems::cart_pole`]), bad scaling ([`problems::shuttle_reentry`]), second-order cones and
+//! nonconvex obstacles ([`problems::car_obstacles`]) and Mayer costs of a free final time
+//! ([`problems::hang_glider`], [`problems::brachistochrone`]). Nothing here is used by the solver:
+//! the module only reads the API.
 //!
 //! ```no_run
 //! use ocp::suite;
@@ -127,6 +130,10 @@ pub fn all(sizes: &Sizes) -> Vec<SuiteProblem> {
         alp_rider(n),
         quadrotor(n),
         acrobot(n),
+        hang_glider(n),
+        shuttle_reentry(n),
+        car_obstacles(n),
+        chain_of_masses(n),
     ];
     // The sweep, without repeating the sizes above (the hypersensitive problem needs N >= 100).
     for &m in &sizes.sweep {

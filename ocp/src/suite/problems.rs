@@ -2,7 +2,7 @@
 use std::f64::consts::PI;
 
 use super::{Optimum, SuiteProblem};
-use crate::{Cone, Guess, Phase, Problem, dynamics, function};
+use crate::{Cone, Guess, Phase, Problem, dynamics, function, terminal};
 
 const INF: f64 = f64::INFINITY;
 
@@ -93,7 +93,7 @@ pub fn brachistochrone(n: usize) -> SuiteProblem {
             Phase::new("slide", slide, n)
                 .piecewise_linear_controls()
                 .free_duration(0.01, INF, 1.0)
-                .minimize_time()
+                .final_cost("time", terminal!(1, |_x, _u, t, _p| [t]))
                 .state_names(&["x", "y", "v"])
                 .control_names(&["theta"])
                 .final_value("x", xf)
@@ -544,3 +544,258 @@ const ALP_RIDER: &[(usize, f64)] = &[(40, 50917.9592503257), (100, 1670.97078668
 const QUADROTOR: &[(usize, f64)] = &[(40, 1.0103659968), (100, 1.0080326049)];
 /// See [`VAN_DER_POL`].
 const ACROBOT: &[(usize, f64)] = &[(40, 74.4219270511), (100, 73.8872033248)];
+
+/// The hang glider (COPS 3.0 problem 11, after Bulirsch et al.): glide as far as possible through
+/// a thermal updraft `u_a(x) = 2.5 (1 - X) e^{-X}`, `X = (x/100 - 2.5)²`, from a fixed state at
+/// 1000 m to 900 m with the same speed, at a free final time; the control is the lift
+/// coefficient `c_L ∈ [0, 1.4]`. States `(x, y, vx, vy)`, drag `c_D = 0.034 + 0.069662 c_L²`.
+pub fn hang_glider(n: usize) -> SuiteProblem {
+    let glider = dynamics!(4, 1, |x, u, _p| {
+        let a = (x[0] * 0.01 - 2.5).powi(2);
+        let updraft = a.rsub(1.0) * (-a).exp() * 2.5;
+        let vy = x[3] - updraft;
+        // ½ ρ S |v_r| / m: lift and drag act along and across the relative velocity.
+        let w = (x[2] * x[2] + vy * vy).sqrt() * (0.5 * 1.13 * 14.0 / 100.0);
+        let cd = u[0] * u[0] * 0.069662 + 0.034;
+        [
+            x[2],
+            x[3],
+            -(w * (u[0] * vy + cd * x[2])),
+            w * (u[0] * x[2] - cd * vy) - 9.80665,
+        ]
+    });
+    let (v0, w0) = (13.2275675, -1.28750052);
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("glide", glider, n)
+                .free_duration(1.0, INF, 100.0)
+                .state_names(&["x", "y", "vx", "vy"])
+                .control_names(&["cL"])
+                .terminal_cost("-x", function!(1, |x, _u, _p| [-x[0]]))
+                .bound("x", 0.0, INF)
+                .bound("vx", 0.0, INF)
+                .bound("cL", 0.0, 1.4)
+                .final_value("y", 900.0)
+                .final_value("vx", v0)
+                .final_value("vy", w0),
+        )
+        .initial_state(&[0.0, 1000.0, v0, w0])
+        .build()
+        .expect("a valid problem");
+    // COPS's starting point: x and y on the straight line to (1250, 900), the speeds constant,
+    // c_L at half its range.
+    let guess = line_guess(
+        &problem,
+        &[0.0, 1000.0, v0, w0],
+        &[1250.0, 900.0, v0, w0],
+        &[0.7],
+    );
+    SuiteProblem {
+        name: format!("hang-glider/N={n}"),
+        source: "E. D. Dolan, J. J. Moré, T. S. Munson, Benchmarking optimization software with \
+                 COPS 3.0, ANL/MCS-TM-273 (2004), problem 11: x(T) = 1248.03 at nh = 100 (their \
+                 trapezoidal discretization)",
+        features: "free final time, Mayer cost, thermal updraft (strongly nonlinear), control bounds",
+        problem,
+        guess,
+        optimum: Optimum::reference(n, HANG_GLIDER),
+    }
+}
+
+/// Space-shuttle reentry for the largest crossrange (Betts, Practical Methods, 2nd ed., example
+/// 6.1, the unconstrained-heating case): from 260000 ft at 25600 ft/s to the terminal area (80000
+/// ft, 2500 ft/s, flight path -5°) at a free final time, steering the angle of attack `α` and the
+/// bank angle `β`, maximize the final latitude. States `(h, φ, θ, v, γ, ψ)` in Betts's units (ft,
+/// rad, ft/s): deliberately badly scaled, altitude and speed near 1e5 beside angles near 1.
+pub fn shuttle_reentry(n: usize) -> SuiteProblem {
+    let deg = PI / 180.0;
+    let shuttle = dynamics!(6, 2, |x, u, _p| {
+        let (h, lat, v, gamma, psi) = (x[0], x[2], x[3], x[4], x[5]);
+        let r = h + 20_902_900.0;
+        let g = r.powi(2).rdiv(0.140_765_39e17);
+        let rho = (h * (-1.0 / 23_800.0)).exp() * 0.002_378;
+        // Lift and drag coefficients of α in degrees; dynamic pressure times area over mass.
+        let a = u[0] * (180.0 / PI);
+        let cl = a * 0.029_244 - 0.207_04;
+        let cd = a * a * 0.621_408e-3 - a * 0.615_92e-2 + 0.078_54;
+        let q = rho * v * v * (0.5 * 2690.0 * 32.174 / 203_000.0);
+        let (sg, cg) = gamma.sin_cos();
+        let (sp, cp) = psi.sin_cos();
+        let (st, ct) = lat.sin_cos();
+        let (sb, cb) = u[1].sin_cos();
+        [
+            v * sg,
+            v * cg * sp / (r * ct),
+            v * cg * cp / r,
+            -(q * cd) - g * sg,
+            q * cl * cb / v + cg * (v / r - g / v),
+            q * cl * sb / (v * cg) + v * cg * sp * st / (r * ct),
+        ]
+    });
+    let start = [260_000.0, 0.0, 0.0, 25_600.0, -deg, 90.0 * deg];
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("reentry", shuttle, n)
+                .free_duration(1000.0, 4000.0, 2000.0)
+                .state_names(&["h", "phi", "theta", "v", "gamma", "psi"])
+                .control_names(&["alpha", "beta"])
+                .terminal_cost(
+                    "-theta (deg)",
+                    function!(1, |x, _u, _p| [x[2] * (-180.0 / PI)]),
+                )
+                .bound("h", 0.0, INF)
+                .bound("theta", -89.0 * deg, 89.0 * deg)
+                .bound("v", 1.0, INF)
+                .bound("gamma", -89.0 * deg, 89.0 * deg)
+                .bound("psi", -PI, PI)
+                .bound("alpha", -90.0 * deg, 90.0 * deg)
+                .bound("beta", -89.0 * deg, deg)
+                .final_value("h", 80_000.0)
+                .final_value("v", 2_500.0)
+                .final_value("gamma", -5.0 * deg),
+        )
+        .initial_state(&start)
+        .build()
+        .expect("a valid problem");
+    // States on the straight line to a plausible end (Betts's guess is a linear interpolation of
+    // the boundary values), α = 17°, β = -75°.
+    let end = [
+        80_000.0,
+        80.0 * deg,
+        35.0 * deg,
+        2_500.0,
+        -5.0 * deg,
+        10.0 * deg,
+    ];
+    let guess = line_guess(&problem, &start, &end, &[17.0 * deg, -75.0 * deg]);
+    SuiteProblem {
+        name: format!("shuttle-reentry/N={n}"),
+        source: "J. T. Betts, Practical Methods for Optimal Control and Estimation Using Nonlinear \
+                 Programming, 2nd ed. (SIAM 2010), example 6.1: final latitude 34.1412 deg, T = \
+                 2008.59 s",
+        features: "bad scaling (ft and ft/s beside radians), free final time, Mayer cost, \
+                   exponential atmosphere",
+        problem,
+        guess,
+        optimum: Optimum::reference(n, SHUTTLE),
+    }
+}
+
+/// A car (a point mass) drives in least time from rest at the origin to rest at `(10, 0)` past two
+/// round obstacles, its speed and its acceleration (the friction circle) limited as second-order
+/// cones, `|v| <= 2`, `|a| <= 1`; the obstacles as distance inequalities `|p - c|² >= r²` (the
+/// outside of a disc is not convex). The time is a Mayer cost of the free duration.
+pub fn car_obstacles(n: usize) -> SuiteProblem {
+    let car = dynamics!(4, 2, |x, u, _p| [x[2], x[3], u[0], u[1]]);
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("drive", car, n)
+                .free_duration(0.5, INF, 8.0)
+                .final_cost("time", terminal!(1, |_x, _u, t, _p| [t]))
+                .state_names(&["px", "py", "vx", "vy"])
+                .path_constraint(
+                    "speed |v| <= 2",
+                    function!(3, |x, _u, _p| [D::from(2.0), x[2], x[3]]),
+                    Cone::SecondOrder(3),
+                )
+                .path_constraint(
+                    "friction circle |a| <= 1",
+                    function!(3, |_x, u, _p| [D::from(1.0), u[0], u[1]]),
+                    Cone::SecondOrder(3),
+                )
+                .path_constraint(
+                    "obstacles",
+                    function!(2, |x, _u, _p| [
+                        (x[0] - 3.0).powi(2) + (x[1] - 0.2).powi(2) - 1.0,
+                        (x[0] - 7.0).powi(2) + (x[1] + 0.3).powi(2) - 1.0
+                    ]),
+                    Cone::Nonnegative(2),
+                )
+                .final_state(&[10.0, 0.0, 0.0, 0.0]),
+        )
+        .initial_state(&[0.0; 4])
+        .build()
+        .expect("a valid problem");
+    // Straight through the obstacles at rest, a guess that violates them: the solver must pick a
+    // side of each.
+    let mut guess = line_guess(&problem, &[0.0; 4], &[10.0, 0.0, 0.0, 0.0], &[0.0, 0.0]);
+    for (i, x) in guess.phases[0].states.iter_mut().enumerate() {
+        // Below the first obstacle (centre above the line), above the second.
+        let s = i as f64 / n as f64;
+        x[1] = -0.8 * (PI * 2.0 * s).sin();
+    }
+    SuiteProblem {
+        name: format!("car-obstacles/N={n}"),
+        source: "minimum-time point-mass car with a friction circle, as in the trajectory \
+                 planning literature (e.g. D. Verscheure et al., IEEE TAC 54 (2009) for the \
+                 second-order cones of a time-optimal path); optimum by IPOPT on the same \
+                 transcription",
+        features: "second-order cones on states and controls, nonconvex obstacles, free final \
+                   time as a Mayer cost of T",
+        problem,
+        guess,
+        optimum: Optimum::reference(n, CAR_OBSTACLES),
+    }
+}
+
+/// The chain of masses of the acados / qpOASES NMPC papers ([`crate::benchmarks::chain_problem`]
+/// at `n` intervals over its 10 s horizon): four masses on springs, one end fixed, the other
+/// driven by its velocity, brought back to rest on a line from a displaced start, a wall
+/// `y >= -0.1` on every mass.
+pub fn chain_of_masses(n: usize) -> SuiteProblem {
+    use crate::benchmarks::{Chain, Tracking, chain_line};
+    let chain = Chain::benchmark();
+    let nx = crate::Dynamics::nx(&chain);
+    let free = chain.masses - 2;
+    let reference = chain_line(&chain, [1.0, 0.0, 0.0]);
+    let mut weights = vec![25.0; nx];
+    weights.extend([1.0; 3]);
+    // The y coordinate of every free mass and of the driven end.
+    let mut picks: Vec<(usize, f64, f64)> = (0..free).map(|j| (3 * j + 1, 1.0, 0.1)).collect();
+    picks.push((6 * free + 1, 1.0, 0.1));
+    let wall = crate::Affine::select(nx + 3, &picks).expect("indices in range");
+    let x0 = chain_line(&chain, [0.8, 0.4, -0.3]);
+    let problem = Problem::builder()
+        .phase(
+            Phase::new("chain", chain, n)
+                .substeps(2)
+                .duration(10.0)
+                .running_least_squares(
+                    "tracking",
+                    Tracking {
+                        reference: reference.clone(),
+                        nu: 3,
+                    },
+                    &weights,
+                )
+                .terminal_least_squares("terminal", Tracking { reference, nu: 0 }, &vec![25.0; nx])
+                .path_constraint("wall y >= -0.1", wall, Cone::Nonnegative(free + 1))
+                .control_bounds(&[-1.0; 3], &[1.0; 3]),
+        )
+        .initial_state(&x0)
+        .build()
+        .expect("a valid problem");
+    let guess = Guess::new(&problem);
+    SuiteProblem {
+        name: format!("chain-of-masses/N={n}"),
+        source: "L. Wirsching, H. G. Bock, M. Diehl, Fast NMPC of a chain of mass points connected \
+                 by springs, IEEE CCA (2006); the acados benchmark's figures",
+        features: "15 states, stiff springs, tracking least squares, state inequality (wall)",
+        problem,
+        guess,
+        optimum: Optimum::reference(n, CHAIN),
+    }
+}
+
+/// See [`VAN_DER_POL`]. RK4 multiple shooting at N = 100 gives x(T) = 1247.7397, 2.3e-4 below
+/// COPS's 1248.03 for the trapezoidal rule at nh = 100: the two discretizations differ by that much
+/// at this size, so the literature value is no test of this transcription. At N = 40 IPOPT stops
+/// in its restoration phase (no reference).
+const HANG_GLIDER: &[(usize, f64)] = &[(100, -1247.7396809063)];
+/// See [`VAN_DER_POL`]. IPOPT's final latitude at N = 40 is 34.13742 deg, 1.1e-4 relative below
+/// Betts's 34.1412 (his refined mesh): the discretization error of 40 intervals of 50 s.
+const SHUTTLE: &[(usize, f64)] = &[(40, -34.1374175488)];
+/// See [`VAN_DER_POL`].
+const CAR_OBSTACLES: &[(usize, f64)] = &[(40, 7.3289727433)];
+/// See [`VAN_DER_POL`].
+const CHAIN: &[(usize, f64)] = &[(40, 92.2915837167)];

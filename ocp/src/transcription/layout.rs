@@ -117,13 +117,18 @@ impl Layout {
         out.extend(self.parameters..self.parameters + self.np);
     }
 
-    /// Local variables of node `i` of phase `k`: `[x_i, u(i), p]`.
+    /// Local variables of node `i` of phase `k`: `[x_i, u(i), p]`. Node `i = N + 1` stands for the
+    /// final node as the terminal terms that read a free duration see it: `[x_N, u(N), p, T]`.
     pub fn node_vars(&self, k: usize, i: usize, out: &mut Vec<usize>) {
         let ph = &self.phases[k];
+        let n = i.min(ph.intervals);
         out.clear();
-        out.extend(ph.state(i)..ph.state(i) + ph.nx);
-        let c = ph.node_control(i);
+        out.extend(ph.state(n)..ph.state(n) + ph.nx);
+        let c = ph.node_control(n);
         out.extend(c..c + ph.nu);
         out.extend(self.parameters..self.parameters + self.np);
+        if i > ph.intervals {
+            out.extend(ph.duration);
+        }
     }
 }

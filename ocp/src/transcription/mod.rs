@@ -167,22 +167,22 @@ fn interval_keep(ph: &crate::problem::Phase, lay: &PhaseLayout, np: usize) -> Op
 /// Local node variables (`[x, u, p]`, `nn` of them) the Hessian of node `i`'s terms can involve: the
 /// declared inputs of its nonlinear constraints and of its terminal costs. `None` when the node has
 /// no such term (affine constraints have no curvature), `Some(None)` when they cover every variable.
+///
+/// Node `N + 1` holds the terminal terms that read a free duration (see [`Layout::node_vars`]).
 fn node_keep(ph: &crate::problem::Phase, i: usize, nn: usize) -> Option<Option<Vec<usize>>> {
-    let terminal = i == ph.intervals;
     let mut terms: Vec<Option<&[usize]>> = ph
         .constraints
         .iter()
-        .filter(|c| match c.placement {
-            Placement::Path => true,
-            Placement::Initial => i == 0,
-            Placement::Terminal => terminal,
-        })
+        .filter(|c| constraint_nodes(ph, c).contains(&i))
         .filter(|c| !c.f.linear())
         .map(|c| c.f.inputs())
         .collect();
-    if terminal {
-        terms.extend(ph.terminal.iter().map(|t| t.f.inputs()));
-    }
+    terms.extend(
+        ph.terminal
+            .iter()
+            .filter(|t| terminal_node(ph, t.reads_duration) == i)
+            .map(|t| t.f.inputs()),
+    );
     if terms.is_empty() {
         return None;
     }
@@ -199,6 +199,26 @@ fn node_keep(ph: &crate::problem::Phase, i: usize, nn: usize) -> Option<Option<V
         return Some(None);
     }
     Some(Some((0..nn).filter(|&j| used[j]).collect()))
+}
+
+/// The node of a terminal term: `N`, or `N + 1` for a term that reads a free duration.
+pub(crate) fn terminal_node(ph: &crate::problem::Phase, reads_duration: bool) -> usize {
+    ph.intervals + usize::from(reads_duration)
+}
+
+/// The nodes where a constraint term applies.
+pub(crate) fn constraint_nodes(
+    ph: &crate::problem::Phase,
+    c: &crate::problem::ConstraintTerm,
+) -> std::ops::RangeInclusive<usize> {
+    match c.placement {
+        Placement::Path => 0..=ph.intervals,
+        Placement::Initial => 0..=0,
+        Placement::Terminal => {
+            let n = terminal_node(ph, c.reads_duration);
+            n..=n
+        }
+    }
 }
 
 /// The transcribed NLP of a [`Problem`]: variable layout, constraint rows and cones, fixed sparsity
@@ -243,7 +263,7 @@ fn size_bounds(problem: &Problem) -> (u128, u128) {
         let nodes = n as u128 + 1;
         let pwl = ph.controls == crate::ControlParametrization::PiecewiseLinear;
         let interval_vars = nx + nu * (1 + usize::from(pwl)) + 1 + np;
-        let node_vars = nx + nu + np;
+        let node_vars = nx + nu + np + 1;
         // Continuity rows: one dense block over the interval's variables, plus -I on x_{i+1}.
         rows += mul(n, nx);
         entries += mul(n, nx) * (interval_vars as u128 + 1);
@@ -264,7 +284,7 @@ fn size_bounds(problem: &Problem) -> (u128, u128) {
         entries += bound_rows;
         // Hessian blocks: every interval, every node, a mapped transition.
         entries += n as u128 * mul(interval_vars, interval_vars);
-        entries += (nodes + 1) * mul(node_vars, node_vars);
+        entries += (nodes + 2) * mul(node_vars, node_vars);
     }
     rows += 2 * np as u128
         + problem
@@ -456,12 +476,7 @@ impl Transcription {
             }
             for (t, c) in ph.constraints.iter().enumerate() {
                 let g = group_of(format!("constraint '{}' (phase {k} '{}')", c.name, ph.name));
-                let nodes: Vec<usize> = match c.placement {
-                    Placement::Path => (0..=ph.intervals).collect(),
-                    Placement::Initial => vec![0],
-                    Placement::Terminal => vec![ph.intervals],
-                };
-                for i in nodes {
+                for i in constraint_nodes(ph, c) {
                     layout.node_vars(k, i, &mut vars);
                     // Declared inputs are a sparsity contract: the Jacobian pattern keeps only their
                     // columns, which keeps the QP's cone rows as sparse as the physics.
@@ -611,7 +626,7 @@ impl Transcription {
                 ));
             }
             interval_hblock.push(iv);
-            let mut nv = vec![None; ph.intervals + 1];
+            let mut nv = vec![None; ph.intervals + 2];
             for (i, slot) in nv.iter_mut().enumerate() {
                 layout.node_vars(k, i, &mut vars);
                 if let Some(keep) = node_keep(ph, i, vars.len()) {
@@ -727,7 +742,10 @@ impl Transcription {
             .iter()
             .map(|b| {
                 let (phase, node) = match b.kind {
-                    BlockKind::Gap { k, i } | BlockKind::Node { k, i, .. } => (Some(k), Some(i)),
+                    BlockKind::Gap { k, i } => (Some(k), Some(i)),
+                    BlockKind::Node { k, i, .. } => {
+                        (Some(k), Some(i.min(self.layout.phases[k].intervals)))
+                    }
                     BlockKind::Transition { k, .. } => (Some(k), Some(0)),
                     BlockKind::InitialState | BlockKind::Bound { .. } => (None, None),
                 };

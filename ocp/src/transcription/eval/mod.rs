@@ -163,6 +163,8 @@ pub struct Workspace {
     ggn_t: Vec<f64>,
     /// The kept part of a Hessian block whose local variables are not all kept.
     hkept: Vec<f64>,
+    /// `[p, T]` of a final node whose terms read a free duration (capacity `np + 1`).
+    pext: Vec<f64>,
     /// The first interval (in phase order, counted over all phases) of the second group of
     /// intervals, whose objective and gradient are summed apart and added at the end: where half of
     /// the RK4 substeps lie on either side, for transcriptions of [`SPLIT_MIN_INTERVALS`] or more.
@@ -300,9 +302,10 @@ impl Workspace {
             jtrip: vec![0.0; jtrip_len],
             hblk: vec![0.0; tr.hblock_len],
             vars: Vec::with_capacity(nloc),
-            b64: Bufs::new(nx, nu, np, nout),
-            b1: Bufs::new(nx, nu, np, nout),
-            b2: Bufs::new(nx, nu, np, nout),
+            // Node functions may read one more parameter: a free duration (see `node_point`).
+            b64: Bufs::new(nx, nu, np + 1, nout),
+            b1: Bufs::new(nx, nu, np + 1, nout),
+            b2: Bufs::new(nx, nu, np + 1, nout),
             s64: Rk4Scratch::new(nx, nu),
             s1: Rk4Scratch::new(nx, nu),
             s2: Rk4Scratch::new(nx, nu),
@@ -313,7 +316,7 @@ impl Workspace {
             st_s: vec![0.0; stages * nn * nloc],
             gloc: vec![0.0; nloc.max(nn)],
             nval: vec![0.0; nout],
-            njac: vec![0.0; nout * nn],
+            njac: vec![0.0; nout * (nn + 1)],
             nhess: vec![0.0; nn * nn],
             real: Real::new(nx, nu, nn, nloc, nout),
             cache: StageCache {
@@ -331,6 +334,7 @@ impl Workspace {
             affine_jacobians: false,
             ggn_t: vec![0.0; nn * nloc],
             hkept: vec![0.0; kept],
+            pext: Vec::with_capacity(np + 1),
             group_from: second_group(tr),
             gradient_b: Vec::new(),
             split: SplitSlot(None),

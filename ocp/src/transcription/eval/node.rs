@@ -7,19 +7,33 @@ use crate::error::Result;
 use crate::problem::{CostForm, Placement};
 
 impl Transcription {
+    /// The point `(x, u, p)` of node `i` of phase `k`; at node `N + 1` (the final node of the terms
+    /// that read a free duration) `p` is `[p, T]`, written into `pext` (whose capacity the
+    /// workspace reserved, so this does not allocate).
     fn node_point<'a>(
         &self,
         k: usize,
         i: usize,
         z: &'a [f64],
+        pext: &'a mut Vec<f64>,
     ) -> (&'a [f64], &'a [f64], &'a [f64]) {
         let lay = &self.layout.phases[k];
-        let c = lay.node_control(i);
-        (
-            &z[lay.state(i)..lay.state(i) + lay.nx],
-            &z[c..c + lay.nu],
-            &z[self.layout.parameters..],
-        )
+        let n = i.min(lay.intervals);
+        let c = lay.node_control(n);
+        let x = &z[lay.state(n)..lay.state(n) + lay.nx];
+        let u = &z[c..c + lay.nu];
+        let p = &z[self.layout.parameters..];
+        if i <= lay.intervals {
+            return (x, u, p);
+        }
+        pext.clear();
+        pext.extend_from_slice(p);
+        pext.push(
+            z[lay
+                .duration
+                .expect("node N + 1 exists for a free duration only")],
+        );
+        (x, u, pext)
     }
 
     pub(super) fn terminal_costs(
@@ -30,14 +44,47 @@ impl Transcription {
         deriv: bool,
         mode: HessianMode,
     ) -> Result<()> {
-        let ph = &self.problem.phases[k];
-        if ph.terminal.is_empty() {
+        if self.problem.phases[k].terminal.is_empty() {
             return Ok(());
         }
-        let i = ph.intervals;
-        let (x, u, p) = self.node_point(k, i, z);
+        let mut pext = std::mem::take(&mut ws.pext);
+        let n = self.problem.phases[k].intervals;
+        let mut result = Ok(());
+        for i in [n, n + 1] {
+            result = self.terminal_costs_at(k, i, z, &mut pext, ws, deriv, mode);
+            if result.is_err() {
+                break;
+            }
+        }
+        ws.pext = pext;
+        result
+    }
+
+    /// The terminal costs of phase `k` held by node `i` (`N`, or `N + 1` for those that read a free
+    /// duration).
+    #[allow(clippy::too_many_arguments)]
+    fn terminal_costs_at(
+        &self,
+        k: usize,
+        i: usize,
+        z: &[f64],
+        pext: &mut Vec<f64>,
+        ws: &mut Workspace,
+        deriv: bool,
+        mode: HessianMode,
+    ) -> Result<()> {
+        let ph = &self.problem.phases[k];
+        let mut terms = ph
+            .terminal
+            .iter()
+            .filter(|t| super::super::terminal_node(ph, t.reads_duration) == i)
+            .peekable();
+        if terms.peek().is_none() {
+            return Ok(());
+        }
+        let (x, u, p) = self.node_point(k, i, z, pext);
         let nn = x.len() + u.len() + p.len();
-        for t in &ph.terminal {
+        for t in terms {
             let d = t.f.dim();
             let Workspace {
                 b1,
@@ -67,7 +114,7 @@ impl Transcription {
                 return Err(nonfinite(
                     self,
                     k,
-                    format!("node {i}"),
+                    format!("node {}", i.min(ph.intervals)),
                     &format!("terminal cost '{}'", t.name),
                 ));
             }
@@ -150,7 +197,8 @@ impl Transcription {
                         .transition
                         .as_ref()
                         .expect("mapped transition");
-                    let (x, u, p) = self.node_point(k - 1, prev.intervals, z);
+                    let mut none = Vec::new();
+                    let (x, u, p) = self.node_point(k - 1, prev.intervals, z, &mut none);
                     self.node_function(&**f, (x, u, p), b, ws, deriv)
                         .map_err(|_| nonfinite(self, k, "transition".into(), "transition map"))?;
                     let g = &mut ws.constraints[b.row0..b.row0 + b.rows];
@@ -167,17 +215,12 @@ impl Transcription {
             }
             BlockKind::Node { k, i, term } => {
                 let c = &self.problem.phases[k].constraints[term];
-                let pt = self.node_point(k, i, z);
-                self.node_function(&*c.f, pt, b, ws, deriv).map_err(|_| {
-                    let what = match c.placement {
-                        Placement::Path => format!("node {i}"),
-                        Placement::Initial => "initial node".into(),
-                        Placement::Terminal => "terminal node".into(),
-                    };
-                    nonfinite(self, k, what, &format!("constraint '{}'", c.name))
-                })?;
+                let mut pext = std::mem::take(&mut ws.pext);
+                let pt = self.node_point(k, i, z, &mut pext);
+                let done = self.node_function(&*c.f, pt, b, ws, deriv);
                 // Affine constraints have no curvature (and no share in the node's block).
-                if deriv
+                if done.is_ok()
+                    && deriv
                     && mode != HessianMode::GaussNewton
                     && !c.f.linear()
                     && let (Some(l), Some(h)) = (lam, self.node_hblock[k][i])
@@ -187,6 +230,15 @@ impl Transcription {
                         self.add_multiplier_hessian(&*c.f, pt, b, h, l, ws);
                     }
                 }
+                ws.pext = pext;
+                done.map_err(|_| {
+                    let what = match c.placement {
+                        Placement::Path => format!("node {i}"),
+                        Placement::Initial => "initial node".into(),
+                        Placement::Terminal => "terminal node".into(),
+                    };
+                    nonfinite(self, k, what, &format!("constraint '{}'", c.name))
+                })?;
             }
         }
         Ok(())
