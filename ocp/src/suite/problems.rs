@@ -793,9 +793,10 @@ pub fn chain_of_masses(n: usize) -> SuiteProblem {
 /// in its restoration phase (no reference).
 const HANG_GLIDER: &[(usize, f64)] = &[(100, -1247.7396809063)];
 /// See [`VAN_DER_POL`]. IPOPT's final latitude at N = 40 is 34.13742 deg, 1.1e-4 relative below
-/// Betts's 34.1412 (his refined mesh): the discretization error of 40 intervals of 50 s.
+/// Betts's 34.1412 (his refined mesh): the discretization error of 40 intervals of 50 s. At
+/// N = 100 IPOPT stops in its restoration phase after 1302 iterations (no reference).
 const SHUTTLE: &[(usize, f64)] = &[(40, -34.1374175488)];
 /// See [`VAN_DER_POL`].
-const CAR_OBSTACLES: &[(usize, f64)] = &[(40, 7.3289727433)];
+const CAR_OBSTACLES: &[(usize, f64)] = &[(40, 7.3289727433), (100, 7.3391246309)];
 /// See [`VAN_DER_POL`].
-const CHAIN: &[(usize, f64)] = &[(40, 92.2915837167)];
+const CHAIN: &[(usize, f64)] = &[(40, 92.2915837167), (100, 90.6754783689)];
