@@ -296,7 +296,8 @@ impl Phase {
         self
     }
 
-    /// A general terminal (Mayer) cost at the phase's last node (dimension 1).
+    /// A general terminal (Mayer) cost at the phase's last node (dimension 1). For a cost that
+    /// reads the phase duration too, see [`Phase::final_cost`].
     pub fn terminal_cost(mut self, name: impl Into<String>, m: impl Function) -> Self {
         self.terminal.push(CostTerm {
             name: name.into(),
@@ -334,7 +335,7 @@ impl Phase {
         self.constraint(name, g, cone, Placement::Initial)
     }
 
-    /// A constraint at the phase's last node.
+    /// A constraint at the phase's last node (reading the duration too: [`Phase::final_constraint`]).
     pub fn terminal_constraint(
         self,
         name: impl Into<String>,
