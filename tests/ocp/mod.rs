@@ -1,5 +1,6 @@
 //! Tests of the `ocp` crate.
 mod api;
+mod degenerate;
 mod derivatives;
 mod examples;
 mod models;

@@ -88,6 +88,12 @@ enum Step {
         reg: f64,
     },
     Stop(SqpStatus, String, u32, f64),
+    /// The KKT residuals passed and the QP step confirms it: it would change the objective by no
+    /// more than [`SqpSettings::tol_objective_change`] (no step is taken).
+    Confirmed {
+        qp_iterations: u32,
+        change: f64,
+    },
 }
 
 impl Sqp {
@@ -438,6 +444,46 @@ impl Sqp {
             .sum()
     }
 
+    /// Why the line search along `self.dz` found no acceptable step, for the message.
+    fn line_search_failure(&self, dphi: f64, qp_status: SolverStatus) -> String {
+        let dz_max = self.dz.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let z_max = self.z.iter().fold(1.0f64, |a, b| a.max(b.abs()));
+        let why = if dphi >= 0.0 {
+            "the QP step is uphill for the merit function (an inaccurate QP solution or \
+             multipliers, or a penalty too small for them)"
+                .to_string()
+        } else if dz_max > 1e6 * z_max {
+            let gn = if self.settings.hessian == crate::HessianMode::GaussNewton {
+                " (a Gauss-Newton Hessian has none along variables the least-squares terms do not \
+                 reach, e.g. with a terminal cost only: use the exact Hessian or a Levenberg shift)"
+            } else {
+                " (add a Levenberg shift)"
+            };
+            format!(
+                "the QP step is {dz_max:.1e} long beside iterates of size {z_max:.1e}: the model has \
+                 almost no curvature along it{gn}"
+            )
+        } else if qp_status == SolverStatus::AlmostSolved {
+            "the QP was solved only to reduced accuracy (Clarabel's AlmostSolved): its step does not \
+             decrease the merit function"
+                .to_string()
+        } else {
+            "no step length down to `min_step` decreases the merit function: the linearization \
+             does not predict the functions along the step"
+                .to_string()
+        };
+        let (g, v) = self.worst_group(&self.ws.constraints);
+        let worst = if v > self.settings.tol_feasibility {
+            format!("most violated: {g} (by {v:.3e})")
+        } else {
+            format!(
+                "every constraint holds to the tolerance {:.0e}",
+                self.settings.tol_feasibility
+            )
+        };
+        format!("line search failed (directional derivative {dphi:.3e}): {why}; {worst}")
+    }
+
     /// The constraint group with the largest violation at the evaluated point.
     fn worst_group(&self, g: &[f64]) -> (String, f64) {
         let mut best = (0usize, 0.0f64);
@@ -529,7 +575,9 @@ impl Sqp {
         ok.then_some(out.iterations)
     }
 
-    fn step(&mut self, timing: &mut SqpTiming, res: KktResiduals) -> Step {
+    /// One SQP step from the point evaluated in `ws`. `kkt_passed`: the residuals meet the
+    /// tolerances, so the step only has to confirm convergence ([`Step::Confirmed`]).
+    fn step(&mut self, timing: &mut SqpTiming, res: KktResiduals, kkt_passed: bool) -> Step {
         let q = &self.settings.qp;
         if q.adaptive_tolerance {
             let tol = (0.01 * res.primal.max(res.stationarity))
@@ -698,6 +746,18 @@ impl Sqp {
             .map(|(g, d)| g * d)
             .sum();
         let dphi = gdz - nu * (viol - viol_lin);
+        // The residuals are scaled by the gradient's largest entry, which says little where many
+        // variables each carry a small share of the objective (the controls of a fine grid, each
+        // weighted by its interval): there a residual of 1e-6 can leave the objective 1e-6 above its
+        // optimum. The QP step, a Newton step this close to a solution, measures what is left.
+        let change = gdz.abs();
+        if kkt_passed && !elastic && change <= self.settings.tol_objective_change * (1.0 + f0.abs())
+        {
+            return Step::Confirmed {
+                qp_iterations: qp_its,
+                change,
+            };
+        }
         let mut alpha = 1.0;
         let tiny = 1e-12 * (1.0 + phi0.abs());
         let eta = self.settings.armijo;
@@ -746,15 +806,8 @@ impl Sqp {
                 }
             }
             if alpha < self.settings.min_step {
-                let (g, v) = self.worst_group(&self.ws.constraints);
-                return Step::Stop(
-                    SqpStatus::NumericalError,
-                    format!(
-                        "line search failed (directional derivative {dphi:.3e}); most violated: {g} ({v:.3e})"
-                    ),
-                    qp_its,
-                    reg,
-                );
+                let why = self.line_search_failure(dphi, out.status);
+                return Step::Stop(SqpStatus::NumericalError, why, qp_its, reg);
             }
         }
         for j in 0..n {
@@ -808,10 +861,11 @@ impl Sqp {
             };
             info.push(row);
             let s = &self.settings;
-            if res.stationarity <= s.tol_stationarity
+            let kkt_passed = res.stationarity <= s.tol_stationarity
                 && res.primal <= s.tol_feasibility
-                && res.complementarity <= s.tol_complementarity
-            {
+                && res.complementarity <= s.tol_complementarity;
+            // At the iteration limit the residuals decide (a confirming QP could not be acted on).
+            if kkt_passed && (s.tol_objective_change.is_infinite() || iter >= s.max_iter) {
                 status = SqpStatus::Converged;
                 message = format!("converged in {iter} iterations");
                 self.log_row(info.last());
@@ -835,9 +889,32 @@ impl Sqp {
                 self.log_row(info.last());
                 break;
             }
-            let step = self.step(&mut timing, res);
+            let step = self.step(&mut timing, res, kkt_passed);
             let last = info.last_mut().expect("row pushed");
             match step {
+                Step::Confirmed {
+                    qp_iterations,
+                    change,
+                } => {
+                    last.qp_iterations = qp_iterations;
+                    status = SqpStatus::Converged;
+                    message = format!(
+                        "converged in {iter} iterations (the QP step would change the objective by {change:.1e})"
+                    );
+                    self.log_row(info.last());
+                    break;
+                }
+                // The residuals passed but the confirming step could not be computed or taken:
+                // the residuals decide.
+                Step::Stop(_, msg, qp_iterations, _) if kkt_passed => {
+                    last.qp_iterations = qp_iterations;
+                    status = SqpStatus::Converged;
+                    message = format!(
+                        "converged in {iter} iterations (KKT residuals; the confirming step failed: {msg})"
+                    );
+                    self.log_row(info.last());
+                    break;
+                }
                 Step::Taken {
                     alpha,
                     qp_iterations,

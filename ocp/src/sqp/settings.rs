@@ -24,6 +24,13 @@ pub struct SqpSettings {
     pub tol_feasibility: f64,
     /// Tolerance on the scaled complementarity `max |<λ_K, g_K>|` over inequality and SOC blocks.
     pub tol_complementarity: f64,
+    /// Once the residuals meet their tolerances, convergence is confirmed by one more QP: its step
+    /// must change the objective by at most `tol_objective_change * (1 + |f|)` (else it is taken and
+    /// the solve goes on). The residuals alone, scaled by the gradient's largest entry, passed on a
+    /// minimum-time problem with N = 100 controls 1e-6 above its optimum. `+inf` skips the check.
+    #[serde(default = "default_tol_objective_change", with = "crate::serde_inf")]
+    #[schemars(with = "Option<f64>")]
+    pub tol_objective_change: f64,
     /// How the Hessian is formed.
     pub hessian: HessianMode,
     /// How it is made PSD.
@@ -57,6 +64,7 @@ impl Default for SqpSettings {
             tol_stationarity: 1e-6,
             tol_feasibility: 1e-8,
             tol_complementarity: 1e-6,
+            tol_objective_change: default_tol_objective_change(),
             hessian: HessianMode::Exact,
             regularization: Regularization::default(),
             levenberg: 0.0,
@@ -69,6 +77,10 @@ impl Default for SqpSettings {
             parallel_evaluation: true,
         }
     }
+}
+
+fn default_tol_objective_change() -> f64 {
+    1e-9
 }
 
 fn default_true() -> bool {
