@@ -364,6 +364,16 @@ impl ConicQp {
         self.solve_clarabel()
     }
 
+    /// The structured interior point's attempt alone, without Clarabel after it: `None` when it is
+    /// not the backend, does not support the cones or does not converge (not counted in
+    /// [`ConicQp::handed_to_clarabel`]). For QPs whose failure the caller can afford.
+    pub(crate) fn solve_structured_only(&mut self) -> Option<QpOutcome> {
+        let handed = self.handed_to_clarabel;
+        let out = self.solve_structured();
+        self.handed_to_clarabel = handed;
+        out
+    }
+
     /// The structured interior point's attempt; `None` when Clarabel must solve this QP.
     fn solve_structured(&mut self) -> Option<QpOutcome> {
         if self.backend != QpBackend::Structured {

@@ -588,7 +588,30 @@ impl Sqp {
         let (n, m) = (self.tr.n(), self.tr.m());
         let mut lev = self.settings.levenberg;
         let mut out = None;
+        // The confirming QP sits at a solution, where many constraints are active and cones at
+        // their apex: when the structured interior point does not solve it, the residuals decide
+        // (a Clarabel solve would cost more than the whole confirmation is worth).
+        if kkt_passed && self.settings.qp.backend == crate::QpBackend::Structured {
+            self.load_qp(lev);
+            match self.qp.solve_structured_only() {
+                Some(o) => {
+                    timing.qp += o.time;
+                    out = Some(o);
+                }
+                None => {
+                    return Step::Stop(
+                        SqpStatus::Converged,
+                        "the structured interior point did not solve the confirming QP".into(),
+                        0,
+                        reg,
+                    );
+                }
+            }
+        }
         for _ in 0..4 {
+            if out.is_some() {
+                break;
+            }
             self.load_qp(lev);
             let o = self.qp.solve();
             timing.qp += o.time;

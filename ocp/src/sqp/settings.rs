@@ -26,8 +26,10 @@ pub struct SqpSettings {
     pub tol_complementarity: f64,
     /// Once the residuals meet their tolerances, convergence is confirmed by one more QP: its step
     /// must change the objective by at most `tol_objective_change * (1 + |f|)` (else it is taken and
-    /// the solve goes on). The residuals alone, scaled by the gradient's largest entry, passed on a
-    /// minimum-time problem with N = 100 controls 1e-6 above its optimum. `+inf` skips the check.
+    /// the solve goes on; with the structured interior point that QP is solved by it alone, and
+    /// where it fails the residuals decide). The residuals alone, scaled by the gradient's largest
+    /// entry, passed on a minimum-time problem with N = 100 controls 1e-6 above its optimum. `+inf`
+    /// skips the check.
     #[serde(default = "default_tol_objective_change", with = "crate::serde_inf")]
     #[schemars(with = "Option<f64>")]
     pub tol_objective_change: f64,
@@ -80,7 +82,7 @@ impl Default for SqpSettings {
 }
 
 fn default_tol_objective_change() -> f64 {
-    1e-9
+    1e-8
 }
 
 fn default_true() -> bool {
