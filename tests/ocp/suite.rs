@@ -42,6 +42,13 @@ fn suite_zermelo() {
     converges(problems::zermelo(N));
 }
 #[test]
+fn suite_zermelo_at_100_intervals_is_not_stopped_early() {
+    // The residual test alone (stationarity scaled by the gradient's largest entry, here the
+    // duration's) passed at 9.3e-7 above the closed-form minimum time; the closed form holds to
+    // rounding (constant heading, integrated exactly by RK4), so the tolerance is 1e-8.
+    converges(problems::zermelo(100));
+}
+#[test]
 fn suite_brachistochrone() {
     converges(problems::brachistochrone(N));
 }
