@@ -565,19 +565,27 @@ mod tests {
         h.shared.hold.store(true, Ordering::SeqCst);
         let main_id = std::thread::current().id();
         for round in 1..=20u64 {
+            // A loaded test machine may stall a round past the preemption gap, which marks the
+            // machine busy and sends the next round down the sequential path: clear it, the
+            // take-back is what this checks.
+            calm(&h);
             let mut ran = (0, None);
+            let t = Instant::now();
             let mine = h.run(
                 &mut || ran = (ran.0 + 1, Some(std::thread::current().id())),
                 || round,
             );
+            let took = t.elapsed();
             assert_eq!(mine, round);
             assert_eq!(ran, (1, Some(main_id)));
+            if took < PREEMPTION_GAP {
+                assert!(
+                    !h.shared.load.busy(Instant::now()),
+                    "short shares say nothing (round {round} took {took:?})"
+                );
+            }
         }
         assert_eq!(h.taken_back(), 20);
-        assert!(
-            !h.shared.load.busy(Instant::now()),
-            "short shares say nothing"
-        );
         h.run(&mut || {}, || std::thread::sleep(2 * PREEMPTION_GAP));
         assert!(h.shared.load.busy(Instant::now()));
         // Released, and with the mark cleared, the helper takes jobs again.
