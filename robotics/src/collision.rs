@@ -78,6 +78,9 @@ pub struct CollisionObject {
     /// The shape.
     pub shape: SharedShape,
     local_aabb: Aabb,
+    /// Radius about the object's frame origin of a ball holding the shape (its local box's farthest
+    /// corner): a point of the shape moves at most `|dp| + radius |R' - R|` when the frame moves.
+    radius: f64,
     /// The vertices and edge graph of a mesh's hull (`None` for primitives).
     hull: Option<Arc<Hull>>,
 }
@@ -130,6 +133,42 @@ pub struct CollisionData {
     aabbs: Vec<Aabb>,
     /// World placements of the objects in `f64` (for the hulls' own distance).
     frames: Vec<Placement>,
+    /// Per tested pair, the last distance known and where its objects were then.
+    bounds: Vec<PairBound>,
+    /// The tested pair (index into [`CollisionModel::pairs`]) closest at the last
+    /// [`CollisionModel::min_distance`].
+    closest: Option<usize>,
+}
+
+/// A lower bound of a pair's distance at earlier placements of its two objects. The distance
+/// between two shapes shrinks at most by how far their points move, so after the objects moved by
+/// at most `da` and `db` (see [`displacement`]) the pair is still at least `distance - da - db`
+/// apart: pairs whose bound stays above the distance of interest need no new GJK (the checks of
+/// consecutive samples of a motion reuse each other's distances).
+#[derive(Clone, Copy, Debug)]
+struct PairBound {
+    /// Lower bound of the distance at `frames` (`-inf`: nothing known).
+    distance: f64,
+    /// The placements of the pair's objects it holds at.
+    frames: [Placement; 2],
+}
+
+/// Absolute allowance of a [`PairBound`] for rounding (m): the GJK distance is within `1e-12`
+/// relative of the hulls' and the motion bound's square root loses at most `1e-8` m on a 1 m shape.
+const BOUND_ROUNDING: f64 = 1e-7;
+/// Further allowance for parry's `f32` distances of primitives (m).
+const BOUND_F32: f64 = 1e-5;
+
+/// The farthest any point within `radius` of the frame origin moves when the frame goes from `from`
+/// to `to`: `|p' - p| + radius |R' - R|`, with the spectral norm `|R' - R| = 2 sin(θ/2) =
+/// sqrt(3 - tr(R' Rᵀ))` for the angle `θ` of the relative rotation.
+fn displacement(from: &Placement, to: &Placement, radius: f64) -> f64 {
+    let dp = spatial::sub(&to.translation, &from.translation);
+    let mut tr = 0.0;
+    for (a, b) in to.rotation.iter().zip(&from.rotation) {
+        tr += a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    }
+    spatial::dot(&dp, &dp).sqrt() + radius * (3.0 - tr).max(0.0).sqrt()
 }
 
 impl CollisionData {
@@ -141,6 +180,14 @@ impl CollisionData {
             poses: vec![Pose::IDENTITY; n],
             aabbs: vec![Aabb::new_invalid(); n],
             frames: vec![Placement::identity(); n],
+            bounds: vec![
+                PairBound {
+                    distance: f64::NEG_INFINITY,
+                    frames: [Placement::identity(); 2],
+                };
+                cmodel.pairs.len()
+            ],
+            closest: None,
         }
     }
 }
@@ -329,12 +376,18 @@ impl CollisionModel {
                 }
             };
             let local_aabb = shape.compute_local_aabb();
+            let radius = local_aabb
+                .vertices()
+                .iter()
+                .map(|v| f64::from(v.length()))
+                .fold(0.0, f64::max);
             objects.push(CollisionObject {
                 link: g.link.clone(),
                 body: g.body,
                 placement,
                 shape,
                 local_aabb,
+                radius,
                 hull,
             });
         }
@@ -437,53 +490,127 @@ impl CollisionModel {
         ))
     }
 
-    /// The tested pairs closer than `margin` after [`Self::place`] (parry's contact query with that
-    /// prediction distance), the closest `out.capacity()` of them, closest first. Pairs whose
-    /// bounding boxes are `margin` apart or more are skipped. Allocates nothing when `out` has the
-    /// capacity for every candidate pair ([`Self::pairs`]`.len()` at most).
-    pub fn proximities(&self, data: &CollisionData, margin: f64, out: &mut Vec<Proximity>) {
-        let keep = out.capacity();
-        out.clear();
-        let m = margin as f32;
-        for &(i, j) in &self.pairs {
-            let (a, b) = (&data.aabbs[i], &data.aabbs[j]);
-            let gap = (a.mins - b.maxs).max(b.mins - a.maxs).max(Vector::ZERO);
-            if gap.length() >= m {
-                continue;
-            }
-            let p = if let Some((d, pa, pb)) = self.hull_distance(data, i, j) {
-                // Overlapping hulls have no normal here: the damper keeps pairs apart before.
-                if d >= margin || d <= 1e-9 {
-                    continue;
-                }
-                let n = [
-                    (pb[0] - pa[0]) / d,
-                    (pb[1] - pa[1]) / d,
-                    (pb[2] - pa[2]) / d,
-                ];
-                Proximity {
-                    objects: (i, j),
-                    distance: d,
-                    point_a: pa,
-                    point_b: pb,
-                    normal: n,
-                }
-            } else {
-                let Ok(Some(c)) = parry3d::query::contact(
+    /// The lower bound of pair `p`'s distance now from its last known distance (`-inf` without one).
+    fn bound_now(&self, data: &CollisionData, p: usize) -> f64 {
+        let b = &data.bounds[p];
+        if b.distance == f64::NEG_INFINITY {
+            return b.distance;
+        }
+        let (i, j) = self.pairs[p];
+        b.distance
+            - displacement(&b.frames[0], &data.frames[i], self.objects[i].radius)
+            - displacement(&b.frames[1], &data.frames[j], self.objects[j].radius)
+    }
+
+    /// Records `distance`, a lower bound of pair `p`'s distance at the current placements.
+    fn record(&self, data: &mut CollisionData, p: usize, distance: f64) {
+        let (i, j) = self.pairs[p];
+        data.bounds[p] = PairBound {
+            distance,
+            frames: [data.frames[i], data.frames[j]],
+        };
+    }
+
+    /// The distance of pair `p` now: GJK between hulls, parry's distance between other shapes (0
+    /// for a shape pair parry does not support: counted as touching), recorded for later bounds.
+    fn pair_distance(&self, data: &mut CollisionData, p: usize) -> f64 {
+        let (i, j) = self.pairs[p];
+        let (d, allowance) = match self.hull_distance(data, i, j) {
+            Some((d, _, _)) => (d, BOUND_ROUNDING),
+            None => (
+                parry3d::query::distance(
                     &data.poses[i],
                     self.objects[i].shape.as_ref(),
                     &data.poses[j],
                     self.objects[j].shape.as_ref(),
-                    m,
-                ) else {
+                )
+                .map_or(0.0, |r| f64::from(r.distance)),
+                BOUND_F32,
+            ),
+        };
+        self.record(data, p, d - allowance);
+        d
+    }
+
+    /// The box distance of pair `p` (a lower bound of the shapes').
+    fn box_gap(data: &CollisionData, i: usize, j: usize) -> f64 {
+        let (a, b) = (&data.aabbs[i], &data.aabbs[j]);
+        let gap = (a.mins - b.maxs).max(b.mins - a.maxs).max(Vector::ZERO);
+        f64::from(gap.length())
+    }
+
+    /// The tested pairs closer than `margin` after [`Self::place`] (GJK in `f64` between hulls,
+    /// parry's contact query with that prediction distance between other shapes and for the normal
+    /// of hulls that touch or overlap: those come with a distance <= 0), the closest
+    /// `out.capacity()` of them, closest first. Pairs whose
+    /// bounding boxes are `margin` apart or more are skipped, and so are pairs whose distance at an
+    /// earlier call, less how far their objects moved since, stays at `margin` or more (the result
+    /// is that of checking every pair). Allocates nothing when `out` has the capacity for every
+    /// candidate pair ([`Self::pairs`]`.len()` at most).
+    pub fn proximities(&self, data: &mut CollisionData, margin: f64, out: &mut Vec<Proximity>) {
+        let keep = out.capacity();
+        out.clear();
+        let m = margin as f32;
+        for (pi, &(i, j)) in self.pairs.iter().enumerate() {
+            let bound = self.bound_now(data, pi);
+            if bound >= margin {
+                continue;
+            }
+            let gap = Self::box_gap(data, i, j);
+            if gap >= margin {
+                if gap > bound {
+                    self.record(data, pi, gap - BOUND_F32);
+                }
+                continue;
+            }
+            let hull = self.hull_distance(data, i, j);
+            if let Some((d, _, _)) = hull {
+                self.record(data, pi, d - BOUND_ROUNDING);
+                if d >= margin {
                     continue;
-                };
-                Proximity {
+                }
+            }
+            let p = match hull {
+                Some((d, pa, pb)) if d > 1e-9 => Proximity {
                     objects: (i, j),
-                    distance: f64::from(c.dist),
-                    point_a: [c.point1.x, c.point1.y, c.point1.z].map(f64::from),
-                    point_b: [c.point2.x, c.point2.y, c.point2.z].map(f64::from),
-                    normal: [c.normal1.x, c.normal1.y, c.normal1.z].map(f64::from),
+                    distance: d,
+                    point_a: pa,
+                    point_b: pb,
+                    normal: [
+                        (pb[0] - pa[0]) / d,
+                        (pb[1] - pa[1]) / d,
+                        (pb[2] - pa[2]) / d,
+                    ],
+                },
+                // Primitives, and hulls that touch or overlap (GJK has no normal there): parry's
+                // contact, whose penetration normal lets a damper push overlapping hulls apart.
+                _ => {
+                    let Ok(Some(c)) = parry3d::query::contact(
+                        &data.poses[i],
+                        self.objects[i].shape.as_ref(),
+                        &data.poses[j],
+                        self.objects[j].shape.as_ref(),
+                        m,
+                    ) else {
+                        if hull.is_none() {
+                            // Farther than the prediction distance.
+                            self.record(data, pi, margin - BOUND_F32);
+                        }
+                        continue;
+                    };
+                    let mut distance = f64::from(c.dist);
+                    match hull {
+                        // The f64 GJK decides that they touch; parry gives the direction.
+                        Some(_) => distance = distance.min(0.0),
+                        None => self.record(data, pi, distance - BOUND_F32),
+                    }
+                    Proximity {
+                        objects: (i, j),
+                        distance,
+                        point_a: [c.point1.x, c.point1.y, c.point1.z].map(f64::from),
+                        point_b: [c.point2.x, c.point2.y, c.point2.z].map(f64::from),
+                        normal: [c.normal1.x, c.normal1.y, c.normal1.z].map(f64::from),
+                    }
                 }
             };
             if out.len() < keep {
@@ -561,9 +688,12 @@ impl CollisionModel {
 
     /// The smallest distance between two geometries of a tested pair at `q` (0 when they touch or
     /// overlap: GJK in `f64` between two convex hulls of meshes, parry's distance between other
-    /// shapes) and the pair's object indices, or
-    /// `None` without pairs. Pairs whose bounding boxes are farther apart than the smallest distance
-    /// found so far are skipped (a box distance is a lower bound of the shapes'). Does not allocate.
+    /// shapes) and the pair's object indices, or `None` without pairs. The pair closest at the last
+    /// call with this `data` is measured first; then pairs whose lower bound is at least the smallest
+    /// distance found so far are skipped: the bounding boxes' distance, and the pair's distance at
+    /// an earlier call less how far its objects moved since (so successive configurations of a
+    /// motion cost little more than their closest pairs). The result is the minimum over every pair.
+    /// Does not allocate.
     ///
     /// # Errors
     /// [`ModelError::DimensionMismatch`] on a wrong `q` length.
@@ -574,32 +704,28 @@ impl CollisionModel {
         q: &[f64],
     ) -> Result<Option<PairDistance>, ModelError> {
         self.update(model, data, q)?;
-        let mut best: Option<PairDistance> = None;
-        for &(i, j) in &self.pairs {
-            let (a, b) = (&data.aabbs[i], &data.aabbs[j]);
-            let gap = (a.mins - b.maxs).max(b.mins - a.maxs).max(Vector::ZERO);
-            let lower = f64::from(gap.length());
-            if best.is_some_and(|(d, _)| lower >= d) {
+        let first = data.closest.filter(|&p| p < self.pairs.len());
+        let mut best: Option<(f64, usize)> = first.map(|p| (self.pair_distance(data, p), p));
+        for p in 0..self.pairs.len() {
+            if Some(p) == first {
                 continue;
             }
-            let d = match self.hull_distance(data, i, j) {
-                Some((d, _, _)) => d,
-                None => match parry3d::query::distance(
-                    &data.poses[i],
-                    self.objects[i].shape.as_ref(),
-                    &data.poses[j],
-                    self.objects[j].shape.as_ref(),
-                ) {
-                    Ok(r) => f64::from(r.distance),
-                    // As in `pair_collides`: an unsupported pair counts as touching.
-                    Err(_) => 0.0,
-                },
-            };
+            if let Some((d, _)) = best {
+                if self.bound_now(data, p) >= d {
+                    continue;
+                }
+                let (i, j) = self.pairs[p];
+                if Self::box_gap(data, i, j) >= d {
+                    continue;
+                }
+            }
+            let d = self.pair_distance(data, p);
             if best.is_none_or(|(b, _)| d < b) {
-                best = Some((d, (i, j)));
+                best = Some((d, p));
             }
         }
-        Ok(best)
+        data.closest = best.map(|(_, p)| p);
+        Ok(best.map(|(d, p)| (d, self.pairs[p])))
     }
 
     /// Every colliding pair at `q` (allocates; for diagnostics).
@@ -650,6 +776,80 @@ pub fn unfiltered_collisions(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The built-in TALOS (primitives) and, when `../shared` has it, the TALOS URDF (mesh hulls).
+    fn talos_models() -> Vec<RobotModel> {
+        let mut out = vec![RobotModel::builtin(crate::model::HumanoidPreset::Talos).unwrap()];
+        let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/robots");
+        let dir = root.join("example-robot-data/robots/talos_data");
+        if dir.exists() {
+            let mut m = RobotModel::from_urdf_file(
+                dir.join("robots/talos_reduced.urdf"),
+                &crate::model::PackageResolver::new([root.clone()]),
+                crate::model::RootJoint::FreeFlyer,
+            )
+            .unwrap();
+            m.apply_srdf(&crate::model::Srdf::from_file(dir.join("srdf/talos.srdf")).unwrap())
+                .unwrap();
+            out.push(m);
+        } else {
+            eprintln!("TALOS URDF skipped: ../shared/robots is absent");
+        }
+        out
+    }
+
+    #[test]
+    fn reused_distance_bounds_give_the_full_pass_results() {
+        // Along a motion sampled at 200 Hz that swings every joint over much of its range (pairs
+        // come close, touch and part), the queries with one reused `CollisionData` (which skip pairs
+        // by their earlier distances less the objects' motion) return what a fresh one (every pair
+        // by its bounding boxes and GJK) does: the same minimum distance and pair, the same
+        // proximities. Exactly equal: a pair measured by both is measured by the same computation.
+        for m in talos_models() {
+            let cm = CollisionModel::new(&m, &CollisionSettings::default()).unwrap();
+            let mut reused = CollisionData::new(&m, &cm);
+            let q0 = m.reference_configuration("half_sitting").unwrap().to_vec();
+            let (mut near, mut near_full) = (
+                Vec::with_capacity(cm.pairs.len()),
+                Vec::with_capacity(cm.pairs.len()),
+            );
+            let (mut touching, mut close) = (0, 0);
+            for k in 0..600 {
+                let t = k as f64 / 200.0;
+                let mut q = q0.clone();
+                for (c, ((x, &lo), &hi)) in q
+                    .iter_mut()
+                    .zip(&m.lower_limits)
+                    .zip(&m.upper_limits)
+                    .enumerate()
+                    .skip(7)
+                {
+                    let phase = 0.37 * c as f64;
+                    *x += 0.4 * (hi - lo).min(3.0) * (1.3 * t + phase).sin();
+                    *x = x.clamp(lo, hi);
+                }
+                let mut fresh = CollisionData::new(&m, &cm);
+                let a = cm.min_distance(&m, &mut reused, &q).unwrap().unwrap();
+                let b = cm.min_distance(&m, &mut fresh, &q).unwrap().unwrap();
+                assert_eq!(a.0, b.0, "{} t = {t}: min distance", m.name);
+                if a.0 <= 0.0 {
+                    touching += 1;
+                }
+                let margin = 0.03;
+                let mut fresh = CollisionData::new(&m, &cm);
+                cm.update(&m, &mut fresh, &q).unwrap();
+                cm.proximities(&mut reused, margin, &mut near);
+                cm.proximities(&mut fresh, margin, &mut near_full);
+                assert_eq!(near, near_full, "{} t = {t}: proximities", m.name);
+                close += near.len();
+            }
+            eprintln!(
+                "{}: {touching} of 600 samples touching, {close} proximities",
+                m.name
+            );
+            assert!(close > 100, "{}: the motion brings pairs close", m.name);
+        }
+    }
 
     #[test]
     fn hull_distances_match_the_convex_qp_on_talos() {
