@@ -29,6 +29,18 @@ const LEVEL_CONTACTS: usize = 1;
 const LEVEL_COM: usize = 2;
 const LEVEL_POSTURE: usize = 3;
 
+/// Largest change of any coordinate in one Gauss-Newton step of the initial configuration (rad or
+/// m): the damping is sized for accelerations, so near a singularity an unreachable task would
+/// otherwise throw the configuration across the joint range in one step.
+const INITIAL_MAX_STEP: f64 = 0.1;
+
+/// Gauss-Newton steps of the initial configuration without the self-collision rows, from the best
+/// iterate, when the main ones did not converge: a pair held at the safety distance has a row whose
+/// normal jumps between hull features from one step to the next, which stalls the contacts at a
+/// fraction of a micrometre; steps of that size cannot close the pair (iterates that overlap are
+/// not kept).
+const INITIAL_POLISH: usize = 20;
+
 /// Self-collision avoidance: each pair of geometries closer than `activation` gets the velocity
 /// damper `ḋ(t + dt) >= -approach_speed (d - safety) / (activation - safety)` (Faverjon and
 /// Tournassoud 1987, Kanehiro et al. 2008): at the activation distance the pair may approach at
@@ -334,8 +346,8 @@ fn unwrap_near(a: f64, reference: f64) -> f64 {
 impl WholeBody {
     /// Sets up the motion of `model` along `plan`: checks the end effectors' frames (the standard
     /// aliases `left_foot`, ... are added to a copy of the model), solves the initial configuration
-    /// (at rest, contacts of the first phase, the plan's initial CoM, upright base, posture) and builds
-    /// the end-effector trajectories (`waypoints` for the swings that have them).
+    /// (at rest, self-collisions, contacts of the first phase, the plan's initial CoM, upright base,
+    /// posture) and builds the end-effector trajectories (`waypoints` for the swings that have them).
     ///
     /// # Errors
     /// [`WholeBodyError::NoFreeFlyer`], [`WholeBodyError::UnknownEffector`], invalid settings or
@@ -523,7 +535,12 @@ impl WholeBody {
     }
 
     /// The position-level hierarchy at the plan's start, iterated to convergence (Gauss-Newton steps
-    /// `q <- q ⊕ dq` with the joint limits as bounds on `dq`).
+    /// `q <- q ⊕ dq` with the joint limits as bounds on `dq`): self-collisions (the pairs within the
+    /// activation distance kept at the safety distance to first order), contacts, CoM and base,
+    /// posture. Each step is cut to [`INITIAL_MAX_STEP`] in every coordinate, the last
+    /// [`INITIAL_POLISH`] run without the self-collision rows, and the iterate kept is the best met (lexicographically: overlap of the closest pair, contact error, CoM and base
+    /// error), so an unreachable task (a CoM above what the legs reach) ends at the nearest reachable
+    /// pose instead of wherever the last damped step near the singularity threw it.
     #[allow(clippy::needless_range_loop)]
     fn solve_initial(&mut self) -> Result<(), WholeBodyError> {
         let nv = self.model.nv;
@@ -545,12 +562,26 @@ impl WholeBody {
         let mut next = q.clone();
         let mut iterations = 0;
         let mut worst = (0.0, String::new());
-        self.hqp.set_variables(nv);
-        self.hqp.level_mut(LEVEL_COLLISIONS, 0);
-        for it in 0..self.settings.initial_iterations {
+        let tolerance = self.settings.initial_tolerance;
+        // The best iterate: its key, configuration and largest task error.
+        let mut best: Option<([f64; 3], Vec<f64>, (f64, String))> = None;
+        let main = self.settings.initial_iterations;
+        for it in 0..main + INITIAL_POLISH {
             iterations = it + 1;
+            let polishing = it >= main;
+            if let Some((_, q_best, _)) = best.as_ref().filter(|_| it == main) {
+                q.copy_from_slice(q_best);
+            }
             forward_kinematics(&self.model, &mut self.data, &q)?;
+            self.fill_collisions(None);
+            let overlap = self.near.first().map_or(0.0, |p| (-p.distance).max(0.0));
+            if polishing {
+                self.hqp.set_variables(nv);
+                self.hqp.level_mut(LEVEL_COLLISIONS, 0);
+            }
             worst = (0.0, String::new());
+            let mut contact_error = 0.0_f64;
+            let com_error;
             // Level 1: contacts.
             let mut rows = 0;
             let dims: usize = self.refs.iter().flatten().map(|r| r.dims).sum();
@@ -575,6 +606,7 @@ impl WholeBody {
                         if r.dims == 6 { norm3(&err[3..]) } else { 0.0 },
                     );
                     let name = model.frames[e.frame].name.clone();
+                    contact_error = contact_error.max(ep.max(eo));
                     if ep.max(eo) > worst.0 {
                         worst = (ep.max(eo), format!("contact {name}"));
                     }
@@ -604,6 +636,7 @@ impl WholeBody {
                     lvl.b[3 + d] = eo[d];
                 }
                 let ec = norm3(&[c0[0] - com[0], c0[1] - com[1], c0[2] - com[2]]);
+                com_error = ec.max(norm3(&eo));
                 if ec > worst.0 {
                     worst = (ec, "com".into());
                 }
@@ -613,7 +646,20 @@ impl WholeBody {
             }
             // Level 3: posture.
             self.fill_posture(&q, None, 1.0, 0.0);
-            if worst.0 <= 1e-12 {
+            self.clear_slack_columns();
+            let key = [
+                overlap,
+                if contact_error <= tolerance {
+                    0.0
+                } else {
+                    contact_error
+                },
+                com_error,
+            ];
+            if best.as_ref().is_none_or(|(b, _, _)| key < *b) {
+                best = Some((key, q.clone(), worst.clone()));
+            }
+            if worst.0 <= 1e-12 && overlap == 0.0 {
                 break;
             }
             // Bounds: q + dq within the position limits.
@@ -630,18 +676,26 @@ impl WholeBody {
                 }
             }
             self.hqp.solve();
-            let dq = self.hqp.solution()[..nv].to_vec();
+            let mut dq = self.hqp.solution()[..nv].to_vec();
+            let largest = dq.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            if largest > INITIAL_MAX_STEP {
+                dq.iter_mut().for_each(|x| *x *= INITIAL_MAX_STEP / largest);
+            }
             integrate_exponential(&self.model, &q, &dq, &mut next)?;
             std::mem::swap(&mut q, &mut next);
             if dq.iter().fold(0.0_f64, |m, v| m.max(v.abs())) < 1e-14 {
                 break;
             }
         }
+        if let Some((_, q_best, w)) = best {
+            q = q_best;
+            worst = w;
+        }
         self.initial = InitialPosture {
             iterations,
             largest_error: worst.0,
             task: worst.1,
-            reached: worst.0 <= self.settings.initial_tolerance,
+            reached: worst.0 <= tolerance,
         };
         self.q0 = q;
         Ok(())
@@ -852,19 +906,9 @@ impl WholeBody {
     fn step_inner(&mut self, t: f64, q: &[f64], v: &[f64]) -> Result<Errors, WholeBodyError> {
         forward_kinematics(&self.model, &mut self.data, q)?;
         update_velocities(&self.model, &mut self.data, v)?;
-        self.fill_collisions(v);
+        self.fill_collisions(Some(v));
         let mut e = self.assemble(t, q, v, true)?;
-        // The slack columns belong to the collision rows only.
-        let (nv, n) = (self.model.nv, self.hqp.variables());
-        for level in [LEVEL_CONTACTS, LEVEL_COM, LEVEL_POSTURE] {
-            let rows = self.hqp.level(level).1.len();
-            let mut lvl = self.hqp.level_mut(level, rows);
-            for c in nv..n {
-                for r in 0..rows {
-                    lvl.a[(r, c)] = 0.0;
-                }
-            }
-        }
+        self.clear_slack_columns();
         self.hqp.solve();
         let info = self.hqp.level_info();
         e.sample.residuals = [
@@ -878,10 +922,13 @@ impl WholeBody {
         Ok(e)
     }
 
-    /// Level 0: one velocity-damper row per pair closer than the activation distance (see
-    /// [`CollisionAvoidance`]), `c a - s = (-xi (d - d_s) / (d_i - d_s) - c v) / dt` with
-    /// `c = nᵀ (J_b(p_b) - J_a(p_a))` the rate of the pair's distance and `s >= 0` its slack.
-    fn fill_collisions(&mut self, v: &[f64]) {
+    /// Level 0: one row per pair closer than the activation distance (see [`CollisionAvoidance`]),
+    /// with `c = nᵀ (J_b(p_b) - J_a(p_a))` the rate of the pair's distance and `s >= 0` its slack.
+    /// With a velocity `v`, the velocity damper on the accelerations,
+    /// `c a - s = (-xi (d - d_s) / (d_i - d_s) - c v) / dt`; without (the initial configuration's
+    /// Gauss-Newton steps `dq`), the linearized distance after the step kept at the safety distance,
+    /// `c dq - s = d_s - d`.
+    fn fill_collisions(&mut self, v: Option<&[f64]>) {
         let nv = self.model.nv;
         let (Some(ca), Some((cm, cd))) =
             (self.settings.collision_avoidance, self.collision.as_mut())
@@ -918,9 +965,15 @@ impl WholeBody {
                 -1.0,
                 &mut self.row,
             );
-            let rate: f64 = (0..nv).map(|c| self.row[c] * v[c]).sum();
-            let allowed =
-                -ca.approach_speed * (p.distance - ca.safety) / (ca.activation - ca.safety);
+            let target = match v {
+                Some(v) => {
+                    let rate: f64 = (0..nv).map(|c| self.row[c] * v[c]).sum();
+                    let allowed =
+                        -ca.approach_speed * (p.distance - ca.safety) / (ca.activation - ca.safety);
+                    (allowed - rate) / dt
+                }
+                None => ca.safety - p.distance,
+            };
             for c in 0..nv + k {
                 lvl.a[(r, c)] = if c < nv {
                     self.row[c]
@@ -930,12 +983,27 @@ impl WholeBody {
                     0.0
                 };
             }
-            lvl.b[r] = (allowed - rate) / dt;
+            lvl.b[r] = target;
         }
         let (lo, hi) = self.hqp.bounds_mut();
         for c in nv..nv + k {
             lo[c] = 0.0;
             hi[c] = f64::INFINITY;
+        }
+    }
+
+    /// Zeroes the slack columns of the levels below the collisions' (the slacks belong to the
+    /// collision rows only).
+    fn clear_slack_columns(&mut self) {
+        let (nv, n) = (self.model.nv, self.hqp.variables());
+        for level in [LEVEL_CONTACTS, LEVEL_COM, LEVEL_POSTURE] {
+            let rows = self.hqp.level(level).1.len();
+            let mut lvl = self.hqp.level_mut(level, rows);
+            for c in nv..n {
+                for r in 0..rows {
+                    lvl.a[(r, c)] = 0.0;
+                }
+            }
         }
     }
 

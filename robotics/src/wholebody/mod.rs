@@ -23,8 +23,8 @@
 //! is never empty when `q` and `v` are within theirs). The accelerations are integrated on the
 //! configuration manifold, `q <- q ⊕ (v dt + a dt²/2)` (SE(3) exponential for the base,
 //! [`crate::kinematics::integrate_exponential`]), `v <- v + a dt`. The motion starts at rest from a
-//! configuration solved by the same hierarchy at position level (contacts of the first phase, the
-//! plan's initial CoM, the posture).
+//! configuration solved by the same hierarchy at position level (self-collisions, contacts of the
+//! first phase, the plan's initial CoM, the posture).
 //!
 //! A plan the kinematics cannot follow is not hidden: the [`report::TrackingReport`] names every task
 //! whose error passed its threshold, with the time it first did, its error and the residual of its
