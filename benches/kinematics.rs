@@ -1,34 +1,13 @@
 //! Kinematics benches: CoM of TALOS (forward kinematics included), CoM Jacobian, centroidal momentum
-//! matrix, one self-collision check. TALOS comes from `../shared` when present, else the built-in
-//! `talos` preset is used (the bench names say which).
+//! matrix, one self-collision check, on [`crate::robots::talos`] (the bench names say which TALOS).
 use std::hint::black_box;
-use std::path::PathBuf;
 
 use criterion::Criterion;
 use robotics::collision::{CollisionData, CollisionModel, CollisionSettings};
 use robotics::kinematics::{center_of_mass, centroidal_momentum_matrix, com_jacobian};
-use robotics::model::{HumanoidPreset, PackageResolver, RobotData, RobotModel, RootJoint, Srdf};
+use robotics::model::RobotData;
 
-fn talos() -> (RobotModel, &'static str) {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/robots");
-    let dir = root.join("example-robot-data/robots/talos_data");
-    let loaded = RobotModel::from_urdf_file(
-        dir.join("robots/talos_reduced.urdf"),
-        &PackageResolver::new([root.clone()]),
-        RootJoint::FreeFlyer,
-    )
-    .and_then(|mut m| {
-        m.apply_srdf(&Srdf::from_file(dir.join("srdf/talos.srdf"))?)?;
-        Ok(m)
-    });
-    match loaded {
-        Ok(m) => (m, "talos_reduced"),
-        Err(_) => (
-            RobotModel::builtin(HumanoidPreset::Talos).expect("built-in talos"),
-            "talos_builtin",
-        ),
-    }
-}
+use crate::robots::talos;
 
 /// Registers the kinematics benches.
 pub fn bench(c: &mut Criterion) {

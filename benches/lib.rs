@@ -7,6 +7,7 @@ mod kinematics;
 mod locomotion;
 mod occupancy;
 mod ocp;
+mod robots;
 mod wholebody;
 
 criterion_group!(

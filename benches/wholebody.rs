@@ -1,42 +1,20 @@
 //! Whole-body motion benches (issue 21) on `stairs-handrail-15cm`: one control step of the three-level
-//! hierarchy (forward passes, task assembly, the hierarchical QP) at mid-motion, the whole 36 s motion
-//! at 200 Hz (7200 steps, report included), and the self-collision pass over its samples. TALOS comes
-//! from `../shared` when present (`talos_reduced`, nv = 38), else the built-in TALOS class (nv = 34);
-//! the bench names say which.
+//! hierarchy (forward passes, self-collision rows, task assembly, the hierarchical QP) at mid-motion,
+//! the whole 36 s motion at 200 Hz (7200 steps, report included), and the self-collision pass over its
+//! samples. TALOS is [`crate::robots::talos`] (`talos_reduced`, nv = 38, or the built-in class,
+//! nv = 34); the bench names say which.
 use std::hint::black_box;
-use std::path::PathBuf;
 
 use criterion::Criterion;
 use robotics::collision::{CollisionModel, CollisionSettings};
 use robotics::locomotion::{
     LocomotionSettings, ResolvedProblem, RobotSpec, Scenario, mixtures_from_model, solve,
 };
-use robotics::model::{HumanoidPreset, PackageResolver, RobotModel, RootJoint, Srdf};
 use robotics::occupancy::OccupancyModel;
 use robotics::wholebody::report::self_collision;
 use robotics::wholebody::{CentroidalPlan, WholeBody, WholeBodySettings};
 
-/// The TALOS URDF with its SRDF, or the built-in class, with its name.
-fn talos() -> (RobotModel, &'static str) {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/robots");
-    let dir = root.join("example-robot-data/robots/talos_data");
-    let loaded = RobotModel::from_urdf_file(
-        dir.join("robots/talos_reduced.urdf"),
-        &PackageResolver::new([root.clone()]),
-        RootJoint::FreeFlyer,
-    )
-    .and_then(|mut m| {
-        m.apply_srdf(&Srdf::from_file(dir.join("srdf/talos.srdf"))?)?;
-        Ok(m)
-    });
-    match loaded {
-        Ok(m) => (m, "talos_reduced"),
-        Err(_) => (
-            RobotModel::builtin(HumanoidPreset::Talos).expect("built-in talos"),
-            "talos_builtin",
-        ),
-    }
-}
+use crate::robots::talos;
 
 /// Registers the whole-body benches.
 pub fn bench(c: &mut Criterion) {
@@ -63,17 +41,27 @@ pub fn bench(c: &mut Criterion) {
     let mut wb =
         WholeBody::new(&model, &plan, &WholeBodySettings::default(), &[]).expect("whole body");
     let motion = wb.run().expect("motion");
-    let k = motion.times.len() / 2;
-    let (t, q, v) = (
-        motion.times[k],
-        motion.configurations[k].clone(),
-        motion.velocities[k].clone(),
-    );
+    // The steps of 100 consecutive samples from mid-motion in turn: each step sees the motion of one
+    // control period since the previous one (the self-collision pass reuses the last step's
+    // distances, as in a run), not the same configuration again.
+    let k0 = motion.times.len() / 2;
+    let samples: Vec<(f64, Vec<f64>, Vec<f64>)> = (k0..k0 + 100)
+        .map(|k| {
+            (
+                motion.times[k],
+                motion.configurations[k].clone(),
+                motion.velocities[k].clone(),
+            )
+        })
+        .collect();
     let mut g = c.benchmark_group("wholebody");
+    let mut next = 0;
     g.bench_function(format!("ik_step_{name}_nv{}", model.nv), |b| {
         b.iter(|| {
+            let (t, q, v) = &samples[next];
+            next = (next + 1) % samples.len();
             let e = wb
-                .step(black_box(t), black_box(&q), black_box(&v))
+                .step(black_box(*t), black_box(q), black_box(v))
                 .expect("step");
             black_box(e.com)
         })
