@@ -838,8 +838,8 @@ fn a_com_above_the_reachable_height_is_reported() {
     // half-sitting CoM is 0.84 m over the soles, stretched legs add about 0.1 m): the report names
     // the CoM task (level 2) from the start, with an error of the order of the unreachable height,
     // and the initial configuration's CoM (level 0). The error stays below the lift: the initial
-    // solve ends at the best pose it met (it reported 0.300 m when its last damped Gauss-Newton step
-    // near the stretched-leg singularity had thrown the robot into a crouch).
+    // solve ends at the best pose it met (it reported 0.300 m, more than the lift, when it kept its
+    // last iterate after 200 unbounded damped Gauss-Newton steps at the stretched-leg singularity).
     let mut plan = centroidal_plan("walk", Robot::Builtin).expect("plan");
     for iv in &mut plan.intervals {
         iv.state[2] += 0.2;
