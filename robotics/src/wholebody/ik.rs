@@ -276,6 +276,10 @@ impl WholeBodySettings {
     }
 }
 
+/// The best iterate of the initial configuration's solve: its key (overlap of the closest pair,
+/// contact error, CoM and base error), configuration, and largest task error with its task.
+type BestIterate = ([f64; 3], Vec<f64>, (f64, String));
+
 /// The gains of one step, copied out of the settings.
 #[derive(Clone, Copy)]
 struct Gainset {
@@ -563,8 +567,7 @@ impl WholeBody {
         let mut iterations = 0;
         let mut worst = (0.0, String::new());
         let tolerance = self.settings.initial_tolerance;
-        // The best iterate: its key, configuration and largest task error.
-        let mut best: Option<([f64; 3], Vec<f64>, (f64, String))> = None;
+        let mut best: Option<BestIterate> = None;
         let main = self.settings.initial_iterations;
         for it in 0..main + INITIAL_POLISH {
             iterations = it + 1;
