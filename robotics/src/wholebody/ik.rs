@@ -34,13 +34,6 @@ const LEVEL_POSTURE: usize = 3;
 /// otherwise throw the configuration across the joint range in one step.
 const INITIAL_MAX_STEP: f64 = 0.1;
 
-/// Gauss-Newton steps of the initial configuration without the self-collision rows, from the best
-/// iterate, when the main ones did not converge: a pair held at the safety distance has a row whose
-/// normal jumps between hull features from one step to the next, which stalls the contacts at a
-/// fraction of a micrometre; steps of that size cannot close the pair (iterates that overlap are
-/// not kept).
-const INITIAL_POLISH: usize = 20;
-
 /// Self-collision avoidance: each pair of geometries closer than `activation` gets the velocity
 /// damper `ḋ(t + dt) >= -approach_speed (d - safety) / (activation - safety)` (Faverjon and
 /// Tournassoud 1987, Kanehiro et al. 2008): at the activation distance the pair may approach at
@@ -541,8 +534,8 @@ impl WholeBody {
     /// The position-level hierarchy at the plan's start, iterated to convergence (Gauss-Newton steps
     /// `q <- q ⊕ dq` with the joint limits as bounds on `dq`): self-collisions (the pairs within the
     /// activation distance kept at the safety distance to first order), contacts, CoM and base,
-    /// posture. Each step is cut to [`INITIAL_MAX_STEP`] in every coordinate, the last
-    /// [`INITIAL_POLISH`] run without the self-collision rows, and the iterate kept is the best met (lexicographically: overlap of the closest pair, contact error, CoM and base
+    /// posture. Each step is cut to [`INITIAL_MAX_STEP`] in every coordinate, and the iterate kept
+    /// is the best met (lexicographically: overlap of the closest pair, contact error, CoM and base
     /// error), so an unreachable task (a CoM above what the legs reach) ends at the nearest reachable
     /// pose instead of wherever the last damped step near the singularity threw it.
     #[allow(clippy::needless_range_loop)]
@@ -568,20 +561,11 @@ impl WholeBody {
         let mut worst = (0.0, String::new());
         let tolerance = self.settings.initial_tolerance;
         let mut best: Option<BestIterate> = None;
-        let main = self.settings.initial_iterations;
-        for it in 0..main + INITIAL_POLISH {
+        for it in 0..self.settings.initial_iterations {
             iterations = it + 1;
-            let polishing = it >= main;
-            if let Some((_, q_best, _)) = best.as_ref().filter(|_| it == main) {
-                q.copy_from_slice(q_best);
-            }
             forward_kinematics(&self.model, &mut self.data, &q)?;
             self.fill_collisions(None);
             let overlap = self.near.first().map_or(0.0, |p| (-p.distance).max(0.0));
-            if polishing {
-                self.hqp.set_variables(nv);
-                self.hqp.level_mut(LEVEL_COLLISIONS, 0);
-            }
             worst = (0.0, String::new());
             let mut contact_error = 0.0_f64;
             let com_error;
