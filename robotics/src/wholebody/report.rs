@@ -589,7 +589,8 @@ impl WholeBodyMotion {
     /// Writes `wholebody.csv`: a header, then one row per sample: `time`, the base position
     /// `base_x base_y base_z`, its quaternion `base_qx base_qy base_qz base_qw`, then every joint by
     /// its URDF name in the model's configuration order (depth-first over the URDF tree, children in
-    /// file order: Pinocchio's order). Numbers in shortest round-trip form.
+    /// file order; Pinocchio orders children by name: match columns by joint name). Numbers in
+    /// shortest round-trip form.
     ///
     /// # Errors
     /// I/O errors of the writer.
