@@ -1,6 +1,7 @@
 //! Subcommands of the `stride` program. Each lives in its own file with a clap `Args` struct and a `run`.
 use clap::{Parser, Subcommand};
 
+pub mod batch;
 pub mod bench;
 pub mod com;
 pub mod cwc;
@@ -56,12 +57,18 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Solve many scenarios (a folder of JSON files, a JSONL file or a generated family) on all
+    /// cores, one result folder each, resumable, with a summary table; `--shard K/N` for array jobs.
+    Batch(batch::BatchArgs),
     /// Solve every bundled scenario in both formulations: thesis Table 4.1 columns.
     Bench(bench::BenchArgs),
     /// Centre of mass of a C3D walking trial by complementary filtering (thesis ch. 2): CSV and SVG.
     Com(com::ComCommandArgs),
     /// Centroidal wrench cone of a contact phase: approximations, containment table, LIPM section SVG.
     Cwc(cwc::CwcArgs),
+    /// Write a generated scenario family (random step lengths, stair heights, headings, friction,
+    /// robots; seeded) as JSONL, one scenario per line.
+    Generate(batch::GenerateArgs),
     /// Curtate-cycloid model of a C3D walking trial's CoM and the gait segmentation (thesis ch. 3).
     Gait(gait::GaitArgs),
     /// Print a robot's mass, CoM and frames as JSON.
@@ -105,9 +112,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Solve(Default_::parse_from(["stride"]).args)
     });
     match command {
+        Command::Batch(a) => batch::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Com(a) => com::run(a),
         Command::Cwc(a) => cwc::run(a),
+        Command::Generate(a) => batch::run_generate(a),
         Command::Gait(a) => gait::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Learn(a) => learn::run(a),

@@ -340,15 +340,7 @@ pub fn load_scenario(
     mu: Option<f64>,
 ) -> anyhow::Result<Scenario> {
     if BUILTIN_SCENARIOS.contains(&name) {
-        let robot_or = |r: Option<RobotSpec>, d: fn() -> RobotSpec| r.unwrap_or_else(d);
-        let mu = mu.unwrap_or(0.7);
-        return Ok(match name {
-            "stairs-10cm" => Scenario::stairs_10cm(robot_or(robot, RobotSpec::hrp2), mu)?,
-            "stairs-handrail-15cm" => {
-                Scenario::stairs_handrail_15cm(robot_or(robot, RobotSpec::talos), mu)?
-            }
-            _ => Scenario::builtin(name, robot)?,
-        });
+        return Ok(Scenario::builtin_with_friction(name, robot, mu)?);
     }
     let text = std::fs::read_to_string(name)
         .with_context(|| format!("reading scenario `{name}` (not a bundled name either)"))?;

@@ -27,6 +27,8 @@
 //! the last interval (harmless for the interior-point QP) and the terminal rest conditions act on it.
 // Index loops over parallel small arrays read closer to the equations than zipped iterators.
 #![allow(clippy::needless_range_loop)]
+pub mod batch;
+pub mod family;
 pub mod figures;
 pub mod mpc;
 pub mod posture;

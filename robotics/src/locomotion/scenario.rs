@@ -540,7 +540,7 @@ pub const BUILTIN_SCENARIOS: [&str; 4] =
     ["walk", "long-steps", "stairs-10cm", "stairs-handrail-15cm"];
 
 impl Scenario {
-    fn with(name: &str, robot: RobotSpec, sequence: ContactSequence) -> Self {
+    pub(super) fn with(name: &str, robot: RobotSpec, sequence: ContactSequence) -> Self {
         Self {
             name: name.into(),
             robot,
@@ -691,6 +691,26 @@ impl Scenario {
                 Self::stairs_handrail_15cm(robot.unwrap_or_else(RobotSpec::talos), 0.7)
             }
             _ => Err(LocomotionError::UnknownScenario { name: name.into() }),
+        }
+    }
+
+    /// A bundled scenario by name on `robot` (`None`: the scenario's own class) with the floor's
+    /// friction `mu` where the scenario takes one (the stairs; `None`: 0.7).
+    ///
+    /// # Errors
+    /// As [`Scenario::builtin`].
+    pub fn builtin_with_friction(
+        name: &str,
+        robot: Option<RobotSpec>,
+        mu: Option<f64>,
+    ) -> Result<Self, LocomotionError> {
+        let mu = mu.unwrap_or(0.7);
+        match name {
+            "stairs-10cm" => Self::stairs_10cm(robot.unwrap_or_else(RobotSpec::hrp2), mu),
+            "stairs-handrail-15cm" => {
+                Self::stairs_handrail_15cm(robot.unwrap_or_else(RobotSpec::talos), mu)
+            }
+            _ => Self::builtin(name, robot),
         }
     }
 
