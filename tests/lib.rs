@@ -1,5 +1,6 @@
 //! Integration tests, one module per area.
 #![allow(clippy::needless_range_loop)]
+mod batch;
 mod cli;
 mod contact;
 mod cwc;
