@@ -54,7 +54,10 @@ fn finished(out: &Path) -> BTreeSet<String> {
 #[test]
 fn batch_reports_a_failed_case_solves_the_others_and_resumes_without_resolving() {
     let dir = scratch("resume");
-    let g = stride(&dir, &["generate", "walk:3", "--seed", "5", "--out", "lib.jsonl"]);
+    let g = stride(
+        &dir,
+        &["generate", "walk:3", "--seed", "5", "--out", "lib.jsonl"],
+    );
     assert!(g.status.success(), "{}", text(&g));
     // A fourth line that is not a scenario: it fails alone.
     let mut lib = std::fs::read_to_string(dir.join("lib.jsonl")).unwrap();
@@ -73,7 +76,10 @@ fn batch_reports_a_failed_case_solves_the_others_and_resumes_without_resolving()
     let failed = summary["summary"]["failed"].as_array().unwrap();
     assert_eq!(failed.len(), 1);
     assert_eq!(failed[0][0], "00004-invalid");
-    assert!(t.contains("00004-invalid"), "the table names the failed case: {t}");
+    assert!(
+        t.contains("00004-invalid"),
+        "the table names the failed case: {t}"
+    );
     for id in finished(&out) {
         if id != "00004-invalid" {
             assert!(out.join(&id).join("trajectory.csv").is_file(), "{id}");
@@ -164,7 +170,15 @@ fn batch_rejects_a_bad_shard_and_a_bad_family_naming_them() {
     let dir = scratch("bad");
     let o = stride(
         &dir,
-        &["batch", "--generate", "walk:2", "--shard", "3/2", "--out", "o"],
+        &[
+            "batch",
+            "--generate",
+            "walk:2",
+            "--shard",
+            "3/2",
+            "--out",
+            "o",
+        ],
     );
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("shard") && text(&o).contains("3/2"));

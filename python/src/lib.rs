@@ -168,6 +168,8 @@ fn to_json(obj: &Bound<'_, PyAny>) -> PyResult<String> {
 struct Robot {
     model: RobotModel,
     spec: RobotSpec,
+    /// Whether this is a built-in robot (whose class has shipped occupancy mixtures).
+    builtin: bool,
 }
 
 impl Robot {
@@ -223,7 +225,11 @@ impl Robot {
         })?;
         let mut model = RobotModel::builtin(preset).map_err(model_err)?;
         model.add_standard_frame_aliases();
-        Ok(Self { model, spec })
+        Ok(Self {
+            model,
+            spec,
+            builtin: true,
+        })
     }
 
     /// A robot from a URDF file, with its SRDF (reference configurations) when given.
@@ -250,7 +256,11 @@ impl Robot {
         model.add_standard_frame_aliases();
         let class = RobotSpec::builtin(robot_class).map_err(loco_err)?;
         let spec = RobotSpec::from_model(&model, &class).map_err(loco_err)?;
-        Ok(Self { model, spec })
+        Ok(Self {
+            model,
+            spec,
+            builtin: false,
+        })
     }
 
     /// The model's name.
@@ -861,6 +871,12 @@ fn solve(
         scenario.robot = r.spec.clone();
     }
     let mut settings = settings_of(control, settings, single_thread)?;
+    // A URDF robot is not the built-in of the same name: it has no shipped mixtures (as `stride
+    // solve --urdf`); give `occupancy=PATH` for its own.
+    let asked = settings.occupancy;
+    if robot.is_some_and(|r| !r.builtin) {
+        settings.occupancy = false;
+    }
     let path: Option<PathBuf> = match occupancy {
         None => None,
         Some(o) => match o.extract::<bool>() {
@@ -876,6 +892,7 @@ fn solve(
             .detach(|| solve_scenario(&scenario, &settings, ShippedMixtures::Stance))
             .map_err(loco_err)?,
         Some(p) => {
+            settings.occupancy = asked;
             let mixtures = read_occupancy(&p)?;
             py.detach(|| {
                 let problem = ResolvedProblem::new(&scenario, &settings, Some(&mixtures))?;

@@ -60,18 +60,24 @@ def test_com_and_frame_jacobians_match_central_differences():
 
 
 def test_urdf_robot_mass_is_the_sum_of_the_urdf_link_masses():
-    urdf = os.path.join(SHARED, "talos", "talos.urdf")
+    data = os.path.join(SHARED, "example-robot-data", "robots", "talos_data")
+    urdf = os.path.join(data, "robots", "talos_reduced.urdf")
     if not os.path.isfile(urdf):
         if os.environ.get("STRIDE_REQUIRE_SHARED", "0") not in ("", "0"):
             pytest.fail(f"{urdf} is absent but STRIDE_REQUIRE_SHARED is set")
         pytest.skip(f"{urdf} is absent")
-    srdf = os.path.join(SHARED, "talos", "talos.srdf")
-    robot = stride.Robot.from_urdf(urdf, srdf=srdf if os.path.isfile(srdf) else None, package_root=SHARED)
+    srdf = os.path.join(data, "srdf", "talos.srdf")
+    robot = stride.Robot.from_urdf(urdf, srdf=srdf, package_root=SHARED)
     masses = [float(m.get("value")) for m in ET.parse(urdf).getroot().iter("mass")]
     assert robot.mass == pytest.approx(sum(masses), rel=1e-12)
-    assert robot.com().shape == (3,)
-    sol = stride.solve("walk", robot=robot, settings={"sqp": {"max_iter": 60}})
+    np.testing.assert_allclose(robot.configuration("half_sitting")[:3], [0, 0, 1.01927], atol=1e-9)
+    with pytest.raises(stride.RobotError) as e:
+        robot.frame_jacobian("no_such_frame")
+    assert e.value.field == "frame" and e.value.value == "no_such_frame"
+    # A URDF robot has no shipped mixtures: the solve runs without the occupancy term.
+    sol = stride.solve("walk", robot=robot)
     assert sol.mass == pytest.approx(robot.mass, rel=1e-12)
+    assert json.loads(sol.problem_json())["settings"]["occupancy"] is False
 
 
 def test_walk_solution_obeys_newtons_law_and_round_trips():
