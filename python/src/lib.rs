@@ -162,6 +162,9 @@ fn to_json(obj: &Bound<'_, PyAny>) -> PyResult<String> {
         .extract()
 }
 
+/// A frame placement as NumPy arrays: rotation (3, 3) and translation (3,).
+type Placement<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// A robot: its kinematic model (for kinematics and the whole-body figures) and its centroidal
 /// description (mass, standing CoM height, soles, kinematic box: what the locomotion OCP uses).
 #[pyclass(module = "stride", frozen)]
@@ -359,7 +362,7 @@ impl Robot {
         py: Python<'py>,
         frame: &str,
         q: Option<PyReadonlyArray1<'_, f64>>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<Placement<'py>> {
         let id = self.frame(frame)?;
         let q = self.config(q)?;
         let mut data = RobotData::new(&self.model);

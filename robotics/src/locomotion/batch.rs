@@ -53,8 +53,9 @@ pub struct CaseRecord {
     pub converged: bool,
     /// SQP iterations.
     pub iterations: usize,
-    /// Objective at the last iterate.
-    pub objective: f64,
+    /// Objective at the last iterate (`None` when there is none or it is not finite: JSON has no
+    /// NaN, and a record must read back for a batch to resume).
+    pub objective: Option<f64>,
     /// Wall time of the solve (s).
     pub solve_seconds: f64,
     /// Motion duration at the solution (s).
@@ -73,7 +74,7 @@ impl CaseRecord {
             status: format!("{:?}", sol.sqp.status),
             converged: sol.converged(),
             iterations: sol.sqp.iterations,
-            objective: sol.sqp.objective,
+            objective: Some(sol.sqp.objective).filter(|v| v.is_finite()),
             solve_seconds: sol.sqp.timing.total,
             duration: sol.duration,
             message: sol.sqp.message.clone(),
@@ -89,7 +90,7 @@ impl CaseRecord {
             status: "Error".into(),
             converged: false,
             iterations: 0,
-            objective: f64::NAN,
+            objective: None,
             solve_seconds: 0.0,
             duration: 0.0,
             message: error.to_string(),
@@ -277,7 +278,7 @@ mod tests {
             status: status.into(),
             converged: status == "Converged",
             iterations: 3,
-            objective: 1.0,
+            objective: Some(1.0),
             solve_seconds: t,
             duration: 1.0,
             message: String::new(),
