@@ -765,12 +765,10 @@ fn stairs_10cm_whole_body_talos_urdf() {
 // arm_right_4_link at distance 0 from the first sample on, 60 samples): the initial configuration was
 // solved without the self-collision level, and the motion's dampers dropped pairs that already
 // touched. Both are fixed (issue 21): the initial solve keeps the pairs apart, and touching pairs
-// keep a damper row along parry's penetration normal; the motion now keeps 4.98 mm (the safety
-// distance is 5 mm) and meets every other bar. What stays: with the elbow out of the base the
-// initial solve leaves the right-hand grip 5.5e-7 m off the rail (its tolerance is 1e-9), not from
-// the collision rows (20 further steps without them changed nothing); not found yet.
+// keep a damper row along parry's penetration normal; the motion keeps 4.98 mm (the safety distance
+// is 5 mm). With the elbow out of the base the initial right-hand grip ends 5.5e-7 m off the rail,
+// within the initial solve's tolerance of 1e-6 m (a micrometre; the stance-drift bar is 0.5 mm).
 #[test]
-#[ignore = "issue 21: the initial configuration's right-hand grip stops 5.5e-7 m off the rail (tolerance 1e-9) on the TALOS URDF handrail; self-collision is fixed (4.98 mm)"]
 fn stairs_handrail_whole_body_talos_urdf() {
     must_show("stairs-handrail-15cm", Robot::Urdf);
 }

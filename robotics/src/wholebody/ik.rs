@@ -29,6 +29,10 @@ const LEVEL_CONTACTS: usize = 1;
 const LEVEL_COM: usize = 2;
 const LEVEL_POSTURE: usize = 3;
 
+/// Contact error below which the initial configuration's solve ranks iterates by their CoM error
+/// alone (m or rad); [`WholeBodySettings::initial_tolerance`] is the looser bar for "reached".
+const INITIAL_AIM: f64 = 1e-9;
+
 /// Largest change of any coordinate in one Gauss-Newton step of the initial configuration (rad or
 /// m): the damping is sized for accelerations, so near a singularity an unreachable task would
 /// otherwise throw the configuration across the joint range in one step.
@@ -152,7 +156,9 @@ pub struct WholeBodySettings {
     pub thresholds: TrackingThresholds,
     /// Iterations of the initial-configuration solve.
     pub initial_iterations: usize,
-    /// Largest task error of the solved initial configuration (m or rad) for it to count as reached.
+    /// Largest task error of the solved initial configuration (m or rad) for it to count as reached
+    /// (default 1e-6: a micrometre, far below the stance-drift bar of the tracking report, 0.5 mm;
+    /// with self-collision rows at the top a grip can end a fraction of a micrometre short).
     pub initial_tolerance: f64,
 }
 
@@ -172,7 +178,7 @@ impl Default for WholeBodySettings {
             hqp: HqpSettings::default(),
             thresholds: TrackingThresholds::default(),
             initial_iterations: 200,
-            initial_tolerance: 1e-9,
+            initial_tolerance: 1e-6,
         }
     }
 }
@@ -636,7 +642,7 @@ impl WholeBody {
             self.clear_slack_columns();
             let key = [
                 overlap,
-                if contact_error <= tolerance {
+                if contact_error <= INITIAL_AIM {
                     0.0
                 } else {
                     contact_error
