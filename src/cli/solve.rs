@@ -17,7 +17,6 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use robotics::centroidal::ControlKind;
-use robotics::collision::{CollisionModel, CollisionSettings};
 use robotics::locomotion::figures::{self, OccupancyFigure};
 use robotics::locomotion::posture::{PostureSettings, posture_report};
 use robotics::locomotion::report::{self, Checks, RegionSettings, Summary, occupancy_report};
@@ -26,7 +25,7 @@ use robotics::locomotion::{
 };
 use robotics::occupancy::OccupancyModel;
 use robotics::wholebody::swing::validate_waypoints_for;
-use robotics::wholebody::{CentroidalPlan, WholeBody, WholeBodyInput, report::self_collision};
+use robotics::wholebody::{WholeBodyInput, follow_plan};
 
 use super::options::{
     LimitArgs, OutArgs, PlanArgs, RobotArgs, ScenarioArgs, ThreadArgs, WholeBodyArgs,
@@ -379,36 +378,24 @@ fn whole_body(
     inputs: &Inputs,
 ) -> anyhow::Result<()> {
     let settings = args.whole_body.settings();
-    let plan = CentroidalPlan::from_solution(problem, sol)?;
     let start = std::time::Instant::now();
-    let mut wb = WholeBody::new(model, &plan, &settings, &input.swings)?;
-    let mut motion = wb.run()?;
-    let ik_time = start.elapsed().as_secs_f64();
-    let collision_time = if args.whole_body.collision_stride > 0 {
-        let start = std::time::Instant::now();
-        let cm = CollisionModel::new(wb.model(), &CollisionSettings::default())?;
-        motion.report.self_collision = Some(self_collision(
-            wb.model(),
-            &cm,
-            &motion,
-            args.whole_body.collision_stride,
-        )?);
-        Some(start.elapsed().as_secs_f64())
-    } else {
-        None
-    };
+    let stride_n = args.whole_body.collision_stride;
+    let followed = follow_plan(model, problem, sol, &settings, &input.swings, stride_n)?;
+    let elapsed = start.elapsed().as_secs_f64();
+    let (wb_model, motion) = (&followed.model, &followed.motion);
     let mut out = std::io::stdout().lock();
     writeln!(
         out,
         "whole body on {} (nv = {}): {} steps of {:.1} ms in {:.3} s{}",
-        wb.model().name,
-        wb.model().nv,
+        wb_model.name,
+        wb_model.nv,
         motion.times.len() - 1,
         1e3 * motion.dt,
-        ik_time,
-        match collision_time {
-            Some(t) => format!(", self-collision check {t:.3} s"),
-            None => String::new(),
+        elapsed,
+        if stride_n > 0 {
+            " (with the self-collision check)"
+        } else {
+            ""
         }
     )?;
     motion.report.write_text(&mut out)?;
@@ -418,8 +405,8 @@ fn whole_body(
             f(&mut buf)?;
             write_file(&dir.join(name), &buf, inputs)
         };
-    write("wholebody.csv", &|w| motion.write_csv(wb.model(), w))?;
-    write("wholebody.json", &|w| motion.write_json(wb.model(), w))?;
+    write("wholebody.csv", &|w| motion.write_csv(wb_model, w))?;
+    write("wholebody.json", &|w| motion.write_json(wb_model, w))?;
     write("wholebody.svg", &|w| {
         motion.write_svg(&settings.thresholds, w)
     })?;
@@ -429,7 +416,7 @@ fn whole_body(
         problem,
         sol,
         Some(stride::view::RobotMotion {
-            model: wb.model(),
+            model: wb_model,
             times: &motion.times,
             configurations: &motion.configurations,
             report: Some(&motion.report),

@@ -139,3 +139,49 @@ impl WholeBodyInput {
         }
     }
 }
+
+/// A whole-body motion with the (copied, aliased) model it was computed on.
+pub struct FollowedPlan {
+    /// The model the motion's configurations index (with the standard frame aliases).
+    pub model: crate::model::RobotModel,
+    /// The motion and its tracking report (the self-collision summary when checked).
+    pub motion: WholeBodyMotion,
+}
+
+/// The whole-body stage after a converged centroidal solve (`stride solve --whole-body`, the
+/// Python `Solution.whole_body`): the plan of `solution`, the motion of `model` following it
+/// (`waypoints` for the swings that have them) and, when `collision_stride > 0`, the
+/// self-collision distance at every `collision_stride`-th sample in the report.
+///
+/// # Errors
+/// Those of [`CentroidalPlan::from_solution`], [`WholeBody::new`] and [`WholeBody::run`], and a
+/// collision model that cannot be built. A plan that is not followed is a verdict of the report
+/// (`failures`), not an error.
+pub fn follow_plan(
+    model: &crate::model::RobotModel,
+    problem: &crate::locomotion::ResolvedProblem,
+    solution: &crate::locomotion::LocomotionSolution,
+    settings: &WholeBodySettings,
+    waypoints: &[SwingWaypoints],
+    collision_stride: usize,
+) -> Result<FollowedPlan, WholeBodyError> {
+    let plan = CentroidalPlan::from_solution(problem, solution)?;
+    let mut wb = WholeBody::new(model, &plan, settings, waypoints)?;
+    let mut motion = wb.run()?;
+    if collision_stride > 0 {
+        let cm = crate::collision::CollisionModel::new(
+            wb.model(),
+            &crate::collision::CollisionSettings::default(),
+        )?;
+        motion.report.self_collision = Some(report::self_collision(
+            wb.model(),
+            &cm,
+            &motion,
+            collision_stride,
+        )?);
+    }
+    Ok(FollowedPlan {
+        model: wb.model().clone(),
+        motion,
+    })
+}
