@@ -29,6 +29,11 @@ use robotics::model::{
     HumanoidPreset, ModelError, PackageResolver, RobotData, RobotModel, RootJoint, Srdf,
 };
 use robotics::occupancy::{OccupancyModel, ShippedMixtures};
+use robotics::wholebody::{MomentumTask, WholeBodySettings, follow_plan};
+
+mod cwc;
+mod occupancy;
+mod wholebody;
 
 create_exception!(
     _stride,
@@ -691,6 +696,82 @@ impl Solution {
 
 #[pymethods]
 impl Solution {
+    /// The whole-body motion following this plan (as `stride solve --whole-body`): second-order
+    /// hierarchical inverse kinematics at `rate` Hz, foot swings `clearance` m above the higher of
+    /// their surfaces, the plan's angular momentum tracked with weight `angular_momentum` when given,
+    /// and the self-collision distance checked at every `collision_stride`-th sample (0: not at all).
+    ///
+    /// `robot` is the kinematic model to move (default: the built-in of the plan's robot class).
+    /// Swing waypoints of the scenario file (its `"whole_body"` object) are not used here. The GIL is
+    /// released meanwhile. A plan that is not followed is reported (`followed`, `report`), not raised;
+    /// a plan that did not converge raises `SolveError`.
+    #[pyo3(signature = (robot=None, rate=200.0, clearance=0.05, angular_momentum=None, collision_stride=0))]
+    fn whole_body(
+        &self,
+        py: Python<'_>,
+        robot: Option<&Robot>,
+        rate: f64,
+        clearance: f64,
+        angular_momentum: Option<f64>,
+        collision_stride: usize,
+    ) -> PyResult<wholebody::WholeBodyMotion> {
+        if !self.sol.converged() {
+            return Err(raise(
+                Kind::Solve,
+                format!(
+                    "whole body: the plan did not converge ({:?}): {}",
+                    self.sol.sqp.status, self.sol.sqp.message
+                ),
+                Some("status".into()),
+                Some(format!("{:?}", self.sol.sqp.status)),
+                Some("a converged plan".into()),
+            ));
+        }
+        let class = &self.problem.robot.name;
+        let builtin;
+        let model = match robot {
+            Some(r) => &r.model,
+            None => {
+                let preset = class.parse::<HumanoidPreset>().map_err(|_| {
+                    raise(
+                        Kind::Robot,
+                        format!("the plan's robot `{class}` has no built-in kinematic model: give robot=Robot.from_urdf(...)"),
+                        Some("robot".into()),
+                        Some(class.clone()),
+                        None,
+                    )
+                })?;
+                builtin = RobotModel::builtin(preset).map_err(model_err)?;
+                &builtin
+            }
+        };
+        let mut settings = WholeBodySettings {
+            rate,
+            angular_momentum: angular_momentum.map(|weight| MomentumTask {
+                weight,
+                damping: 10.0,
+            }),
+            ..WholeBodySettings::default()
+        };
+        settings.swings.surface_clearance = clearance;
+        let followed = py
+            .detach(|| {
+                follow_plan(
+                    model,
+                    &self.problem,
+                    &self.sol,
+                    &settings,
+                    &[],
+                    collision_stride,
+                )
+            })
+            .map_err(wholebody::wholebody_err)?;
+        Ok(wholebody::WholeBodyMotion {
+            model: followed.model,
+            motion: followed.motion,
+        })
+    }
+
     /// SQP status (`Converged`, `MaxIterations`, `TimeLimit`, ...).
     #[getter]
     fn status(&self) -> String {
@@ -851,7 +932,7 @@ impl Solution {
 /// `scenario` is a `Scenario`, a bundled name, a scenario JSON file path or a dict; `robot` replaces
 /// its robot class; `control` is `"wrench"` (inner CWC) or `"forces"` (exact friction cones);
 /// `occupancy` is `True` (the built-in robots' shipped mixtures; off for other robots), `False`, or
-/// the path of an occupancy model JSON (`stride learn` output); `settings` is a dict of
+/// an `Occupancy` (`learn_occupancy`) or the path of an occupancy model JSON (`stride learn` output); `settings` is a dict of
 /// `LocomotionSettings` fields (e.g. `{"sqp": {"max_iter": 30}, "alpha": 0.3}`); `single_thread`
 /// keeps the solve on the calling thread.
 ///
@@ -880,23 +961,25 @@ fn solve(
     if robot.is_some_and(|r| !r.builtin) {
         settings.occupancy = false;
     }
-    let path: Option<PathBuf> = match occupancy {
+    let given = match occupancy {
         None => None,
-        Some(o) => match o.extract::<bool>() {
-            Ok(on) => {
+        Some(o) => {
+            if let Ok(m) = o.extract::<PyRef<'_, occupancy::Occupancy>>() {
+                Some(mixtures_from_model(&m.model))
+            } else if let Ok(on) = o.extract::<bool>() {
                 settings.occupancy = settings.occupancy && on;
                 None
+            } else {
+                Some(read_occupancy(&o.extract::<PathBuf>()?)?)
             }
-            Err(_) => Some(o.extract::<PathBuf>()?),
-        },
+        }
     };
-    let (problem, sol) = match path {
+    let (problem, sol) = match given {
         None => py
             .detach(|| solve_scenario(&scenario, &settings, ShippedMixtures::Stance))
             .map_err(loco_err)?,
-        Some(p) => {
+        Some(mixtures) => {
             settings.occupancy = asked;
-            let mixtures = read_occupancy(&p)?;
             py.detach(|| {
                 let problem = ResolvedProblem::new(&scenario, &settings, Some(&mixtures))?;
                 let sol = rs_solve(&problem, None)?;
@@ -1092,6 +1175,10 @@ fn _stride(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Scenario>()?;
     m.add_class::<Solution>()?;
     m.add_class::<Mpc>()?;
+    m.add_class::<wholebody::WholeBodyMotion>()?;
+    m.add_class::<occupancy::Occupancy>()?;
+    m.add_class::<cwc::ContactWrenchCone>()?;
+    m.add_function(wrap_pyfunction!(occupancy::learn_occupancy, m)?)?;
     m.add_function(wrap_pyfunction!(solve, m)?)?;
     m.add_function(wrap_pyfunction!(generate, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_scenarios, m)?)?;
