@@ -15,7 +15,9 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from typing import Any, Callable, Iterable, List, Optional
 
 from ._stride import (  # noqa: F401  (re-exports)
+    ContactWrenchCone,
     Mpc,
+    Occupancy,
     Robot,
     RobotError,
     Scenario,
@@ -23,16 +25,20 @@ from ._stride import (  # noqa: F401  (re-exports)
     Solution,
     SolveError,
     StrideError,
+    WholeBodyMotion,
     __version__,
     builtin_scenarios,
     generate,
+    learn_occupancy,
     plant_step,
     solve,
     summarize,
 )
 
 __all__ = [
+    "ContactWrenchCone",
     "Mpc",
+    "Occupancy",
     "Robot",
     "RobotError",
     "Scenario",
@@ -40,8 +46,10 @@ __all__ = [
     "Solution",
     "SolveError",
     "StrideError",
+    "WholeBodyMotion",
     "builtin_scenarios",
     "generate",
+    "learn_occupancy",
     "plant_step",
     "solve",
     "solve_many",
