@@ -36,7 +36,13 @@ pub(crate) fn occupancy_err(e: OccupancyError) -> PyErr {
             Some(value.to_string()),
             None,
         ),
-        _ => raise(Kind::Scenario, message, Some("occupancy".into()), None, None),
+        _ => raise(
+            Kind::Scenario,
+            message,
+            Some("occupancy".into()),
+            None,
+            None,
+        ),
     }
 }
 
@@ -86,11 +92,7 @@ impl Occupancy {
 
     /// The number of mixture components chosen for `end_effector`.
     fn components(&self, end_effector: &str) -> PyResult<usize> {
-        Ok(self
-            .model
-            .mixture(end_effector)
-            .map_err(occupancy_err)?
-            .k)
+        Ok(self.model.mixture(end_effector).map_err(occupancy_err)?.k)
     }
 
     /// `log p(x)` of CoM positions `points` (n, 3) expressed in `end_effector`'s frame
@@ -210,13 +212,20 @@ pub(crate) fn learn_occupancy(
         },
         ..LearnSettings::default()
     };
-    let ees: Vec<String> = end_effectors
-        .unwrap_or_else(|| STANDARD_END_EFFECTORS.iter().map(|s| s.to_string()).collect());
+    let ees: Vec<String> = end_effectors.unwrap_or_else(|| {
+        STANDARD_END_EFFECTORS
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    });
     for e in &ees {
         robot.model.frame_id(e).map_err(|_| {
             raise(
                 Kind::Robot,
-                format!("end_effectors: `{e}` is not a frame of {}", robot.model.name),
+                format!(
+                    "end_effectors: `{e}` is not a frame of {}",
+                    robot.model.name
+                ),
                 Some("end_effectors".into()),
                 Some(e.clone()),
                 None,
