@@ -166,6 +166,8 @@ impl Occupancy {
 ///
 /// `end_effectors` defaults to `left_foot, right_foot, left_hand, right_hand`. Bad settings raise
 /// `ScenarioError` naming the setting; an unknown frame raises `RobotError`.
+// The arguments are the Python function's keyword arguments.
+#[allow(clippy::too_many_arguments)]
 #[pyfunction]
 #[pyo3(signature = (robot, end_effectors=None, samples=20000, components=None, max_components=16, sampling="stance", seed=0))]
 pub(crate) fn learn_occupancy(
