@@ -52,7 +52,7 @@ def test_learned_occupancy_scores_feasible_coms_above_far_off_points():
     far = np.vstack([local + [0.0, 0.0, 1.0], local + [1.0, 0.0, 0.0]])
     away = occ.log_density("left_foot", far)
     assert near.min() > away.max() + 5.0, (near, away)
-    # The model round-trips through its JSON and is accepted by solve.
+    # The model round-trips through its JSON.
     again = stride.Occupancy.from_json(occ.to_json())
     assert np.array_equal(again.log_density("left_foot", local), near)
 
