@@ -1,43 +1,14 @@
 //! `stride batch` and `stride generate`: a batch resumes without solving finished cases again, the
 //! shards of `--shard K/N` partition the set, and a failed case is reported without stopping the
 //! others. Scenarios come from the walk family (2-6 steps), a second or so per solve in debug.
+use crate::command::{json, scratch, stride, text};
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
 use robotics::locomotion::LocomotionSettings;
 use robotics::locomotion::batch::solve_scenario;
 use robotics::locomotion::family::FamilySpec;
 use robotics::occupancy::ShippedMixtures;
-
-fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stride-batch-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("scratch dir");
-    d
-}
-
-fn stride(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_stride"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("stride runs")
-}
-
-fn text(out: &Output) -> String {
-    format!(
-        "exit {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let s = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&s).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
 
 /// The case folders of a batch output that hold a finished record.
 fn finished(out: &Path) -> BTreeSet<String> {

@@ -1,39 +1,7 @@
 //! The `stride` command line as a user meets it: the bare default, `mpc`, `cwc` and `bench`, and the exit
 //! codes (0 success, 1 a result that is a failure, 2 a command that could not run). `solve`, `inspect`
 //! and `learn` have their own tests beside their areas.
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-/// A fresh, empty directory for one test's files.
-fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stride-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("scratch dir");
-    d
-}
-
-/// Runs `stride args...` in `dir`.
-fn stride(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_stride"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("stride runs")
-}
-
-fn text(out: &Output) -> String {
-    format!(
-        "exit {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let s = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&s).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
+use crate::command::{json, scratch, stride, text};
 
 #[test]
 fn bare_stride_runs_the_main_job_into_out() {

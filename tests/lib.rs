@@ -2,6 +2,7 @@
 #![allow(clippy::needless_range_loop)]
 mod batch;
 mod cli;
+mod command;
 mod contact;
 mod cwc;
 mod fuzz;

@@ -1,31 +1,8 @@
 //! The motion page (`motion.html`) without a browser: what `stride solve --whole-body` and
 //! `stride view` write holds the scene as valid JSON with the right frames, loads nothing from
 //! outside, and agrees with the other result files. The page in a real browser: `viewer/test/e2e.mjs`.
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stride-view-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("scratch dir");
-    d
-}
-
-fn stride(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_stride"))
-        .args(args)
-        .output()
-        .expect("stride runs")
-}
-
-fn text(out: &Output) -> String {
-    format!(
-        "exit {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
+use crate::command::{scratch, stride, text};
+use std::path::Path;
 
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -59,19 +36,22 @@ fn v3(v: &serde_json::Value) -> [f64; 3] {
 fn motion_page_of_a_whole_body_walk() {
     let dir = scratch("walk");
     let d = dir.to_str().unwrap();
-    let out = stride(&[
-        "solve",
-        "walk",
-        "--robot",
-        "talos",
-        "--control",
-        "forces",
-        "--whole-body",
-        "--no-compare",
-        "--quiet",
-        "--out",
-        d,
-    ]);
+    let out = stride(
+        Path::new("."),
+        &[
+            "solve",
+            "walk",
+            "--robot",
+            "talos",
+            "--control",
+            "forces",
+            "--whole-body",
+            "--no-compare",
+            "--quiet",
+            "--out",
+            d,
+        ],
+    );
     assert!(out.status.success(), "{}", text(&out));
     let page = read(&dir.join("motion.html"));
     let s = scene(&page);
@@ -206,7 +186,10 @@ fn motion_page_of_a_whole_body_walk() {
 
     // `stride view` writes the same page again from the folder.
     let again = dir.join("again.html");
-    let out = stride(&["view", d, "--out", again.to_str().unwrap()]);
+    let out = stride(
+        Path::new("."),
+        &["view", d, "--out", again.to_str().unwrap()],
+    );
     assert!(out.status.success(), "{}", text(&out));
     assert!(read(&again) == page, "stride view wrote another page");
 
@@ -215,7 +198,7 @@ fn motion_page_of_a_whole_body_walk() {
     for f in ["problem.json", "solution.json"] {
         std::fs::copy(dir.join(f), plain.join(f)).unwrap();
     }
-    let out = stride(&["view", plain.to_str().unwrap()]);
+    let out = stride(Path::new("."), &["view", plain.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out));
     let p = scene(&read(&plain.join("motion.html")));
     assert!(p["body"].is_null());
@@ -228,14 +211,17 @@ fn motion_page_of_a_whole_body_walk() {
     assert_eq!(p["plan"], s["plan"]);
 
     // The motion of one robot with the model of another: a clear error naming the file and field.
-    let out = stride(&[
-        "view",
-        d,
-        "--robot",
-        "hrp2",
-        "--out",
-        again.to_str().unwrap(),
-    ]);
+    let out = stride(
+        Path::new("."),
+        &[
+            "view",
+            d,
+            "--robot",
+            "hrp2",
+            "--out",
+            again.to_str().unwrap(),
+        ],
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out));
     assert!(
@@ -245,7 +231,7 @@ fn motion_page_of_a_whole_body_walk() {
 
     // A folder without results.
     let empty = scratch("empty");
-    let out = stride(&["view", empty.to_str().unwrap()]);
+    let out = stride(Path::new("."), &["view", empty.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out));
     assert!(String::from_utf8_lossy(&out.stderr).contains("solution.json"));
     for d in [dir, plain, empty] {

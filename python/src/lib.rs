@@ -593,6 +593,25 @@ fn merge(base: &mut serde_json::Value, patch: &serde_json::Value) {
     }
 }
 
+/// `base` with the fields of the user's settings dict written over it (strictly parsed: an unknown
+/// or mistyped field raises `ScenarioError` naming `settings`).
+fn patched<T>(base: &T, patch: &Bound<'_, PyDict>) -> PyResult<T>
+where
+    T: serde::Serialize + serde::de::DeserializeOwned,
+{
+    let mut value = serde_json::to_value(base).map_err(|e| StrideError::new_err(e.to_string()))?;
+    merge(&mut value, &parse_json(&to_json(patch.as_any())?)?);
+    robotics::json::from_str(&value.to_string()).map_err(|e| {
+        raise(
+            Kind::Scenario,
+            format!("settings: {e}"),
+            Some("settings".into()),
+            None,
+            None,
+        )
+    })
+}
+
 /// A scenario from what the user gave: a `Scenario`, a bundled name, a JSON file path, or a dict.
 fn scenario_of(obj: &Bound<'_, PyAny>) -> PyResult<RsScenario> {
     if let Ok(s) = obj.extract::<PyRef<'_, Scenario>>() {
@@ -637,18 +656,7 @@ fn settings_of(
         ..LocomotionSettings::default()
     };
     if let Some(d) = settings {
-        let mut value =
-            serde_json::to_value(&s).map_err(|e| StrideError::new_err(e.to_string()))?;
-        merge(&mut value, &parse_json(&to_json(d.as_any())?)?);
-        s = robotics::json::from_str(&value.to_string()).map_err(|e| {
-            raise(
-                Kind::Scenario,
-                format!("settings: {e}"),
-                Some("settings".into()),
-                None,
-                None,
-            )
-        })?;
+        s = patched(&s, d)?;
     }
     if single_thread {
         s.sqp.parallel_evaluation = false;
@@ -1041,18 +1049,7 @@ impl Mpc {
             ..MpcSettings::default()
         };
         if let Some(d) = settings {
-            let mut value =
-                serde_json::to_value(&s).map_err(|e| StrideError::new_err(e.to_string()))?;
-            merge(&mut value, &parse_json(&to_json(d.as_any())?)?);
-            s = robotics::json::from_str(&value.to_string()).map_err(|e| {
-                raise(
-                    Kind::Scenario,
-                    format!("settings: {e}"),
-                    Some("settings".into()),
-                    None,
-                    None,
-                )
-            })?;
+            s = patched(&s, d)?;
         }
         let inner = py
             .detach(|| RsMpc::new(&scenario, &s, None))
