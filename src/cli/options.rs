@@ -275,7 +275,9 @@ pub struct WholeBodyArgs {
     /// Height of a foot swing above the higher of its two surfaces (m).
     #[arg(long, default_value_t = 0.05, requires = "whole_body")]
     pub clearance: f64,
-    /// Also track the plan's angular momentum (level 2, through A_g) with this weight.
+    /// Also track the plan's angular momentum (level 2, through A_g) with this weight, relative to
+    /// the CoM task's (the plans' momentum is often more than the robot makes upright: around 0.01
+    /// it helps without costing CoM tracking; 0.1 or more trades the CoM for it).
     #[arg(long, requires = "whole_body")]
     pub track_angular_momentum: Option<f64>,
     /// Check self-collision at every N-th sample (0: not at all).
