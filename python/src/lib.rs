@@ -446,15 +446,7 @@ impl Scenario {
     /// A scenario from a JSON file (the format of `stride schema scenario`).
     #[staticmethod]
     fn from_file(path: PathBuf) -> PyResult<Self> {
-        let text = std::fs::read_to_string(&path).map_err(|e| {
-            raise(
-                Kind::Scenario,
-                format!("reading scenario `{}`: {e}", path.display()),
-                Some("path".into()),
-                Some(path.display().to_string()),
-                None,
-            )
-        })?;
+        let text = read_text(&path, "scenario", "path")?;
         RsScenario::from_json(&text)
             .map(|inner| Self { inner })
             .map_err(|e| {
@@ -999,16 +991,22 @@ fn solve(
     Ok(Solution { problem, sol })
 }
 
-fn read_occupancy(path: &Path) -> PyResult<robotics::locomotion::Mixtures> {
-    let text = std::fs::read_to_string(path).map_err(|e| {
+/// The text of the file at `path`, or a `ScenarioError` "reading WHAT `path`: ..." naming `field`
+/// and the path.
+pub(crate) fn read_text(path: &Path, what: &str, field: &str) -> PyResult<String> {
+    std::fs::read_to_string(path).map_err(|e| {
         raise(
             Kind::Scenario,
-            format!("reading occupancy model `{}`: {e}", path.display()),
-            Some("occupancy".into()),
+            format!("reading {what} `{}`: {e}", path.display()),
+            Some(field.into()),
             Some(path.display().to_string()),
             None,
         )
-    })?;
+    })
+}
+
+fn read_occupancy(path: &Path) -> PyResult<robotics::locomotion::Mixtures> {
+    let text = read_text(path, "occupancy model", "occupancy")?;
     let model = OccupancyModel::from_json_str(&text).map_err(|e| {
         raise(
             Kind::Scenario,

@@ -11,7 +11,7 @@ use robotics::occupancy::{
     SamplingMode, SamplingSettings, SelectionSettings, StanceSettings, learn_robot,
 };
 
-use crate::{Kind, Robot, model_err, raise};
+use crate::{Kind, Robot, model_err, raise, read_text};
 
 /// The Python exception of an occupancy error (`ScenarioError` with the setting's field and value
 /// for bad settings; `StrideError` otherwise).
@@ -59,15 +59,7 @@ impl Occupancy {
     /// Reads a model file written by `stride learn` or `Occupancy.save`.
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
-        let text = std::fs::read_to_string(&path).map_err(|e| {
-            raise(
-                Kind::Scenario,
-                format!("reading occupancy model `{}`: {e}", path.display()),
-                Some("occupancy".into()),
-                Some(path.display().to_string()),
-                None,
-            )
-        })?;
+        let text = read_text(&path, "occupancy model", "occupancy")?;
         Self::from_json(&text)
     }
 
