@@ -17,7 +17,7 @@ pub struct SuiteArgs {
     /// Where to write `suite.json` and the profiles.
     #[command(flatten)]
     pub out: OutArgs,
-    /// Solver configurations (repeatable): default, gauss-newton, clarabel, cold, tight.
+    /// Solver configurations (repeatable): default, gauss-newton, clarabel, cold, tight, inertia.
     #[arg(long = "config", value_name = "NAME", default_value = "default",
           value_parser = clap::builder::PossibleValuesParser::new(Configuration::NAMES))]
     pub configs: Vec<String>,

@@ -98,11 +98,13 @@ pub struct ConicQp {
 /// all, and a QP it cannot solve should reach Clarabel quickly.
 const STRUCTURED_MAX_ITER: u32 = 60;
 
-/// Static regularization of the structured interior point's reduced KKT matrix. Its cone block holds
-/// `W⁻²`, which reaches 1e9-1e10 on friction cones at their apex near the optimum; round-off of that size
-/// swamps a smaller shift, pivots of cost-free force directions come out with the wrong sign and the
-/// step is lost. 1e-6 keeps every force-control QP of the bundled scenarios solvable; refinement on the
-/// full system and termination on the true residuals keep the answer exact.
+/// Ceiling of the structured interior point's KKT regularization. Each solve starts from the
+/// settings' static regularization (1e-8 by default) and raises it where a factorization loses a
+/// pivot (see `ipm`): the cone block holds `W⁻²`, which reaches 1e9-1e10 on friction cones at their
+/// apex near the optimum, and round-off of that size swamps a smaller shift, so pivots of cost-free
+/// force directions come out with the wrong sign. 1e-6 keeps every force-control QP of the bundled
+/// scenarios solvable; refinement on the full system and termination on the true residuals keep the
+/// answer exact.
 const STRUCTURED_STATIC_REGULARIZATION: f64 = 1e-6;
 
 fn clarabel_settings(s: &QpSettings) -> DefaultSettings<f64> {
@@ -374,15 +376,36 @@ impl ConicQp {
         out
     }
 
-    /// The structured interior point's attempt; `None` when Clarabel must solve this QP.
-    fn solve_structured(&mut self) -> Option<QpOutcome> {
+    /// Whether the loaded QP's Hessian is positive definite on the null space of its equality rows
+    /// (the dynamics, gaps and equality constraints), read off the signs of the structured interior
+    /// point's LDLᵀ of the equality-constrained KKT matrix regularized by the settings' static
+    /// regularization (see `StructuredIpm::convex_on_equalities`). The QP is then strictly convex on
+    /// its feasible set, whatever the Hessian's own eigenvalues. `None` where the structured interior
+    /// point is not the backend or does not support the cones, or the factorization is not finite.
+    pub fn convex_on_equalities(&mut self) -> Option<bool> {
+        let delta = self
+            .settings
+            .static_regularization_constant
+            .min(STRUCTURED_STATIC_REGULARIZATION);
+        self.structured()?;
+        let ipm = self.ipm.as_mut()?.as_deref_mut()?;
+        let data = QpData {
+            p: &self.p.nzval,
+            q: &self.q,
+            a: &self.a.nzval,
+            b: &self.b,
+        };
+        ipm.convex_on_equalities(&data, delta)
+    }
+
+    /// The structured interior point (analysed at the first call); `None` when it is not the backend
+    /// or does not support the cones.
+    fn structured(&mut self) -> Option<&mut StructuredIpm> {
         if self.backend != QpBackend::Structured {
             return None;
         }
-        let t0 = Instant::now();
         let (n, m, parallel) = (self.n, self.m, self.parallel);
-        let ipm = self
-            .ipm
+        self.ipm
             .get_or_insert_with(|| {
                 StructuredIpm::new(
                     parallel,
@@ -396,7 +419,14 @@ impl ConicQp {
                 )
                 .map(Box::new)
             })
-            .as_mut()?;
+            .as_deref_mut()
+    }
+
+    /// The structured interior point's attempt; `None` when Clarabel must solve this QP.
+    fn solve_structured(&mut self) -> Option<QpOutcome> {
+        let t0 = Instant::now();
+        self.structured()?;
+        let ipm = self.ipm.as_mut()?.as_deref_mut()?;
         let data = QpData {
             p: &self.p.nzval,
             q: &self.q,
@@ -411,7 +441,8 @@ impl ConicQp {
             max_iter: s.max_iter.min(STRUCTURED_MAX_ITER),
             static_regularization: s
                 .static_regularization_constant
-                .max(STRUCTURED_STATIC_REGULARIZATION),
+                .min(STRUCTURED_STATIC_REGULARIZATION),
+            max_static_regularization: STRUCTURED_STATIC_REGULARIZATION,
         };
         let mut status = ipm.solve(&data, &tol, self.warm_start);
         if status == IpmStatus::Failed && ipm.warm_started {

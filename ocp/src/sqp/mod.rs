@@ -15,6 +15,7 @@
 //! reported unbounded is retried with a growing Levenberg shift. Termination is on the scaled KKT
 //! residuals ([`KktResiduals`]), `max_iter` and `time_limit`.
 mod convexify;
+mod inertia;
 mod log;
 mod regularization;
 mod settings;
@@ -59,6 +60,8 @@ pub struct Sqp {
     convexify: Option<convexify::Convexify>,
     /// Whether the Hessian of the current QP is convexified (its `q` and multipliers then differ).
     convexified: bool,
+    /// The inertia correction where the convexification does not apply.
+    inertia: inertia::InertiaCorrection,
     /// QP solves of the current run that needed the safe-settings retry ([`QpSettings::retry_on_failure`]).
     qp_retries: usize,
     /// Steps of the current run taken from the phase-1 problem ([`ConicQp::load_phase_one`]).
@@ -129,6 +132,7 @@ impl Sqp {
         Ok(Self {
             convexify,
             convexified: false,
+            inertia: inertia::InertiaCorrection::new(&tr),
             z: tr
                 .pack(&Guess::new(problem))
                 .unwrap_or_else(|_| vec![0.0; n]),
@@ -356,16 +360,62 @@ impl Sqp {
     fn regularize(&mut self) -> f64 {
         let reg = self.settings.regularization;
         self.convexified = false;
-        if let (Regularization::Convexify { .. }, Some(cv)) = (reg, self.convexify.as_mut()) {
+        self.inertia.in_use = false;
+        let convexify = matches!(
+            reg,
+            Regularization::Convexify { .. } | Regularization::InertiaCorrection { .. }
+        );
+        if let (true, Some(cv)) = (convexify, self.convexify.as_mut()) {
             self.tr.assemble_hessian(&mut self.ws, |_, _| 0.0);
             if cv.apply(&mut self.ws).is_some() {
                 self.convexified = true;
                 return 0.0;
             }
         }
+        if let Regularization::InertiaCorrection { .. } = reg {
+            // Blocks that are all PSD (Gauss-Newton) need nothing; otherwise the exact Hessian is
+            // kept where the QP is convex on its equality rows, or shifted just enough.
+            let scratch = &mut self.reg_scratch;
+            let mut psd = true;
+            self.tr.assemble_hessian(&mut self.ws, |b, n| {
+                psd = psd && regularization::block_is_psd(b, n, scratch);
+                0.0
+            });
+            if psd {
+                return 0.0;
+            }
+            if let Some(shift) = self.inertia.apply(&mut self.ws, &mut self.qp) {
+                return shift;
+            }
+        }
+        self.project_hessian()
+    }
+
+    /// Assembles the Hessian with every block made PSD by the configured regularization (the
+    /// projection's floor for [`Regularization::Convexify`] and [`Regularization::InertiaCorrection`]);
+    /// returns the largest shift.
+    fn project_hessian(&mut self) -> f64 {
+        let reg = self.settings.regularization;
+        self.convexified = false;
+        self.inertia.in_use = false;
         let scratch = &mut self.reg_scratch;
         self.tr
             .assemble_hessian(&mut self.ws, |b, n| reg.apply(b, n, scratch))
+    }
+
+    /// Solves the plain QP loaded with `levenberg`. A Hessian of the inertia correction need not be
+    /// PSD, which only the structured interior point accepts (the QP is convex on its equality
+    /// rows): where that one does not solve it, the Hessian is projected block by block, `reg`
+    /// updated, and the QP solved as any other (Clarabel, infeasibility, the elastic QP).
+    fn solve_plain_qp(&mut self, levenberg: f64, reg: &mut f64) -> crate::qp::QpOutcome {
+        if self.inertia.in_use {
+            if let Some(o) = self.qp.solve_structured_only() {
+                return o;
+            }
+            *reg = self.project_hessian();
+            self.load_qp(levenberg);
+        }
+        self.qp.solve()
     }
 
     /// Loads the plain QP from `ws` (with the convexified linear term when it applies).
@@ -584,7 +634,7 @@ impl Sqp {
                 .clamp(q.tol_gap_abs, q.loose_tol.max(q.tol_gap_abs));
             self.qp.set_tolerance(tol, q.refine_below);
         }
-        let reg = self.regularize();
+        let mut reg = self.regularize();
         let (n, m) = (self.tr.n(), self.tr.m());
         let mut lev = self.settings.levenberg;
         let mut out = None;
@@ -613,7 +663,7 @@ impl Sqp {
                 break;
             }
             self.load_qp(lev);
-            let o = self.qp.solve();
+            let o = self.solve_plain_qp(lev, &mut reg);
             timing.qp += o.time;
             if matches!(
                 o.status,
@@ -861,6 +911,7 @@ impl Sqp {
         let mut last_viol = f64::INFINITY;
         self.qp_retries = 0;
         self.phase_one_steps = 0;
+        self.inertia.reset();
         let handoffs0 = self.handoffs();
         loop {
             if let Err(e) = self.linearize(&mut timing) {
@@ -948,6 +999,7 @@ impl Sqp {
                     last.qp_iterations = qp_iterations;
                     last.elastic = elastic;
                     last.regularization = reg;
+                    self.inertia.record_step(alpha);
                     // Elastic steps that no longer reduce the violation mean local infeasibility.
                     if elastic {
                         if res.primal > 0.999 * last_viol {

@@ -95,6 +95,19 @@ pub enum Regularization {
         /// Floor of the fallback eigenvalue projection.
         min_eigenvalue: f64,
     },
+    /// [`Regularization::Convexify`] where it applies, and otherwise (free durations, global
+    /// parameters, several phases, iterates where its Riccati test fails) the exact Hessian
+    /// wherever the QP's KKT matrix on its equality rows and the rows active at the last QP's
+    /// solution has the right inertia, else the smallest shift `γ I` of IPOPT's inertia-correction
+    /// search that gives it (the inertia read off the structured interior point's own LDLᵀ). Newton
+    /// steps where the reduced Hessian is positive definite, hence superlinear convergence on
+    /// free-time problems; a step shorter than 0.5 pauses it in favour of the per-block projection
+    /// with this floor, until three full steps (see `sqp::inertia`). Needs the structured
+    /// interior point (with Clarabel as the backend it is the projection).
+    InertiaCorrection {
+        /// Floor of the fallback eigenvalue projection.
+        min_eigenvalue: f64,
+    },
     /// Leave the blocks as they are (only valid when they are known to be PSD, e.g. pure Gauss-Newton).
     None,
 }
@@ -135,12 +148,23 @@ fn is_psd(a: &[f64], n: usize, scratch: &mut [f64]) -> bool {
     true
 }
 
+/// Whether a dense `n x n` Hessian block (row-major) is positive semidefinite, by the Cholesky test
+/// of [`Regularization::apply`] (which leaves such a block untouched). Does not change the block.
+pub(crate) fn block_is_psd(block: &[f64], n: usize, scratch: &mut RegularizationScratch) -> bool {
+    if block.iter().all(|v| *v == 0.0) {
+        return true;
+    }
+    scratch.ensure(n);
+    is_psd(block, n, &mut scratch.chol)
+}
+
 impl Regularization {
     /// Regularizes one block in place; returns the largest eigenvalue shift applied (0 if none).
     pub fn apply(&self, block: &mut [f64], n: usize, scratch: &mut RegularizationScratch) -> f64 {
         let (min_eigenvalue, mirror) = match *self {
             Regularization::EigenProjection { min_eigenvalue }
-            | Regularization::Convexify { min_eigenvalue } => (min_eigenvalue, false),
+            | Regularization::Convexify { min_eigenvalue }
+            | Regularization::InertiaCorrection { min_eigenvalue } => (min_eigenvalue, false),
             Regularization::Mirror { min_eigenvalue } => (min_eigenvalue, true),
             Regularization::None => return 0.0,
         };

@@ -169,7 +169,7 @@ impl Default for Configuration {
 impl Configuration {
     /// The configurations the runner knows by name: `default`, `gauss-newton` (Gauss-Newton
     /// Hessian), `clarabel` (Clarabel as the QP backend), `cold` (no QP warm start), `tight`
-    /// (tolerances 1e-10).
+    /// (tolerances 1e-10), `inertia` ([`crate::Regularization::InertiaCorrection`]).
     pub fn named(name: &str) -> Option<Self> {
         let mut s = SqpSettings::default();
         match name {
@@ -182,6 +182,11 @@ impl Configuration {
                 s.tol_feasibility = 1e-10;
                 s.tol_complementarity = 1e-10;
             }
+            "inertia" => {
+                s.regularization = crate::Regularization::InertiaCorrection {
+                    min_eigenvalue: 1e-8,
+                }
+            }
             _ => return None,
         }
         Some(Self {
@@ -190,8 +195,14 @@ impl Configuration {
         })
     }
     /// The names [`Configuration::named`] knows.
-    pub const NAMES: &'static [&'static str] =
-        &["default", "gauss-newton", "clarabel", "cold", "tight"];
+    pub const NAMES: &'static [&'static str] = &[
+        "default",
+        "gauss-newton",
+        "clarabel",
+        "cold",
+        "tight",
+        "inertia",
+    ];
 }
 
 /// The outcome of one problem under one configuration.

@@ -62,6 +62,12 @@ const WARM_SHIFT: f64 = 1e-4;
 /// sent to rest at the end of each solve.
 const HELPER_SPIN: std::time::Duration = std::time::Duration::from_millis(2);
 
+/// The pivot rule of the factorizations ([`KktSymbolic::factor`]): a pivot whose sign is not the
+/// expected one, or below this size, is replaced ...
+const PIVOT_EPS: f64 = 1e-13;
+/// ... by one of at least this size with the expected sign.
+const PIVOT_DELTA: f64 = 2e-7;
+
 /// Tolerances of one solve (Clarabel's meaning).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct IpmTolerances {
@@ -69,7 +75,10 @@ pub(crate) struct IpmTolerances {
     pub(crate) gap_rel: f64,
     pub(crate) feas: f64,
     pub(crate) max_iter: u32,
+    /// The KKT regularization `δ` each solve starts from ([`StructuredIpm::solve`]).
     pub(crate) static_regularization: f64,
+    /// The largest `δ` a solve raises it to when a factorization loses a pivot.
+    pub(crate) max_static_regularization: f64,
 }
 
 /// Outcome of one solve.
@@ -170,6 +179,11 @@ pub(crate) struct StructuredIpm {
     split: Option<ConeSplit>,
     /// The second thread's `local`.
     local_b: Vec<f64>,
+    /// The regularization `δ` of the current solve and its ceiling (see [`Self::assemble_and_factor`]).
+    delta: f64,
+    max_delta: f64,
+    /// Factorizations repeated with a larger `δ` in the last solve.
+    pub(crate) delta_raises: u32,
 }
 
 impl StructuredIpm {
@@ -458,7 +472,35 @@ impl StructuredIpm {
             },
             cones: blocks,
             sym,
+            delta: 0.0,
+            max_delta: 0.0,
+            delta_raises: 0,
         })
+    }
+
+    /// Whether the KKT matrix `[P + δI + Gᵀ W⁻² G, Aₑᵀ; Aₑ, -δI]` factors with the expected pivot
+    /// signs: one positive pivot per variable and one negative per equality row. `W` is the scaling
+    /// at the last solve's solution, whose `W⁻²` is large on the rows active there and small on the
+    /// others (IPOPT's barrier term `Σ = Z S⁻¹`); without a last solution the cone rows are left out.
+    /// By Sylvester's law of inertia the matrix then has the inertia `(n, mₑ, 0)`: `P` is positive
+    /// definite on the null space of the equality rows and of the rows active at the last solution,
+    /// the second-order condition a Newton step needs. Every leading block then has the inertia of
+    /// its own sign pattern, and adding a positive semidefinite term cannot change that (Weyl): the
+    /// solves of a QP with the same active rows find the same signs in the same order, whatever
+    /// `P`'s own eigenvalues (IPOPT's inertia test, read off the interior point's own
+    /// factorization). `None` if a pivot is not finite. Overwrites the KKT matrix of the last solve
+    /// (each solve assembles its own) and keeps its solution for a warm start.
+    pub(crate) fn convex_on_equalities(&mut self, d: &QpData<'_>, delta: f64) -> Option<bool> {
+        self.assemble_base(d, delta);
+        let replaced = if self.solved && self.update_scaling() {
+            self.refresh_soc_products(d);
+            self.assemble_and_factor_once(d)?
+        } else {
+            self.fact.copy_from_slice(&self.base);
+            self.sym
+                .factor(&mut self.fact, PIVOT_EPS, PIVOT_DELTA, None)?
+        };
+        Some(replaced == 0)
     }
 
     /// The next solve starts cold.
@@ -500,7 +542,10 @@ impl StructuredIpm {
             *v = d.p[k];
         }
         self.refresh_soc_products(d);
-        self.assemble_base(d, tol.static_regularization);
+        self.delta = tol.static_regularization;
+        self.max_delta = tol.max_static_regularization.max(self.delta);
+        self.delta_raises = 0;
+        self.assemble_base(d, self.delta);
         if self.warm_started {
             self.warm_start();
         } else if !self.cold_start(d) {
@@ -782,7 +827,35 @@ impl StructuredIpm {
     }
 
     /// Assembles `[P + Gᵀ W⁻² G + δI, Aₑᵀ; Aₑ, -δI]` (the fixed part copied from `base`) and factors it.
+    ///
+    /// `δ` starts small (the settings' static regularization, 1e-8 by default): the directions are
+    /// refined against the unregularized system, and refinement contracts an error by `δ / (λ + δ)`
+    /// along an eigenvalue `λ` of the KKT matrix, so a large `δ` stalls it where rows are nearly
+    /// dependent (a bound that an equality also fixes; at `δ = 1e-6` Bryson-Denham at N = 500 ended
+    /// with a primal residual stuck at 1e-7). Where a pivot comes out with the wrong sign (round-off
+    /// of `W⁻²` of order 1e10 on cones at their apex swamps a small `δ`), `δ` is raised 100-fold,
+    /// up to its ceiling, and the matrix factored again: that δ is kept for the rest of the solve.
     fn assemble_and_factor(&mut self, d: &QpData<'_>) -> bool {
+        loop {
+            match self.assemble_and_factor_once(d) {
+                None => return false,
+                Some(0) => return true,
+                Some(_) if self.delta >= self.max_delta => return true,
+                Some(_) => {
+                    let raised = (100.0 * self.delta).min(self.max_delta);
+                    for i in 0..self.sym.n() {
+                        self.base[self.sym.diagonal(i)] += self.signs[i] * (raised - self.delta);
+                    }
+                    self.delta = raised;
+                    self.delta_raises += 1;
+                }
+            }
+        }
+    }
+
+    /// One assembly and factorization with the current `δ`: the number of replaced pivots, `None`
+    /// if a pivot is not finite.
+    fn assemble_and_factor_once(&mut self, d: &QpData<'_>) -> Option<usize> {
         self.fact.copy_from_slice(&self.base);
         let mut fact = std::mem::take(&mut self.fact);
         let (mut la, mut lb) = (
@@ -809,12 +882,12 @@ impl StructuredIpm {
         self.local_b = lb;
         let replaced = self.sym.factor(
             &mut self.fact,
-            1e-13,
-            2e-7,
+            PIVOT_EPS,
+            PIVOT_DELTA,
             helper.as_mut().filter(|_| split),
         );
         self.helper = helper;
-        replaced.is_some()
+        replaced
     }
 
     /// Adds the scaled rows of the nonnegative `cones` and of the second-order-cone eliminations

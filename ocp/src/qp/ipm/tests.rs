@@ -256,7 +256,8 @@ const TOL: IpmTolerances = IpmTolerances {
     gap_rel: 1e-10,
     feas: 1e-10,
     max_iter: 60,
-    static_regularization: 1e-6,
+    static_regularization: 1e-8,
+    max_static_regularization: 1e-6,
 };
 
 fn assert_close(what: &str, a: &[f64], b: &[f64], tol: f64) {
