@@ -154,3 +154,58 @@ fn free_time_problems_converge_within_ipopts_iterations() {
         );
     }
 }
+
+#[test]
+fn bryson_denham_at_500_intervals_is_solved_by_the_structured_ipm_alone() {
+    // The state bound x <= 1/9 is active along an arc: at N = 500 its rows and the dynamics are
+    // nearly dependent there, and with the interior point's regularization fixed at 1e-6 its
+    // refinement stalled (primal residual 1e-7) and Clarabel failed after it (QpFailure).
+    let p = problems::bryson_denham(500);
+    let mut sqp = Sqp::new(&p.problem, SqpSettings::default());
+    let sol = sqp.solve(&p.guess).expect("a matching guess");
+    assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
+    let error = p.optimum.error(sol.objective);
+    assert!(
+        error <= p.optimum.tolerance,
+        "J = {} vs 4: error {error:.2e}",
+        sol.objective
+    );
+    assert_eq!(sol.qp_handoffs, 0, "{}", sol.message);
+}
+
+#[test]
+fn the_inertia_correction_converges_superlinearly_on_a_free_time_problem() {
+    // The hang glider (free final time, so `Convexify` does not apply): with the per-block
+    // projection the default converges linearly in 43 iterations (stationarity ratio ~0.73 per
+    // iteration at the end); IPOPT needs 12 on the same transcription. The exact Hessian, kept
+    // where the inertia is right, must stay within 1.5x of IPOPT and end quadratically: each of the
+    // last two steps at least squares the stationarity's relative size (ratio <= 0.01, measured
+    // 3.1e-3 and 7.7e-6).
+    let p = problems::hang_glider(100);
+    let mut settings = SqpSettings::default();
+    settings.regularization = ocp::Regularization::InertiaCorrection {
+        min_eigenvalue: 1e-8,
+    };
+    let sol = Sqp::new(&p.problem, settings)
+        .solve(&p.guess)
+        .expect("a matching guess");
+    assert_eq!(sol.status, SqpStatus::Converged, "{}", sol.message);
+    let error = p.optimum.error(sol.objective);
+    assert!(error <= p.optimum.tolerance, "error {error:.2e}");
+    assert!(
+        2 * sol.iterations <= 3 * 12,
+        "{} iterations",
+        sol.iterations
+    );
+    let r: Vec<f64> = sol.info.iter().map(|i| i.residuals.stationarity).collect();
+    let k = r.len();
+    assert!(k >= 3, "{k} rows");
+    for j in [k - 2, k - 1] {
+        assert!(
+            r[j] <= 0.01 * r[j - 1],
+            "stationarity {:.2e} -> {:.2e}: not superlinear ({r:?})",
+            r[j - 1],
+            r[j]
+        );
+    }
+}

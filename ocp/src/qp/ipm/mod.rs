@@ -488,8 +488,12 @@ impl StructuredIpm {
     /// its own sign pattern, and adding a positive semidefinite term cannot change that (Weyl): the
     /// solves of a QP with the same active rows find the same signs in the same order, whatever
     /// `P`'s own eigenvalues (IPOPT's inertia test, read off the interior point's own
-    /// factorization). `None` if a pivot is not finite. Overwrites the KKT matrix of the last solve
-    /// (each solve assembles its own) and keeps its solution for a warm start.
+    /// factorization). The test is sufficient, not necessary: an indefinite `P` whose reduced
+    /// Hessian is positive definite can still give a negative pivot in this elimination order (the
+    /// caller's shift then goes higher than the inertia alone would need), but then this interior
+    /// point could not solve the QP either. `None` if a pivot is not finite. Overwrites the KKT
+    /// matrix of the last solve (each solve assembles its own) and keeps its solution for a warm
+    /// start.
     pub(crate) fn convex_on_equalities(&mut self, d: &QpData<'_>, delta: f64) -> Option<bool> {
         self.assemble_base(d, delta);
         let replaced = if self.solved && self.update_scaling() {

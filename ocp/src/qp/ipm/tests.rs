@@ -1006,3 +1006,178 @@ fn solve_does_not_allocate() {
         );
     }
 }
+
+/// Degenerate QPs the interior point must solve itself (issue 20), not hand to Clarabel: a
+/// duplicated equality (rank-deficient `Aₑ`), a bound that coincides with an equality at the
+/// optimum (LICQ fails: the multipliers are not unique), and a chain whose last stage is pinned
+/// by an equality and an active bound on the same variable. Each must be Solved with the objective
+/// of Clarabel's solution to 1e-8 (the solution set of `x` is unique: P is positive definite) and
+/// `x` to 1e-5 (degenerate: the error is O(√μ)); the multipliers stay bounded (an unbounded dual
+/// sequence would show as 1e5+ on O(1) data). The constraint rows are satisfied to 1e-9.
+#[test]
+fn degenerate_qps_are_solved_by_the_structured_ipm() {
+    let mut cases = Vec::new();
+    // min ½|x|² - x0 - x1  s.t. x0 + x1 = 1 twice: x = (½, ½).
+    let mut qp = TestQp::new(2);
+    qp.p[0][0] = 1.0;
+    qp.p[1][1] = 1.0;
+    qp.q = vec![-1.0, -1.0];
+    qp.push(
+        SupportedConeT::ZeroConeT(2),
+        vec![
+            (vec![(0, 1.0), (1, 1.0)], 1.0),
+            (vec![(0, 1.0), (1, 1.0)], 1.0),
+        ],
+    );
+    cases.push(("duplicated equality", qp));
+    // min ½|x - (2, 0)|²  s.t. x0 = 1 and x0 <= 1: the bound is active and parallel to the equality.
+    let mut qp = TestQp::new(2);
+    qp.p[0][0] = 1.0;
+    qp.p[1][1] = 1.0;
+    qp.q = vec![-2.0, 0.0];
+    qp.push(SupportedConeT::ZeroConeT(1), vec![(vec![(0, 1.0)], 1.0)]);
+    qp.push(
+        SupportedConeT::NonnegativeConeT(1),
+        vec![(vec![(0, 1.0)], 1.0)],
+    );
+    cases.push(("bound equal to an equality", qp));
+    // A chain x_{k+1} = x_k + u_k of 30 stages from x_0 = 0, min Σ ½u² - Σ x, with x_30 = 1 and
+    // x_k <= 1 at every node: the last node's bound duplicates its terminal equality.
+    let stages = 30;
+    let n = 2 * stages + 1;
+    let (x, u) = (|k: usize| 2 * k, |k: usize| 2 * k + 1);
+    let mut qp = TestQp::new(n);
+    for k in 0..stages {
+        qp.p[u(k)][u(k)] = 1.0;
+        qp.p[x(k)][x(k)] = 1e-3;
+        qp.q[x(k + 1)] = -1.0;
+    }
+    qp.p[x(stages)][x(stages)] = 1e-3;
+    let mut eq = vec![(vec![(x(0), 1.0)], 0.0)];
+    for k in 0..stages {
+        eq.push((vec![(x(k + 1), 1.0), (x(k), -1.0), (u(k), -1.0)], 0.0));
+    }
+    eq.push((vec![(x(stages), 1.0)], 1.0));
+    qp.push(SupportedConeT::ZeroConeT(eq.len()), eq);
+    qp.push(
+        SupportedConeT::NonnegativeConeT(stages + 1),
+        (0..=stages).map(|k| (vec![(x(k), 1.0)], 1.0)).collect(),
+    );
+    cases.push(("chain pinned by an equality and a bound", qp));
+    for (what, qp) in &cases {
+        let (cst, cx, _) = qp.clarabel();
+        assert_eq!(cst, SolverStatus::Solved, "{what}: Clarabel");
+        let (st, x, z, it) = qp.ipm();
+        assert_eq!(
+            st,
+            IpmStatus::Solved,
+            "{what}: failed after {it} iterations"
+        );
+        let obj = |x: &[f64]| {
+            let mut f = 0.0;
+            for i in 0..qp.n {
+                f += qp.q[i] * x[i];
+                for j in 0..qp.n {
+                    f += 0.5 * x[i] * qp.p[i][j] * x[j];
+                }
+            }
+            f
+        };
+        assert!(
+            (obj(&x) - obj(&cx)).abs() <= 1e-8 * (1.0 + obj(&cx).abs()),
+            "{what}: objective {} vs Clarabel's {}",
+            obj(&x),
+            obj(&cx)
+        );
+        assert_close(what, &x, &cx, 1e-5);
+        let zmax = z.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        assert!(zmax < 1e5, "{what}: largest multiplier {zmax:.3e}");
+        // Equality rows hold, inequality rows are satisfied (Clarabel's form: A x + s = b).
+        let mut row = 0;
+        for cone in &qp.cones {
+            let (zero, dim) = match *cone {
+                SupportedConeT::ZeroConeT(d) => (true, d),
+                SupportedConeT::NonnegativeConeT(d) => (false, d),
+                _ => unreachable!("only zero and nonnegative cones here"),
+            };
+            for r in row..row + dim {
+                let ax: f64 = qp.rows[r].iter().map(|&(c, v)| v * x[c]).sum();
+                let s = qp.b[r] - ax;
+                let ok = if zero { s.abs() <= 1e-9 } else { s >= -1e-9 };
+                assert!(ok, "{what}: row {r} slack {s:e}");
+            }
+            row += dim;
+        }
+    }
+}
+
+/// The inertia test of the SQP's `Regularization::InertiaCorrection` against closed forms, on the
+/// equality `x0 = x1` (null space `(1, 1)`, reduced curvature `p00 + p11`). The test reads the
+/// pivot signs of the interior point's own elimination order, so it is sufficient, not necessary:
+/// it must never pass where the reduced curvature is negative (whichever variable carries it), and
+/// must pass where `P` is positive definite; an indefinite `P` with a positive reduced curvature
+/// passes or not depending on the order (the SQP's search then shifts it until it does).
+#[test]
+fn inertia_test_reads_the_reduced_hessian() {
+    let case = |p00: f64, p11: f64, bound: bool| {
+        let mut qp = TestQp::new(2);
+        qp.p[0][0] = p00;
+        qp.p[1][1] = p11;
+        qp.push(
+            SupportedConeT::ZeroConeT(1),
+            vec![(vec![(0, 1.0), (1, -1.0)], 0.0)],
+        );
+        if bound {
+            qp.push(
+                SupportedConeT::NonnegativeConeT(1),
+                vec![(vec![(0, 1.0)], 1.0)],
+            );
+        }
+        let c = qp.csc();
+        let mut ipm = qp.structure(&c);
+        let data = QpData {
+            p: &c.pv,
+            q: &qp.q,
+            a: &c.av,
+            b: &qp.b,
+        };
+        ipm.convex_on_equalities(&data, 1e-8)
+            .expect("a finite factorization")
+    };
+    assert!(case(1.0, 3.0, false));
+    assert!(case(2.0, 1e-3, false));
+    // Reduced curvature -2 < 0, whichever variable is negative, and -1e-3.
+    assert!(!case(-3.0, 1.0, false));
+    assert!(!case(1.0, -3.0, false));
+    assert!(!case(-1.0, 1.0 - 1e-3, false));
+    // Without a last solution the bound row is left out: still -2.
+    assert!(!case(-3.0, 1.0, true));
+    // After a solve whose optimum has the bound x0 <= 1 active (min ½|x|² - 5 x0 - 5 x1 on x0 = x1:
+    // x = (1, 1)), its row pins the only direction the equality leaves: convex on the active face.
+    let mut qp = TestQp::new(2);
+    qp.p[0][0] = 1.0;
+    qp.p[1][1] = 1.0;
+    qp.q = vec![-5.0, -5.0];
+    qp.push(
+        SupportedConeT::ZeroConeT(1),
+        vec![(vec![(0, 1.0), (1, -1.0)], 0.0)],
+    );
+    qp.push(
+        SupportedConeT::NonnegativeConeT(1),
+        vec![(vec![(0, 1.0)], 1.0)],
+    );
+    let c = qp.csc();
+    let mut ipm = qp.structure(&c);
+    let (st, x, _, _) = solve_with(&mut ipm, &c, &qp.q, &qp.b);
+    assert_eq!(st, IpmStatus::Solved);
+    assert_close("active bound", &x, &[1.0, 1.0], 1e-6);
+    let mut pv = c.pv.clone();
+    pv[0] = -3.0;
+    let data = QpData {
+        p: &pv,
+        q: &qp.q,
+        a: &c.av,
+        b: &qp.b,
+    };
+    assert_eq!(ipm.convex_on_equalities(&data, 1e-8), Some(true));
+}
