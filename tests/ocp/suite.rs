@@ -85,7 +85,8 @@ fn suite_quadrotor() {
 }
 #[test]
 #[ignore = "issue 20: MaxIterations at 100 iterations with default settings (stationarity 13.4, \
-            12 QPs handed to Clarabel); IPOPT needs 91 iterations"]
+            10 QPs handed to Clarabel: the eigenvalue shifts of the per-block projection grow with \
+            the multipliers); IPOPT needs 91 iterations"]
 fn suite_acrobot() {
     converges(problems::acrobot(N));
 }
@@ -157,9 +158,9 @@ fn suite_hang_glider() {
     converges(problems::hang_glider(100));
 }
 #[test]
-#[ignore = "issue 20: MaxIterations at 100 iterations with default settings (stationarity 18.9, \
-            feasibility 4.6e-3; all 100 QPs handed to Clarabel after the structured interior \
-            point did not converge: the unscaled ft and ft/s); IPOPT needs 166 iterations"]
+#[ignore = "issue 20: MaxIterations at 100 iterations with default settings (stationarity \
+            6.0e-4, feasibility 8.7e-4, 4 QPs handed to Clarabel: the unscaled ft and ft/s, no \
+            variable scaling yet); IPOPT needs 166 iterations"]
 fn suite_shuttle_reentry() {
     converges(problems::shuttle_reentry(N));
 }
