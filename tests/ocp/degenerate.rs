@@ -182,9 +182,11 @@ fn the_inertia_correction_converges_superlinearly_on_a_free_time_problem() {
     // last two steps at least squares the stationarity's relative size (ratio <= 0.01, measured
     // 3.1e-3 and 7.7e-6).
     let p = problems::hang_glider(100);
-    let mut settings = SqpSettings::default();
-    settings.regularization = ocp::Regularization::InertiaCorrection {
-        min_eigenvalue: 1e-8,
+    let settings = SqpSettings {
+        regularization: ocp::Regularization::InertiaCorrection {
+            min_eigenvalue: 1e-8,
+        },
+        ..SqpSettings::default()
     };
     let sol = Sqp::new(&p.problem, settings)
         .solve(&p.guess)
