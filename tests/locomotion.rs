@@ -692,14 +692,24 @@ fn occupancy_must_show_on_long_steps() {
         assert!(e.min_margin > 0.1, "{e:?}");
     }
     assert!(b.inside_everywhere);
-    // The term pushes the CoM deeper into the regions: the worst margin is larger with it.
+    // The term cannot lower the worst margin. Both runs' worst margins sit at the rest states (t = 0
+    // and 8 s, the same CoM above the same feet in both, +2.169): the run without the term has its
+    // worst at the node before the last (t = 7.9 s) or at a rest state by a few digits beyond the
+    // solver's tolerance (a strict `>` passed or failed with the QP's regularization), so the
+    // comparison allows the SQP's tolerance of 1e-6; the mean log-density above shows the term
+    // acting.
     let worst = |r: &report::OccupancyReport| {
         r.effectors
             .iter()
             .map(|e| e.min_margin)
             .fold(f64::INFINITY, f64::min)
     };
-    assert!(worst(&b) > worst(&a), "{} <= {}", worst(&b), worst(&a));
+    assert!(
+        worst(&b) >= worst(&a) - 1e-6,
+        "{} < {}",
+        worst(&b),
+        worst(&a)
+    );
     // Fig. 4.9: two panels, three level sets each, one polyline per right-foot stance run and series.
     let fig = OccupancyFigure::default();
     let runs_with = figures::com_in_effector_frame(&p1, &s1, "right_foot");
