@@ -408,14 +408,20 @@ impl Sqp {
     /// rows): where that one does not solve it, the Hessian is projected block by block, `reg`
     /// updated, and the QP solved as any other (Clarabel, infeasibility, the elastic QP).
     fn solve_plain_qp(&mut self, levenberg: f64, reg: &mut f64) -> crate::qp::QpOutcome {
-        if self.inertia.in_use {
-            if let Some(o) = self.qp.solve_structured_only() {
-                return o;
-            }
-            *reg = self.project_hessian();
-            self.load_qp(levenberg);
+        if !self.inertia.in_use {
+            return self.qp.solve();
         }
-        self.qp.solve()
+        let t0 = Instant::now();
+        if let Some(o) = self.qp.solve_structured_only() {
+            return o;
+        }
+        // The failed attempt's time belongs to this QP too.
+        let failed = t0.elapsed().as_secs_f64();
+        *reg = self.project_hessian();
+        self.load_qp(levenberg);
+        let mut o = self.qp.solve();
+        o.time += failed;
+        o
     }
 
     /// Loads the plain QP from `ws` (with the convexified linear term when it applies).
