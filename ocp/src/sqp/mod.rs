@@ -4,7 +4,8 @@
 //! Each iteration evaluates the transcription and its derivatives, makes the Hessian PSD
 //! ([`Regularization`]), solves one conic QP ([`crate::qp`]) and takes a step chosen by a backtracking
 //! line search on the l1 merit function `φ(z) = f(z) + ν Σ viol(g(z))`, whose penalty `ν` is raised
-//! from the QP multipliers so that the QP step is a descent direction (the choice over a filter: it
+//! from the QP multipliers so that the QP step is a descent direction, and lowered again near
+//! feasibility (`penalty`) (the choice over a filter: it
 //! has one parameter and a proof of descent for every cone type; its known weakness, the Maratos
 //! effect, is mitigated by accepting a step that is a descent for the objective with a non-increasing
 //! violation).
@@ -17,6 +18,7 @@
 mod convexify;
 mod inertia;
 mod log;
+mod penalty;
 mod regularization;
 mod settings;
 mod solution;
@@ -811,9 +813,15 @@ impl Sqp {
                 _ => l.iter().fold(0.0, |a, b| a.max(b.abs())),
             });
         }
-        if self.penalty < 1.1 * lam_max {
-            self.penalty = 2.0 * lam_max;
-        }
+        // Nearly feasible: within the square root of the feasibility tolerance (1e-4 by default).
+        let near_feasible = self.settings.tol_feasibility.sqrt();
+        self.penalty = penalty::update(
+            self.penalty,
+            lam_max,
+            res.primal,
+            near_feasible,
+            self.settings.penalty_init,
+        );
         let nu = self.penalty;
         let f0 = self.ws.objective;
         let phi0 = f0 + nu * viol;
