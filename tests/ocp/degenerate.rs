@@ -211,3 +211,25 @@ fn the_inertia_correction_converges_superlinearly_on_a_free_time_problem() {
         );
     }
 }
+
+#[test]
+fn the_inertia_correction_converges_on_the_brachistochrone() {
+    // With a merit penalty that only grew, the penalty kept its value from the first iterations
+    // (243) while the multipliers fell to 0.31: near the feasible set every step's second-order
+    // violation outweighed the objective's decrease, steps of 1e-3 and MaxIterations (J 0.5844).
+    // The penalty now comes down once the iterate is nearly feasible; the default regularization
+    // needs 14 iterations here, IPOPT 20 (suite table at N = 100).
+    let p = problems::brachistochrone(100);
+    let r = suite::solve(
+        &p,
+        &Configuration::named("inertia").expect("a configuration"),
+    );
+    assert!(r.solved, "{}: {} ({})", r.problem, r.status, r.message);
+    let error = p.optimum.error(r.objective);
+    assert!(
+        error <= p.optimum.tolerance,
+        "J = {} error {error:.2e}",
+        r.objective
+    );
+    assert!(2 * r.iterations <= 3 * 14, "{} iterations", r.iterations);
+}

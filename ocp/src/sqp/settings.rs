@@ -47,7 +47,8 @@ pub struct SqpSettings {
     pub min_step: f64,
     /// Try a second-order correction before shortening a rejected full step (Maratos effect).
     pub second_order_correction: bool,
-    /// Initial l1 penalty parameter of the merit function (raised from the QP multipliers).
+    /// Initial l1 penalty parameter of the merit function (raised from the QP multipliers, lowered
+    /// back to twice them, never below this value, once the iterate is nearly feasible).
     pub penalty_init: f64,
     /// Inner QP settings.
     pub qp: QpSettings,
