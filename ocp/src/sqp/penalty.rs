@@ -66,8 +66,9 @@ mod tests {
 
     #[test]
     fn never_below_the_descent_condition() {
-        // Whatever the inputs, the result stays at or above the multipliers (descent of the merit).
-        for &nu in &[0.1, 1.0, 30.0, 1e4] {
+        // From any penalty at or above the floor (the solver starts at the floor), the result stays
+        // at or above the multipliers (descent of the merit) and the floor.
+        for &nu in &[1.0, 1.05, 30.0, 1e4] {
             for &lam in &[0.0, 0.2, 7.0, 1e3] {
                 for &primal in &[0.0, 1e-6, 1.0] {
                     let next = update(nu, lam, primal, 1e-4, 1.0);
