@@ -5,7 +5,7 @@ Rust problem says so), running costs integrated by the same RK4, bounds at the n
 starting point. Not part of CI.
 
     python3 -m venv /tmp/venv && /tmp/venv/bin/pip install casadi
-    /tmp/venv/bin/python scripts/suite_casadi.py --out out/ipopt.json [--n 100] [--no-sweep]
+    /tmp/venv/bin/python scripts/suite_casadi.py --out out/ipopt.json [--n 100] [--no-sweep] [--only NAME] [--no-expand]
     stride suite --peer out/ipopt.json
 
 Writes a JSON list of records in the format of suite.json's `results` (configuration "ipopt");
@@ -19,6 +19,7 @@ import time
 import casadi as ca
 
 INF = math.inf
+EXPAND = True
 
 
 def ocp(name, nx, nu, f, n, T, x0, *, np=0, substeps=1, running=None, terminal=None,
@@ -125,7 +126,12 @@ def ocp(name, nx, nu, f, n, T, x0, *, np=0, substeps=1, running=None, terminal=N
             v = min(v, INF if uub is None else uub[j])
             opti.set_initial(U[j, i], v)
     opti.minimize(J)
-    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "tol": 1e-10, "max_iter": 3000})
+    # `record_time`: without it (and with `print_time` off) CasADi records no `t_wall_total`, and the
+    # clock around `opti.solve()` also counts building the NLP, its derivatives and the solver.
+    # `expand`: the MX graph becomes scalar SX functions, CasADi's fast evaluation (3x less time per
+    # IPOPT iteration on Van der Pol N = 100), as a CasADi user would set it.
+    opti.solver("ipopt", {"print_time": False, "record_time": True, "expand": EXPAND},
+                {"print_level": 0, "tol": 1e-10, "max_iter": 3000})
     start = time.perf_counter()
     try:
         sol = opti.solve()
@@ -133,13 +139,20 @@ def ocp(name, nx, nu, f, n, T, x0, *, np=0, substeps=1, running=None, terminal=N
     except RuntimeError:
         sol = opti.debug
         objective = float(sol.value(J))
-    seconds = time.perf_counter() - start
+    outer = time.perf_counter() - start
     stats = opti.stats()
     status = "Converged" if stats["return_status"] == "Solve_Succeeded" else stats["return_status"]
+    iterations = int(stats["iter_count"])
+    # `seconds`: IPOPT's own solve (CasADi's t_wall_total of the solver call: its iterations, linear
+    # solves and the function evaluations it calls), comparable to stride's SQP solve without the
+    # problem build. `seconds_outer` adds CasADi's setup (the NLP, derivative graphs, solver build).
+    seconds = float(stats["t_wall_total"])
     return {"problem": name, "configuration": "ipopt", "status": status,
-            "message": stats["return_status"], "iterations": int(stats["iter_count"]),
+            "message": stats["return_status"], "iterations": iterations,
             "objective": objective, "optimum": None, "error": 0.0, "tolerance": 0.0,
-            "solved": status == "Converged", "seconds": float(stats.get("t_wall_total", seconds))}
+            "solved": status == "Converged", "seconds": seconds,
+            "seconds_proc": float(stats["t_proc_total"]), "seconds_outer": outer,
+            "ms_per_iteration": 1e3 * seconds / max(iterations, 1)}
 
 
 def bryson_denham(n):
@@ -378,7 +391,11 @@ def main():
     ap.add_argument("--no-sweep", action="store_true")
     ap.add_argument("--out", default="out/ipopt.json")
     ap.add_argument("--only", default="", help="only the problems whose name contains this")
+    ap.add_argument("--no-expand", action="store_true",
+                    help="evaluate CasADi's MX graphs as they are (slower; the records before this option)")
     a = ap.parse_args()
+    global EXPAND
+    EXPAND = not a.no_expand
     n = a.n
     jobs = [(van_der_pol, n), (bryson_denham, n), (hypersensitive, max(n, 100)), (zermelo, n),
             (brachistochrone, n), (moon_lander, n), (orbit_raising, n), (cart_pole, n),
@@ -394,7 +411,8 @@ def main():
             continue
         r = job(m)
         print(f"{r['problem']:<32} {r['status']:<16} {r['iterations']:>4} its  J {r['objective']:>16.10f}"
-              f"  {r['seconds'] * 1e3:>8.1f} ms", flush=True)
+              f"  {r['seconds'] * 1e3:>8.1f} ms ({r['ms_per_iteration']:.2f} ms/it; with CasADi's setup"
+              f" {r['seconds_outer'] * 1e3:.1f} ms)", flush=True)
         out.append(r)
     with open(a.out, "w") as fh:
         json.dump(out, fh, indent=1)
