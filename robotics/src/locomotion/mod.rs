@@ -301,6 +301,53 @@ pub struct BoxTerm {
     pub bounds: KinematicBox,
 }
 
+impl BoxTerm {
+    /// The box's six rows `a·c + b >= 0` on the CoM `c`: `upper - R^T (c - t) >= 0`, then
+    /// `R^T (c - t) - lower >= 0`.
+    pub fn rows(&self) -> [([f64; 3], f64); 6] {
+        let r = self.frame.rotation();
+        let t = self.frame.translation();
+        let mut rows = [([0.0; 3], 0.0); 6];
+        for i in 0..3 {
+            let rt_t: f64 = (0..3).map(|j| r[j][i] * t[j]).sum();
+            for j in 0..3 {
+                rows[i].0[j] = -r[j][i];
+                rows[3 + i].0[j] = r[j][i];
+            }
+            rows[i].1 = self.bounds.upper[i] + rt_t;
+            rows[3 + i].1 = -rt_t - self.bounds.lower[i];
+        }
+        rows
+    }
+}
+
+/// The rows of a phase's boxes ([`BoxTerm::rows`]) without those another box of the phase implies:
+/// a row with the same coefficients as another and an offset at least as large (the other is as
+/// tight or tighter; of two identical rows the first is kept). Two feet with the same yaw side by
+/// side give the same forward and vertical rows: kept twice, the QP's rows are degenerate wherever
+/// they are active. The rows kept describe the same intersection of boxes.
+pub fn box_rows(boxes: &[BoxTerm]) -> Vec<Vec<([f64; 3], f64)>> {
+    let all: Vec<[([f64; 3], f64); 6]> = boxes.iter().map(BoxTerm::rows).collect();
+    // The coefficients are rotation entries (at most 1 in size): equal up to rounding.
+    let same = |a: &[f64; 3], b: &[f64; 3]| (0..3).all(|j| (a[j] - b[j]).abs() <= 1e-12);
+    let implied = |k: usize, i: usize| {
+        let (a, b) = all[k][i];
+        all.iter().enumerate().any(|(l, rows)| {
+            rows.iter().enumerate().any(|(m, &(a2, b2))| {
+                (l, m) != (k, i) && same(&a, &a2) && (b2 < b || (b2 == b && (l, m) < (k, i)))
+            })
+        })
+    };
+    (0..all.len())
+        .map(|k| {
+            (0..6)
+                .filter(|&i| !implied(k, i))
+                .map(|i| all[k][i])
+                .collect()
+        })
+        .collect()
+}
+
 /// A leg-reach cone of a phase ([`scenario::LegReach`] placed at a stance foot): `|R^T (c - t) -
 /// offset| <= radius`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -1008,25 +1055,20 @@ impl ResolvedProblem {
                     }
                 }
             }
-            for bx in &ph.boxes {
-                // Rows: upper - R^T (c - t) >= 0 and R^T (c - t) - lower >= 0.
-                let r = bx.frame.rotation();
-                let t = bx.frame.translation();
-                let mut a = vec![0.0; 6 * cols];
-                let mut off = vec![0.0; 6];
-                for i in 0..3 {
-                    let rt_t: f64 = (0..3).map(|j| r[j][i] * t[j]).sum();
-                    for j in 0..3 {
-                        a[i * cols + j] = -r[j][i];
-                        a[(3 + i) * cols + j] = r[j][i];
-                    }
-                    off[i] = bx.bounds.upper[i] + rt_t;
-                    off[3 + i] = -rt_t - bx.bounds.lower[i];
+            for (bx, rows) in ph.boxes.iter().zip(box_rows(&ph.boxes)) {
+                if rows.is_empty() {
+                    continue;
+                }
+                let mut a = vec![0.0; rows.len() * cols];
+                let mut off = Vec::with_capacity(rows.len());
+                for (i, (coef, o)) in rows.iter().enumerate() {
+                    a[i * cols..i * cols + 3].copy_from_slice(coef);
+                    off.push(*o);
                 }
                 phase = phase.path_constraint(
                     format!("box {}", bx.effector),
-                    Affine::new(6, cols, a, off)?,
-                    Cone::Nonnegative(6),
+                    Affine::new(rows.len(), cols, a, off)?,
+                    Cone::Nonnegative(rows.len()),
                 );
             }
             for r in &ph.reach {
