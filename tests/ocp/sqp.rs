@@ -760,3 +760,34 @@ fn a_line_search_without_an_acceptable_step_is_a_numerical_error() {
         sol.info.iter().map(|r| r.step).collect::<Vec<_>>()
     );
 }
+
+#[test]
+fn the_watchdog_reaches_the_swing_ups_optimum_of_the_monotone_search() {
+    // The swing-up from the trivial guess takes runs of short steps, which arm the watchdog: its
+    // relaxed full steps and returns must end at the same local optimum as the monotone line search,
+    // to the solver's tolerance (1e-8 relative on the objective, as `tol_objective_change`).
+    let monotone = cart_pole_with(SqpSettings::default());
+    let watched = cart_pole_with(SqpSettings {
+        watchdog: true,
+        ..SqpSettings::default()
+    });
+    assert_eq!(
+        monotone.status,
+        SqpStatus::Converged,
+        "{}",
+        monotone.message
+    );
+    assert_eq!(watched.status, SqpStatus::Converged, "{}", watched.message);
+    assert!(
+        (watched.objective - monotone.objective).abs() <= 1e-8 * monotone.objective.abs(),
+        "{} vs {}",
+        watched.objective,
+        monotone.objective
+    );
+    // It was exercised: a relaxed step (a full step after three short ones) was taken.
+    let steps: Vec<f64> = watched.info.iter().map(|r| r.step).collect();
+    let relaxed = steps
+        .windows(4)
+        .any(|w| w[..3].iter().all(|&a| a > 0.0 && a < 0.1) && w[3] == 1.0);
+    assert!(relaxed, "{steps:?}");
+}

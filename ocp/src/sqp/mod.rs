@@ -16,6 +16,7 @@
 //! reported unbounded is retried with a growing Levenberg shift. Termination is on the scaled KKT
 //! residuals ([`KktResiduals`]), `max_iter` and `time_limit`.
 mod convexify;
+mod globalization;
 mod inertia;
 mod log;
 mod penalty;
@@ -68,6 +69,8 @@ pub struct Sqp {
     qp_retries: usize,
     /// Steps of the current run taken from the phase-1 problem ([`ConicQp::load_phase_one`]).
     phase_one_steps: usize,
+    /// The line search's watchdog against runs of short steps.
+    watchdog: globalization::Watchdog,
     log: Option<Box<dyn Write + Send>>,
 }
 
@@ -156,6 +159,7 @@ impl Sqp {
             row_groups,
             qp_retries: 0,
             phase_one_steps: 0,
+            watchdog: globalization::Watchdog::new(n, m),
             log: None,
         })
     }
@@ -640,6 +644,11 @@ impl Sqp {
         if q.adaptive_tolerance {
             let tol = (0.01 * res.primal.max(res.stationarity))
                 .clamp(q.tol_gap_abs, q.loose_tol.max(q.tol_gap_abs));
+            let tol = if self.watchdog.tight_qp() {
+                q.tol_gap_abs
+            } else {
+                tol
+            };
             self.qp.set_tolerance(tol, q.refine_below);
         }
         let mut reg = self.regularize();
@@ -849,6 +858,9 @@ impl Sqp {
         let tiny = 1e-12 * (1.0 + phi0.abs());
         let eta = self.settings.armijo;
         let mut tried_soc = false;
+        let relax =
+            !elastic && self.watchdog.mode(self.settings.watchdog) == globalization::Mode::Relaxed;
+        let mut relaxed = None;
         loop {
             let dz = std::mem::take(&mut self.dz);
             let trial = self.merit_at(alpha, &dz, nu, timing);
@@ -870,6 +882,10 @@ impl Sqp {
                         qp_its += its;
                         break;
                     }
+                }
+                if alpha == 1.0 && relax {
+                    relaxed = Some((f, v));
+                    break;
                 }
             }
             alpha *= self.settings.backtrack;
@@ -897,12 +913,23 @@ impl Sqp {
                 return Step::Stop(SqpStatus::NumericalError, why, qp_its, reg);
             }
         }
-        for j in 0..n {
-            self.z[j] += alpha * self.dz[j];
-        }
         // Full dual step: the QP multipliers belong to the QP's step, whatever primal length is taken
-        // (blending with `alpha` would freeze inexact multipliers after short steps).
-        self.lam.copy_from_slice(&self.lam_qp);
+        // (blending with `alpha` would freeze inexact multipliers after short steps). `trial` holds
+        // the point reached unless the step is a relaxed one.
+        let to = relaxed.unwrap_or_else(|| {
+            let v = self.violation_l1(&self.trial.constraints);
+            (self.trial.objective, v)
+        });
+        let taken = globalization::Taken {
+            alpha,
+            relaxed: relaxed.is_some(),
+            from: (f0, viol),
+            to,
+            penalty: nu,
+            decrease: eta * dphi.min(0.0),
+        };
+        let (z, lam) = (&mut self.z, &mut self.lam);
+        self.watchdog.advance(taken, z, lam, &self.dz, &self.lam_qp);
         Step::Taken {
             alpha,
             qp_iterations: qp_its,
@@ -926,6 +953,7 @@ impl Sqp {
         self.qp_retries = 0;
         self.phase_one_steps = 0;
         self.inertia.reset();
+        self.watchdog.reset();
         let handoffs0 = self.handoffs();
         loop {
             if let Err(e) = self.linearize(&mut timing) {
@@ -1059,6 +1087,12 @@ impl Sqp {
             message.push_str(&format!(
                 " ({} step(s) from the phase-1 problem, the linearized violation alone, after the elastic QP was unbounded)",
                 self.phase_one_steps
+            ));
+        }
+        if self.watchdog.returns > 0 {
+            message.push_str(&format!(
+                " ({} watchdog round(s) returned to their starting point: the relaxed steps did not decrease the merit function)",
+                self.watchdog.returns
             ));
         }
         let qp_handoffs = self.handoffs() - handoffs0;

@@ -47,6 +47,13 @@ pub struct SqpSettings {
     pub min_step: f64,
     /// Try a second-order correction before shortening a rejected full step (Maratos effect).
     pub second_order_correction: bool,
+    /// After 3 consecutive steps shorter than 0.1, take the next full step the line search rejects
+    /// and return to the point before it unless the merit function has decreased enough within 3
+    /// iterations (a watchdog, Chamberlain et al. 1982). Off by default: on the suite's problems at
+    /// N = 100 it shortened no solve (their runs of short steps come from a heavily modified Hessian,
+    /// along which the full step is no better) and cost the cart-pole swing-up 4 iterations.
+    #[serde(default)]
+    pub watchdog: bool,
     /// Initial l1 penalty parameter of the merit function (raised from the QP multipliers, lowered
     /// back to twice them, never below this value, once the iterate is nearly feasible).
     pub penalty_init: f64,
@@ -75,6 +82,7 @@ impl Default for SqpSettings {
             backtrack: 0.5,
             min_step: 1e-10,
             second_order_correction: true,
+            watchdog: false,
             penalty_init: 1.0,
             qp: QpSettings::default(),
             parallel_evaluation: true,
