@@ -228,7 +228,8 @@ pub struct RunResult {
     pub tolerance: f64,
     /// Converged and within the tolerance of the known optimum (or converged where none is known).
     pub solved: bool,
-    /// Wall-clock seconds of the solve.
+    /// Wall-clock seconds of the SQP solve ([`Sqp::solve`]: the transcription and its workspaces are
+    /// built before the clock starts, as a peer's records should time its solver call alone).
     pub seconds: f64,
 }
 
