@@ -1133,27 +1133,46 @@ fn kinematic_boxes_add_no_duplicated_rows() {
             let kept = box_rows(&ph.boxes);
             fewer |= kept.iter().map(Vec::len).sum::<usize>() < 6 * ph.boxes.len();
             let all: Vec<([f64; 3], f64)> = ph.boxes.iter().flat_map(|b| b.rows()).collect();
-            let holds =
-                |rows: &[([f64; 3], f64)], c: &[f64; 3]| rows.iter().all(|(a, b)| a[0] * c[0] + a[1] * c[1] + a[2] * c[2] + b >= 0.0);
+            let holds = |rows: &[([f64; 3], f64)], c: &[f64; 3]| {
+                rows.iter()
+                    .all(|(a, b)| a[0] * c[0] + a[1] * c[1] + a[2] * c[2] + b >= 0.0)
+            };
             let kept: Vec<([f64; 3], f64)> = kept.into_iter().flatten().collect();
             // A grid around the feet's mean position, 2 cm apart, wide enough to leave every box.
             let n = ph.boxes.len().max(1) as f64;
             let mid: Vec<f64> = (0..3)
-                .map(|i| ph.boxes.iter().map(|b| b.frame.translation()[i]).sum::<f64>() / n)
+                .map(|i| {
+                    ph.boxes
+                        .iter()
+                        .map(|b| b.frame.translation()[i])
+                        .sum::<f64>()
+                        / n
+                })
                 .collect();
             let mut inside = 0;
             for ix in -30..=30 {
                 for iy in -30..=30 {
                     for iz in 0..=60 {
-                        let c = [mid[0] + 0.02 * ix as f64, mid[1] + 0.02 * iy as f64, mid[2] + 0.02 * iz as f64];
+                        let c = [
+                            mid[0] + 0.02 * ix as f64,
+                            mid[1] + 0.02 * iy as f64,
+                            mid[2] + 0.02 * iz as f64,
+                        ];
                         let (a, k) = (holds(&all, &c), holds(&kept, &c));
                         assert_eq!(a, k, "{name} phase {}: CoM {c:?}", ph.name);
                         inside += usize::from(a);
                     }
                 }
             }
-            assert!(ph.boxes.is_empty() || inside > 0, "{name} phase {}: the grid misses the boxes", ph.name);
+            assert!(
+                ph.boxes.is_empty() || inside > 0,
+                "{name} phase {}: the grid misses the boxes",
+                ph.name
+            );
         }
-        assert!(fewer, "{name}: a double support shares rows between the feet");
+        assert!(
+            fewer,
+            "{name}: a double support shares rows between the feet"
+        );
     }
 }
