@@ -78,8 +78,11 @@ pub struct CollisionObject {
     /// The shape.
     pub shape: SharedShape,
     local_aabb: Aabb,
-    /// Radius about the object's frame origin of a ball holding the shape (its local box's farthest
-    /// corner): a point of the shape moves at most `|dp| + radius |R' - R|` when the frame moves.
+    /// Centre of the shape's local box (object frame) and the radius of the ball about it that
+    /// holds the box: a point of the shape moves at most `|dc| + radius |R' - R|` when the frame
+    /// moves and the centre moves by `dc` (about the centre rather than the frame origin, which
+    /// often sits at the joint at one end of the link: half the rotation term for a long link).
+    center: [f64; 3],
     radius: f64,
     /// The vertices and edge graph of a mesh's hull (`None` for primitives).
     hull: Option<Arc<Hull>>,
@@ -133,37 +136,59 @@ pub struct CollisionData {
     aabbs: Vec<Aabb>,
     /// World placements of the objects in `f64` (for the hulls' own distance).
     frames: Vec<Placement>,
-    /// Per tested pair, the last distance known and where its objects were then.
+    /// Per object, an upper bound of the path length of its points since `data` was made: the sum
+    /// of the [`displacement`]s between its successive placements.
+    travel: Vec<f64>,
+    /// Per tested pair, the last distance known and how far its objects had travelled then.
     bounds: Vec<PairBound>,
+    /// Per tested pair of hulls, where the last GJK ended (the next one starts there).
+    warm: Vec<WarmStart>,
     /// The tested pair (index into [`CollisionModel::pairs`]) closest at the last
     /// [`CollisionModel::min_distance`].
     closest: Option<usize>,
 }
 
 /// A lower bound of a pair's distance at earlier placements of its two objects. The distance
-/// between two shapes shrinks at most by how far their points move, so after the objects moved by
-/// at most `da` and `db` (see [`displacement`]) the pair is still at least `distance - da - db`
+/// between two shapes shrinks at most by how far their points move, and a point moves no farther
+/// than the path it travels, so after the objects travelled `da` and `db` (sums of
+/// [`displacement`]s over the placements since) the pair is still at least `distance - da - db`
 /// apart: pairs whose bound stays above the distance of interest need no new GJK (the checks of
-/// consecutive samples of a motion reuse each other's distances).
+/// consecutive samples of a motion reuse each other's distances). Per-object path lengths make the
+/// test two subtractions per pair (a motion step checks hundreds of pairs and measures a few).
 #[derive(Clone, Copy, Debug)]
 struct PairBound {
-    /// Lower bound of the distance at `frames` (`-inf`: nothing known).
+    /// Lower bound of the distance when it was recorded (`-inf`: nothing known).
     distance: f64,
-    /// The placements of the pair's objects it holds at.
-    frames: [Placement; 2],
+    /// The objects' travel ([`CollisionData::travel`]) when it was recorded.
+    travel: [f64; 2],
+}
+
+/// Where a pair's last GJK ended: its separating direction (the first object's closest point less
+/// the second's; zero when unknown or touching) and the hull vertices of its last support points.
+/// Successive samples of a motion move the pair little, so GJK restarted there converges in a
+/// couple of iterations and the support hill climbs in a step or two.
+#[derive(Clone, Copy, Debug, Default)]
+struct WarmStart {
+    direction: [f64; 3],
+    vertices: [usize; 2],
 }
 
 /// Absolute allowance of a [`PairBound`] for rounding (m): the GJK distance is within `1e-12`
 /// relative of the hulls' and the motion bound's square root loses at most `1e-8` m on a 1 m shape.
 const BOUND_ROUNDING: f64 = 1e-7;
+/// Allowance per placement for the rounding of a [`displacement`]'s rotation term, per metre of
+/// radius: `sqrt(3 - tr)` loses up to `sqrt(1e-15)` when the trace is rounded (it is added to every
+/// step of an object's travel, where the one-off [`BOUND_ROUNDING`] would not cover thousands).
+const ROTATION_ROUNDING: f64 = 4e-8;
 /// Further allowance for parry's `f32` distances of primitives (m).
 const BOUND_F32: f64 = 1e-5;
 
-/// The farthest any point within `radius` of the frame origin moves when the frame goes from `from`
-/// to `to`: `|p' - p| + radius |R' - R|`, with the spectral norm `|R' - R| = 2 sin(θ/2) =
-/// sqrt(3 - tr(R' Rᵀ))` for the angle `θ` of the relative rotation.
-fn displacement(from: &Placement, to: &Placement, radius: f64) -> f64 {
-    let dp = spatial::sub(&to.translation, &from.translation);
+/// The farthest any point within `radius` of `center` (frame coordinates) moves when the frame goes
+/// from `from` to `to`: `|c' - c| + radius |R' - R|` for the centre's world positions `c`, `c'`,
+/// with the spectral norm `|R' - R| = 2 sin(θ/2) = sqrt(3 - tr(R' Rᵀ))` for the angle `θ` of the
+/// relative rotation.
+fn displacement(from: &Placement, to: &Placement, center: &[f64; 3], radius: f64) -> f64 {
+    let dp = spatial::sub(&to.act(center), &from.act(center));
     let mut tr = 0.0;
     for (a, b) in to.rotation.iter().zip(&from.rotation) {
         tr += a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -180,13 +205,15 @@ impl CollisionData {
             poses: vec![Pose::IDENTITY; n],
             aabbs: vec![Aabb::new_invalid(); n],
             frames: vec![Placement::identity(); n],
+            travel: vec![0.0; n],
             bounds: vec![
                 PairBound {
                     distance: f64::NEG_INFINITY,
-                    frames: [Placement::identity(); 2],
+                    travel: [0.0; 2],
                 };
                 cmodel.pairs.len()
             ],
+            warm: vec![WarmStart::default(); cmodel.pairs.len()],
             closest: None,
         }
     }
@@ -376,10 +403,23 @@ impl CollisionModel {
                 }
             };
             let local_aabb = shape.compute_local_aabb();
+            let (lo, hi) = (local_aabb.mins, local_aabb.maxs);
+            let center = [
+                0.5 * (f64::from(lo.x) + f64::from(hi.x)),
+                0.5 * (f64::from(lo.y) + f64::from(hi.y)),
+                0.5 * (f64::from(lo.z) + f64::from(hi.z)),
+            ];
             let radius = local_aabb
                 .vertices()
                 .iter()
-                .map(|v| f64::from(v.length()))
+                .map(|v| {
+                    let d = [
+                        f64::from(v.x) - center[0],
+                        f64::from(v.y) - center[1],
+                        f64::from(v.z) - center[2],
+                    ];
+                    spatial::dot(&d, &d).sqrt()
+                })
                 .fold(0.0, f64::max);
             objects.push(CollisionObject {
                 link: g.link.clone(),
@@ -387,6 +427,7 @@ impl CollisionModel {
                 placement,
                 shape,
                 local_aabb,
+                center,
                 radius,
                 hull,
             });
@@ -436,70 +477,122 @@ impl CollisionModel {
         q: &[f64],
     ) -> Result<(), ModelError> {
         forward_kinematics(model, &mut data.robot, q)?;
-        for (k, o) in self.objects.iter().enumerate() {
-            let pl = data.robot.body_placements[o.body].compose(&o.placement);
-            let pose = to_pose(&pl);
-            data.aabbs[k] = o.local_aabb.transform_by(&pose);
-            data.poses[k] = pose;
-            data.frames[k] = pl;
-        }
+        let CollisionData {
+            robot,
+            poses,
+            aabbs,
+            frames,
+            travel,
+            ..
+        } = data;
+        self.place_objects(&robot.body_placements, poses, aabbs, frames, travel);
         Ok(())
     }
 
     /// Places the objects from body placements in the world (those of a [`RobotData`] after
     /// forward kinematics), without running the kinematics again.
     pub fn place(&self, body_placements: &[Placement], data: &mut CollisionData) {
+        self.place_objects(
+            body_placements,
+            &mut data.poses,
+            &mut data.aabbs,
+            &mut data.frames,
+            &mut data.travel,
+        );
+    }
+
+    /// Places every object from the body placements and adds its displacement to its travel.
+    fn place_objects(
+        &self,
+        body_placements: &[Placement],
+        poses: &mut [Pose],
+        aabbs: &mut [Aabb],
+        frames: &mut [Placement],
+        travel: &mut [f64],
+    ) {
         for (k, o) in self.objects.iter().enumerate() {
             let pl = body_placements[o.body].compose(&o.placement);
             let pose = to_pose(&pl);
-            data.aabbs[k] = o.local_aabb.transform_by(&pose);
-            data.poses[k] = pose;
-            data.frames[k] = pl;
+            aabbs[k] = o.local_aabb.transform_by(&pose);
+            poses[k] = pose;
+            travel[k] +=
+                displacement(&frames[k], &pl, &o.center, o.radius) + ROTATION_ROUNDING * o.radius;
+            frames[k] = pl;
         }
     }
 
-    /// Distance and closest points of two placed convex hulls (mesh objects), by GJK in `f64`
-    /// ([`gjk`]) with support points by hill climbing on the hulls' edges ([`hull`]); `None` for
-    /// other shapes (parry's queries serve those).
+    /// Distance and closest points of the placed convex hulls (mesh objects) of pair `p`, by GJK
+    /// in `f64` ([`gjk`]) with support points by hill climbing on the hulls' edges ([`hull`]),
+    /// started where the pair's last GJK ended ([`WarmStart`]); `None` for other shapes (parry's
+    /// queries serve those).
     fn hull_distance(
         &self,
-        data: &CollisionData,
-        i: usize,
-        j: usize,
+        data: &mut CollisionData,
+        p: usize,
     ) -> Option<(f64, [f64; 3], [f64; 3])> {
+        let (i, j) = self.pairs[p];
         let (hi, hj) = (
             self.objects[i].hull.as_deref()?,
             self.objects[j].hull.as_deref()?,
         );
-        fn support<'a>(f: Placement, hull: &'a Hull) -> impl Fn(&[f64; 3]) -> [f64; 3] + 'a {
-            let rt = spatial::transpose(&f.rotation);
-            // GJK's successive directions are close: climb from the last answer.
-            let last = std::cell::Cell::new(0);
-            move |d: &[f64; 3]| {
+        /// A placed hull's support function, climbing from its last answer (GJK's successive
+        /// directions are close).
+        struct Support<'a> {
+            frame: Placement,
+            rt: [[f64; 3]; 3],
+            hull: &'a Hull,
+            last: std::cell::Cell<usize>,
+        }
+        impl Support<'_> {
+            fn at(&self, d: &[f64; 3]) -> [f64; 3] {
                 // Along d in the object's frame, then back to the world.
-                let k = hull.support(&spatial::mv(&rt, d), last.get());
-                last.set(k);
-                f.act(&hull.points()[k])
+                let k = self
+                    .hull
+                    .support(&spatial::mv(&self.rt, d), self.last.get());
+                self.last.set(k);
+                self.frame.act(&self.hull.points()[k])
             }
         }
-        let (ci, cj) = (data.frames[i].translation, data.frames[j].translation);
-        Some(gjk::distance(
-            support(data.frames[i], hi),
-            support(data.frames[j], hj),
-            [cj[0] - ci[0], cj[1] - ci[1], cj[2] - ci[2]],
-        ))
+        let warm = data.warm[p];
+        let (fi, fj) = (data.frames[i], data.frames[j]);
+        let (sa, sb) = (
+            Support {
+                frame: fi,
+                rt: spatial::transpose(&fi.rotation),
+                hull: hi,
+                last: std::cell::Cell::new(warm.vertices[0]),
+            },
+            Support {
+                frame: fj,
+                rt: spatial::transpose(&fj.rotation),
+                hull: hj,
+                last: std::cell::Cell::new(warm.vertices[1]),
+            },
+        );
+        let start = if warm.direction == [0.0; 3] {
+            let (ci, cj) = (fi.translation, fj.translation);
+            [cj[0] - ci[0], cj[1] - ci[1], cj[2] - ci[2]]
+        } else {
+            warm.direction
+        };
+        let (d, pa, pb) = gjk::distance(|x| sa.at(x), |x| sb.at(x), start);
+        data.warm[p] = WarmStart {
+            direction: if d > 0.0 {
+                spatial::sub(&pa, &pb)
+            } else {
+                warm.direction
+            },
+            vertices: [sa.last.get(), sb.last.get()],
+        };
+        Some((d, pa, pb))
     }
 
     /// The lower bound of pair `p`'s distance now from its last known distance (`-inf` without one).
     fn bound_now(&self, data: &CollisionData, p: usize) -> f64 {
         let b = &data.bounds[p];
-        if b.distance == f64::NEG_INFINITY {
-            return b.distance;
-        }
         let (i, j) = self.pairs[p];
-        b.distance
-            - displacement(&b.frames[0], &data.frames[i], self.objects[i].radius)
-            - displacement(&b.frames[1], &data.frames[j], self.objects[j].radius)
+        // -inf (nothing known) stays -inf.
+        b.distance - (data.travel[i] - b.travel[0]) - (data.travel[j] - b.travel[1])
     }
 
     /// Records `distance`, a lower bound of pair `p`'s distance at the current placements.
@@ -507,7 +600,7 @@ impl CollisionModel {
         let (i, j) = self.pairs[p];
         data.bounds[p] = PairBound {
             distance,
-            frames: [data.frames[i], data.frames[j]],
+            travel: [data.travel[i], data.travel[j]],
         };
     }
 
@@ -515,7 +608,7 @@ impl CollisionModel {
     /// for a shape pair parry does not support: counted as touching), recorded for later bounds.
     fn pair_distance(&self, data: &mut CollisionData, p: usize) -> f64 {
         let (i, j) = self.pairs[p];
-        let (d, allowance) = match self.hull_distance(data, i, j) {
+        let (d, allowance) = match self.hull_distance(data, p) {
             Some((d, _, _)) => (d, BOUND_ROUNDING),
             None => (
                 parry3d::query::distance(
@@ -563,7 +656,7 @@ impl CollisionModel {
                 }
                 continue;
             }
-            let hull = self.hull_distance(data, i, j);
+            let hull = self.hull_distance(data, pi);
             if let Some((d, _, _)) = hull {
                 self.record(data, pi, d - BOUND_ROUNDING);
                 if d >= margin {
@@ -593,8 +686,9 @@ impl CollisionModel {
                         m,
                     ) else {
                         if hull.is_none() {
-                            // Farther than the prediction distance.
-                            self.record(data, pi, margin - BOUND_F32);
+                            // Farther than the prediction distance: by how much (recorded), so that
+                            // the next calls skip the pair until its objects travel that far.
+                            self.pair_distance(data, pi);
                         }
                         continue;
                     };
@@ -802,9 +896,13 @@ mod tests {
     fn reused_distance_bounds_give_the_full_pass_results() {
         // Along a motion sampled at 200 Hz that swings every joint over much of its range (pairs
         // come close, touch and part), the queries with one reused `CollisionData` (which skip pairs
-        // by their earlier distances less the objects' motion) return what a fresh one (every pair
-        // by its bounding boxes and GJK) does: the same minimum distance and pair, the same
-        // proximities. Exactly equal: a pair measured by both is measured by the same computation.
+        // by their earlier distances less the objects' travel, and start GJK where the pair's last
+        // one ended) return what a fresh one (every pair by its bounding boxes and a cold GJK) does:
+        // the same minimum distance and pair, the same proximities. To 1e-9 m on distances and 1e-5
+        // on normals, not bit for bit: GJK stops within 1e-12 |v|² of the hulls' distance from either
+        // start, so the distances agree to ~1e-12 m and the separating directions to ~1.5e-6 rad
+        // (|v - v*|² <= |v|² - |v*|²); the closest points themselves are not unique (parallel faces)
+        // and are not compared.
         for m in talos_models() {
             let cm = CollisionModel::new(&m, &CollisionSettings::default()).unwrap();
             let mut reused = CollisionData::new(&m, &cm);
@@ -831,7 +929,11 @@ mod tests {
                 let mut fresh = CollisionData::new(&m, &cm);
                 let a = cm.min_distance(&m, &mut reused, &q).unwrap().unwrap();
                 let b = cm.min_distance(&m, &mut fresh, &q).unwrap().unwrap();
-                assert_eq!(a.0, b.0, "{} t = {t}: min distance", m.name);
+                assert!(
+                    (a.0 - b.0).abs() <= 1e-9,
+                    "{} t = {t}: min distance",
+                    m.name
+                );
                 if a.0 <= 0.0 {
                     touching += 1;
                 }
@@ -840,7 +942,22 @@ mod tests {
                 cm.update(&m, &mut fresh, &q).unwrap();
                 cm.proximities(&mut reused, margin, &mut near);
                 cm.proximities(&mut fresh, margin, &mut near_full);
-                assert_eq!(near, near_full, "{} t = {t}: proximities", m.name);
+                assert_eq!(
+                    near.len(),
+                    near_full.len(),
+                    "{} t = {t}: proximities",
+                    m.name
+                );
+                for p in &near {
+                    let f = near_full
+                        .iter()
+                        .find(|f| f.objects == p.objects)
+                        .unwrap_or_else(|| panic!("{} t = {t}: {:?} only reused", m.name, p));
+                    assert!((p.distance - f.distance).abs() <= 1e-9, "{p:?} vs {f:?}");
+                    for k in 0..3 {
+                        assert!((p.normal[k] - f.normal[k]).abs() <= 1e-5, "{p:?} vs {f:?}");
+                    }
+                }
                 close += near.len();
             }
             eprintln!(
@@ -893,8 +1010,8 @@ mod tests {
                 *x = x.clamp(lo, hi);
             }
             cm.update(&m, &mut cd, &q).unwrap();
-            for &(i, j) in &cm.pairs {
-                let Some((d, _, _)) = cm.hull_distance(&cd, i, j) else {
+            for (p, &(i, j)) in cm.pairs.iter().enumerate() {
+                let Some((d, _, _)) = cm.hull_distance(&mut cd, p) else {
                     continue;
                 };
                 if d <= 0.0 || d > 0.03 {

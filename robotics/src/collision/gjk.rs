@@ -26,12 +26,15 @@ struct Vertex {
 }
 
 /// The point of `conv(simplex)` closest to the origin: its barycentric coordinates (the vertices
-/// with positive weight are kept in `simplex`), by trying every face and keeping the nearest whose
-/// affine closest point lies inside it.
+/// with positive weight are kept in `simplex`), by trying every face that holds the vertex just
+/// added (the last) and keeping the nearest whose affine closest point lies inside it. The faces
+/// without it are faces of the previous simplex, no closer than its closest point (the previous
+/// estimate): GJK stops when no face with the new vertex improves on that.
 #[allow(clippy::needless_range_loop)]
 fn closest(simplex: &mut [Vertex; 4], n: &mut usize) -> (V, [f64; 4]) {
     let mut best: Option<(f64, u8, [f64; 4])> = None;
-    for mask in 1u8..(1 << *n) {
+    let newest = 1u8 << (*n - 1);
+    for mask in (1u8..(1 << *n)).filter(|m| m & newest != 0) {
         let idx: [usize; 4] = {
             let mut v = [0; 4];
             let mut k = 0;
@@ -175,11 +178,14 @@ pub(crate) fn distance(
         if vv - dot(&v, &w.w) <= 1e-12 * vv || simplex[..n].iter().any(|s| s.w == w.w) {
             break;
         }
+        let previous = (simplex, n);
         simplex[n] = w;
         n += 1;
         let (nv, nl) = closest(&mut simplex, &mut n);
         if dot(&nv, &nv) >= vv {
-            // No progress (rounding): keep the previous estimate.
+            // No progress (rounding): keep the previous estimate and its simplex (the closest
+            // points are its weights on its vertices).
+            (simplex, n) = previous;
             break;
         }
         v = nv;
