@@ -314,8 +314,8 @@ impl HierarchicalQp {
                 }
             }
             let b = &self.b[k][..m];
-            for (i, (res, bi)) in ws.res[..m].iter_mut().zip(b).enumerate() {
-                *res = bi - sparse.row_dot(i, &self.x[..n]);
+            for i in 0..m {
+                ws.res[i] = b[i] - sparse.row_dot(i, &self.x[..n]);
             }
             ws.y[..r].fill(0.0);
             for &(i, _) in &ws.active {
@@ -800,7 +800,9 @@ mod tests {
             lo[i] = -w + 0.1 * g.next();
             hi[i] = w;
         }
-        lo[nv..n].fill(0.0);
+        for i in nv..n {
+            lo[i] = 0.0;
+        }
         h
     }
 
