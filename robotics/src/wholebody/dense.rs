@@ -1,8 +1,6 @@
-//! The dense kernels of the hierarchical QP, on faer with workspaces sized once: a Householder QR of
-//! a column span (with column pivoting when the span may be rank deficient) kept in factored form,
-//! so that `Q` multiplies matrices and vectors without being formed (the orthogonal complement of
-//! the span is `Q`'s trailing columns), and damped least squares by Cholesky of the smaller Gram
-//! matrix.
+//! The two dense kernels of the hierarchical QP, on faer with workspaces sized once: an orthonormal
+//! basis of the orthogonal complement of a column span (Householder QR, with column pivoting when
+//! the span may be rank deficient), and damped least squares by Cholesky of the smaller Gram matrix.
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt;
 use faer::linalg::householder;
@@ -20,8 +18,6 @@ pub(crate) struct Dense {
     perm_inv: Vec<usize>,
     gram: Mat<f64>,
     stack: MemBuffer,
-    /// Rows and reflectors of the last [`Dense::factor`].
-    factored: (usize, usize),
 }
 
 impl std::fmt::Debug for Dense {
@@ -45,24 +41,18 @@ impl Dense {
     pub(crate) fn new(cap_rows: usize, cap_cols: usize) -> Self {
         let (r, c) = (cap_rows.max(1), cap_cols.max(1));
         let g = r.max(c);
-        // The reflectors in one block: applying them is then three small matrix products, not one
-        // pass per reflector.
-        let bs = r.min(c);
         let req = StackReq::any_of(&[
             col_pivoting::factor::qr_in_place_scratch::<usize, f64>(
                 r,
                 c,
-                bs,
+                1,
                 Par::Seq,
                 Default::default(),
             ),
-            no_pivoting::factor::qr_in_place_scratch::<f64>(r, c, bs, Par::Seq, Default::default()),
+            no_pivoting::factor::qr_in_place_scratch::<f64>(r, c, 1, Par::Seq, Default::default()),
             householder::apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(
-                r, bs, g,
+                r, 1, r,
             ),
-            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<
-                f64,
-            >(r, bs, g),
             llt::factor::cholesky_in_place_scratch::<f64>(g, Par::Seq, Default::default()),
             llt::solve::solve_in_place_scratch::<f64>(g, 1, Par::Seq),
         ]);
@@ -70,33 +60,40 @@ impl Dense {
             cap_rows: r,
             cap_cols: c,
             qr: Mat::zeros(r, c),
-            coeff: Mat::zeros(bs, bs),
+            coeff: Mat::zeros(1, r.min(c)),
             perm: vec![0; c],
             perm_inv: vec![0; c],
             gram: Mat::zeros(g, g),
             stack: MemBuffer::new(req),
-            factored: (0, 0),
         }
     }
 
-    /// Householder QR `a P = Q R` of `a` (`r x m`), kept for [`Self::apply_q`],
-    /// [`Self::apply_qt`], [`Self::apply_q_right`] and [`Self::solve_r`]. Returns the rank: with
-    /// `pivoting`, the columns whose pivot is above `tol` times the largest (a rank-revealing QR,
-    /// the first `rank` columns of `Q` span `a`'s columns); without, `a` must have independent
-    /// columns (`P = I`) and the rank is `min(r, m)`.
-    pub(crate) fn factor(&mut self, a: MatRef<'_, f64>, pivoting: bool, tol: f64) -> usize {
+    /// Writes into `out` (`r x (r - rank)`, its leading columns) an orthonormal basis of the
+    /// orthogonal complement of the span of the columns of `a` (`r x m`) and returns the rank. With
+    /// `pivoting`, columns whose pivot falls below `tol` times the largest are taken as dependent (a
+    /// rank-revealing QR); without, `a` must have independent columns (the rank is `m`).
+    pub(crate) fn complement(
+        &mut self,
+        a: MatRef<'_, f64>,
+        pivoting: bool,
+        tol: f64,
+        mut out: MatMut<'_, f64>,
+    ) -> usize {
         let (r, m) = (a.nrows(), a.ncols());
         debug_assert!(r <= self.cap_rows && m <= self.cap_cols);
-        let k = r.min(m);
-        self.factored = (r, k);
-        if k == 0 {
+        if m == 0 {
+            out.rb_mut().submatrix_mut(0, 0, r, r).fill(0.0);
+            for i in 0..r {
+                out[(i, i)] = 1.0;
+            }
             return 0;
         }
+        let k = r.min(m);
         let mut qr = self.qr.as_mut().submatrix_mut(0, 0, r, m);
         qr.copy_from(a);
-        let mut coeff = self.coeff.as_mut().submatrix_mut(0, 0, k, k);
+        let mut coeff = self.coeff.as_mut().submatrix_mut(0, 0, 1, k);
         let stack = MemStack::new(&mut self.stack);
-        if pivoting {
+        let rank = if pivoting {
             col_pivoting::factor::qr_in_place(
                 qr.rb_mut(),
                 coeff.rb_mut(),
@@ -121,93 +118,21 @@ impl Dense {
                 Default::default(),
             );
             k
-        }
-    }
-
-    /// `mat <- Q mat` for the last [`Self::factor`] (`mat` has its `r` rows).
-    pub(crate) fn apply_q(&mut self, mat: MatMut<'_, f64>) {
-        let (r, k) = self.factored;
-        if k == 0 {
-            return;
-        }
-        householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(
-            self.qr.as_ref().submatrix(0, 0, r, k),
-            self.coeff.as_ref().submatrix(0, 0, k, k),
-            Conj::No,
-            mat,
-            Par::Seq,
-            MemStack::new(&mut self.stack),
-        );
-    }
-
-    /// `mat <- Qᵀ mat` for the last [`Self::factor`] (`mat` has its `r` rows).
-    pub(crate) fn apply_qt(&mut self, mat: MatMut<'_, f64>) {
-        let (r, k) = self.factored;
-        if k == 0 {
-            return;
-        }
-        householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
-            self.qr.as_ref().submatrix(0, 0, r, k),
-            self.coeff.as_ref().submatrix(0, 0, k, k),
-            Conj::No,
-            mat,
-            Par::Seq,
-            MemStack::new(&mut self.stack),
-        );
-    }
-
-    /// `mat <- mat Q` for the last [`Self::factor`] (`mat` has `r` columns).
-    pub(crate) fn apply_q_right(&mut self, mat: MatMut<'_, f64>) {
-        let (r, k) = self.factored;
-        if k == 0 {
-            return;
-        }
-        householder::apply_block_householder_sequence_on_the_right_in_place_with_conj(
-            self.qr.as_ref().submatrix(0, 0, r, k),
-            self.coeff.as_ref().submatrix(0, 0, k, k),
-            Conj::No,
-            mat,
-            Par::Seq,
-            MemStack::new(&mut self.stack),
-        );
-    }
-
-    /// Solves `R[..p, ..p] s = rhs` in place (`p = rhs.len()` at most the rank of the last
-    /// unpivoted [`Self::factor`]). Returns `false` on a zero pivot.
-    pub(crate) fn solve_r(&self, rhs: &mut [f64]) -> bool {
-        let p = rhs.len();
-        for i in (0..p).rev() {
-            let d = self.qr[(i, i)];
-            if d == 0.0 || !d.is_finite() {
-                return false;
-            }
-            let s: f64 = (i + 1..p).map(|j| self.qr[(i, j)] * rhs[j]).sum();
-            rhs[i] = (rhs[i] - s) / d;
-        }
-        true
-    }
-
-    /// Writes into `out` (`r x (r - rank)`, its leading columns) an orthonormal basis of the
-    /// orthogonal complement of the span of the columns of `a` (`r x m`) and returns the rank. With
-    /// `pivoting`, columns whose pivot falls below `tol` times the largest are taken as dependent (a
-    /// rank-revealing QR); without, `a` must have independent columns (the rank is `m`).
-    #[cfg(test)]
-    pub(crate) fn complement(
-        &mut self,
-        a: MatRef<'_, f64>,
-        pivoting: bool,
-        tol: f64,
-        mut out: MatMut<'_, f64>,
-    ) -> usize {
-        let r = a.nrows();
-        let rank = self.factor(a, pivoting, tol);
+        };
         let free = r - rank;
-        let mut e = out.rb_mut().submatrix_mut(0, 0, r, free);
+        let mut e = out.submatrix_mut(0, 0, r, free);
         e.fill(0.0);
         for j in 0..free {
             e[(rank + j, j)] = 1.0;
         }
-        self.apply_q(e);
+        householder::apply_block_householder_sequence_on_the_left_in_place_with_conj(
+            self.qr.as_ref().submatrix(0, 0, r, k),
+            self.coeff.as_ref().submatrix(0, 0, 1, k),
+            Conj::No,
+            e,
+            Par::Seq,
+            MemStack::new(&mut self.stack),
+        );
         rank
     }
 

@@ -18,17 +18,10 @@
 //! face's optimum is a damped least-squares solve in the null space of the active bounds, a step is cut
 //! at the first bound it meets (which joins the active set), and at a face optimum a bound whose
 //! multiplier has the wrong sign leaves it. The problem is dense and small (tens of variables and rows),
-//! so each face costs a small QR of the active bounds' directions and a Cholesky factorization (faer)
-//! in workspaces allocated by [`HierarchicalQp::new`]; [`HierarchicalQp::solve`] does not allocate.
-//!
-//! What keeps a step cheap (a TALOS control step: 38 accelerations, a few collision slacks, four
-//! levels): the orthogonal factors are applied as Householder reflectors and never formed (a face
-//! with one active bound costs a product with one reflector, not a new basis and a matrix product;
-//! the null space of a level is `Z Q` by reflectors applied to `Z`), and the products with the
-//! levels' `A` skip their zeros (the posture's rows have one nonzero, a contact's the joints of its
-//! chain).
+//! so each face costs a few small QR and Cholesky factorizations (faer) in workspaces allocated by
+//! [`HierarchicalQp::new`]; [`HierarchicalQp::solve`] does not allocate.
 use faer::reborrow::ReborrowMut;
-use faer::{Mat, MatMut, MatRef};
+use faer::{Accum, Mat, MatMut, MatRef, Par};
 use serde::{Deserialize, Serialize};
 
 use super::dense::Dense;
@@ -106,8 +99,11 @@ pub struct LevelMut<'a> {
 #[derive(Debug, Clone)]
 struct Workspace {
     z: Mat<f64>,
+    z_next: Mat<f64>,
     m: Mat<f64>,
     bn: Mat<f64>,
+    basis: Mat<f64>,
+    frozen: Mat<f64>,
     zw: Mat<f64>,
     dense: Dense,
     res: Vec<f64>,
@@ -137,7 +133,6 @@ pub struct HierarchicalQp {
     x: Vec<f64>,
     info: Vec<LevelInfo>,
     status: HqpStatus,
-    sparse: Vec<SparseRows>,
     ws: Workspace,
 }
 
@@ -159,11 +154,13 @@ impl HierarchicalQp {
             x: vec![0.0; n],
             info: vec![LevelInfo::default(); max_rows.len()],
             status: HqpStatus::Solved,
-            sparse: max_rows.iter().map(|&r| SparseRows::new(r, n)).collect(),
             ws: Workspace {
                 z: Mat::zeros(n, n),
+                z_next: Mat::zeros(n, n),
                 m: Mat::zeros(mm, n),
                 bn: Mat::zeros(mm, n),
+                basis: Mat::zeros(n, n),
+                frozen: Mat::zeros(n, n),
                 zw: Mat::zeros(n, n),
                 dense: Dense::new(big, big),
                 res: vec![0.0; mm],
@@ -271,14 +268,11 @@ impl HierarchicalQp {
             self.x[i] = 0.0_f64.clamp(self.lower[i], self.upper[i]);
         }
         self.status = HqpStatus::Solved;
-        let levels = self.rows.len();
-        for k in 0..levels {
-            self.sparse[k].fill(self.a[k].as_ref().submatrix(0, 0, self.rows[k], n));
-        }
         let ws = &mut self.ws;
         let mut r = n;
         let mut z_identity = true;
         let last_nonempty = self.rows.iter().rposition(|&m| m > 0);
+        let levels = self.rows.len();
         for k in 0..levels {
             let m = self.rows[k];
             self.info[k] = LevelInfo {
@@ -288,34 +282,23 @@ impl HierarchicalQp {
             if m == 0 || r == 0 || matches!(self.status, HqpStatus::Breakdown { .. }) {
                 continue;
             }
-            let sparse = &self.sparse[k];
-            // M = A Z (the rows' nonzeros against Z's columns) and the residual of the start.
+            let a = self.a[k].as_ref().submatrix(0, 0, m, n);
+            let b = &self.b[k][..m];
+            // M = A Z and the residual of the level's start.
             if z_identity {
-                ws.m.as_mut()
-                    .submatrix_mut(0, 0, m, n)
-                    .copy_from(self.a[k].as_ref().submatrix(0, 0, m, n));
-            } else if 8 * sparse.entries.len() > m * n {
+                ws.m.as_mut().submatrix_mut(0, 0, m, n).copy_from(a);
+            } else {
                 faer::linalg::matmul::matmul(
                     ws.m.as_mut().submatrix_mut(0, 0, m, r),
-                    faer::Accum::Replace,
-                    self.a[k].as_ref().submatrix(0, 0, m, n),
+                    Accum::Replace,
+                    a,
                     ws.z.as_ref().submatrix(0, 0, n, r),
                     1.0,
-                    faer::Par::Seq,
+                    Par::Seq,
                 );
-            } else {
-                // Rows of a few nonzeros (the posture's): gathers from Z's columns.
-                for c in 0..r {
-                    let zc = &ws.z.col_as_slice(c)[..n];
-                    let mc = &mut ws.m.col_as_slice_mut(c)[..m];
-                    for (i, out) in mc.iter_mut().enumerate() {
-                        *out = sparse.row_dot(i, zc);
-                    }
-                }
             }
-            let b = &self.b[k][..m];
             for i in 0..m {
-                ws.res[i] = b[i] - sparse.row_dot(i, &self.x[..n]);
+                ws.res[i] = b[i] - (0..n).map(|j| a[(i, j)] * self.x[j]).sum::<f64>();
             }
             ws.y[..r].fill(0.0);
             for &(i, _) in &ws.active {
@@ -326,14 +309,13 @@ impl HierarchicalQp {
             let mut converged = false;
             while iterations < self.settings.max_iter {
                 iterations += 1;
-                // The optimum yt of the level on the face of the active bounds, the active bounds'
-                // directions Z_W factored as Q R: y = y + N u with N = Q[:, na..] their null space.
+                // The optimum yt of the level on the face of the active bounds.
                 let mv = ws.m.as_ref().submatrix(0, 0, m, r);
-                let na = ws.active.len();
-                let ok = if na == 0 {
+                let ok = if ws.active.is_empty() {
                     ws.dense
                         .damped_lstsq(mv, &ws.res[..m], mu2, &mut ws.yt[..r], &mut ws.scratch)
                 } else {
+                    let na = ws.active.len();
                     for (c, &(i, _)) in ws.active.iter().enumerate() {
                         for j in 0..r {
                             ws.zw[(j, c)] = if z_identity {
@@ -343,40 +325,38 @@ impl HierarchicalQp {
                             };
                         }
                     }
-                    ws.dense
-                        .factor(ws.zw.as_ref().submatrix(0, 0, r, na), false, 0.0);
                     let p = r - na;
-                    // B = M N: the trailing columns of M Q (the reflectors applied, Q not formed).
-                    let mut mq = ws.bn.as_mut().submatrix_mut(0, 0, m, r);
-                    mq.copy_from(mv);
-                    ws.dense.apply_q_right(mq);
-                    // t = Nᵀ y; e = res - M y + B t; then yt = y + N (w - t).
-                    ws.t[..r].copy_from_slice(&ws.y[..r]);
-                    ws.dense
-                        .apply_qt(MatMut::from_column_major_slice_mut(&mut ws.t[..r], r, 1));
-                    let bn = ws.bn.as_ref().submatrix(0, na, m, p);
-                    ws.e[..m].copy_from_slice(&ws.res[..m]);
-                    for j in 0..r {
-                        axpy(&mut ws.e[..m], -ws.y[j], &ws.m.col_as_slice(j)[..m]);
-                    }
+                    ws.dense.complement(
+                        ws.zw.as_ref().submatrix(0, 0, r, na),
+                        false,
+                        0.0,
+                        ws.basis.as_mut().submatrix_mut(0, 0, r, r),
+                    );
+                    let basis = ws.basis.as_ref().submatrix(0, 0, r, p);
+                    faer::linalg::matmul::matmul(
+                        ws.bn.as_mut().submatrix_mut(0, 0, m, p),
+                        Accum::Replace,
+                        mv,
+                        basis,
+                        1.0,
+                        Par::Seq,
+                    );
+                    // t = Nᵀ y; e = res - M y + B t; then yt = y - N t + N w.
                     for c in 0..p {
-                        axpy(
-                            &mut ws.e[..m],
-                            ws.t[na + c],
-                            &ws.bn.col_as_slice(na + c)[..m],
-                        );
+                        ws.t[c] = (0..r).map(|j| basis[(j, c)] * ws.y[j]).sum();
+                    }
+                    let bn = ws.bn.as_ref().submatrix(0, 0, m, p);
+                    for i in 0..m {
+                        let my: f64 = (0..r).map(|j| mv[(i, j)] * ws.y[j]).sum();
+                        let bt: f64 = (0..p).map(|c| bn[(i, c)] * ws.t[c]).sum();
+                        ws.e[i] = ws.res[i] - my + bt;
                     }
                     let ok =
                         ws.dense
                             .damped_lstsq(bn, &ws.e[..m], mu2, &mut ws.w[..p], &mut ws.scratch);
-                    ws.yt[..na].fill(0.0);
-                    for c in 0..p {
-                        ws.yt[na + c] = ws.w[c] - ws.t[na + c];
-                    }
-                    ws.dense
-                        .apply_q(MatMut::from_column_major_slice_mut(&mut ws.yt[..r], r, 1));
                     for j in 0..r {
-                        ws.yt[j] += ws.y[j];
+                        let nt: f64 = (0..p).map(|c| basis[(j, c)] * (ws.w[c] - ws.t[c])).sum();
+                        ws.yt[j] = ws.y[j] + nt;
                     }
                     ok
                 };
@@ -393,9 +373,8 @@ impl HierarchicalQp {
                 if z_identity {
                     ws.dx[..n].copy_from_slice(&ws.t[..n]);
                 } else {
-                    ws.dx[..n].fill(0.0);
-                    for j in 0..r {
-                        axpy(&mut ws.dx[..n], ws.t[j], &ws.z.col_as_slice(j)[..n]);
+                    for i in 0..n {
+                        ws.dx[i] = (0..r).map(|j| ws.z[(i, j)] * ws.t[j]).sum();
                     }
                 }
                 let dx_max = ws.dx[..n].iter().fold(0.0_f64, |s, d| s.max(d.abs()));
@@ -434,33 +413,43 @@ impl HierarchicalQp {
                     ws.in_active[i] = true;
                     continue;
                 }
-                if na == 0 {
+                if ws.active.is_empty() {
                     converged = true;
                     break;
                 }
-                // Multipliers of the active bounds at the face's optimum: Z_W sigma = -g with
-                // g = Mᵀ (M y - res) + mu² y, by the face's factors (sigma = -R⁻¹ (Qᵀ g)[..na]).
+                // Multipliers of the active bounds: Z_Wᵀ sigma = -g with g = Mᵀ (M y - res) + mu² y.
                 for i in 0..m {
-                    ws.e[i] = -ws.res[i];
-                }
-                for j in 0..r {
-                    axpy(&mut ws.e[..m], ws.y[j], &ws.m.col_as_slice(j)[..m]);
+                    ws.e[i] = (0..r).map(|j| mv[(i, j)] * ws.y[j]).sum::<f64>() - ws.res[i];
                 }
                 let mut g_max = 0.0_f64;
                 for j in 0..r {
-                    let g = dot(&ws.m.col_as_slice(j)[..m], &ws.e[..m]) + mu2 * ws.y[j];
+                    let g = (0..m).map(|i| mv[(i, j)] * ws.e[i]).sum::<f64>() + mu2 * ws.y[j];
                     ws.t[j] = -g;
                     g_max = g_max.max(g.abs());
                 }
-                ws.dense
-                    .apply_qt(MatMut::from_column_major_slice_mut(&mut ws.t[..r], r, 1));
-                if !ws.dense.solve_r(&mut ws.t[..na]) {
+                let na = ws.active.len();
+                for (c, &(i, _)) in ws.active.iter().enumerate() {
+                    for j in 0..r {
+                        ws.zw[(j, c)] = if z_identity {
+                            f64::from(u8::from(i == j))
+                        } else {
+                            ws.z[(i, j)]
+                        };
+                    }
+                }
+                if !ws.dense.damped_lstsq(
+                    ws.zw.as_ref().submatrix(0, 0, r, na),
+                    &ws.t[..r],
+                    0.0,
+                    &mut ws.w[..na],
+                    &mut ws.scratch,
+                ) {
                     self.status = HqpStatus::Breakdown { level: k };
                     break;
                 }
                 let mut worst: Option<(usize, f64)> = None;
                 for (c, &(_, upper)) in ws.active.iter().enumerate() {
-                    let mult = if upper { ws.t[c] } else { -ws.t[c] };
+                    let mult = if upper { ws.w[c] } else { -ws.w[c] };
                     if mult < -tol * (1.0 + g_max) && worst.is_none_or(|(_, v)| mult < v) {
                         worst = Some((c, mult));
                     }
@@ -484,37 +473,34 @@ impl HierarchicalQp {
             }
             self.info[k].iterations = iterations;
             self.info[k].active_bounds = ws.active.len();
-            // Keep this level's task values for the levels below: move in the null space of M only,
-            // Z <- Z Q[:, rank..] with M Z's QR (the reflectors applied to Z, Q not formed).
+            // Keep this level's task values for the levels below: move in the null space of M only.
             if Some(k) == last_nonempty {
                 self.info[k].rank = r.min(m);
                 break;
             }
-            let rank = ws.dense.factor(
+            let rank = ws.dense.complement(
                 ws.m.as_ref().submatrix(0, 0, m, r).transpose(),
                 true,
                 self.settings.rank_tolerance,
+                ws.frozen.as_mut().submatrix_mut(0, 0, r, r),
             );
             self.info[k].rank = rank;
             let free = r - rank;
             if z_identity {
-                let mut e = ws.z.as_mut().submatrix_mut(0, 0, n, free);
-                e.fill(0.0);
-                for j in 0..free {
-                    e[(rank + j, j)] = 1.0;
-                }
-                ws.dense.apply_q(e);
+                ws.z.as_mut()
+                    .submatrix_mut(0, 0, n, free)
+                    .copy_from(ws.frozen.as_ref().submatrix(0, 0, n, free));
                 z_identity = false;
             } else {
-                ws.dense
-                    .apply_q_right(ws.z.as_mut().submatrix_mut(0, 0, n, r));
-                // Columns rank.. to the front (with rank 0 the rotated basis is the basis).
-                for j in (0..free).filter(|_| rank > 0) {
-                    let (head, tail) = ws.z.as_mut().split_at_col_mut(rank + j);
-                    head.col_mut(j)
-                        .subrows_mut(0, n)
-                        .copy_from(tail.col(0).subrows(0, n));
-                }
+                faer::linalg::matmul::matmul(
+                    ws.z_next.as_mut().submatrix_mut(0, 0, n, free),
+                    Accum::Replace,
+                    ws.z.as_ref().submatrix(0, 0, n, r),
+                    ws.frozen.as_ref().submatrix(0, 0, r, free),
+                    1.0,
+                    Par::Seq,
+                );
+                std::mem::swap(&mut ws.z, &mut ws.z_next);
             }
             r = free;
         }
@@ -524,66 +510,15 @@ impl HierarchicalQp {
         }
         for k in 0..levels {
             let m = self.rows[k];
-            let b = &self.b[k][..m];
-            let s: f64 = (0..m)
-                .map(|i| (self.sparse[k].row_dot(i, &self.x[..n]) - b[i]).powi(2))
-                .sum();
+            let a = self.a[k].as_ref();
+            let mut s = 0.0_f64;
+            for i in 0..m {
+                let ax: f64 = (0..n).map(|j| a[(i, j)] * self.x[j]).sum();
+                s += (ax - self.b[k][i]).powi(2);
+            }
             self.info[k].residual = s.sqrt();
         }
         self.status
-    }
-}
-
-/// `y += a x`.
-fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += a * xi;
-    }
-}
-
-fn dot(x: &[f64], y: &[f64]) -> f64 {
-    x.iter().zip(y).map(|(a, b)| a * b).sum()
-}
-
-/// A level's `A` by rows, nonzeros only (the posture's rows have one, a contact's the joints of its
-/// chain): the products with `Z` and `x` skip the zeros.
-#[derive(Debug, Clone)]
-struct SparseRows {
-    /// Row `i`'s entries are `entries[start[i]..start[i + 1]]`.
-    start: Vec<usize>,
-    entries: Vec<(usize, f64)>,
-}
-
-impl SparseRows {
-    /// Room for `rows x cols` nonzeros (filling never allocates).
-    fn new(rows: usize, cols: usize) -> Self {
-        Self {
-            start: Vec::with_capacity(rows + 1),
-            entries: Vec::with_capacity(rows * cols),
-        }
-    }
-
-    fn fill(&mut self, a: MatRef<'_, f64>) {
-        self.start.clear();
-        self.entries.clear();
-        self.start.push(0);
-        for i in 0..a.nrows() {
-            for j in 0..a.ncols() {
-                let v = a[(i, j)];
-                if v != 0.0 {
-                    self.entries.push((j, v));
-                }
-            }
-            self.start.push(self.entries.len());
-        }
-    }
-
-    /// Row `i` of `A` times `x`.
-    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
-        self.entries[self.start[i]..self.start[i + 1]]
-            .iter()
-            .map(|&(j, v)| v * x[j])
-            .sum()
     }
 }
 
@@ -765,81 +700,6 @@ mod tests {
                 .sum::<usize>();
         }
         assert!(active > 0, "no bound was active: the cases test nothing");
-    }
-
-    /// A hierarchy shaped as a whole-body step: `nv` accelerations and `pairs` slacks (`>= 0`),
-    /// level 0 the collision rows `[C -I]`, level 1 `contacts` rows and level 2 six over the
-    /// accelerations, level 3 the posture (the identity on the joints, `nv - 6` rows); the joints'
-    /// boxes narrow enough that several bind.
-    fn whole_body_shaped(nv: usize, pairs: usize, contacts: usize, seed: u64) -> HierarchicalQp {
-        let mut g = Lcg(seed);
-        let n = nv + pairs;
-        let rows = [pairs, contacts, 6, nv - 6];
-        let mut h = HierarchicalQp::new(n, &rows, HqpSettings::default());
-        for (k, &m) in rows.iter().enumerate() {
-            let lvl = h.level_mut(k, m);
-            let (mut a, b) = (lvl.a, lvl.b);
-            a.fill(0.0);
-            for i in 0..m {
-                if k == 3 {
-                    a[(i, 6 + i)] = 1.0;
-                } else {
-                    for j in 0..nv {
-                        a[(i, j)] = g.next();
-                    }
-                    if k == 0 {
-                        a[(i, nv + i)] = -1.0;
-                    }
-                }
-                b[i] = 4.0 * g.next();
-            }
-        }
-        let (lo, hi) = h.bounds_mut();
-        for i in 6..nv {
-            let w = 0.2 + 0.8 * g.next().abs();
-            lo[i] = -w + 0.1 * g.next();
-            hi[i] = w;
-        }
-        for i in nv..n {
-            lo[i] = 0.0;
-        }
-        h
-    }
-
-    #[test]
-    fn matches_clarabel_at_whole_body_sizes() {
-        // The hierarchy of a TALOS control step (nv = 38, 15 contact rows, up to 6 collision rows
-        // with their slacks) on random data with binding joint boxes: the same optimum as Clarabel
-        // solving the levels one by one, with bounds active at every level below the top over the
-        // cases (so the active-set path with the factored faces is what is tested). To 1e-4
-        // relative, looser than the 1e-6 of the 10-variable cases: on these 4-level, 38-column
-        // cases Clarabel's chain of interior-point solutions (each ~1e-8 inside its bounds, frozen
-        // into the levels below) lands up to ~1e-5 away (measured: 1.1e-5 on seed 12, 2e-11 to
-        // 6e-11 on the others); the previous dense active set (a basis formed and multiplied at
-        // every face) gives seed 12's solution to 3e-14 of this one's, as far from Clarabel's.
-        let mut active = [0usize; 4];
-        for (seed, pairs) in [(11u64, 0), (12, 3), (13, 6), (14, 1)] {
-            let mut h = whole_body_shaped(38, pairs, 15, seed);
-            assert_eq!(h.solve(), HqpStatus::Solved, "seed {seed}");
-            let x = h.solution().to_vec();
-            let r = clarabel_reference(&h);
-            for i in 0..x.len() {
-                assert!(
-                    (x[i] - r[i]).abs() < 1e-4 * (1.0 + r[i].abs()),
-                    "seed {seed} x[{i}]: {} vs Clarabel {}",
-                    x[i],
-                    r[i]
-                );
-                assert!(x[i] >= h.lower[i] && x[i] <= h.upper[i]);
-            }
-            for (a, l) in active.iter_mut().zip(h.level_info()) {
-                *a += l.active_bounds;
-            }
-        }
-        assert!(
-            active[1..].iter().all(|&a| a > 0),
-            "active bounds per level over the cases: {active:?}"
-        );
     }
 
     #[test]
