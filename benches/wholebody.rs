@@ -7,37 +7,15 @@ use std::hint::black_box;
 
 use criterion::Criterion;
 use robotics::collision::{CollisionModel, CollisionSettings};
-use robotics::locomotion::{
-    LocomotionSettings, ResolvedProblem, RobotSpec, Scenario, mixtures_from_model, solve,
-};
-use robotics::occupancy::OccupancyModel;
 use robotics::wholebody::report::self_collision;
-use robotics::wholebody::{CentroidalPlan, WholeBody, WholeBodySettings};
+use robotics::wholebody::{WholeBody, WholeBodySettings};
 
-use crate::robots::talos;
+use crate::robots::{handrail_plan, talos};
 
 /// Registers the whole-body benches.
 pub fn bench(c: &mut Criterion) {
     let (model, name) = talos();
-    // The plan as `stride solve` makes it: the URDF robot without mixtures, the built-in with its
-    // shipped ones.
-    let urdf = name == "talos_reduced";
-    let spec = if urdf {
-        RobotSpec::from_model(&model, &RobotSpec::talos()).expect("spec")
-    } else {
-        RobotSpec::talos()
-    };
-    let sc = Scenario::builtin("stairs-handrail-15cm", Some(spec)).expect("scenario");
-    let mixtures =
-        (!urdf).then(|| mixtures_from_model(&OccupancyModel::builtin("talos").expect("mixtures")));
-    let settings = LocomotionSettings {
-        occupancy: mixtures.is_some(),
-        ..LocomotionSettings::default()
-    };
-    let problem = ResolvedProblem::new(&sc, &settings, mixtures.as_ref()).expect("problem");
-    let sol = solve(&problem, None).expect("solve");
-    assert!(sol.converged());
-    let plan = CentroidalPlan::from_solution(&problem, &sol).expect("plan");
+    let plan = handrail_plan(&model, name);
     let mut wb =
         WholeBody::new(&model, &plan, &WholeBodySettings::default(), &[]).expect("whole body");
     let motion = wb.run().expect("motion");

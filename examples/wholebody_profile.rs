@@ -19,12 +19,8 @@ use robotics::kinematics::{
     ReferenceFrame, centroidal_momentum_motion, com_motion, forward_kinematics, frame_motion,
     integrate_exponential, update_com_jacobian, update_frame_jacobian, update_velocities,
 };
-use robotics::locomotion::{
-    LocomotionSettings, ResolvedProblem, RobotSpec, Scenario, mixtures_from_model, solve,
-};
 use robotics::model::RobotData;
-use robotics::occupancy::OccupancyModel;
-use robotics::wholebody::{CentroidalPlan, HierarchicalQp, WholeBody, WholeBodySettings};
+use robotics::wholebody::{HierarchicalQp, WholeBody, WholeBodySettings};
 
 #[path = "../benches/robots.rs"]
 mod robots;
@@ -67,22 +63,7 @@ fn per_solve(hqps: &mut [HierarchicalQp]) -> f64 {
 
 fn main() {
     let (model, name) = robots::talos();
-    let urdf = name == "talos_reduced";
-    let spec = if urdf {
-        RobotSpec::from_model(&model, &RobotSpec::talos()).expect("spec")
-    } else {
-        RobotSpec::talos()
-    };
-    let sc = Scenario::builtin("stairs-handrail-15cm", Some(spec)).expect("scenario");
-    let mixtures =
-        (!urdf).then(|| mixtures_from_model(&OccupancyModel::builtin("talos").expect("mixtures")));
-    let settings = LocomotionSettings {
-        occupancy: mixtures.is_some(),
-        ..LocomotionSettings::default()
-    };
-    let problem = ResolvedProblem::new(&sc, &settings, mixtures.as_ref()).expect("problem");
-    let sol = solve(&problem, None).expect("solve");
-    let plan = CentroidalPlan::from_solution(&problem, &sol).expect("plan");
+    let plan = robots::handrail_plan(&model, name);
     let ws = WholeBodySettings::default();
     let mut wb = WholeBody::new(&model, &plan, &ws, &[]).expect("whole body");
     let motion = wb.run().expect("motion");
